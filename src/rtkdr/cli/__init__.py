@@ -1,0 +1,1 @@
+"""The ``rtkdr`` command line: one module per subcommand, each with ``register(app)``."""

@@ -1,0 +1,36 @@
+"""Entry point of the ``rtkdr`` command: assembles the subcommand modules."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import typer
+
+app = typer.Typer(
+    name="rtkdr",
+    help="Lane-level vehicle position from low-cost RTK GNSS + CAN wheel/yaw-rate + IMU.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+# One module per subcommand; each defines register(app).
+COMMANDS: tuple[str, ...] = (
+    "rtkdr.cli.run",
+    "rtkdr.cli.eval_cmd",
+    "rtkdr.cli.params",
+    "rtkdr.cli.demo",
+)
+
+for _name in COMMANDS:
+    importlib.import_module(_name).register(app)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app(prog_name="rtkdr")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

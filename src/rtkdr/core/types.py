@@ -1,0 +1,176 @@
+"""Typed records that flow into and out of the estimator.
+
+Input samples are what readers yield and the engine consumes; they are
+``typing.NamedTuple`` (immutable, typed, and cheap enough to make millions of:
+a 1-hour 100 Hz drive is ~1e6 records). All values are SI; a missing value is
+``nan``. Times are ``t_s`` on the drive's single clock (see ``rtkdr``).
+"""
+
+from __future__ import annotations
+
+import math
+from enum import IntEnum
+from typing import NamedTuple
+
+NAN = math.nan
+
+
+class Fix(IntEnum):
+    """GNSS fix quality, as the NMEA GGA quality code (DRIVE_FORMAT.md ``fix``)."""
+
+    NONE = 0
+    SINGLE = 1
+    DGNSS = 2
+    PPS = 3
+    RTK_FIXED = 4
+    RTK_FLOAT = 5
+    DEAD_RECKONING = 6
+    MANUAL = 7
+    SIMULATION = 8
+
+
+class GnssFix(NamedTuple):
+    """One receiver solution in geodetic coordinates (what GNSS readers yield).
+
+    ``h_std_m`` is the receiver's own 1-sigma horizontal error estimate
+    (GST, UBX hAcc, RTKLIB sdn/sde), ``nan`` when the receiver gives none.
+    """
+
+    t_s: float
+    lat_deg: float
+    lon_deg: float
+    height_m: float = NAN
+    fix: int = Fix.SINGLE
+    h_std_m: float = NAN
+    std_north_m: float = NAN
+    std_east_m: float = NAN
+    num_sv: float = NAN
+    hdop: float = NAN
+    speed_mps: float = NAN
+    course_rad: float = NAN  # compass course over ground, clockwise from true north
+
+
+class GnssPosition(NamedTuple):
+    """A GNSS solution in the drive's plane: what the estimator consumes.
+
+    east_m, north_m: grid position of the antenna [m]; up_m: height [m] (nan if
+    unknown); fix: :class:`Fix` code; h_std_m: receiver 1-sigma horizontal std
+    [m] (nan if unknown: the config's per-fix default is used).
+    """
+
+    t_s: float
+    east_m: float
+    north_m: float
+    up_m: float = NAN
+    fix: int = Fix.SINGLE
+    h_std_m: float = NAN
+
+
+class WheelSpeed(NamedTuple):
+    """Vehicle speed from the CAN bus [m/s]; ``reverse`` True while reversing.
+
+    A negative ``speed_mps`` also means reverse (signed wheel speeds)."""
+
+    t_s: float
+    speed_mps: float
+    reverse: bool = False
+
+
+class WheelSpeeds(NamedTuple):
+    """Four wheel speeds [m/s]: front-left, front-right, rear-left, rear-right."""
+
+    t_s: float
+    fl_mps: float
+    fr_mps: float
+    rl_mps: float
+    rr_mps: float
+    reverse: bool = False
+
+
+class WheelTicks(NamedTuple):
+    """Four cumulative wheel-pulse counters (may wrap; see ``VehicleConfig``)."""
+
+    t_s: float
+    fl_ticks: float
+    fr_ticks: float
+    rl_ticks: float
+    rr_ticks: float
+    reverse: bool = False
+
+
+class YawRate(NamedTuple):
+    """ESC yaw-rate sensor [rad/s], positive turning left (raw: offset included)."""
+
+    t_s: float
+    yaw_rate_rps: float
+
+
+class Imu(NamedTuple):
+    """IMU sample, nominally in the vehicle frame: specific force [m/s^2], rates [rad/s].
+
+    The paper's IMU is acc_x (longitudinal), acc_z (vertical) and gyro_y
+    (pitch axis); missing axes are ``nan``.
+    """
+
+    t_s: float
+    acc_x_mps2: float = NAN
+    acc_y_mps2: float = NAN
+    acc_z_mps2: float = NAN
+    gyro_x_rps: float = NAN
+    gyro_y_rps: float = NAN
+    gyro_z_rps: float = NAN
+
+
+Sample = GnssPosition | WheelSpeed | WheelSpeeds | WheelTicks | YawRate | Imu
+
+
+class Mode:
+    """What the output position rests on (the track's ``mode`` column)."""
+
+    INIT = "init"  # waiting for GNSS and motion: no position yet
+    GNSS = "gnss"  # following trusted GNSS (correction converged)
+    BLEND = "blend"  # converging linearly toward a trusted GNSS fix (3.5.2)
+    DR = "dr"  # dead reckoning only: GNSS missing or not trusted
+
+
+class Status:
+    """Fusion status, as DR modules report it (the ``status`` column)."""
+
+    INITIALISING = "initialising"
+    CALIBRATING = "calibrating"  # fused, but the online calibrations have not settled
+    FUSED = "fused"
+    DR_ONLY = "dr-only"
+
+
+class StepOutput(NamedTuple):
+    """The engine's state after one speed-sensor step: output + diagnostics.
+
+    Position is the vehicle reference point in the plane; ``nan`` while
+    ``mode == "init"``. Angles in radians, ``yaw_rad`` is grid yaw (see the
+    package docstring). Diagnostics (after ``mode``) are the paper's internal
+    variables, so a run can be understood without a debugger.
+    """
+
+    t_s: float
+    east_m: float
+    north_m: float
+    yaw_rad: float
+    speed_mps: float
+    h_std_m: float
+    mode: str
+    status: str
+    # --- diagnostics ---
+    slope_rad: float  # 3.1 road slope estimate
+    yaw_offset_rps: float  # 3.4.1 yaw-rate drift offset
+    mount_pitch_rad: float  # 3.4.2 IMU mount pitch
+    wheel_scale: float  # wheel distance scale factor (1 = nominal)
+    validation_error_m: float  # 3.3 interval-DR vs GNSS error of the last epoch
+    gnss_trusted: bool  # 3.3 trust decision
+    gnss_reject_reason: str  # why the last GNSS fix was not applied ("" if applied)
+    heading_std_rad: float  # 3.5.3 heading error estimate
+    correction_m: float  # 3.5.2 remaining position correction being blended in
+    standstill: bool
+    reverse: bool
+
+
+STEP_FIELDS: tuple[str, ...] = StepOutput._fields
