@@ -1,0 +1,340 @@
+"""All estimator parameters in one typed, frozen config.
+
+Every field carries its unit in its name (``_m``, ``_s``, ``_mps``, ``_dps``,
+``_deg``, ``_frac``) and a one-line description; values are written in those
+edge units (degrees, deg/s) and the engine converts them to SI once, when it
+is built. ``Params.from_toml`` loads a TOML file with the same sections;
+``Params.with_overrides({"validation.max_error_m": 0.8})`` changes single keys;
+``Params.describe()`` lists every key with value, unit and meaning.
+
+Only the standard library is used here (tomllib), so the core still imports
+with numpy alone.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+
+def _p(default: Any, doc: str) -> Any:
+    """A config field with its documentation (read by ``Params.describe``)."""
+    if isinstance(default, (list, tuple)):
+        value = tuple(default)
+        return field(default=value, metadata={"doc": doc})
+    return field(default=default, metadata={"doc": doc})
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    speed_source: str = _p("rear", "which wheels give the vehicle speed: rear | front | all (reference point: rear-axle centre)")
+    ticks_per_rev: float = _p(0.0, "wheel pulses per revolution (needed for tick counters)")
+    wheel_circumference_m: float = _p(0.0, "nominal rolling circumference for tick counters")
+    ticks_wrap: float = _p(0.0, "tick counter modulus (e.g. 65536); 0 = counters never wrap")
+    max_gap_s: float = _p(0.5, "a speed-sensor gap longer than this is bridged at the last speed and counted")
+
+
+@dataclass(frozen=True)
+class SlopeConfig:
+    """3.1: road slope from accelerometers and the pitch gyro."""
+
+    enabled: bool = _p(True, "estimate the road slope (False: level road assumed)")
+    tau_s: float = _p(1.0, "complementary-filter time constant at zero acceleration (accelerometer weight a = dt/tau)")
+    accel_ref_mps2: float = _p(0.5, "acceleration at which the accelerometer weight halves (a ~ 1/|whpAcc|)")
+    whp_acc_tau_s: float = _p(0.2, "low-pass time constant of the wheel-derived acceleration whpAcc")
+
+
+@dataclass(frozen=True)
+class DrConfig:
+    """3.2: dead reckoning."""
+
+    yaw_rate_timeout_s: float = _p(0.5, "a yaw-rate sample older than this is stale: heading held, fault counted")
+    history_s: float = _p(4.0, "odometry pose history kept to place GNSS fixes in time")
+
+
+@dataclass(frozen=True)
+class GnssConfig:
+    std_single_m: float = _p(2.5, "1-sigma horizontal std assumed for a single fix without a receiver std")
+    std_dgnss_m: float = _p(1.0, "... for a DGNSS fix without a receiver std")
+    std_float_m: float = _p(0.3, "... for an RTK float fix without a receiver std")
+    std_fixed_m: float = _p(0.03, "... for an RTK fixed fix without a receiver std")
+    min_std_m: float = _p(0.01, "floor on any receiver std (receivers under-report)")
+    latency_s: float = _p(0.0, "receiver latency: a fix stamped t is valid at t - latency")
+    lever_arm_x_m: float = _p(0.0, "antenna position ahead of the reference point (vehicle x)")
+    lever_arm_y_m: float = _p(0.0, "antenna position left of the reference point (vehicle y)")
+    position_fixes: tuple[int, ...] = _p((1, 2, 4, 5), "fix codes whose positions may be blended (3.5.2)")
+    heading_fixes: tuple[int, ...] = _p((1, 2, 4, 5), "fix codes whose positions may give a heading (3.3, 3.5.1)")
+    timeout_s: float = _p(1.0, "no GNSS applied for this long: the output is dead reckoning (mode dr)")
+    max_epoch_gap_s: float = _p(1.5, "fixes further apart than this do not form a heading fit")
+
+
+@dataclass(frozen=True)
+class ValidationConfig:
+    """3.3: GPS heading and interval-DR validation."""
+
+    fit_points: int = _p(5, "GNSS fixes in the heading curve fit (tangent at the middle one)")
+    min_speed_mps: float = _p(2.0, "fitted speed below which no GPS heading is formed")
+    min_baseline_m: float = _p(1.0, "fitted span of the fixes below which no GPS heading is formed")
+    lookback_s: float = _p(1.0, "interval DR is replayed from the newest epoch at least this old")
+    max_error_m: float = _p(0.5, "interval-DR vs GNSS error below which an epoch agrees")
+    error_per_m: float = _p(0.01, "allowed error growth per metre of replayed distance")
+    consecutive_epochs: int = _p(3, "epochs in a row that must agree before GNSS is trusted")
+    ring_epochs: int = _p(64, "GNSS epochs kept in the interval-DR ring buffer")
+
+
+@dataclass(frozen=True)
+class DriftConfig:
+    """3.4.1: yaw-rate drift offset, binary I-controller (adaptive step)."""
+
+    enabled: bool = _p(True, "learn the yaw-rate offset while GNSS is trusted")
+    window_s: float = _p(2.0, "window over which GPS and sensor heading changes are compared")
+    min_distance_m: float = _p(10.0, "minimum distance driven in a window")
+    step_init_dps: float = _p(0.02, "first controller step")
+    step_min_dps: float = _p(0.0005, "smallest step (resolution once settled)")
+    step_max_dps: float = _p(0.1, "largest step")
+    max_offset_dps: float = _p(3.0, "offset limit")
+    settled_flips: int = _p(6, "sign reversals after which the offset counts as settled")
+    standstill_tau_s: float = _p(5.0, "time constant of offset learning at standstill (rate observed directly)")
+
+
+@dataclass(frozen=True)
+class MountConfig:
+    """3.4.2: IMU mount pitch angle, binary I-controller.
+
+    The paper compares the wheel+IMU displacement with the GPS displacement. The
+    horizontal part sees the mount angle only through cos(slope) (second order,
+    and confounded with the wheel scale), so the comparison is made on the
+    vertical part: wheel distance x sin(slope) against the GNSS height change.
+    """
+
+    enabled: bool = _p(True, "learn the IMU mount pitch while GNSS is trusted")
+    window_m: float = _p(30.0, "distance over which climbs are compared")
+    fixes: tuple[int, ...] = _p((4, 5), "fix codes whose heights are good enough (RTK)")
+    step_init_deg: float = _p(0.2, "first controller step")
+    step_min_deg: float = _p(0.005, "smallest step")
+    step_max_deg: float = _p(1.0, "largest step")
+    max_deg: float = _p(10.0, "mount-angle limit")
+    settled_flips: int = _p(6, "sign reversals after which the mount angle counts as settled")
+
+
+@dataclass(frozen=True)
+class ScaleConfig:
+    """Wheel distance scale (effective tyre circumference), binary I-controller."""
+
+    enabled: bool = _p(True, "learn the wheel scale from trusted GNSS chords")
+    window_m: float = _p(50.0, "chord length over which DR and GNSS displacements are compared")
+    min_chord_frac: float = _p(0.98, "window used only if chord / path >= this (nearly straight)")
+    step_init_frac: float = _p(0.002, "first controller step")
+    step_min_frac: float = _p(0.00005, "smallest step")
+    step_max_frac: float = _p(0.01, "largest step")
+    max_error_frac: float = _p(0.1, "limit on |scale - 1|")
+    settled_flips: int = _p(6, "sign reversals after which the scale counts as settled")
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """3.5.1 heading blending and 3.5.2 position blending."""
+
+    heading_time_const_s: float = _p(10.0, "time since the last heading update that gives full GPS weight")
+    heading_dist_const_m: float = _p(300.0, "distance since the last heading update that gives full GPS weight")
+    heading_min_ratio: float = _p(0.02, "blend ratio floor per accepted GPS heading")
+    heading_max_ratio: float = _p(0.5, "blend ratio ceiling")
+    heading_consistency_deg: float = _p(2.0, "GPS heading must agree with the DR-propagated previous one within this")
+    heading_consistent_epochs: int = _p(2, "consecutive consistent GPS headings before blending")
+    blend_time_s: float = _p(0.5, "a position correction converges linearly in about this time")
+    min_correction_mps: float = _p(0.05, "slowest convergence speed")
+    max_correction_mps: float = _p(2.0, "fastest convergence speed: bounds every output step")
+    converged_m: float = _p(0.05, "remaining correction below which the mode is gnss, not blend")
+    gate_sigma: float = _p(4.0, "innovation gate: |GNSS - output| <= gate_sigma * sqrt(std^2 + h_std^2) + margin")
+    gate_margin_m: float = _p(0.3, "innovation gate margin")
+    gate_reset_s: float = _p(10.0, "trusted fixes gated this long in a row open the gate (recovery if h_std was too small)")
+
+
+@dataclass(frozen=True)
+class ErrorConfig:
+    """3.5.3: the DR error estimate."""
+
+    distance_error_frac: float = _p(0.003, "position error growth per metre driven (scale residual)")
+    heading_drift_dps: float = _p(0.01, "heading error growth: expected residual yaw-rate offset error")
+    initial_heading_std_deg: float = _p(2.0, "heading std right after initialisation")
+    min_heading_std_deg: float = _p(0.05, "heading std floor after a GPS heading update")
+    heading_epochs: int = _p(10, "recent GPS headings whose spread sets the heading std")
+    stale_yaw_heading_dps: float = _p(5.0, "heading error growth while the yaw rate is stale (unobserved turning)")
+
+
+@dataclass(frozen=True)
+class StandstillConfig:
+    speed_mps: float = _p(0.05, "wheel speed below which the car may be standing")
+    min_duration_s: float = _p(0.5, "time below that speed before standstill is declared")
+    max_gyro_dps: float = _p(3.0, "IMU pitch rate above which the car is not standing still (where an IMU exists)")
+
+
+@dataclass(frozen=True)
+class ProjectionConfig:
+    crs: str = _p("tm", "plane for positions: tm (centred on the drive) | utm | any pyproj CRS, e.g. EPSG:5186")
+
+
+SECTIONS: dict[str, type] = {
+    "vehicle": VehicleConfig,
+    "slope": SlopeConfig,
+    "dr": DrConfig,
+    "gnss": GnssConfig,
+    "validation": ValidationConfig,
+    "drift": DriftConfig,
+    "mount": MountConfig,
+    "scale": ScaleConfig,
+    "fusion": FusionConfig,
+    "error": ErrorConfig,
+    "standstill": StandstillConfig,
+    "projection": ProjectionConfig,
+}
+
+UNIT_SUFFIXES: tuple[tuple[str, str], ...] = (
+    ("_mps2", "m/s^2"),
+    ("_mps", "m/s"),
+    ("_dps", "deg/s"),
+    ("_deg", "deg"),
+    ("_frac", "1"),
+    ("_m", "m"),
+    ("_s", "s"),
+)
+
+
+def unit_of(name: str) -> str:
+    """The unit implied by a field name's suffix ('' when dimensionless or a count)."""
+    for suffix, unit in UNIT_SUFFIXES:
+        if name.endswith(suffix):
+            return unit
+    return ""
+
+
+class ConfigError(ValueError):
+    """A bad parameter file or override, naming the key."""
+
+
+@dataclass(frozen=True)
+class Params:
+    """Every estimator parameter, grouped by paper section (see each section's docs)."""
+
+    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    slope: SlopeConfig = field(default_factory=SlopeConfig)
+    dr: DrConfig = field(default_factory=DrConfig)
+    gnss: GnssConfig = field(default_factory=GnssConfig)
+    validation: ValidationConfig = field(default_factory=ValidationConfig)
+    drift: DriftConfig = field(default_factory=DriftConfig)
+    mount: MountConfig = field(default_factory=MountConfig)
+    scale: ScaleConfig = field(default_factory=ScaleConfig)
+    fusion: FusionConfig = field(default_factory=FusionConfig)
+    error: ErrorConfig = field(default_factory=ErrorConfig)
+    standstill: StandstillConfig = field(default_factory=StandstillConfig)
+    projection: ProjectionConfig = field(default_factory=ProjectionConfig)
+
+    # ---- building -------------------------------------------------------
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "parameters") -> "Params":
+        """Build from nested ``{section: {key: value}}`` (TOML layout); unknown keys are errors."""
+        return cls().with_overrides(_flatten(data, source), source=source)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> "Params":
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+        except OSError as exc:
+            raise ConfigError(f"{path}: cannot read: {exc.strerror}") from exc
+        return cls.from_dict(data, source=str(path))
+
+    def with_overrides(self, overrides: dict[str, Any], source: str = "--set") -> "Params":
+        """A copy with dotted keys replaced, e.g. ``{"validation.max_error_m": 0.8}``."""
+        sections = {name: getattr(self, name) for name in SECTIONS}
+        for key, value in overrides.items():
+            section, _, name = key.partition(".")
+            if section not in SECTIONS or not name:
+                raise ConfigError(f"{source}: unknown parameter '{key}' (sections: {', '.join(SECTIONS)})")
+            current = sections[section]
+            fields = {f.name: f for f in dataclasses.fields(current)}
+            if name not in fields:
+                raise ConfigError(
+                    f"{source}: unknown parameter '{key}' (keys of [{section}]: {', '.join(fields)})"
+                )
+            sections[section] = dataclasses.replace(current, **{name: _coerce(key, value, getattr(current, name), source)})
+        return Params(**sections)
+
+    # ---- showing --------------------------------------------------------
+    def rows(self) -> list[tuple[str, Any, str, str]]:
+        """(dotted key, value, unit, description) for every parameter."""
+        out = []
+        for section in SECTIONS:
+            obj = getattr(self, section)
+            for f in dataclasses.fields(obj):
+                out.append((f"{section}.{f.name}", getattr(obj, f.name), unit_of(f.name), f.metadata.get("doc", "")))
+        return out
+
+    def describe(self) -> str:
+        """Plain-text listing: key = value [unit]  # description."""
+        return "\n".join(
+            f"{key} = {_toml_value(value)}" + (f"  [{unit}]" if unit else "") + f"  # {doc}"
+            for key, value, unit, doc in self.rows()
+        )
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        return {s: {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(getattr(self, s)).items()} for s in SECTIONS}
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Parse ``key=value`` with a TOML literal value (bare words are strings)."""
+    key, sep, raw = text.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ConfigError(f"--set '{text}': expected key=value, e.g. validation.max_error_m=0.8")
+    raw = raw.strip()
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key, value
+
+
+def _flatten(data: dict[str, Any], source: str) -> dict[str, Any]:
+    flat: dict[str, Any] = {}
+    for section, body in data.items():
+        if not isinstance(body, dict):
+            raise ConfigError(f"{source}: '{section}' must be a table like [{section}]")
+        for key, value in body.items():
+            flat[f"{section}.{key}"] = value
+    return flat
+
+
+def _coerce(key: str, value: Any, current: Any, source: str) -> Any:
+    """Check the type against the default's and convert ints to floats where needed."""
+    if isinstance(current, bool):
+        if isinstance(value, bool):
+            return value
+    elif isinstance(current, int):
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+    elif isinstance(current, float):
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+    elif isinstance(current, str):
+        if isinstance(value, str):
+            return value
+    elif isinstance(current, tuple):
+        if isinstance(value, (list, tuple)):
+            return tuple(value)
+    raise ConfigError(f"{source}: '{key}' must be {type(current).__name__} like {_toml_value(current)}, got {value!r}")
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(value)

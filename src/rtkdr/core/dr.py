@@ -1,0 +1,105 @@
+"""Paper 3.2: real-time dead reckoning and the interval-DR increments.
+
+Poses are (east_m, north_m, yaw_rad) in the plane, yaw from grid east,
+counter-clockwise. An increment (dx_m, dy_m, dyaw_rad) is a displacement in
+the vehicle frame of its start pose (x forward, y left) plus the heading
+change; increments compose exactly, whatever heading they are replayed from.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import NamedTuple
+
+
+def dr_step(east_m: float, north_m: float, yaw_rad: float, dist_2d_m: float, dyaw_rad: float) -> tuple[float, float, float]:
+    """One DR step: move ``dist_2d_m`` along the mid-step heading, then turn by ``dyaw_rad``.
+
+    The mid-step heading makes a constant-rate arc exact to second order.
+    Returns the new (east_m, north_m, yaw_rad); yaw is not wrapped (continuous).
+    """
+    yaw_mid = yaw_rad + 0.5 * dyaw_rad
+    return east_m + dist_2d_m * math.cos(yaw_mid), north_m + dist_2d_m * math.sin(yaw_mid), yaw_rad + dyaw_rad
+
+
+class Increment(NamedTuple):
+    """Interval-DR increment between two GNSS epochs, in the start pose's vehicle frame."""
+
+    dx_m: float
+    dy_m: float
+    dyaw_rad: float
+
+
+def relative_increment(e0: float, n0: float, yaw0: float, e1: float, n1: float, yaw1: float) -> Increment:
+    """The increment that takes pose 0 to pose 1 (both in the same plane frame)."""
+    de, dn = e1 - e0, n1 - n0
+    c, s = math.cos(yaw0), math.sin(yaw0)
+    return Increment(c * de + s * dn, -s * de + c * dn, yaw1 - yaw0)
+
+
+def compose(east_m: float, north_m: float, yaw_rad: float, inc: Increment) -> tuple[float, float, float]:
+    """Apply an increment to a pose: the pose the increment leads to."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    return east_m + c * inc.dx_m - s * inc.dy_m, north_m + s * inc.dx_m + c * inc.dy_m, yaw_rad + inc.dyaw_rad
+
+
+def replay_increments(east_m: float, north_m: float, yaw_rad: float, increments: list[Increment]) -> tuple[float, float, float]:
+    """Interval DR (Fig. 4): from a past epoch's pose, replay the stored increments up to now."""
+    for inc in increments:
+        east_m, north_m, yaw_rad = compose(east_m, north_m, yaw_rad, inc)
+    return east_m, north_m, yaw_rad
+
+
+class OdoPose(NamedTuple):
+    """Pure-DR (odometry) pose at a time: never corrected by GNSS.
+
+    dist_m: cumulative |distance| driven; climb_m: cumulative height change
+    from wheel distance x sin(slope).
+    """
+
+    t_s: float
+    east_m: float
+    north_m: float
+    yaw_rad: float
+    dist_m: float
+    climb_m: float
+
+
+class PoseHistory:
+    """Bounded ring of recent odometry poses, to place GNSS fixes in time."""
+
+    __slots__ = ("_poses",)
+
+    def __init__(self, max_len: int):
+        self._poses: deque[OdoPose] = deque(maxlen=max_len)
+
+    def append(self, pose: OdoPose) -> None:
+        self._poses.append(pose)
+
+    def __len__(self) -> int:
+        return len(self._poses)
+
+    def latest(self) -> OdoPose:
+        return self._poses[-1]
+
+    def at(self, t_s: float) -> OdoPose | None:
+        """The pose at ``t_s``, linearly interpolated; None if older than the history or newer than the last pose."""
+        poses = self._poses
+        if not poses or t_s > poses[-1].t_s or t_s < poses[0].t_s:
+            return None
+        for i in range(len(poses) - 1, 0, -1):
+            p0 = poses[i - 1]
+            if p0.t_s <= t_s:
+                p1 = poses[i]
+                span = p1.t_s - p0.t_s
+                w = (t_s - p0.t_s) / span if span > 0 else 1.0
+                return OdoPose(
+                    t_s,
+                    p0.east_m + w * (p1.east_m - p0.east_m),
+                    p0.north_m + w * (p1.north_m - p0.north_m),
+                    p0.yaw_rad + w * (p1.yaw_rad - p0.yaw_rad),
+                    p0.dist_m + w * (p1.dist_m - p0.dist_m),
+                    p0.climb_m + w * (p1.climb_m - p0.climb_m),
+                )
+        return poses[0]

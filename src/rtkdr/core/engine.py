@@ -1,0 +1,619 @@
+"""The push-style RTK-DR engine: one sample in at a time, the fused state out.
+
+    engine = Engine(Params())
+    for sample in samples:                # time-ordered
+        out = engine.add(sample)          # a StepOutput after each speed sample
+    engine.state()                        # the latest StepOutput at any time
+
+How the paper's sections fit together here:
+
+- Every speed-sensor sample is one step (3.2): the wheel distance, scaled and
+  projected with the road slope (3.1, updated at the IMU rate), advances two
+  poses with the yaw rate minus its drift offset: the *odometry* pose (pure DR,
+  never corrected; the source of the interval-DR increments) and the *fused*
+  pose (the output).
+- A GNSS fix waits until the speed sensor has passed its time of validity,
+  so it is compared with DR at exactly that time (interpolated odometry).
+  Then (3.3) it joins the epoch ring buffer with its interval increment, the
+  5-point heading is fitted at the middle epoch, interval DR is replayed from
+  an older epoch to give the validation error, and the trust decision is taken.
+  While trusted, the calibrations learn (3.4: yaw-rate offset, mount angle,
+  wheel scale), the GPS heading is blended in (3.5.1) and the fix becomes a
+  correction that the output converges to linearly (3.5.2). The error estimate
+  (3.5.3) grows with distance and heading error and is reset to the receiver's
+  std when a fix is applied.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter, deque
+from dataclasses import dataclass
+
+from rtkdr.core.angles import wrap_pi
+from rtkdr.core.calibration import BinaryIController, drift_sign, mount_sign, scale_sign
+from rtkdr.core.config import Params
+from rtkdr.core.dr import Increment, OdoPose, PoseHistory, dr_step, relative_increment
+from rtkdr.core.fusion import (
+    blended_heading_std_rad,
+    correction_speed_mps,
+    correction_step,
+    grow_h_std_m,
+    heading_blend_ratio,
+)
+from rtkdr.core.slope import accel_weight, complementary_slope_rad, slope_from_accel_rad
+from rtkdr.core.types import (
+    Fix,
+    GnssPosition,
+    Imu,
+    Mode,
+    Status,
+    StepOutput,
+    WheelSpeed,
+    WheelSpeeds,
+    WheelTicks,
+    YawRate,
+)
+from rtkdr.core.validation import fit_heading, interval_dr_error_m
+
+NAN = math.nan
+MAX_SENSOR_RATE_HZ = 200.0  # sizes the pose history ring: history_s x this many poses
+MAX_PENDING_FIXES = 32  # fixes waiting for the speed sensor to pass their time
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Learned sensor errors (SI): what ``--save-calib`` persists between drives."""
+
+    yaw_offset_rps: float = 0.0
+    mount_pitch_rad: float = 0.0
+    wheel_scale: float = 1.0
+
+
+class Reason:
+    """Why a GNSS fix was not applied (``gnss_reject_reason``; counted in ``Engine.rejections``)."""
+
+    FIX_TYPE = "fix type not usable"
+    NOT_TRUSTED = "validation: interval DR disagrees"
+    STD = "receiver std above DR error"
+    GATE = "innovation gate"
+    TOO_OLD = "fix older than the pose history"
+    NAN = "nan/inf in fix"
+    NO_HEADING = "waiting for a GPS heading"
+
+
+class _Epoch:
+    """One GNSS epoch in the interval-DR ring buffer (3.2, 3.3)."""
+
+    __slots__ = ("t_s", "east_m", "north_m", "up_m", "fix", "std_m", "odo", "reverse", "inc", "gps_yaw", "usable_heading")
+
+    def __init__(self, t_s, east_m, north_m, up_m, fix, std_m, odo: OdoPose, reverse: bool):
+        self.t_s = t_s
+        self.east_m = east_m
+        self.north_m = north_m
+        self.up_m = up_m
+        self.fix = fix
+        self.std_m = std_m
+        self.odo = odo
+        self.reverse = reverse
+        self.inc = Increment(0.0, 0.0, 0.0)  # from the previous epoch to this one
+        self.gps_yaw = NAN  # vehicle grid yaw from the 5-point fit centred here
+        self.usable_heading = False
+
+
+class Engine:
+    """Streaming RTK + DR estimator. All inputs SI, plane coordinates (see ``rtkdr``)."""
+
+    def __init__(self, params: Params | None = None, calibration: Calibration | None = None):
+        self.params = p = params or Params()
+        cal = calibration or Calibration()
+        deg = math.radians
+        # --- parameters converted to SI once ---
+        self._lat_s = p.gnss.latency_s
+        self._lever = (p.gnss.lever_arm_x_m, p.gnss.lever_arm_y_m)
+        self._std_default = {
+            Fix.SINGLE: p.gnss.std_single_m,
+            Fix.DGNSS: p.gnss.std_dgnss_m,
+            Fix.RTK_FLOAT: p.gnss.std_float_m,
+            Fix.RTK_FIXED: p.gnss.std_fixed_m,
+        }
+        self._pos_fixes = frozenset(p.gnss.position_fixes)
+        self._hdg_fixes = frozenset(p.gnss.heading_fixes)
+        self._mount_fixes = frozenset(p.mount.fixes)
+        self._hdg_consistency = deg(p.fusion.heading_consistency_deg)
+        self._heading_drift_rps = deg(p.error.heading_drift_dps)
+        self._stale_yaw_rps = deg(p.error.stale_yaw_heading_dps)
+        self._min_heading_std = deg(p.error.min_heading_std_deg)
+        self._yaw_timeout = p.dr.yaw_rate_timeout_s
+        self._ss_gyro = deg(p.standstill.max_gyro_dps)
+        # --- calibrations (3.4) ---
+        self._drift = BinaryIController(
+            cal.yaw_offset_rps, deg(p.drift.step_init_dps), deg(p.drift.step_min_dps), deg(p.drift.step_max_dps), deg(p.drift.max_offset_dps)
+        )
+        self._mount = BinaryIController(
+            cal.mount_pitch_rad, deg(p.mount.step_init_deg), deg(p.mount.step_min_deg), deg(p.mount.step_max_deg), deg(p.mount.max_deg)
+        )
+        self._scale = BinaryIController(
+            cal.wheel_scale, p.scale.step_init_frac, p.scale.step_min_frac, p.scale.step_max_frac, p.scale.max_error_frac, center=1.0
+        )
+        # --- time and sensors ---
+        self._t: float | None = None
+        self._speed = 0.0
+        self._reverse = False
+        self._ticks: tuple[float, float, float, float] | None = None
+        self._yaw_raw = NAN
+        self._yaw_t = -math.inf
+        self._imu_t: float | None = None
+        self.imu_seen = False
+        self._pitch_rate = 0.0
+        self._slope = 0.0
+        self._whp_acc = 0.0
+        self._still_s = 0.0
+        self._standstill = False
+        # --- odometry (pure DR) and history ---
+        self._odo_e = self._odo_n = self._odo_yaw = 0.0
+        self._dist = 0.0
+        self._climb = 0.0
+        self._history = PoseHistory(int(p.dr.history_s * MAX_SENSOR_RATE_HZ))
+        # --- fused output ---
+        self._init = False
+        self._e = self._n = self._yaw = NAN
+        self._h_std = NAN
+        self._heading_std = deg(p.error.initial_heading_std_deg)
+        self._corr_e = self._corr_n = 0.0
+        self._corr_speed = 0.0
+        self._t_applied = -math.inf
+        self._t_heading = -math.inf
+        self._dist_heading = 0.0
+        # --- GNSS epochs and validation (3.3) ---
+        self._pending: deque[GnssPosition] = deque(maxlen=MAX_PENDING_FIXES)
+        self._epochs: deque[_Epoch] = deque(maxlen=p.validation.ring_epochs)
+        self._errors: deque[float] = deque(maxlen=p.validation.consecutive_epochs)
+        self._thresholds: deque[float] = deque(maxlen=p.validation.consecutive_epochs)
+        self._val_error = NAN
+        self._trusted = False
+        self._heading_resid: deque[float] = deque(maxlen=p.error.heading_epochs)
+        self._consistent = 0
+        self._last_heading_epoch: _Epoch | None = None
+        self._drift_base: _Epoch | None = None
+        self._mount_base: _Epoch | None = None
+        self._scale_base: _Epoch | None = None
+        self._gated_since = math.inf
+        self._reason = Reason.NO_HEADING
+        self.rejections: Counter[str] = Counter()  # counted per reason: samples ignored, fixes not applied
+        self._dispatch = {
+            GnssPosition: self.add_gnss,
+            WheelSpeed: self.add_wheel_speed,
+            WheelSpeeds: self.add_wheel_speeds,
+            WheelTicks: self.add_wheel_ticks,
+            YawRate: self.add_yaw_rate,
+            Imu: self.add_imu,
+        }
+
+    # ------------------------------------------------------------------ inputs
+    def add(self, sample) -> StepOutput | None:
+        """Feed any sample type; returns the new state after a speed-sensor sample, else None."""
+        return self._dispatch[type(sample)](sample)
+
+    def add_yaw_rate(self, s: YawRate) -> None:
+        if not math.isfinite(s.yaw_rate_rps):
+            self.rejections["yaw rate: nan/inf"] += 1
+            return
+        self._yaw_raw = s.yaw_rate_rps
+        self._yaw_t = s.t_s
+
+    def add_imu(self, s: Imu) -> None:
+        """3.1: update the road slope from acc_x, acc_z and the pitch gyro (-gyro_y)."""
+        p = self.params.slope
+        gyro_ok = math.isfinite(s.gyro_y_rps)
+        acc_ok = math.isfinite(s.acc_x_mps2) and math.isfinite(s.acc_z_mps2)
+        if not (gyro_ok or acc_ok):
+            self.rejections["imu: nan/inf"] += 1
+            return
+        self.imu_seen = True
+        pitch_rate = -s.gyro_y_rps if gyro_ok else 0.0
+        self._pitch_rate = pitch_rate
+        t_prev, self._imu_t = self._imu_t, s.t_s
+        if not p.enabled or t_prev is None:
+            if p.enabled and acc_ok:
+                self._slope = slope_from_accel_rad(s.acc_x_mps2, s.acc_z_mps2, 0.0, self._mount.value)
+            return
+        dt = s.t_s - t_prev
+        if dt <= 0.0:
+            self.rejections["imu: time not increasing"] += 1
+            return
+        if self._standstill and acc_ok:
+            # at rest the accelerometers see the slope directly: no whpAcc, no gyro needed
+            a = accel_weight(dt, 0.0, p.tau_s, p.accel_ref_mps2)
+            slope_acc = slope_from_accel_rad(s.acc_x_mps2, s.acc_z_mps2, 0.0, self._mount.value)
+        elif acc_ok:
+            a = accel_weight(dt, self._whp_acc, p.tau_s, p.accel_ref_mps2)
+            slope_acc = slope_from_accel_rad(s.acc_x_mps2, s.acc_z_mps2, self._whp_acc, self._mount.value)
+        else:
+            a, slope_acc = 0.0, 0.0
+        self._slope = complementary_slope_rad(self._slope, slope_acc, pitch_rate, dt, a)
+
+    def add_gnss(self, g: GnssPosition) -> None:
+        """Queue a fix; it is processed once the speed sensor has passed its time of validity."""
+        if not (math.isfinite(g.east_m) and math.isfinite(g.north_m) and math.isfinite(g.t_s)):
+            self._reject(Reason.NAN)
+            return
+        self._pending.append(g)
+
+    def add_wheel_speed(self, s: WheelSpeed) -> StepOutput | None:
+        v = s.speed_mps
+        if not math.isfinite(v):
+            self.rejections["wheel speed: nan/inf"] += 1
+            return None
+        reverse = s.reverse or v < 0.0
+        return self._speed_step(s.t_s, -abs(v) if reverse else v, reverse, None)
+
+    def add_wheel_speeds(self, s: WheelSpeeds) -> StepOutput | None:
+        src = self.params.vehicle.speed_source
+        if src == "rear":
+            v = 0.5 * (s.rl_mps + s.rr_mps)
+        elif src == "front":
+            v = 0.5 * (s.fl_mps + s.fr_mps)
+        else:
+            v = 0.25 * (s.fl_mps + s.fr_mps + s.rl_mps + s.rr_mps)
+        if not math.isfinite(v):
+            self.rejections["wheel speeds: nan/inf"] += 1
+            return None
+        reverse = s.reverse or v < 0.0
+        return self._speed_step(s.t_s, -abs(v) if reverse else v, reverse, None)
+
+    def add_wheel_ticks(self, s: WheelTicks) -> StepOutput | None:
+        """Cumulative pulse counters -> distance (3.1: pulses x metres per pulse)."""
+        vp = self.params.vehicle
+        ticks = (s.fl_ticks, s.fr_ticks, s.rl_ticks, s.rr_ticks)
+        if not all(math.isfinite(x) for x in ticks):
+            self.rejections["wheel ticks: nan/inf"] += 1
+            return None
+        if vp.ticks_per_rev <= 0 or vp.wheel_circumference_m <= 0:
+            raise ValueError("wheel ticks need vehicle.ticks_per_rev and vehicle.wheel_circumference_m")
+        prev, self._ticks = self._ticks, ticks
+        if prev is None or self._t is None:
+            return self._speed_step(s.t_s, 0.0, s.reverse, 0.0)
+        deltas = [b - a for a, b in zip(prev, ticks)]
+        if vp.ticks_wrap > 0:  # counters wrap: take the shortest way round
+            half = 0.5 * vp.ticks_wrap
+            deltas = [(d + half) % vp.ticks_wrap - half for d in deltas]
+        chosen = {"rear": deltas[2:], "front": deltas[:2]}.get(vp.speed_source, deltas)
+        dist = abs(sum(chosen) / len(chosen)) * vp.wheel_circumference_m / vp.ticks_per_rev
+        reverse = s.reverse or sum(chosen) < 0
+        dt = s.t_s - self._t
+        speed = dist / dt if dt > 0 else 0.0
+        if reverse:
+            dist, speed = -dist, -speed
+        return self._speed_step(s.t_s, speed, reverse, dist)
+
+    # ------------------------------------------------------------------ the step
+    def _speed_step(self, t: float, v: float, reverse: bool, dist_m: float | None) -> StepOutput | None:
+        """One real-time DR step (3.2) at a speed-sensor sample; then pending GNSS fixes."""
+        p = self.params
+        if self._t is None:
+            self._t, self._speed, self._reverse = t, v, reverse
+            self._history.append(OdoPose(t, 0.0, 0.0, 0.0, 0.0, 0.0))
+            self._process_pending()
+            return self.state()
+        dt = t - self._t
+        if not dt > 0.0:
+            self.rejections["speed sample: time not increasing"] += 1
+            return None
+        if dt > p.vehicle.max_gap_s:
+            self.rejections["speed sensor gap bridged"] += 1
+        v_prev = self._speed
+        self._t, self._speed, self._reverse = t, v, reverse
+        # whpAcc: the wheel speed differentiated, low-passed (3.1)
+        acc_raw = (v - v_prev) / dt
+        k = dt / p.slope.whp_acc_tau_s
+        self._whp_acc += (acc_raw - self._whp_acc) * (1.0 if k > 1.0 else k)
+        # standstill: wheels (and the pitch gyro where there is one) quiet for a while
+        if abs(v) < p.standstill.speed_mps and abs(v_prev) < p.standstill.speed_mps and abs(self._pitch_rate) < self._ss_gyro:
+            self._still_s += dt
+        else:
+            self._still_s = 0.0
+        self._standstill = self._still_s >= p.standstill.min_duration_s
+        # distance: pulses, or the trapezoid of the speeds; scaled by the learned wheel scale
+        scale = self._scale.value
+        dist = (dist_m if dist_m is not None else 0.5 * (v_prev + v) * dt) * scale
+        # yaw rate minus drift offset (3.2, 3.4.1)
+        yaw_fresh = t - self._yaw_t <= self._yaw_timeout
+        if not yaw_fresh:
+            self.rejections["yaw rate stale: heading held"] += 1
+            dyaw = 0.0
+        elif self._standstill:
+            # the offset is observed directly at rest (issue: beyond the paper); heading held
+            kk = dt / p.drift.standstill_tau_s
+            if p.drift.enabled:
+                self._drift.value += (self._yaw_raw - self._drift.value) * (1.0 if kk > 1.0 else kk)
+            dyaw = 0.0
+        else:
+            dyaw = (self._yaw_raw - self._drift.value) * dt
+        cos_s = math.cos(self._slope)
+        dist_2d = dist * cos_s  # eq. (2)
+        self._climb += dist * math.sin(self._slope)
+        self._dist += abs(dist)
+        self._odo_e, self._odo_n, self._odo_yaw = dr_step(self._odo_e, self._odo_n, self._odo_yaw, dist_2d, dyaw)
+        self._history.append(OdoPose(t, self._odo_e, self._odo_n, self._odo_yaw, self._dist, self._climb))
+        if self._init:
+            self._e, self._n, self._yaw = dr_step(self._e, self._n, self._yaw, dist_2d, dyaw)
+            if self._corr_e or self._corr_n:  # 3.5.2: converge linearly
+                de, dn = correction_step(self._corr_e, self._corr_n, self._corr_speed, dt)
+                self._e += de
+                self._n += dn
+                self._corr_e -= de
+                self._corr_n -= dn
+            # 3.5.3: the error estimate grows
+            if not self._standstill:
+                self._heading_std += self._heading_drift_rps * dt
+            if not yaw_fresh:  # turning unobserved: the heading may be off by up to this rate
+                self._heading_std += self._stale_yaw_rps * dt
+            self._h_std = grow_h_std_m(self._h_std, dist_2d, self._heading_std, p.error.distance_error_frac)
+        self._process_pending()
+        return self.state()
+
+    # ------------------------------------------------------------------ GNSS
+    def _process_pending(self) -> None:
+        t_now = self._t
+        while self._pending and self._pending[0].t_s - self._lat_s <= t_now:
+            self._process_fix(self._pending.popleft())
+
+    def _reject(self, reason: str) -> None:
+        self._reason = reason
+        self.rejections[reason] += 1
+
+    def _process_fix(self, g: GnssPosition) -> None:
+        p = self.params
+        t_fix = g.t_s - self._lat_s
+        odo = self._history.at(t_fix)
+        if odo is None:
+            self._reject(Reason.TOO_OLD)
+            return
+        std = g.h_std_m if math.isfinite(g.h_std_m) else self._std_default.get(g.fix, p.gnss.std_single_m)
+        std = max(std, p.gnss.min_std_m)
+        east, north = g.east_m, g.north_m
+        lx, ly = self._lever
+        if (lx or ly) and self._init:  # antenna -> reference point, with the heading at t_fix
+            yaw_fix = self._yaw - (self._odo_yaw - odo.yaw_rad)
+            c, s = math.cos(yaw_fix), math.sin(yaw_fix)
+            east -= c * lx - s * ly
+            north -= s * lx + c * ly
+        ep = _Epoch(t_fix, east, north, g.up_m, int(g.fix), std, odo, self._reverse)
+        epochs = self._epochs
+        if epochs:
+            prev = epochs[-1]
+            if t_fix <= prev.t_s:
+                self.rejections["gnss: time not increasing"] += 1
+                return
+            o0 = prev.odo
+            ep.inc = relative_increment(o0.east_m, o0.north_m, o0.yaw_rad, odo.east_m, odo.north_m, odo.yaw_rad)
+        epochs.append(ep)
+        heading_epoch = self._fit_heading()
+        self._validate(ep)
+        if not self._init:
+            self._try_initialise(ep, heading_epoch)
+            return
+        if self._trusted:
+            if heading_epoch is not None:
+                self._learn_drift(heading_epoch)
+            self._learn_mount(ep)
+            self._learn_scale(ep)
+        else:
+            self._drift_base = self._mount_base = self._scale_base = None
+        if heading_epoch is not None:
+            self._blend_heading(heading_epoch)
+        self._blend_position(ep)
+
+    def _fit_heading(self) -> _Epoch | None:
+        """3.3.1: GPS heading at the middle of the last ``fit_points`` epochs; returns that epoch if usable."""
+        vp = self.params.validation
+        n = vp.fit_points
+        epochs = self._epochs
+        if len(epochs) < n:
+            return None
+        window = [epochs[i] for i in range(len(epochs) - n, len(epochs))]
+        max_gap = self.params.gnss.max_epoch_gap_s
+        if any(b.t_s - a.t_s > max_gap for a, b in zip(window, window[1:])):
+            return None
+        if any(e.fix not in self._hdg_fixes for e in window):
+            return None
+        fit = fit_heading([e.t_s for e in window], [e.east_m for e in window], [e.north_m for e in window])
+        mid = window[n // 2]
+        if not (fit.speed_mps >= vp.min_speed_mps and fit.span_m >= vp.min_baseline_m and math.isfinite(fit.course_rad)):
+            return None
+        # the course is the direction of travel; the vehicle's nose points the other way in reverse
+        mid.gps_yaw = wrap_pi(fit.course_rad + (math.pi if mid.reverse else 0.0))
+        mid.usable_heading = True
+        return mid
+
+    def _validate(self, ep: _Epoch) -> None:
+        """3.3 steps 3-5: replay interval DR from an older epoch's GPS pose; error; trust."""
+        vp = self.params.validation
+        base = None
+        increments: list[Increment] = []
+        for old in reversed(self._epochs):
+            if old is ep:
+                increments.append(old.inc)
+                continue
+            age = ep.t_s - old.t_s
+            if age > 3.0 * vp.lookback_s:
+                break
+            if age >= vp.lookback_s and old.usable_heading:
+                base = old
+                break
+            increments.append(old.inc)
+        if base is None:
+            err = NAN
+            thr = vp.max_error_m
+        else:
+            increments.reverse()  # oldest first; base.inc (into the base) is not replayed
+            err = interval_dr_error_m(base.east_m, base.north_m, base.gps_yaw, increments, ep.east_m, ep.north_m)
+            thr = vp.max_error_m + vp.error_per_m * (ep.odo.dist_m - base.odo.dist_m)
+        self._val_error = err
+        self._errors.append(err)
+        self._thresholds.append(thr)
+        self._trusted = len(self._errors) == vp.consecutive_epochs and all(e < t for e, t in zip(self._errors, self._thresholds))
+
+    def _try_initialise(self, ep: _Epoch, heading_epoch: _Epoch | None) -> None:
+        """Initialisation: a GNSS position and a GPS heading (needs motion)."""
+        if heading_epoch is None or ep.fix not in self._pos_fixes:
+            self._reject(Reason.NO_HEADING)
+            return
+        # the fix at t_fix, carried to now by the odometry since then
+        yaw_now = heading_epoch.gps_yaw + (self._odo_yaw - heading_epoch.odo.yaw_rad)
+        de, dn = self._odo_since(ep.odo, yaw_now)
+        self._e, self._n, self._yaw = ep.east_m + de, ep.north_m + dn, yaw_now
+        self._h_std = ep.std_m
+        self._init = True
+        self._t_applied = self._t_heading = self._t
+        self._dist_heading = self._dist
+        self._last_heading_epoch = heading_epoch
+        self._reason = ""
+
+    def _odo_since(self, odo: OdoPose, yaw_now_fused: float) -> tuple[float, float]:
+        """Displacement from the odometry pose ``odo`` to now, rotated into the fused frame [m]."""
+        rot = yaw_now_fused - self._odo_yaw
+        de, dn = self._odo_e - odo.east_m, self._odo_n - odo.north_m
+        c, s = math.cos(rot), math.sin(rot)
+        return c * de - s * dn, s * de + c * dn
+
+    # ------------------------------------------------------------------ 3.4
+    def _learn_drift(self, h: _Epoch) -> None:
+        """3.4.1: compare GPS and sensor heading changes over a window; step the offset."""
+        dp = self.params.drift
+        if not dp.enabled:
+            return
+        base = self._drift_base
+        if base is None or h.t_s - base.t_s > 3.0 * dp.window_s:
+            self._drift_base = h
+            return
+        if h.t_s - base.t_s < dp.window_s:
+            return
+        if h.odo.dist_m - base.odo.dist_m >= dp.min_distance_m:
+            d_gps = wrap_pi(h.gps_yaw - base.gps_yaw)
+            d_sensor = h.odo.yaw_rad - base.odo.yaw_rad
+            self._drift.update(drift_sign(d_sensor, d_gps))
+        self._drift_base = h
+
+    def _learn_mount(self, ep: _Epoch) -> None:
+        """3.4.2: compare the DR climb with the GNSS height change over a window; step the mount angle."""
+        mp = self.params.mount
+        if not (mp.enabled and self.imu_seen and self.params.slope.enabled):
+            return
+        if ep.fix not in self._mount_fixes or not math.isfinite(ep.up_m):
+            self._mount_base = None
+            return
+        base = self._mount_base
+        if base is None:
+            self._mount_base = ep
+            return
+        if ep.odo.dist_m - base.odo.dist_m >= mp.window_m:
+            self._mount.update(mount_sign(ep.odo.climb_m - base.odo.climb_m, ep.up_m - base.up_m))
+            self._mount_base = ep
+
+    def _learn_scale(self, ep: _Epoch) -> None:
+        """Wheel scale: compare DR and GNSS chords over a nearly straight window."""
+        sp = self.params.scale
+        if not sp.enabled:
+            return
+        base = self._scale_base
+        if base is None:
+            self._scale_base = ep
+            return
+        path = ep.odo.dist_m - base.odo.dist_m
+        if path < sp.window_m:
+            return
+        chord_dr = math.hypot(ep.odo.east_m - base.odo.east_m, ep.odo.north_m - base.odo.north_m)
+        chord_gnss = math.hypot(ep.east_m - base.east_m, ep.north_m - base.north_m)
+        if chord_dr >= sp.min_chord_frac * path:
+            self._scale.update(scale_sign(chord_dr, chord_gnss))
+        self._scale_base = ep
+
+    # ------------------------------------------------------------------ 3.5
+    def _blend_heading(self, h: _Epoch) -> None:
+        """3.5.1: blend a stable GPS heading into the DR heading."""
+        fp = self.params.fusion
+        prev = self._last_heading_epoch
+        self._last_heading_epoch = h
+        if prev is None or h.t_s - prev.t_s > self.params.gnss.max_epoch_gap_s * 2:
+            self._consistent = 0
+            return
+        resid = wrap_pi(h.gps_yaw - (prev.gps_yaw + (h.odo.yaw_rad - prev.odo.yaw_rad)))
+        self._heading_resid.append(resid)
+        self._consistent = self._consistent + 1 if abs(resid) < self._hdg_consistency else 0
+        if not (self._trusted and self._consistent >= fp.heading_consistent_epochs and h.fix in self._hdg_fixes):
+            return
+        yaw_gps_now = h.gps_yaw + (self._odo_yaw - h.odo.yaw_rad)
+        ratio = heading_blend_ratio(
+            self._t - self._t_heading, self._dist - self._dist_heading,
+            fp.heading_time_const_s, fp.heading_dist_const_m, fp.heading_min_ratio, fp.heading_max_ratio,
+        )
+        self._yaw += ratio * wrap_pi(yaw_gps_now - self._yaw)
+        gps_std = max(self._min_heading_std, math.sqrt(sum(r * r for r in self._heading_resid) / len(self._heading_resid)))
+        self._heading_std = max(self._min_heading_std, blended_heading_std_rad(self._heading_std, gps_std, ratio))
+        self._t_heading = self._t
+        self._dist_heading = self._dist
+
+    def _blend_position(self, ep: _Epoch) -> None:
+        """3.5.2: apply a trusted fix as a correction that the output converges to linearly."""
+        fp = self.params.fusion
+        if ep.fix not in self._pos_fixes:
+            self._reject(Reason.FIX_TYPE)
+            return
+        if not self._trusted:
+            self._reject(Reason.NOT_TRUSTED)
+            return
+        if ep.std_m > self._h_std:
+            self._reject(Reason.STD)
+            return
+        de, dn = self._odo_since(ep.odo, self._yaw)
+        innov_e = ep.east_m - (self._e - de)
+        innov_n = ep.north_m - (self._n - dn)
+        innov = math.hypot(innov_e, innov_n)
+        gate = fp.gate_sigma * math.hypot(ep.std_m, self._h_std) + fp.gate_margin_m
+        if innov > gate:
+            if self._gated_since == math.inf:
+                self._gated_since = self._t
+            if self._t - self._gated_since < fp.gate_reset_s:
+                self._reject(Reason.GATE)
+                return
+        self._gated_since = math.inf
+        self._corr_e, self._corr_n = innov_e, innov_n
+        self._corr_speed = correction_speed_mps(innov, fp.blend_time_s, fp.min_correction_mps, fp.max_correction_mps)
+        self._h_std = ep.std_m  # 3.5.3: replaced by the receiver's std
+        self._t_applied = self._t
+        self._reason = ""
+
+    # ------------------------------------------------------------------ outputs
+    def calibration(self) -> Calibration:
+        """The learned sensor errors now."""
+        return Calibration(self._drift.value, self._mount.value, self._scale.value)
+
+    def calibration_settled(self) -> bool:
+        p = self.params
+        return (not p.drift.enabled or self._drift.settled(p.drift.settled_flips)) and (
+            not p.scale.enabled or self._scale.settled(p.scale.settled_flips)
+        )
+
+    def state(self) -> StepOutput:
+        """The output and diagnostics after the last step (see :class:`StepOutput`)."""
+        t = self._t if self._t is not None else NAN
+        corr = math.hypot(self._corr_e, self._corr_n)
+        if not self._init:
+            mode, status = Mode.INIT, Status.INITIALISING
+            e = n = yaw = h_std = NAN
+        else:
+            e, n, yaw = self._e, self._n, wrap_pi(self._yaw)
+            h_std = math.hypot(self._h_std, corr)
+            if t - self._t_applied > self.params.gnss.timeout_s:
+                mode, status = Mode.DR, Status.DR_ONLY
+            else:
+                mode = Mode.BLEND if corr > self.params.fusion.converged_m else Mode.GNSS
+                status = Status.FUSED if self.calibration_settled() else Status.CALIBRATING
+        return StepOutput(
+            t, e, n, yaw, self._speed, h_std, mode, status,
+            self._slope, self._drift.value, self._mount.value, self._scale.value,
+            self._val_error, self._trusted, self._reason, self._heading_std, corr,
+            self._standstill, self._reverse,
+        )

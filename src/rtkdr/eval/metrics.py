@@ -1,0 +1,219 @@
+"""Track accuracy against a reference, as the paper reports it (section 4).
+
+At every reference epoch the track is interpolated in time (no position where
+the two track samples around the epoch are more than ``max_gap_s`` apart, or
+either is missing); the error vector, in the reference's plane, is split into
+lateral (cross-track, positive LEFT of the reference heading) and
+longitudinal (along-track, positive AHEAD) parts.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rtkdr.io.drive import Reference, Segment
+from rtkdr.io.projection import Plane
+from rtkdr.io.track import Track
+
+MAX_GAP_S = 1.0  # track samples further apart than this are not interpolated across
+DRIFT_LABELS = ("tunnel", "outage")
+SIGMA_FACTORS = (1.0, 3.0)
+PERCENTILES = (68.0, 95.0)
+
+
+@dataclass(frozen=True)
+class ErrorStats:
+    """Statistics of one error component [m]; mean/p68/p95/max of |error|, rms of the error."""
+
+    n: int
+    mean_m: float
+    rms_m: float
+    p68_m: float
+    p95_m: float
+    max_m: float
+
+    @classmethod
+    def of(cls, err: np.ndarray) -> "ErrorStats":
+        err = err[np.isfinite(err)]
+        if len(err) == 0:
+            return cls(0, math.nan, math.nan, math.nan, math.nan, math.nan)
+        a = np.abs(err)
+        p68, p95 = np.percentile(a, PERCENTILES)
+        return cls(len(a), float(a.mean()), float(np.sqrt(np.mean(err * err))), float(p68), float(p95), float(a.max()))
+
+
+@dataclass(frozen=True)
+class DriftStats:
+    """Error growth through one tunnel/outage segment: max horizontal error vs its length."""
+
+    label: str
+    t_start_s: float
+    t_end_s: float
+    length_m: float
+    max_error_m: float
+    end_error_m: float
+    drift_pct: float  # max horizontal error / length x 100
+    coverage: float
+
+
+@dataclass(frozen=True)
+class SegmentMetrics:
+    label: str
+    n_epochs: int
+    coverage: float
+    lateral: ErrorStats
+    horizontal: ErrorStats
+
+
+@dataclass(frozen=True)
+class TrackMetrics:
+    """Everything ``rtkdr eval`` reports for one track."""
+
+    name: str
+    n_reference: int
+    coverage: float  # share of reference epochs with a track position
+    lateral: ErrorStats
+    longitudinal: ErrorStats
+    horizontal: ErrorStats
+    within_1sigma: float  # share of covered epochs with horizontal error <= 1 x h_std_m (nan: no std)
+    within_3sigma: float
+    max_step_m: float  # largest jump between consecutive track positions
+    max_step_excess_m: float  # largest jump minus the distance the reference drove in that time
+    segments: dict[str, SegmentMetrics] = field(default_factory=dict)
+    drift: list[DriftStats] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """The fused track beside the RTK-only baseline (the drive's own fixes)."""
+
+    drive: str
+    fused: TrackMetrics
+    rtk_only: TrackMetrics
+
+
+@dataclass(frozen=True)
+class ErrorSeries:
+    """Per-reference-epoch errors (shape (n,)), for plots; nan where the track has no position."""
+
+    t_s: np.ndarray
+    distance_m: np.ndarray  # cumulative reference distance
+    lateral_m: np.ndarray
+    longitudinal_m: np.ndarray
+    horizontal_m: np.ndarray
+    h_std_m: np.ndarray
+
+
+def interpolate_track(track: Track, t_s: np.ndarray, east: np.ndarray, north: np.ndarray, max_gap_s: float = MAX_GAP_S):
+    """Track positions (and h_std) at times ``t_s``; nan across gaps or missing samples."""
+    tt = track.t_s
+    n_out = len(t_s)
+    nan = np.full(n_out, math.nan)
+    if len(tt) < 2:
+        return nan, nan.copy(), nan.copy()
+    i = np.searchsorted(tt, t_s, side="right")
+    ok = (i > 0) & (i < len(tt))
+    i0 = np.clip(i - 1, 0, len(tt) - 1)
+    i1 = np.clip(i, 0, len(tt) - 1)
+    exact = (i > 0) & (tt[i0] == t_s)
+    span = tt[i1] - tt[i0]
+    ok &= span <= max_gap_s
+    ok |= exact
+    w = np.where(span > 0, (t_s - tt[i0]) / np.where(span > 0, span, 1.0), 0.0)
+    w = np.where(exact, 0.0, w)
+
+    def lerp(a):
+        return np.where(ok, a[i0] + w * (a[i1] - a[i0]), math.nan)
+
+    return lerp(east), lerp(north), lerp(track.h_std_m)
+
+
+def reference_grid(reference: Reference, plane: Plane) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Reference east/north [m], grid yaw [rad] and cumulative distance [m]."""
+    e, n = plane.to_grid(reference.lat_deg, reference.lon_deg)
+    yaw_from_pos = np.arctan2(np.gradient(n), np.gradient(e)) if len(e) > 1 else np.zeros(len(e))
+    if np.isfinite(reference.heading_deg).any():
+        yaw = plane.grid_yaw_rad(reference.heading_deg, reference.lat_deg, reference.lon_deg)
+        yaw = np.where(np.isfinite(yaw), yaw, yaw_from_pos)
+    else:
+        yaw = yaw_from_pos
+    dist = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(e), np.diff(n)))])
+    return e, n, yaw, dist
+
+
+def error_series(track: Track, reference: Reference, plane: Plane, max_gap_s: float = MAX_GAP_S) -> ErrorSeries:
+    re, rn, ryaw, rdist = reference_grid(reference, plane)
+    te, tn = plane.to_grid(track.lat_deg, track.lon_deg)
+    pe, pn, std = interpolate_track(track, reference.t_s, te, tn, max_gap_s)
+    de, dn = pe - re, pn - rn
+    c, s = np.cos(ryaw), np.sin(ryaw)
+    lon = c * de + s * dn
+    lat = -s * de + c * dn
+    return ErrorSeries(reference.t_s, rdist, lat, lon, np.hypot(de, dn), std)
+
+
+def _within(err: np.ndarray, std: np.ndarray, k: float) -> float:
+    ok = np.isfinite(err) & np.isfinite(std)
+    return float(np.mean(err[ok] <= k * std[ok])) if ok.any() else math.nan
+
+
+def _steps(track: Track, plane: Plane, reference: Reference | None) -> tuple[float, float]:
+    e, n = plane.to_grid(track.lat_deg, track.lon_deg)
+    ok = np.isfinite(e) & np.isfinite(n)
+    pair = ok[1:] & ok[:-1]
+    if not pair.any():
+        return math.nan, math.nan
+    step = np.hypot(np.diff(e), np.diff(n))[pair]
+    if reference is None or len(reference.t_s) < 2:
+        return float(step.max()), math.nan
+    re, rn, _, rdist = reference_grid(reference, plane)
+    t0, t1 = track.t_s[:-1][pair], track.t_s[1:][pair]
+    driven = np.abs(np.interp(t1, reference.t_s, rdist) - np.interp(t0, reference.t_s, rdist))
+    return float(step.max()), float((step - driven).max())
+
+
+def evaluate_track(name: str, track: Track, reference: Reference, segments: list[Segment], plane: Plane) -> TrackMetrics:
+    s = error_series(track, reference, plane)
+    covered = np.isfinite(s.horizontal_m)
+    seg_metrics: dict[str, SegmentMetrics] = {}
+    for label in sorted({seg.label for seg in segments}):
+        mask = np.zeros(len(s.t_s), bool)
+        for seg in segments:
+            if seg.label == label:
+                mask |= (s.t_s >= seg.t_start_s) & (s.t_s <= seg.t_end_s)
+        if mask.any():
+            seg_metrics[label] = SegmentMetrics(
+                label, int(mask.sum()), float(covered[mask].mean()), ErrorStats.of(s.lateral_m[mask]), ErrorStats.of(s.horizontal_m[mask])
+            )
+    drift = []
+    for seg in segments:
+        if seg.label not in DRIFT_LABELS:
+            continue
+        mask = (s.t_s >= seg.t_start_s) & (s.t_s <= seg.t_end_s)
+        if not mask.any():
+            continue
+        length = float(s.distance_m[mask].max() - s.distance_m[mask].min())
+        err = s.horizontal_m[mask]
+        fin = err[np.isfinite(err)]
+        max_err = float(fin.max()) if len(fin) else math.nan
+        end_err = float(err[-1]) if len(err) else math.nan
+        drift.append(DriftStats(seg.label, seg.t_start_s, seg.t_end_s, length, max_err, end_err,
+                                100.0 * max_err / length if length > 0 else math.nan, float(np.isfinite(err).mean())))
+    max_step, excess = _steps(track, plane, reference)
+    return TrackMetrics(
+        name=name,
+        n_reference=len(s.t_s),
+        coverage=float(covered.mean()) if len(covered) else math.nan,
+        lateral=ErrorStats.of(s.lateral_m),
+        longitudinal=ErrorStats.of(s.longitudinal_m),
+        horizontal=ErrorStats.of(s.horizontal_m),
+        within_1sigma=_within(s.horizontal_m, s.h_std_m, SIGMA_FACTORS[0]),
+        within_3sigma=_within(s.horizontal_m, s.h_std_m, SIGMA_FACTORS[1]),
+        max_step_m=max_step,
+        max_step_excess_m=excess,
+        segments=seg_metrics,
+        drift=drift,
+    )

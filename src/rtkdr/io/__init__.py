@@ -1,0 +1,1 @@
+"""Reading and writing: drive folders, raw device logs, the plane, fused tracks."""

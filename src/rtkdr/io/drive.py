@@ -1,0 +1,231 @@
+"""Read a drive folder (DRIVE_FORMAT.md) into typed sample streams.
+
+``load_drive(folder)`` reads the CSV tables that are present; where a stream
+has no CSV table, raw device logs in the folder (NMEA, UBX, RTKLIB .pos, CAN
+logs with the drive.toml ``[can]`` map) stand in for it, read by
+:mod:`rtkdr.io.rawlogs`. Every skipped record is counted in ``Drive.reports``.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rtkdr.core.types import GnssFix, Imu, WheelSpeed, WheelSpeeds, WheelTicks, YawRate
+from rtkdr.io.errors import DriveFormatError, ReadReport
+from rtkdr.io.tables import read_table
+
+DEG = math.pi / 180.0
+
+GNSS_OPTIONAL = ("height_m", "fix", "h_std_m", "std_north_m", "std_east_m", "num_sv", "hdop", "speed_mps", "course_deg")
+WHEEL_FORMS = {
+    "speed": ("speed_mps",),
+    "four": ("fl_mps", "fr_mps", "rl_mps", "rr_mps"),
+    "ticks": ("fl_ticks", "fr_ticks", "rl_ticks", "rr_ticks"),
+}
+IMU_COLUMNS = ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2", "gyro_x_dps", "gyro_y_dps", "gyro_z_dps")
+VEHICLE_KEYS = ("ticks_per_rev", "wheel_circumference_m", "ticks_wrap")  # drive.toml [vehicle] -> Params.vehicle
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Reference trajectory (truth for evaluation only): arrays of shape (n,)."""
+
+    t_s: np.ndarray
+    lat_deg: np.ndarray
+    lon_deg: np.ndarray
+    height_m: np.ndarray
+    heading_deg: np.ndarray  # true compass heading; nan where the file has none
+    speed_mps: np.ndarray
+
+
+@dataclass(frozen=True)
+class Segment:
+    t_start_s: float
+    t_end_s: float
+    label: str
+
+
+@dataclass(frozen=True)
+class Drive:
+    """One drive: sample streams (time-ordered, SI) plus what evaluation needs."""
+
+    name: str
+    folder: Path
+    config: dict[str, Any]
+    gnss: list[GnssFix]
+    wheels: list[WheelSpeed | WheelSpeeds | WheelTicks]
+    yaw_rate: list[YawRate]
+    imu: list[Imu]
+    reference: Reference | None
+    segments: list[Segment]
+    reports: list[ReadReport] = field(default_factory=list)
+    sources: list[str] = field(default_factory=list)
+
+    def vehicle_overrides(self) -> dict[str, Any]:
+        """Params overrides the folder implies (tick geometry from drive.toml [vehicle])."""
+        vehicle = self.config.get("vehicle", {})
+        return {f"vehicle.{k}": float(vehicle[k]) for k in VEHICLE_KEYS if k in vehicle}
+
+    @property
+    def t_range_s(self) -> tuple[float, float]:
+        ts = [s[0].t_s for s in (self.gnss, self.wheels, self.yaw_rate, self.imu) if s]
+        te = [s[-1].t_s for s in (self.gnss, self.wheels, self.yaw_rate, self.imu) if s]
+        return (min(ts), max(te)) if ts else (math.nan, math.nan)
+
+    def replace_streams(self, **streams) -> "Drive":
+        """A copy with some streams replaced (fault injection, outages in tests)."""
+        from dataclasses import replace
+
+        return replace(self, **streams)
+
+
+def read_drive_toml(folder: Path) -> dict[str, Any]:
+    path = folder / "drive.toml"
+    if not path.exists():
+        return {}
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise DriveFormatError(path, f"not valid TOML: {exc}") from exc
+
+
+def _opt(table, name: str, n: int) -> np.ndarray:
+    return table[name] if name in table.columns else np.full(n, math.nan)
+
+
+def read_gnss_csv(path: Path, report: ReadReport) -> list[GnssFix]:
+    tab = read_table(path, ("t_s", "lat_deg", "lon_deg"), GNSS_OPTIONAL, report, kind="gnss")
+    n = len(tab)
+    lat, lon = tab["lat_deg"], tab["lon_deg"]
+    bad = (np.abs(lat) > 90.0) | (np.abs(lon) > 180.0)
+    fix = _opt(tab, "fix", n)
+    fix = np.where(np.isfinite(fix), fix, 1.0).astype(int)  # no fix column: a plain receiver, single
+    cols = [tab["t_s"], lat, lon, _opt(tab, "height_m", n), fix, _opt(tab, "h_std_m", n), _opt(tab, "std_north_m", n),
+            _opt(tab, "std_east_m", n), _opt(tab, "num_sv", n), _opt(tab, "hdop", n), _opt(tab, "speed_mps", n),
+            _opt(tab, "course_deg", n) * DEG]
+    out = []
+    for i, row in enumerate(zip(*[c.tolist() for c in cols])):
+        if bad[i]:
+            report.reject(f"{path.name}: latitude/longitude out of range", f"line {tab.lines[i]}")
+            continue
+        out.append(GnssFix(*row))
+    report.records["gnss"] -= int(bad.sum())
+    return out
+
+
+def read_wheels_csv(path: Path, report: ReadReport) -> list[WheelSpeed | WheelSpeeds | WheelTicks]:
+    # find the form from the header first, then read strictly with that form's columns
+    header = read_table(path, ("t_s",), tuple(c for cols in WHEEL_FORMS.values() for c in cols) + ("reverse",), ReadReport(path.name), time_column=None)
+    forms = [name for name, cols in WHEEL_FORMS.items() if all(header.has(c) for c in cols)]
+    if not forms:
+        raise DriveFormatError(path, "no wheel columns: need speed_mps, or fl/fr/rl/rr_mps, or fl/fr/rl/rr_ticks", line=1)
+    form = "ticks" if "ticks" in forms else "four" if "four" in forms else "speed"
+    tab = read_table(path, ("t_s", *WHEEL_FORMS[form]), ("reverse",), report, kind="wheels")
+    rev = _opt(tab, "reverse", len(tab))
+    rev = (np.nan_to_num(rev) > 0.5).tolist()
+    t = tab["t_s"].tolist()
+    vals = [tab[c].tolist() for c in WHEEL_FORMS[form]]
+    cls = {"speed": WheelSpeed, "four": WheelSpeeds, "ticks": WheelTicks}[form]
+    return [cls(ti, *v, r) for ti, *v, r in zip(t, *vals, rev)]
+
+
+def read_yaw_rate_csv(path: Path, report: ReadReport) -> list[YawRate]:
+    tab = read_table(path, ("t_s", "yaw_rate_dps"), (), report, kind="yaw_rate")
+    return [YawRate(t, w * DEG) for t, w in zip(tab["t_s"].tolist(), tab["yaw_rate_dps"].tolist())]
+
+
+def read_imu_csv(path: Path, report: ReadReport) -> list[Imu]:
+    tab = read_table(path, ("t_s",), IMU_COLUMNS, report, kind="imu")
+    n = len(tab)
+    present = [c for c in IMU_COLUMNS if c in tab.columns]
+    if not present:
+        raise DriveFormatError(path, f"no IMU columns (any of {', '.join(IMU_COLUMNS)})", line=1)
+    cols = [_opt(tab, c, n) * (DEG if c.endswith("_dps") else 1.0) for c in IMU_COLUMNS]
+    return [Imu(*row) for row in zip(tab["t_s"].tolist(), *[c.tolist() for c in cols])]
+
+
+def read_reference_csv(path: Path, report: ReadReport) -> Reference:
+    tab = read_table(path, ("t_s", "lat_deg", "lon_deg"), ("height_m", "heading_deg", "speed_mps"), report, kind="reference")
+    n = len(tab)
+    return Reference(tab["t_s"], tab["lat_deg"], tab["lon_deg"], _opt(tab, "height_m", n), _opt(tab, "heading_deg", n), _opt(tab, "speed_mps", n))
+
+
+def read_segments_csv(path: Path, report: ReadReport) -> list[Segment]:
+    tab = read_table(path, ("t_start_s", "t_end_s"), (), report, text=("label",), time_column=None, kind="segments")
+    if "label" not in tab.text_columns:
+        raise DriveFormatError(path, "missing required column 'label'", line=1, column="label")
+    out = []
+    for t0, t1, label, line in zip(tab["t_start_s"].tolist(), tab["t_end_s"].tolist(), tab.text_columns["label"], tab.lines.tolist()):
+        if t1 < t0:
+            raise DriveFormatError(path, f"segment ends before it starts ({t1} < {t0})", line=line, column="t_end_s")
+        out.append(Segment(t0, t1, label))
+    return out
+
+
+def load_drive(folder: str | Path) -> Drive:
+    """Read every table of a drive folder; raw logs fill the streams that have no CSV table."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise DriveFormatError(folder, "not a drive folder (no such directory)")
+    config = read_drive_toml(folder)
+    reports: list[ReadReport] = []
+    sources: list[str] = []
+
+    def table(name: str, reader):
+        path = folder / name
+        if not path.exists():
+            return None
+        rep = ReadReport(name)
+        reports.append(rep)
+        sources.append(name)
+        return reader(path, rep)
+
+    gnss = table("gnss.csv", read_gnss_csv)
+    wheels = table("wheels.csv", read_wheels_csv)
+    yaw = table("yaw_rate.csv", read_yaw_rate_csv)
+    imu = table("imu.csv", read_imu_csv)
+    reference = table("reference.csv", read_reference_csv)
+    segments = table("segments.csv", read_segments_csv) or []
+    if gnss is None or wheels is None or yaw is None or imu is None:
+        raw = _raw_streams(folder, config)
+        if raw is not None:
+            gnss = gnss if gnss is not None else (raw.gnss or None)
+            wheels = wheels if wheels is not None else (raw.wheels or None)
+            yaw = yaw if yaw is not None else (raw.yaw_rate or None)
+            imu = imu if imu is not None else (raw.imu or None)
+            reports.extend(raw.reports)
+            sources.extend(raw.sources)
+    return Drive(
+        name=str(config.get("name", folder.name)),
+        folder=folder,
+        config=config,
+        gnss=gnss or [],
+        wheels=wheels or [],
+        yaw_rate=yaw or [],
+        imu=imu or [],
+        reference=reference,
+        segments=segments,
+        reports=reports,
+        sources=sources,
+    )
+
+
+RAW_LOG_SUFFIXES = (".nmea", ".ubx", ".pos", ".log", ".asc", ".blf", ".trc", ".bag", ".db3", ".mcap")
+
+
+def _raw_streams(folder: Path, config: dict[str, Any]):
+    """Raw device logs in the folder (None if there are none)."""
+    logs = sorted(p.name for p in folder.iterdir() if p.suffix.lower() in RAW_LOG_SUFFIXES)
+    if not logs:
+        return None
+    try:
+        from rtkdr.io import rawlogs
+    except ImportError as exc:
+        raise DriveFormatError(folder, f"raw logs ({', '.join(logs)}) need the log readers: pip install 'rtkdr[logs]' ({exc})") from exc
+    return rawlogs.load_raw_streams(folder, config)

@@ -1,0 +1,93 @@
+"""The drive's plane: geodetic <-> grid with pyproj.
+
+Default: a transverse Mercator centred on the drive (scale 1 at its centre,
+meridian convergence ~0 near it). ``utm`` picks the UTM zone of the drive's
+centre; any other text is handed to pyproj as a CRS (e.g. ``EPSG:5186``,
+Korea's central-belt TM).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from pyproj import CRS, Transformer
+from pyproj.exceptions import CRSError
+
+from rtkdr.core.angles import compass_deg_from_yaw
+
+WGS84 = "EPSG:4326"
+CONVERGENCE_DLAT_DEG = 1e-4  # finite-difference step for the grid convergence (~11 m)
+
+
+class ProjectionError(ValueError):
+    pass
+
+
+def crs_for_drive(spec: str, lat0_deg: float, lon0_deg: float) -> CRS:
+    """The CRS named by ``spec`` ('tm', 'utm' or a pyproj string), for a drive centred at lat0/lon0."""
+    if spec == "tm":
+        return CRS.from_proj4(f"+proj=tmerc +lat_0={lat0_deg:.9f} +lon_0={lon0_deg:.9f} +k=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs")
+    if spec == "utm":
+        zone = int(math.floor((lon0_deg + 180.0) / 6.0)) % 60 + 1
+        return CRS.from_epsg((32600 if lat0_deg >= 0 else 32700) + zone)
+    try:
+        crs = CRS.from_user_input(spec)
+    except CRSError as exc:
+        raise ProjectionError(f"projection.crs '{spec}' is not a CRS pyproj knows: {exc}") from exc
+    if not crs.is_projected:
+        raise ProjectionError(f"projection.crs '{spec}' is not a projected (planar) CRS")
+    return crs
+
+
+@dataclass(frozen=True)
+class Plane:
+    """A projected plane: ``to_grid`` / ``to_geodetic`` on arrays, in metres and degrees."""
+
+    crs: CRS
+    _fwd: Transformer = field(repr=False, compare=False)
+    _inv: Transformer = field(repr=False, compare=False)
+
+    @classmethod
+    def for_drive(cls, spec: str, lat_deg: np.ndarray, lon_deg: np.ndarray) -> "Plane":
+        """The plane for a drive whose fixes are lat/lon [deg]; centred on their mid-range."""
+        lat = np.asarray(lat_deg, dtype=float)
+        lon = np.asarray(lon_deg, dtype=float)
+        ok = np.isfinite(lat) & np.isfinite(lon)
+        if not ok.any():
+            raise ProjectionError("no finite latitude/longitude to centre the plane on")
+        lat0 = 0.5 * (lat[ok].min() + lat[ok].max())
+        lon0 = 0.5 * (lon[ok].min() + lon[ok].max())
+        return cls.from_crs(crs_for_drive(spec, float(lat0), float(lon0)))
+
+    @classmethod
+    def from_crs(cls, crs: CRS) -> "Plane":
+        return cls(crs, Transformer.from_crs(WGS84, crs, always_xy=True), Transformer.from_crs(crs, WGS84, always_xy=True))
+
+    def to_grid(self, lat_deg, lon_deg) -> tuple[np.ndarray, np.ndarray]:
+        """Geodetic [deg] -> (east_m, north_m) in the plane."""
+        e, n = self._fwd.transform(np.asarray(lon_deg, dtype=float), np.asarray(lat_deg, dtype=float))
+        return np.asarray(e, dtype=float), np.asarray(n, dtype=float)
+
+    def to_geodetic(self, east_m, north_m) -> tuple[np.ndarray, np.ndarray]:
+        """(east_m, north_m) -> (lat_deg, lon_deg)."""
+        lon, lat = self._inv.transform(np.asarray(east_m, dtype=float), np.asarray(north_m, dtype=float))
+        return np.asarray(lat, dtype=float), np.asarray(lon, dtype=float)
+
+    def convergence_rad(self, lat_deg, lon_deg) -> np.ndarray:
+        """Grid azimuth of true north (clockwise from grid north) [rad] at each point."""
+        lat = np.asarray(lat_deg, dtype=float)
+        e0, n0 = self.to_grid(lat, lon_deg)
+        e1, n1 = self.to_grid(lat + CONVERGENCE_DLAT_DEG, lon_deg)
+        return np.arctan2(e1 - e0, n1 - n0)
+
+    def true_heading_deg(self, yaw_rad: np.ndarray, lat_deg, lon_deg) -> np.ndarray:
+        """Grid yaw [rad] -> true compass heading [deg], [0, 360)."""
+        grid = np.array([compass_deg_from_yaw(y) if math.isfinite(y) else math.nan for y in np.asarray(yaw_rad, dtype=float)])
+        return np.mod(grid - np.degrees(self.convergence_rad(lat_deg, lon_deg)), 360.0)
+
+    def grid_yaw_rad(self, true_heading_deg, lat_deg, lon_deg) -> np.ndarray:
+        """True compass heading [deg] -> grid yaw [rad] (from grid east, counter-clockwise)."""
+        grid_heading = np.radians(np.asarray(true_heading_deg, dtype=float)) + self.convergence_rad(lat_deg, lon_deg)
+        return np.mod(0.5 * np.pi - grid_heading + np.pi, 2 * np.pi) - np.pi

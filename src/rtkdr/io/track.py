@@ -1,0 +1,136 @@
+"""The fused track (DRIVE_FORMAT.md "The fused track"): columns, CSV writer and reader.
+
+In memory a :class:`Track` holds one numpy array per column, SI inside except
+the geodetic ``lat_deg``/``lon_deg`` and the compass ``heading_deg``, which
+the file also uses. The CSV adds the diagnostics in edge units (degrees).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rtkdr.io.errors import DriveFormatError, ReadReport
+from rtkdr.io.tables import read_table
+
+RAD2DEG = 180.0 / math.pi
+
+# (csv column, Track attribute, factor from SI to the file's unit); None factor: text or bool
+NUMERIC_COLUMNS: tuple[tuple[str, str, float], ...] = (
+    ("t_s", "t_s", 1.0),
+    ("lat_deg", "lat_deg", 1.0),
+    ("lon_deg", "lon_deg", 1.0),
+    ("heading_deg", "heading_deg", 1.0),
+    ("h_std_m", "h_std_m", 1.0),
+    ("east_m", "east_m", 1.0),
+    ("north_m", "north_m", 1.0),
+    ("speed_mps", "speed_mps", 1.0),
+    ("slope_deg", "slope_rad", RAD2DEG),
+    ("yaw_offset_dps", "yaw_offset_rps", RAD2DEG),
+    ("mount_pitch_deg", "mount_pitch_rad", RAD2DEG),
+    ("wheel_scale", "wheel_scale", 1.0),
+    ("validation_error_m", "validation_error_m", 1.0),
+    ("heading_std_deg", "heading_std_rad", RAD2DEG),
+    ("correction_m", "correction_m", 1.0),
+)
+FLAG_COLUMNS: tuple[str, ...] = ("gnss_trusted", "standstill", "reverse")
+TEXT_COLUMNS: tuple[str, ...] = ("mode", "status", "gnss_reject_reason")
+CSV_ORDER: tuple[str, ...] = (
+    "t_s", "lat_deg", "lon_deg", "heading_deg", "h_std_m", "mode", "status", "east_m", "north_m", "speed_mps",
+    "slope_deg", "yaw_offset_dps", "mount_pitch_deg", "wheel_scale", "validation_error_m", "gnss_trusted",
+    "gnss_reject_reason", "heading_std_deg", "correction_m", "standstill", "reverse",
+)
+REQUIRED = ("t_s", "lat_deg", "lon_deg")
+FLOAT_FORMAT = {"lat_deg": "%.9f", "lon_deg": "%.9f", "t_s": "%.6f", "wheel_scale": "%.6f", "yaw_offset_dps": "%.5f"}
+DEFAULT_FLOAT_FORMAT = "%.4f"
+
+
+@dataclass(frozen=True)
+class Track:
+    """A fused (or any) track: arrays of shape (n,). Missing positions are nan."""
+
+    t_s: np.ndarray
+    lat_deg: np.ndarray
+    lon_deg: np.ndarray
+    heading_deg: np.ndarray
+    h_std_m: np.ndarray
+    mode: np.ndarray
+    status: np.ndarray
+    east_m: np.ndarray
+    north_m: np.ndarray
+    speed_mps: np.ndarray
+    slope_rad: np.ndarray
+    yaw_offset_rps: np.ndarray
+    mount_pitch_rad: np.ndarray
+    wheel_scale: np.ndarray
+    validation_error_m: np.ndarray
+    gnss_trusted: np.ndarray
+    gnss_reject_reason: np.ndarray
+    heading_std_rad: np.ndarray
+    correction_m: np.ndarray
+    standstill: np.ndarray
+    reverse: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+    @classmethod
+    def minimal(cls, t_s, lat_deg, lon_deg, h_std_m=None, heading_deg=None, mode=None) -> "Track":
+        """A track with just positions (e.g. the RTK-only baseline); other columns nan/empty."""
+        n = len(t_s)
+        nan = np.full(n, math.nan)
+        empty = np.full(n, "", dtype=object)
+        return cls(
+            np.asarray(t_s, float), np.asarray(lat_deg, float), np.asarray(lon_deg, float),
+            nan if heading_deg is None else np.asarray(heading_deg, float),
+            nan if h_std_m is None else np.asarray(h_std_m, float),
+            empty if mode is None else np.asarray(mode, dtype=object), empty,
+            nan, nan, nan, nan, nan, nan, nan, nan, np.zeros(n, bool), empty, nan, nan, np.zeros(n, bool), np.zeros(n, bool),
+        )
+
+
+def write_track_csv(track: Track, path: str | Path) -> None:
+    """Write the track as CSV: required columns first, then the diagnostics (degrees at the edge)."""
+    path = Path(path)
+    factors = {name: (attr, f) for name, attr, f in NUMERIC_COLUMNS}
+    cols: list[list[str]] = []
+    for name in CSV_ORDER:
+        if name in factors:
+            attr, f = factors[name]
+            values = np.asarray(getattr(track, attr), dtype=float) * f
+            fmt = FLOAT_FORMAT.get(name, DEFAULT_FLOAT_FORMAT)
+            cols.append(["" if not math.isfinite(v) else fmt % v for v in values.tolist()])
+        elif name in FLAG_COLUMNS:
+            cols.append(["1" if v else "0" for v in getattr(track, name).tolist()])
+        else:
+            cols.append([str(v) for v in getattr(track, name).tolist()])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", encoding="utf-8", newline="") as f:
+        f.write("# rtkdr fused track; heading_deg true compass [0, 360); h_std_m 1-sigma horizontal; mode: init|gnss|blend|dr\n")
+        f.write(",".join(CSV_ORDER) + "\n")
+        for row in zip(*cols):
+            f.write(",".join(row) + "\n")
+
+
+def read_track_csv(path: str | Path, report: ReadReport | None = None) -> Track:
+    """Read a track CSV (ours, or any CSV with at least t_s, lat_deg, lon_deg)."""
+    path = Path(path)
+    report = report if report is not None else ReadReport(path.name)
+    optional = tuple(c for c in CSV_ORDER if c not in REQUIRED and c not in TEXT_COLUMNS)
+    # positions may be empty (mode init): read them as optional and require only t_s
+    tab = read_table(path, ("t_s",), tuple(c for c in optional) + ("lat_deg", "lon_deg"), report, text=TEXT_COLUMNS, kind="track")
+    for col in REQUIRED:
+        if col not in tab.columns:
+            raise DriveFormatError(path, f"missing required column '{col}'", line=1, column=col)
+    n = len(tab)
+    values = {}
+    for name, attr, f in NUMERIC_COLUMNS:
+        values[attr] = tab[name] / f if name in tab.columns else np.full(n, math.nan)
+    for name in FLAG_COLUMNS:
+        values[name] = (np.nan_to_num(tab[name]) > 0.5) if name in tab.columns else np.zeros(n, bool)
+    for name in TEXT_COLUMNS:
+        values[name] = np.asarray(tab.text_columns.get(name, [""] * n), dtype=object)
+    return Track(**values)

@@ -1,0 +1,167 @@
+"""The replay loop: a thin layer over :class:`rtkdr.core.Engine`.
+
+Streams are projected to the drive's plane, merged by time (each stream is
+already time-ordered) and pushed one by one; every speed-sensor step gives one
+row of the track. Nothing here changes the estimator's behaviour.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from dataclasses import dataclass, field
+from operator import attrgetter
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+import numpy as np
+
+from rtkdr.core import Calibration, Engine, Params
+from rtkdr.core.types import STEP_FIELDS, GnssPosition, YawRate
+from rtkdr.io.drive import Drive
+from rtkdr.io.errors import ReadReport
+from rtkdr.io.projection import Plane
+from rtkdr.io.track import Track
+
+PROGRESS_EVERY = 20000  # samples between progress callbacks
+
+
+class RunError(ValueError):
+    """The drive cannot be run (e.g. no GNSS or no speed source)."""
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """A fused track with everything needed to understand and evaluate it."""
+
+    drive_name: str
+    track: Track
+    plane: Plane
+    params: Params
+    calibration_start: Calibration
+    calibration_end: Calibration
+    engine_rejections: dict[str, int]
+    read_reports: list[ReadReport]
+    notes: list[str] = field(default_factory=list)
+    n_samples: int = 0
+    wall_s: float = 0.0
+
+
+def params_for_drive(drive: Drive, base: Params | None = None, overrides: dict[str, Any] | None = None) -> Params:
+    """Defaults, then what the drive folder says (drive.toml), then the user's file, then ``--set``."""
+    params = Params()
+    implied = dict(drive.vehicle_overrides())
+    crs = drive.config.get("projection", {}).get("crs")
+    if crs:
+        implied["projection.crs"] = str(crs)
+    params = params.with_overrides(implied, source=f"{drive.folder}/drive.toml")
+    if base is not None:
+        # the user's parameter file wins over the folder for every key it sets differently from the defaults
+        default_rows = {k: v for k, v, _, _ in Params().rows()}
+        user = {k: v for k, v, _, _ in base.rows() if default_rows[k] != v}
+        params = params.with_overrides(user, source="parameters")
+    if overrides:
+        params = params.with_overrides(overrides)
+    return params
+
+
+def gnss_positions(drive: Drive, plane: Plane) -> list[GnssPosition]:
+    """The drive's fixes in the plane."""
+    if not drive.gnss:
+        return []
+    lat = np.array([g.lat_deg for g in drive.gnss])
+    lon = np.array([g.lon_deg for g in drive.gnss])
+    east, north = plane.to_grid(lat, lon)
+    return [
+        GnssPosition(g.t_s, e, n, g.height_m, g.fix, g.h_std_m)
+        for g, e, n in zip(drive.gnss, east.tolist(), north.tolist())
+    ]
+
+
+def plane_for(drive: Drive, params: Params) -> Plane:
+    lat = np.array([g.lat_deg for g in drive.gnss])
+    lon = np.array([g.lon_deg for g in drive.gnss])
+    return Plane.for_drive(params.projection.crs, lat, lon)
+
+
+def merged_samples(drive: Drive, plane: Plane, notes: list[str]) -> Iterable:
+    """All input samples in time order; yaw rate from the IMU's gyro_z when there is no yaw-rate sensor."""
+    yaw = drive.yaw_rate
+    if not yaw and drive.imu and any(math.isfinite(s.gyro_z_rps) for s in drive.imu[:100]):
+        yaw = [YawRate(s.t_s, s.gyro_z_rps) for s in drive.imu if math.isfinite(s.gyro_z_rps)]
+        notes.append("no yaw-rate sensor: the IMU's gyro_z is used as the yaw rate")
+    if not drive.imu:
+        notes.append("no IMU: level road assumed (3.1 slope = 0, no mount-angle learning)")
+    streams = [s for s in (yaw, drive.imu, drive.wheels, gnss_positions(drive, plane)) if s]
+    return heapq.merge(*streams, key=attrgetter("t_s"))
+
+
+def run_drive(
+    drive: Drive,
+    params: Params | None = None,
+    calibration: Calibration | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> RunResult:
+    """Run the estimator over a whole drive; one track row per speed-sensor step."""
+    params = params or params_for_drive(drive)
+    if not drive.gnss:
+        raise RunError(f"{drive.folder}: no GNSS source (gnss.csv or a receiver log)")
+    if not drive.wheels:
+        raise RunError(f"{drive.folder}: no speed source (wheels.csv or a CAN log with a [can] map)")
+    plane = plane_for(drive, params)
+    notes: list[str] = []
+    engine = Engine(params, calibration)
+    cal0 = engine.calibration()
+    n_total = len(drive.gnss) + len(drive.wheels) + len(drive.yaw_rate) + len(drive.imu)
+    steps = []
+    add = engine.add
+    t0 = time.perf_counter()
+    n = 0
+    for n, sample in enumerate(merged_samples(drive, plane, notes), start=1):
+        out = add(sample)
+        if out is not None:
+            steps.append(out)
+        if progress is not None and n % PROGRESS_EVERY == 0:
+            progress(n / max(n_total, 1))
+    wall = time.perf_counter() - t0
+    if progress is not None:
+        progress(1.0)
+    return RunResult(
+        drive_name=drive.name,
+        track=track_from_steps(steps, plane),
+        plane=plane,
+        params=params,
+        calibration_start=cal0,
+        calibration_end=engine.calibration(),
+        engine_rejections=dict(engine.rejections),
+        read_reports=drive.reports,
+        notes=notes,
+        n_samples=n,
+        wall_s=wall,
+    )
+
+
+def track_from_steps(steps: list, plane: Plane) -> Track:
+    """Columns of StepOutputs -> a Track with geodetic positions and true headings."""
+    if not steps:
+        empty = np.zeros(0)
+        cols = {f: empty for f in STEP_FIELDS}
+    else:
+        cols = {f: np.asarray(c, dtype=object if f in ("mode", "status", "gnss_reject_reason") else None) for f, c in zip(STEP_FIELDS, zip(*steps))}
+    east = np.asarray(cols["east_m"], dtype=float)
+    north = np.asarray(cols["north_m"], dtype=float)
+    lat, lon = plane.to_geodetic(east, north) if len(east) else (east, east)
+    heading = plane.true_heading_deg(np.asarray(cols["yaw_rad"], dtype=float), lat, lon) if len(east) else east
+    f = lambda k: np.asarray(cols[k], dtype=float)  # noqa: E731
+    b = lambda k: np.asarray(cols[k], dtype=bool)  # noqa: E731
+    o = lambda k: np.asarray(cols[k], dtype=object)  # noqa: E731
+    return Track(
+        f("t_s"), lat, lon, heading, f("h_std_m"), o("mode"), o("status"), east, north, f("speed_mps"),
+        f("slope_rad"), f("yaw_offset_rps"), f("mount_pitch_rad"), f("wheel_scale"), f("validation_error_m"),
+        b("gnss_trusted"), o("gnss_reject_reason"), f("heading_std_rad"), f("correction_m"), b("standstill"), b("reverse"),
+    )
+
+
+def drive_folder_name(path: Path) -> str:
+    return path.resolve().name
