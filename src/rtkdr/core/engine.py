@@ -346,7 +346,9 @@ class Engine:
                 self._corr_n -= dn
             # 3.5.3: the error estimate grows
             if not self._standstill:
-                self._heading_std += self._heading_drift_rps * dt
+                # the residual offset error: at least the configured drift, more while the controller still moves
+                offset_err = math.hypot(self._heading_drift_rps, self._drift.step) if p.drift.enabled else self._heading_drift_rps
+                self._heading_std += offset_err * dt
             if not yaw_fresh:  # turning unobserved: the heading may be off by up to this rate
                 self._heading_std += self._stale_yaw_rps * dt
             self._h_std = grow_h_std_m(self._h_std, dist_2d, self._heading_std, p.error.distance_error_frac)

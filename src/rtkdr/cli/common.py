@@ -1,0 +1,75 @@
+"""What every subcommand shares: parameter loading, friendly errors, console, progress."""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+from typing import Any, Callable
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table as RichTable
+
+from rtkdr.core.config import ConfigError, Params, parse_override
+from rtkdr.io.errors import DriveFormatError, ReadReport
+from rtkdr.io.projection import ProjectionError
+
+console = Console()
+err_console = Console(stderr=True)
+
+USER_ERRORS: tuple[type[Exception], ...] = (DriveFormatError, ConfigError, ProjectionError, FileNotFoundError)
+
+ParamsOption = typer.Option(None, "--params", "-p", help="TOML parameter file (see `rtkdr params --toml`)")
+SetOption = typer.Option(None, "--set", "-s", help="override one parameter: key=value, e.g. validation.max_error_m=0.8")
+
+
+def user_errors(fn: Callable) -> Callable:
+    """Turn the known user errors into one red line and exit code 2 (no traceback)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        from rtkdr.eval import EvalError
+        from rtkdr.replay import RunError
+
+        try:
+            return fn(*args, **kwargs)
+        except (*USER_ERRORS, RunError, EvalError) as exc:
+            err_console.print(f"[bold red]error:[/] {escape(str(exc))}")
+            raise typer.Exit(2) from None
+
+    return wrapper
+
+
+def overrides_from(sets: list[str] | None) -> dict[str, Any]:
+    return dict(parse_override(s) for s in (sets or []))
+
+
+def load_params(params_file: Path | None, sets: list[str] | None) -> tuple[Params | None, dict[str, Any]]:
+    """The user's parameter file (None if not given) and the --set overrides."""
+    base = Params.from_toml(params_file) if params_file is not None else None
+    overrides = overrides_from(sets)
+    (base or Params()).with_overrides(overrides)  # check the keys now, before any work
+    return base, overrides
+
+
+def progress_bar() -> Progress:
+    return Progress(
+        TextColumn("[progress.description]{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+        TimeElapsedColumn(), TimeRemainingColumn(), console=err_console, transient=True,
+    )
+
+
+def print_reports(reports: list[ReadReport], engine_rejections: dict[str, int] | None = None) -> None:
+    """What was read and what was skipped (nothing is dropped silently)."""
+    for rep in reports:
+        style = "yellow" if rep.rejected else "dim"
+        console.print(f"[{style}]{escape(rep.summary())}[/]")
+    if engine_rejections:
+        table = RichTable(title="estimator: samples ignored / fixes not applied", title_justify="left")
+        table.add_column("reason")
+        table.add_column("count", justify="right")
+        for reason, n in sorted(engine_rejections.items(), key=lambda kv: -kv[1]):
+            table.add_row(reason, str(n))
+        console.print(table)

@@ -1,0 +1,42 @@
+"""``rtkdr run DRIVE -o track.csv``: the fused track of a drive."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from rtkdr.cli.common import ParamsOption, SetOption, console, load_params, print_reports, progress_bar, user_errors
+
+
+def register(app: typer.Typer) -> None:
+    @app.command()
+    @user_errors
+    def run(
+        drive: Path = typer.Argument(..., help="drive folder (DRIVE_FORMAT.md)"),
+        output: Path = typer.Option(Path("track.csv"), "--output", "-o", help="fused track CSV to write"),
+        params: Path = ParamsOption,
+        set_: list[str] = SetOption,
+    ) -> None:
+        """Run the RTK-DR estimator over a drive and write the fused track (with diagnostics)."""
+        from rtkdr.io.drive import load_drive
+        from rtkdr.io.track import write_track_csv
+        from rtkdr.replay import params_for_drive, run_drive
+
+        base, overrides = load_params(params, set_)
+        d = load_drive(drive)
+        p = params_for_drive(d, base, overrides)
+        with progress_bar() as bar:
+            task = bar.add_task(f"running {d.name}", total=1.0)
+            result = run_drive(d, p, progress=lambda f: bar.update(task, completed=f))
+        write_track_csv(result.track, output)
+        rate = result.n_samples / result.wall_s if result.wall_s > 0 else float("inf")
+        console.print(f"[green]wrote[/] {output}: {len(result.track)} rows from {result.n_samples} samples in {result.wall_s:.2f} s ({rate:,.0f} samples/s)")
+        for note in result.notes:
+            console.print(f"[yellow]note:[/] {note}")
+        cal = result.calibration_end
+        console.print(
+            f"calibration: yaw-rate offset {cal.yaw_offset_rps * 57.29577951308232:+.3f} deg/s, "
+            f"mount pitch {cal.mount_pitch_rad * 57.29577951308232:+.2f} deg, wheel scale {cal.wheel_scale:.4f}"
+        )
+        print_reports(result.read_reports, result.engine_rejections)
