@@ -10,8 +10,8 @@ says how settled the estimate is.
 
 from __future__ import annotations
 
-STEP_GROW = 1.5  # step factor while the sign repeats
-STEP_SHRINK = 0.5  # step factor at a sign reversal
+STEP_GROW = 1.2  # step factor while the sign repeats (Rprop's eta+)
+STEP_SHRINK = 0.5  # step factor at a sign reversal (Rprop's eta-)
 
 
 class BinaryIController:
@@ -38,7 +38,8 @@ class BinaryIController:
             else:
                 self.step = max(self.step * STEP_SHRINK, self.step_min)
                 self.flips += 1
-        self.last_sign = sign
+        # after a reversal the next step neither grows nor shrinks (iRprop-)
+        self.last_sign = sign if self.last_sign == 0 or sign == self.last_sign else 0
         self.updates += 1
         v = self.value + sign * self.step
         lo, hi = self.center - self.limit, self.center + self.limit

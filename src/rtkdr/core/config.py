@@ -43,8 +43,9 @@ class SlopeConfig:
 
     enabled: bool = _p(True, "estimate the road slope (False: level road assumed)")
     tau_s: float = _p(1.0, "complementary-filter time constant at zero acceleration (accelerometer weight a = dt/tau)")
-    accel_ref_mps2: float = _p(0.5, "acceleration at which the accelerometer weight halves (a ~ 1/|whpAcc|)")
-    whp_acc_tau_s: float = _p(0.2, "low-pass time constant of the wheel-derived acceleration whpAcc")
+    accel_ref_mps2: float = _p(0.5, "acceleration at which the accelerometer weight halves (a ~ 1/|acc|, acc = max of whpAcc and the IMU-seen acceleration)")
+    whp_acc_tau_s: float = _p(0.05, "low-pass time constant of the wheel-derived acceleration whpAcc")
+    disagreement_gain: float = _p(3.0, "extra weight drop per m/s^2 that whpAcc and the IMU-seen acceleration disagree")
 
 
 @dataclass(frozen=True)
@@ -92,7 +93,7 @@ class DriftConfig:
     enabled: bool = _p(True, "learn the yaw-rate offset while GNSS is trusted")
     window_s: float = _p(2.0, "window over which GPS and sensor heading changes are compared")
     min_distance_m: float = _p(10.0, "minimum distance driven in a window")
-    step_init_dps: float = _p(0.02, "first controller step")
+    step_init_dps: float = _p(0.05, "first controller step")
     step_min_dps: float = _p(0.0005, "smallest step (resolution once settled)")
     step_max_dps: float = _p(0.1, "largest step")
     max_offset_dps: float = _p(3.0, "offset limit")

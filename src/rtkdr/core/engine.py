@@ -222,13 +222,16 @@ class Engine:
         if dt <= 0.0:
             self.rejections["imu: time not increasing"] += 1
             return
-        if self._standstill and acc_ok:
-            # at rest the accelerometers see the slope directly: no whpAcc, no gyro needed
-            a = accel_weight(dt, 0.0, p.tau_s, p.accel_ref_mps2)
-            slope_acc = slope_from_accel_rad(s.acc_x_mps2, s.acc_z_mps2, 0.0, self._mount.value)
-        elif acc_ok:
-            a = accel_weight(dt, self._whp_acc, p.tau_s, p.accel_ref_mps2)
-            slope_acc = slope_from_accel_rad(s.acc_x_mps2, s.acc_z_mps2, self._whp_acc, self._mount.value)
+        if acc_ok:
+            # the acceleration the accelerometers see along the road (their slope removed): it reacts at
+            # once when the car starts to accelerate, before the low-passed whpAcc does
+            phi = self._slope + self._mount.value
+            acc_seen = s.acc_x_mps2 * math.cos(phi) - s.acc_z_mps2 * math.sin(phi)
+            whp = 0.0 if self._standstill else self._whp_acc  # at rest the wheels see no acceleration
+            # and while whpAcc still lags behind what the IMU sees, the accelerometer slope is wrong: lean on the gyro
+            acc_mag = max(abs(whp), abs(acc_seen)) + p.disagreement_gain * abs(acc_seen - whp)
+            a = accel_weight(dt, acc_mag, p.tau_s, p.accel_ref_mps2)
+            slope_acc = slope_from_accel_rad(s.acc_x_mps2, s.acc_z_mps2, whp, self._mount.value)
         else:
             a, slope_acc = 0.0, 0.0
         self._slope = complementary_slope_rad(self._slope, slope_acc, pitch_rate, dt, a)
