@@ -116,7 +116,7 @@ def test_ecef_variant() -> None:
 
 def test_bad_lines_counted() -> None:
     lines = WEEK_POS.splitlines(keepends=True)
-    text = "".join(lines[:3]) + lines[3].replace("40.0966268", "nan") + lines[4][:30] + "\n" + lines[5].replace(" 5 ", " 0 ") + "garbage here\n" + lines[6]
+    text = "".join(lines[:3]) + lines[3].replace("40.096626800", "nan") + lines[4][:30] + "\n" + lines[5].replace(" 5 ", " 0 ") + "garbage here\n" + lines[6]
     rep = ReadReport("bad")
     recs = list(open_reader(io.BytesIO(text.encode()), kind="pos", report=rep))
     assert len(recs) == 1
