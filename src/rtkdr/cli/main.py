@@ -21,6 +21,7 @@ COMMANDS: tuple[str, ...] = (
     "rtkdr.cli.eval_cmd",
     "rtkdr.cli.params",
     "rtkdr.cli.demo",
+    "rtkdr.cli.replay",
 )
 
 for _name in COMMANDS:
