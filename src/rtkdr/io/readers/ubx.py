@@ -302,6 +302,7 @@ class _UbxState:
             self.report.reject("no GPS week known (no valid NAV-PVT date or NAV-TIMEGPS yet)", ep.where)
             return
         self.last_nav_t = t
+        yield from self._anchor_esf()
         if not ep.has_pos and ep.hp is None:
             self.report.reject("NAV epoch without position (NAV-STATUS only)", ep.where)
             return
@@ -329,16 +330,20 @@ class _UbxState:
             self.report.reject("ESF-MEAS length does not match numMeas", where)
             return
         if self.esf_offset_s is None:
-            if self.last_nav_t is None:
-                self.esf_pending.append((time_tag, payload, where))
-                return
-            self.esf_offset_s = self.last_nav_t - time_tag * MS_TO_S
-            self.report.note(f"{self.name}: ESF-MEAS timeTag -> UTC offset {self.esf_offset_s:.3f} s "
-                             "(fixed at the first NAV epoch before ESF data)")
-            pending, self.esf_pending = self.esf_pending, []
-            for tt, pl, wh in pending:
-                yield from self._esf_records(tt, pl, wh)
+            # Wait for the NAV epoch in progress (or the next one) to give the time anchor.
+            self.esf_pending.append((time_tag, payload, where))
+            return
         yield from self._esf_records(time_tag, payload, where)
+
+    def _anchor_esf(self) -> Iterator[WheelTicks | WheelSpeed | Imu]:
+        if self.esf_offset_s is not None or not self.esf_pending or self.last_nav_t is None:
+            return
+        self.esf_offset_s = self.last_nav_t - self.esf_pending[0][0] * MS_TO_S
+        self.report.note(f"{self.name}: ESF-MEAS timeTag -> UTC offset {self.esf_offset_s:.3f} s "
+                         "(fixed at the NAV epoch around the first ESF data)")
+        pending, self.esf_pending = self.esf_pending, []
+        for tt, pl, wh in pending:
+            yield from self._esf_records(tt, pl, wh)
 
     def _esf_records(self, time_tag: int, payload: bytes, where: str) -> Iterator[WheelTicks | WheelSpeed | Imu]:
         assert self.esf_offset_s is not None
