@@ -1,0 +1,57 @@
+"""Write a :class:`~rtkdr.sim.drive.SimDrive` as a drive folder (DRIVE_FORMAT.md).
+
+Files: the CSV tables, drive.toml, truth_sensors.json, lanes.geojson. Output
+is byte-for-byte deterministic: fixed column order and number formats, a
+missing value (nan) is an empty field, JSON keys in insertion order.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import tomli_w
+
+from rtkdr.sim.drive import SimDrive
+from rtkdr.sim.sensors import Table
+
+
+def _column_text(values: np.ndarray, fmt: str) -> np.ndarray:
+    if fmt == "%s":
+        return np.asarray(values, dtype=object).astype(str)
+    arr = np.asarray(values)
+    text = np.char.mod(fmt, arr)
+    if arr.dtype.kind == "f":
+        text = np.where(np.isfinite(arr), text, "")
+    return text
+
+
+def write_table(table: Table, folder: Path) -> Path:
+    """One CSV: optional ``# comment`` line, header, rows (comma-separated, '\\n' line ends)."""
+    path = folder / table.name
+    names = list(table.columns)
+    texts = [_column_text(table.columns[n], table.formats[n]) for n in names]
+    lines = []
+    if table.comment:
+        lines.append(f"# {table.comment}")
+    lines.append(",".join(names))
+    if texts and len(texts[0]):
+        rows = texts[0].astype(object)
+        for col in texts[1:]:
+            rows = rows + "," + col.astype(object)
+        lines.extend(rows.tolist())
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def write_drive(sim: SimDrive, folder: str | Path) -> Path:
+    """Write ``sim`` into ``folder`` (created if needed); returns the folder."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    for table in sim.tables.values():
+        write_table(table, folder)
+    (folder / "drive.toml").write_text(tomli_w.dumps(sim.drive_toml), encoding="utf-8")
+    (folder / "truth_sensors.json").write_text(json.dumps(sim.truth_sensors, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    (folder / "lanes.geojson").write_text(json.dumps(sim.lanes, separators=(",", ":")) + "\n", encoding="utf-8")
+    return folder
