@@ -1,0 +1,63 @@
+"""The rtkdr command as a new user runs it."""
+
+import json
+
+from typer.testing import CliRunner
+
+from rtkdr.cli.main import app
+
+runner = CliRunner()
+
+
+def test_run_then_eval(tmp_path, comma_drive_path):
+    track = tmp_path / "track.csv"
+    res = runner.invoke(app, ["run", str(comma_drive_path), "-o", str(track), "--set", "validation.max_error_m=0.8"])
+    assert res.exit_code == 0, res.output
+    assert "4974 rows" in res.output
+    header = [l for l in track.read_text().splitlines() if not l.startswith("#")][0].split(",")
+    assert header[:6] == ["t_s", "lat_deg", "lon_deg", "heading_deg", "h_std_m", "mode"]
+    assert {"slope_deg", "yaw_offset_dps", "mount_pitch_deg", "validation_error_m", "gnss_trusted"} <= set(header)
+    out_json = tmp_path / "m.json"
+    png = tmp_path / "lat.png"
+    res = runner.invoke(app, ["eval", str(track), str(comma_drive_path), "--json", str(out_json), "--plot", str(png)])
+    assert res.exit_code == 0, res.output
+    assert "RTK only" in res.output and "RTK+DR" in res.output and "lateral RMS" in res.output
+    m = json.loads(out_json.read_text())
+    assert 0.1 < m["fused"]["lateral"]["rms_m"] < 0.45
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_unknown_parameter_is_a_friendly_error(comma_drive_path, tmp_path):
+    res = runner.invoke(app, ["run", str(comma_drive_path), "-o", str(tmp_path / "t.csv"), "--set", "validation.max_eror_m=1"])
+    assert res.exit_code == 2
+    assert "unknown parameter 'validation.max_eror_m'" in res.output
+    assert "Traceback" not in res.output
+
+
+def test_bad_drive_is_a_friendly_error(tmp_path):
+    (tmp_path / "gnss.csv").write_text("t_s,lat_deg\n1,2\n")
+    res = runner.invoke(app, ["run", str(tmp_path), "-o", str(tmp_path / "t.csv")])
+    assert res.exit_code == 2
+    assert "gnss.csv, line 1" in res.output and "lon_deg" in res.output
+
+
+def test_params_lists_units_and_round_trips_as_toml(tmp_path):
+    res = runner.invoke(app, ["params"])
+    assert res.exit_code == 0
+    assert "validation.max_error_m" in res.output and "deg/s" in res.output
+    res = runner.invoke(app, ["params", "--toml", "--set", "drift.window_s=3"])
+    assert res.exit_code == 0
+    p = tmp_path / "p.toml"
+    p.write_text(res.output)
+    from rtkdr.core import Params
+
+    assert Params.from_toml(p).drift.window_s == 3.0
+
+
+def test_demo_writes_its_report(tmp_path):
+    out = tmp_path / "demo"
+    res = runner.invoke(app, ["demo", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    for name in ("track.csv", "track_outage.csv", "track_metrics.json", "track_lateral.png", "summary.md"):
+        assert (out / name).exists(), name
+    assert "outage" in (out / "summary.md").read_text()
