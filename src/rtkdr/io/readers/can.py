@@ -356,7 +356,9 @@ def read_asc(stream: IO[bytes], *, name: str, report: ReadReport, context: Reade
     try:
         yield from _read_pycan(can.ASCReader(text, relative_timestamp=False), name, report, context)
     finally:
-        text.detach()
+        # python-can closes the file it read to the end; otherwise hand the binary stream back.
+        if not text.closed:
+            text.detach()
 
 
 def read_blf(stream: IO[bytes], *, name: str, report: ReadReport, context: ReaderContext) -> Iterator[Record]:
@@ -374,4 +376,6 @@ def read_trc(stream: IO[bytes], *, name: str, report: ReadReport, context: Reade
     try:
         yield from _read_pycan(can.TRCReader(text), name, report, context, channel_offset=1)
     finally:
-        text.detach()
+        # python-can closes the file it read to the end; otherwise hand the binary stream back.
+        if not text.closed:
+            text.detach()
