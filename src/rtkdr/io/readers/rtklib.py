@@ -89,15 +89,15 @@ def read_pos(stream: IO[bytes], *, name: str, report: ReadReport, context: Reade
     time_system = "GPST"
     layout_fixed = False
     for line_no, raw in enumerate(stream, start=1):
+        if raw.lstrip().startswith(b"%"):
+            _header_line(raw.decode("latin-1").strip(), hdr)  # comments may carry any bytes
+            continue
         try:
             line = raw.decode("ascii").strip()
         except UnicodeDecodeError:
             report.reject("non-ASCII line", f"line {line_no}")
             continue
         if not line:
-            continue
-        if line.startswith("%"):
-            _header_line(line, hdr)
             continue
         if not layout_fixed:
             # First data line: fix the layout and the time system.
