@@ -275,9 +275,14 @@ def _draw_bursts(rng: np.random.Generator, g, zones, tr, t, legs, motion, script
             while True:
                 cursor += rng.exponential(60.0 / g.multipath_rate_per_min)
                 dur = rng.uniform(g.multipath_min_s, g.multipath_max_s)
-                if cursor + dur > z1:
+                peak = rng.uniform(g.multipath_peak_min_m, g.multipath_peak_max_m)
+                # a burst may not overlap another (a scripted one): start after it
+                for b in bursts:
+                    if cursor < b.t_end_s and b.t_start_s < cursor + dur:
+                        cursor = b.t_end_s
+                dur = min(dur, z1 - cursor)  # the zone's end cuts the last burst short
+                if dur < g.multipath_min_s:
                     break
-                if not any(cursor < b.t_end_s and b.t_start_s < cursor + dur for b in bursts):
-                    bursts.append(make(cursor, dur, rng.uniform(g.multipath_peak_min_m, g.multipath_peak_max_m)))
+                bursts.append(make(cursor, dur, peak))
                 cursor += dur
     return sorted(bursts, key=lambda b: b.t_start_s)

@@ -110,13 +110,13 @@ def build_highway(r: HighwayRoute, p: SimParams) -> Route:
     b.zone(s1 + 6200.0, s1 + 6200.0 + r.overpass_length_m, "underpass")
     b.road("hwy-tunnel-approach", [Straight(400.0)], r.tunnel_speed_mps, 3, r.lane, labels=hw)
     st = b.road("hwy-tunnel", [Straight(r.tunnel_length_m)], r.tunnel_speed_mps, 3, r.lane, zone="tunnel", labels=hw + ("tunnel",))
-    b.road("hwy-2", [Straight(300.0)] + curve(15.0, 2500.0, 200.0) + [Straight(2500.0)] + curve(-30.0, 1800.0, 200.0)
+    b.road("hwy-2", [Straight(300.0)] + curve(15.0, 2500.0, 200.0) + [Straight(1500.0)] + curve(-30.0, 1800.0, 200.0)
            + [Straight(1000.0)], r.cruise_speed_mps, 3, r.lane, labels=hw)
     b.road("ramp-out", [Straight(200.0)] + curve(-45.0, 200.0, 60.0) + [Straight(300.0)], r.ramp_speed_mps, 1, 0, labels=hw)
     # gentle rolling terrain: +/- 2 % with long vertical curves
     for s, g in ((500, 0.0), (900, 0.02), (2000, 0.02), (2600, -0.015), (4200, -0.015), (4800, 0.01), (7000, 0.01),
                  (7600, -0.02), (st - 400, -0.02), (st - 100, 0.0), (st + r.tunnel_length_m + 500, 0.0),
-                 (st + r.tunnel_length_m + 1100, 0.015), (st + r.tunnel_length_m + 3000, 0.015), (st + r.tunnel_length_m + 3600, 0.0)):
+                 (st + r.tunnel_length_m + 1100, 0.015), (st + r.tunnel_length_m + 2200, 0.015), (st + r.tunnel_length_m + 2800, 0.0)):
         b.grade(float(s), g)
     return Route((b.build(dwell_s=10.0),))
 
@@ -128,8 +128,8 @@ class UrbanRoute:
     city_speed_mps: float = kph(50.0)
     tunnel_length_m: float = 500.0
     tunnel_speed_mps: float = kph(60.0)
-    light_dwell_s: float = 30.0  # red light
-    queue_stops: int = 5  # stop-and-go creeping in a queue
+    light_dwell_s: float = 25.0  # red light
+    queue_stops: int = 4  # stop-and-go creeping in a queue
     queue_gap_m: float = 12.0
     queue_dwell_s: float = 6.0
     glass_tower_peak_m: float = 14.0  # the one burst every seed gets (a known bad corner)
@@ -142,43 +142,43 @@ def _intersection(angle_deg: float) -> list[Element]:
 def build_urban(r: UrbanRoute, p: SimParams) -> Route:
     b = LegBuilder(yaw0_rad=math.radians(90.0), height0_m=p.origin_height_m)
     # A: suburban arterial, open sky (good RTK for the calibrations), a roundabout, two lights
-    a1 = b.road("pangyo-ro-1", [Straight(900.0)] + curve(30.0, 400.0, 50.0) + [Straight(700.0)], r.arterial_speed_mps, 3, 1)
-    b.stop(a1 + 850.0, r.light_dwell_s)
+    a1 = b.road("pangyo-ro-1", [Straight(600.0)] + curve(30.0, 400.0, 50.0) + [Straight(500.0)], r.arterial_speed_mps, 3, 1)
+    b.stop(a1 + 550.0, r.light_dwell_s)
     b.road("pangyo-ro-turn", _intersection(90.0), r.arterial_speed_mps, 1, 0)
-    b.road("daewangpangyo-ro", [Straight(800.0)], r.arterial_speed_mps, 2, 0)
+    b.road("daewangpangyo-ro", [Straight(600.0)], r.arterial_speed_mps, 2, 0)
     # roundabout: bear right onto it, circulate counter-clockwise, bear right off it (net left turn)
     b.road("roundabout", curve(-40.0, 25.0, 8.0) + curve(170.0, 18.0, 8.0) + curve(-40.0, 25.0, 8.0), r.arterial_speed_mps, 1, 0)
-    a5 = b.road("unjung-ro", [Straight(600.0)] + curve(-20.0, 300.0, 40.0) + [Straight(600.0)], r.arterial_speed_mps, 2, 1)
-    b.stop(a5 + 550.0, r.light_dwell_s)
+    a5 = b.road("unjung-ro", [Straight(400.0)] + curve(-20.0, 300.0, 40.0) + [Straight(300.0)], r.arterial_speed_mps, 2, 1)
+    b.stop(a5 + 350.0, r.light_dwell_s)
     b.road("unjung-turn", _intersection(-90.0), r.arterial_speed_mps, 1, 0)
-    b.road("sampyeong-ro", [Straight(700.0)], r.arterial_speed_mps, 2, 0)
+    b.road("sampyeong-ro", [Straight(350.0)], r.arterial_speed_mps, 2, 0)
     # B: downtown canyon: high-rises, multipath, stop-and-go, intersections, a 500 m tunnel
-    c1 = b.road("techno-1", [Straight(500.0)], r.city_speed_mps, 2, 0, zone="urban", labels=())
+    c1 = b.road("techno-1", [Straight(400.0)], r.city_speed_mps, 2, 0, zone="urban")
     for i in range(r.queue_stops):
-        b.stop(c1 + 300.0 + i * r.queue_gap_m, r.queue_dwell_s)
+        b.stop(c1 + 250.0 + i * r.queue_gap_m, r.queue_dwell_s)
     b.road("techno-turn", _intersection(90.0), r.city_speed_mps, 1, 0, zone="urban")
-    c3 = b.road("techno-2", [Straight(450.0)], r.city_speed_mps, 2, 1, zone="urban")
-    b.stop(c3 + 420.0, r.light_dwell_s)
+    c3 = b.road("techno-2", [Straight(400.0)], r.city_speed_mps, 2, 1, zone="urban")
+    b.stop(c3 + 370.0, r.light_dwell_s)
     b.road("techno-turn-2", _intersection(-90.0), r.city_speed_mps, 1, 0, zone="urban")
-    b.road("tunnel-approach", [Straight(250.0)], r.tunnel_speed_mps, 2, 0, zone="urban")
+    b.road("tunnel-approach", [Straight(200.0)], r.tunnel_speed_mps, 2, 0, zone="urban")
     bend = (20.0, 600.0, 40.0)  # a gentle bend inside the tunnel (angle_deg, radius_m, transition_m)
     b.road("seohyeon-tunnel", [Straight(0.3 * r.tunnel_length_m)] + curve(*bend)
            + [Straight(0.7 * r.tunnel_length_m - curve_length_m(*bend))],
            r.tunnel_speed_mps, 2, 0, zone="tunnel", labels=("tunnel",))
-    c6 = b.road("techno-3", [Straight(600.0)] + _intersection(-90.0) + [Straight(400.0)], r.city_speed_mps, 2, 0, zone="urban")
-    b.stop(c6 + 550.0, r.light_dwell_s * 0.5)
-    b.road("techno-4", _intersection(90.0) + [Straight(400.0)], r.city_speed_mps, 1, 0, zone="urban")
+    c6 = b.road("techno-3", [Straight(250.0)] + _intersection(-90.0) + [Straight(300.0)], r.city_speed_mps, 2, 0, zone="urban")
+    b.stop(c6 + 220.0, 0.5 * r.light_dwell_s)
+    b.road("techno-4", _intersection(90.0) + [Straight(250.0)], r.city_speed_mps, 1, 0, zone="urban")
     for s, g in ((300, 0.0), (500, 0.03), (1200, 0.03), (1500, 0.0), (c1, 0.0), (c1 + 200, -0.025), (c3 + 300, -0.025), (c3 + 450, 0.0)):
         b.grade(float(s), g)
     return Route((b.build(dwell_s=10.0),), scripted_bursts=((0, c3 + 100.0, r.glass_tower_peak_m),))
 
 
 URBAN_GNSS = dict(
-    multipath_rate_per_min=6.0,
-    multipath_min_s=10.0,
-    multipath_max_s=24.0,
-    multipath_peak_min_m=5.0,
-    multipath_peak_max_m=13.0,
+    multipath_rate_per_min=30.0,  # bursts nearly back to back: the canyon is the hard part of this drive
+    multipath_min_s=12.0,
+    multipath_max_s=28.0,
+    multipath_peak_min_m=8.0,
+    multipath_peak_max_m=16.0,
     urban_fixed_dwell_s=15.0,
 )
 
@@ -243,8 +243,8 @@ class ParkingRoute:
     aisle_speed_mps: float = kph(12.0)
     reverse_speed_mps: float = kph(5.0)
     bay_radius_m: float = 6.0
-    parked_s: float = 180.0  # the long standstill
-    street_m: float = 600.0
+    parked_s: float = 150.0  # the long standstill
+    street_m: float = 350.0
 
 
 def build_parking(r: ParkingRoute, p: SimParams) -> Route:
@@ -280,15 +280,15 @@ PRESETS: dict[str, Preset] = {
     p.name: p
     for p in (
         Preset("open-highway", "Paper's highway test: open-sky RTK fixed, long gentle curves at 100-110 km/h, "
-               "two overpasses and a 200 m tunnel, ~8 min.", HighwayRoute(), build_highway, HIGHWAY_LAT_DEG, HIGHWAY_LON_DEG),
+               "two overpasses and a 200 m tunnel, ~10 min.", HighwayRoute(), build_highway, HIGHWAY_LAT_DEG, HIGHWAY_LON_DEG),
         Preset("urban-canyon", "Paper's Pangyo test: 5 min open arterial (roundabout, lights), then a downtown canyon with "
-               "multipath that fools the receiver, float/single, stop-and-go and a 500 m tunnel, ~10 min.",
+               "multipath that fools the receiver, float/single, stop-and-go and a 500 m tunnel, ~11 min.",
                UrbanRoute(), build_urban, gnss=URBAN_GNSS),
-        Preset("tunnel-1km", "5 min open-sky at 80 km/h, then a 1 km curved tunnel going down 4 % and up 4 %, ~7 min.",
+        Preset("tunnel-1km", "5 min open-sky at 80 km/h, then a 1 km curved tunnel going down 4 % and up 4 %, ~7.5 min.",
                TunnelRoute(), build_tunnel),
         Preset("hills", "Rolling grades and crests up to 8 %, stops on a steep climb and on the level, ~6 min.",
                HillsRoute(), build_hills),
-        Preset("parking", "Street, parking aisle, reverse into a bay, 3 min parked, drive out; low speed, ~5 min.",
+        Preset("parking", "Street, parking aisle, reverse into a bay, 2.5 min parked, drive out; low speed, ~5.5 min.",
                ParkingRoute(), build_parking),
     )
 }

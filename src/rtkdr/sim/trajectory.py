@@ -33,7 +33,9 @@ from rtkdr.sim.profile import Limits, Motion, MotionBuilder, move_phases
 from rtkdr.sim.road import Path
 
 GRAVITY_MPS2 = 9.80665  # standard gravity; the simulator's world has no latitude dependence
-TIME_BISECTION_STEPS = 60  # zone-crossing times to ~1e-15 of the leg duration
+TIME_BISECTION_STEPS = 60
+SIGMA_TOL_M = 1e-6
+BREAK_MERGE_M = 1e-6  # speed-limit breaks closer than this are one break  # zone-crossing times to ~1e-15 of the leg duration
 
 
 @dataclass(frozen=True)
@@ -94,10 +96,13 @@ def _speed_limits(leg: Leg, lateral_accel_mps2: float, min_curve_speed_mps: floa
     for r in leg.roads:
         s_breaks.update((r.s0_m, r.s1_m))
     s = np.array(sorted(b for b in s_breaks if 0.0 <= b <= path.length_m))
+    s = s[np.concatenate([[True], np.diff(s) > BREAK_MERGE_M])]  # sums of element lengths differ by ulps
+    s[-1] = path.length_m
+    roads = sorted(leg.roads, key=lambda r: r.s0_m)
     caps = []
     for a, b in zip(s[:-1], s[1:], strict=True):
         mid = 0.5 * (a + b)
-        road = next((r for r in leg.roads if r.s0_m <= mid < r.s1_m), None)
+        road = next((r for r in reversed(roads) if r.s0_m <= mid), None)
         cap = road.speed_limit_mps if road else math.inf
         i = int(np.clip(np.searchsorted(path.s_breaks_m, mid, side="right") - 1, 0, len(path.elements) - 1))
         el = path.elements[i]
@@ -213,7 +218,8 @@ def truth_at(legs: list[Leg], motion: Motion, t_s: np.ndarray) -> Truth:
 
 def time_at_s(legs: list[Leg], motion: Motion, leg: int, s_m: float) -> float:
     """First relative time the car reaches horizontal ``s_m`` on ``leg`` (bisection on the exact motion)."""
-    sigma_target = float(legs[leg].path.sigma(np.array([s_m]))[0])
+    # the S-curves land on their target up to rounding: reaching within SIGMA_TOL_M counts
+    sigma_target = float(legs[leg].path.sigma(np.array([s_m]))[0]) - SIGMA_TOL_M
     in_leg = motion.t0_s[motion.leg == leg]
     later = motion.t0_s[motion.leg > leg]
     lo, hi = float(in_leg[0]), float(later[0]) if later.size else motion.t_end_s
