@@ -22,6 +22,7 @@ COMMANDS: tuple[str, ...] = (
     "rtkdr.cli.params",
     "rtkdr.cli.demo",
     "rtkdr.cli.replay",
+    "rtkdr.cli.simulate",
 )
 
 for _name in COMMANDS:

@@ -1,0 +1,67 @@
+"""``rtkdr simulate``: write a simulated drive folder with ground truth."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.progress import Progress
+
+from rtkdr.sim import ParamError, list_scenarios, parse_value, simulate, write_drive
+from rtkdr.sim.scenarios import PRESETS, SUITE
+
+
+def parse_sets(items: list[str]) -> dict[str, object]:
+    """``["gnss.rate_hz=5", ...]`` -> ``{"gnss.rate_hz": 5}`` (values are TOML literals)."""
+    out: dict[str, object] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise typer.BadParameter(f"expected key=value, got {item!r}", param_hint="--set")
+        out[key.strip()] = parse_value(value.strip())
+    return out
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``simulate`` command to ``app``."""
+
+    @app.command("simulate")
+    def simulate_cmd(
+        scenario: str = typer.Argument(None, help="Preset name (see --list), or 'suite' for all of them."),
+        out: Path = typer.Option(None, "-o", "--out", help="Drive folder to write (suite: one subfolder per preset)."),
+        seed: int = typer.Option(0, "--seed", help="Random seed: same seed, same files."),
+        sets: list[str] = typer.Option([], "--set", help="Override a parameter: --set gnss.rate_hz=5 (TOML literal values)."),
+        list_: bool = typer.Option(False, "--list", help="List the presets and exit."),
+    ) -> None:
+        """Simulate a drive (GNSS, wheels, yaw rate, IMU) with its ground truth and lane map."""
+        console = Console()
+        if list_:
+            for name, description in list_scenarios().items():
+                console.print(f"[bold]{name:14s}[/bold] {description}", highlight=False, soft_wrap=True)
+            return
+        if scenario is None:
+            raise typer.BadParameter("give a SCENARIO (or --list)", param_hint="SCENARIO")
+        if out is None:
+            raise typer.BadParameter("give the drive folder to write with -o DRIVE", param_hint="-o")
+        if scenario != SUITE and scenario not in PRESETS:
+            raise typer.BadParameter(f"unknown scenario {scenario!r}; known: {', '.join(list_scenarios())}", param_hint="SCENARIO")
+        overrides = parse_sets(sets)
+        names = list(PRESETS) if scenario == SUITE else [scenario]
+        try:
+            if scenario == SUITE:
+                with Progress(console=console, transient=True) as progress:
+                    task = progress.add_task("simulating", total=len(names))
+                    for name in names:
+                        progress.update(task, description=f"simulating {name}")
+                        sim = simulate(name, seed, overrides)
+                        write_drive(sim, out / name)
+                        progress.advance(task)
+                for name in names:
+                    console.print(f"wrote {out / name}", highlight=False)
+            else:
+                sim = simulate(scenario, seed, overrides)
+                write_drive(sim, out)
+                console.print(f"wrote {out}: {sim.scenario}, seed {seed}, {sim.duration_s / 60.0:.1f} min", highlight=False)
+        except ParamError as exc:
+            raise typer.BadParameter(str(exc), param_hint="--set") from exc
