@@ -22,6 +22,8 @@ COMMANDS: tuple[str, ...] = (
     "rtkdr.cli.params",
     "rtkdr.cli.demo",
     "rtkdr.cli.replay",
+    "rtkdr.cli.compare",
+    "rtkdr.cli.sweep",
     "rtkdr.cli.simulate",
 )
 
