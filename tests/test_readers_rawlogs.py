@@ -85,3 +85,16 @@ def test_date_from_argument_for_nmea_without_rmc(tmp_path: Path) -> None:
     assert len(rs.gnss) == 2 and isinstance(rs.gnss[0], GnssFix)
     rs2 = load_raw_streams(tmp_path, {"gnss": {"date": dt.date(2020, 5, 14)}})
     assert rs2.gnss == rs.gnss
+
+
+def test_rosbag_reader_is_import_guarded(tmp_path: Path) -> None:
+    pytest.importorskip  # noqa: B018 (documentation: this test is about the *missing* extra)
+    try:
+        import rosbags  # noqa: F401
+    except ImportError:
+        bag = tmp_path / "drive.bag"
+        bag.write_bytes(b"#ROSBAG V2.0\n")
+        with pytest.raises(DriveFormatError, match="pip install rosbags"):
+            list(open_reader(bag, report=ReadReport("bag")))
+    else:
+        pytest.skip("rosbags is installed: the guard cannot be exercised")
