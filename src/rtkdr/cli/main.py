@@ -25,6 +25,8 @@ COMMANDS: tuple[str, ...] = (
     "rtkdr.cli.compare",
     "rtkdr.cli.sweep",
     "rtkdr.cli.simulate",
+    "rtkdr.cli.view",
+    "rtkdr.cli.report",
 )
 
 for _name in COMMANDS:
