@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 from typing import Callable
 
 from rtkdr.sim.params import KPH_PER_MPS, GnssParams, SimParams
-from rtkdr.sim.road import Arc, Element, GradeKnot, Path, Straight, curve, curve_length_m
+from rtkdr.sim.road import Element, GradeKnot, Path, Straight, curve, curve_length_m
 from rtkdr.sim.trajectory import Leg, RoadSection, Stop, Zone
 
 PANGYO_LAT_DEG, PANGYO_LON_DEG = 37.40, 127.10  # Pangyo techno valley, Seongnam, Korea
@@ -199,8 +199,9 @@ def build_tunnel(r: TunnelRoute, p: SimParams) -> Route:
     bend1, bend2 = (-35.0, 900.0, 120.0), (40.0, 1200.0, 120.0)
     b.road("approach", [Straight(0.25 * L)] + curve(*bend1) + [Straight(0.35 * L)] + curve(*bend2)
            + [Straight(0.4 * L - curve_length_m(*bend1) - curve_length_m(*bend2))], r.speed_mps, 2, 0)
-    t0 = b.road("tunnel", [Straight(0.3 * r.tunnel_length_m)] + [Arc(0.4 * r.tunnel_length_m, -1500.0)]
-                + [Straight(0.3 * r.tunnel_length_m)], r.speed_mps, 2, 0, zone="tunnel", labels=("tunnel",))
+    bend = (-15.0, 1500.0, 100.0)  # a right-hand bend in the middle of the tunnel
+    t0 = b.road("tunnel", [Straight(0.5 * (r.tunnel_length_m - curve_length_m(*bend)))] + curve(*bend)
+                + [Straight(0.5 * (r.tunnel_length_m - curve_length_m(*bend)))], r.speed_mps, 2, 0, zone="tunnel", labels=("tunnel",))
     b.road("exit", [Straight(r.open_after_m)], r.speed_mps, 2, 0)
     vc = 120.0  # vertical-curve length: grade changes by 4 % over this
     tl = r.tunnel_length_m
