@@ -69,13 +69,20 @@ def sensor_samples(
     gnss_fix: int = Fix.RTK_FIXED,
     gnss_std_m: float = 0.02,
     gnss_gaps: tuple[tuple[float, float], ...] = (),
+    gnss_latency_s: float = 0.0,
+    antenna_xy_m: tuple[float, float] = (0.0, 0.0),
+    reverse_flag: bool = False,
     seed: int = 0,
 ) -> list:
     """Time-ordered samples: WheelSpeed + YawRate (+ Imu) at the truth rate, GNSS at ``gnss_rate_hz``.
 
     wheel_scale: measured / true speed; mount_pitch: IMU nose-up relative to the
-    vehicle; gnss_gaps: (t0, t1) relative to the start where there is no GNSS.
+    vehicle; gnss_gaps: (t0, t1) relative to the start where there is no GNSS;
+    gnss_latency_s: fixes stamped this much after their time of validity;
+    antenna_xy_m: antenna ahead/left of the reference point; reverse_flag: wheel
+    speeds unsigned with a reverse flag instead of negative.
     """
+    ax, ay = antenna_xy_m
     rng = np.random.default_rng(seed)
     out: list = []
     t0 = truth.t_s[0]
@@ -91,11 +98,16 @@ def sensor_samples(
             fx, fz = acc[k] + G_MPS2 * math.sin(th), G_MPS2 * math.cos(th)
             c, s = math.cos(mount_pitch_rad), math.sin(mount_pitch_rad)
             out.append(Imu(t, c * fx + s * fz, math.nan, -s * fx + c * fz, math.nan, -pitch_rate[k], math.nan))
-        out.append(WheelSpeed(t, truth.speed_mps[k] * wheel_scale))
+        v = truth.speed_mps[k] * wheel_scale
+        out.append(WheelSpeed(t, abs(v), v < 0) if reverse_flag else WheelSpeed(t, v))
         rel = t - t0
         if k % every == 0 and not any(a <= rel <= b for a, b in gnss_gaps):
             ne, nn = (gnss_noise_m * rng.standard_normal(2)) if gnss_noise_m else (0.0, 0.0)
-            out.append(GnssPosition(t, truth.east_m[k] + ne, truth.north_m[k] + nn, truth.up_m[k], gnss_fix, gnss_std_m))
+            c, s = math.cos(truth.yaw_rad[k]), math.sin(truth.yaw_rad[k])
+            ant_e = truth.east_m[k] + c * ax - s * ay
+            ant_n = truth.north_m[k] + s * ax + c * ay
+            out.append(GnssPosition(t + gnss_latency_s, ant_e + ne, ant_n + nn, truth.up_m[k], gnss_fix, gnss_std_m))
+    out.sort(key=lambda x: x.t_s)  # late-stamped fixes move back into time order (stable)
     return out
 
 

@@ -17,18 +17,23 @@ def register(app: typer.Typer) -> None:
         output: Path = typer.Option(Path("track.csv"), "--output", "-o", help="fused track CSV to write"),
         params: Path = ParamsOption,
         set_: list[str] = SetOption,
+        calib: Path = typer.Option(None, "--calib", help="start from a calibration saved by a previous run"),
+        save_calib: Path = typer.Option(None, "--save-calib", help="write the calibration learned on this drive"),
     ) -> None:
         """Run the RTK-DR estimator over a drive and write the fused track (with diagnostics)."""
         from rtkdr.io.drive import load_drive
         from rtkdr.io.track import write_track_csv
         from rtkdr.replay import params_for_drive, run_drive
 
+        from rtkdr.io.calib import load_calibration, save_calibration
+
         base, overrides = load_params(params, set_)
+        start = load_calibration(calib) if calib is not None else None
         d = load_drive(drive)
         p = params_for_drive(d, base, overrides)
         with progress_bar() as bar:
             task = bar.add_task(f"running {d.name}", total=1.0)
-            result = run_drive(d, p, progress=lambda f: bar.update(task, completed=f))
+            result = run_drive(d, p, calibration=start, progress=lambda f: bar.update(task, completed=f))
         write_track_csv(result.track, output)
         rate = result.n_samples / result.wall_s if result.wall_s > 0 else float("inf")
         console.print(f"[green]wrote[/] {output}: {len(result.track)} rows from {result.n_samples} samples in {result.wall_s:.2f} s ({rate:,.0f} samples/s)")
@@ -37,6 +42,10 @@ def register(app: typer.Typer) -> None:
         cal = result.calibration_end
         console.print(
             f"calibration: yaw-rate offset {cal.yaw_offset_rps * 57.29577951308232:+.3f} deg/s, "
-            f"mount pitch {cal.mount_pitch_rad * 57.29577951308232:+.2f} deg, wheel scale {cal.wheel_scale:.4f}"
+            f"mount pitch {cal.mount_pitch_rad * 57.29577951308232:+.2f} deg, wheel scale {cal.wheel_scale:.4f}, "
+            f"GNSS latency {cal.gnss_latency_s:+.3f} s" + (f" (started from {calib})" if calib else "")
         )
+        if save_calib is not None:
+            save_calibration(cal, save_calib, vehicle=str(d.config.get("vehicle", {}).get("model", "")), drive=d.name)
+            console.print(f"[green]wrote[/] {save_calib}")
         print_reports(result.read_reports, result.engine_rejections)

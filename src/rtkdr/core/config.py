@@ -136,6 +136,19 @@ class ScaleConfig:
 
 
 @dataclass(frozen=True)
+class LatencyConfig:
+    """Receiver latency estimation (beyond the paper), binary I-controller on top of gnss.latency_s."""
+
+    enabled: bool = _p(True, "estimate the residual GNSS latency while accelerating with trusted GNSS")
+    min_accel_mps2: float = _p(0.5, "acceleration below which the speeds carry no latency information")
+    speed_window_s: float = _p(0.1, "half-window of the wheel speed compared with the GNSS speed at an epoch")
+    step_init_s: float = _p(0.005, "first controller step")
+    step_min_s: float = _p(0.0005, "smallest step")
+    step_max_s: float = _p(0.01, "largest step (a large step jitters the fix times it estimates)")
+    max_abs_s: float = _p(0.5, "latency estimate limit (either sign)")
+
+
+@dataclass(frozen=True)
 class FusionConfig:
     """3.5.1 heading blending and 3.5.2 position blending."""
 
@@ -187,6 +200,7 @@ SECTIONS: dict[str, type] = {
     "drift": DriftConfig,
     "mount": MountConfig,
     "scale": ScaleConfig,
+    "latency": LatencyConfig,
     "fusion": FusionConfig,
     "error": ErrorConfig,
     "standstill": StandstillConfig,
@@ -228,6 +242,7 @@ class Params:
     drift: DriftConfig = field(default_factory=DriftConfig)
     mount: MountConfig = field(default_factory=MountConfig)
     scale: ScaleConfig = field(default_factory=ScaleConfig)
+    latency: LatencyConfig = field(default_factory=LatencyConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)
     error: ErrorConfig = field(default_factory=ErrorConfig)
     standstill: StandstillConfig = field(default_factory=StandstillConfig)

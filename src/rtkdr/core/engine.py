@@ -59,6 +59,8 @@ from rtkdr.core.validation import fit_heading, interval_dr_error_m
 NAN = math.nan
 MAX_SENSOR_RATE_HZ = 200.0  # sizes the pose history ring: history_s x this many poses
 MAX_PENDING_FIXES = 32  # fixes waiting for the speed sensor to pass their time
+STILL_DISTANCE_M = 0.01  # driven less than this since an epoch: it validates without a heading
+WARM_START_STEPS = 4  # a carried-over calibration restarts with this many minimum steps
 
 
 @dataclass(frozen=True)
@@ -68,6 +70,8 @@ class Calibration:
     yaw_offset_rps: float = 0.0
     mount_pitch_rad: float = 0.0
     wheel_scale: float = 1.0
+    gnss_latency_s: float = 0.0  # receiver latency estimated on top of gnss.latency_s
+    learned: bool = False  # True when carried over from a previous drive: learning starts with fine steps
 
 
 class Reason:
@@ -80,12 +84,13 @@ class Reason:
     TOO_OLD = "fix older than the pose history"
     NAN = "nan/inf in fix"
     NO_HEADING = "waiting for a GPS heading"
+    STANDSTILL = "standstill: position held"
 
 
 class _Epoch:
     """One GNSS epoch in the interval-DR ring buffer (3.2, 3.3)."""
 
-    __slots__ = ("t_s", "east_m", "north_m", "up_m", "fix", "std_m", "odo", "reverse", "inc", "gps_yaw", "usable_heading")
+    __slots__ = ("t_s", "east_m", "north_m", "up_m", "fix", "std_m", "odo", "reverse", "inc", "gps_yaw", "gps_speed", "usable_heading")
 
     def __init__(self, t_s, east_m, north_m, up_m, fix, std_m, odo: OdoPose, reverse: bool):
         self.t_s = t_s
@@ -98,6 +103,7 @@ class _Epoch:
         self.reverse = reverse
         self.inc = Increment(0.0, 0.0, 0.0)  # from the previous epoch to this one
         self.gps_yaw = NAN  # vehicle grid yaw from the 5-point fit centred here
+        self.gps_speed = NAN  # fitted horizontal speed [m/s]
         self.usable_heading = False
 
 
@@ -136,6 +142,14 @@ class Engine:
         self._scale = BinaryIController(
             cal.wheel_scale, p.scale.step_init_frac, p.scale.step_min_frac, p.scale.step_max_frac, p.scale.max_error_frac, center=1.0
         )
+        self._latency = BinaryIController(
+            cal.gnss_latency_s, p.latency.step_init_s, p.latency.step_min_s, p.latency.step_max_s, p.latency.max_abs_s
+        )
+        if cal.learned:  # a calibrated car: keep what was learned, refine with fine steps
+            for ctrl, flips in ((self._drift, p.drift.settled_flips), (self._mount, p.mount.settled_flips),
+                                (self._scale, p.scale.settled_flips), (self._latency, 0)):
+                ctrl.step = min(ctrl.step, WARM_START_STEPS * ctrl.step_min)
+                ctrl.flips = flips
         # --- time and sensors ---
         self._t: float | None = None
         self._speed = 0.0
@@ -361,7 +375,8 @@ class Engine:
     # ------------------------------------------------------------------ GNSS
     def _process_pending(self) -> None:
         t_now = self._t
-        while self._pending and self._pending[0].t_s - self._lat_s <= t_now:
+        lat = self._lat_s + self._latency.value
+        while self._pending and self._pending[0].t_s - lat <= t_now:
             self._process_fix(self._pending.popleft())
 
     def _reject(self, reason: str) -> None:
@@ -370,7 +385,7 @@ class Engine:
 
     def _process_fix(self, g: GnssPosition) -> None:
         p = self.params
-        t_fix = g.t_s - self._lat_s
+        t_fix = g.t_s - self._lat_s - self._latency.value
         odo = self._history.at(t_fix)
         if odo is None:
             self._reject(Reason.TOO_OLD)
@@ -402,6 +417,7 @@ class Engine:
         if self._trusted:
             if heading_epoch is not None:
                 self._learn_drift(heading_epoch)
+                self._learn_latency(heading_epoch)
             self._learn_mount(ep)
             self._learn_scale(ep)
         else:
@@ -429,6 +445,7 @@ class Engine:
             return None
         # the course is the direction of travel; the vehicle's nose points the other way in reverse
         mid.gps_yaw = wrap_pi(fit.course_rad + (math.pi if mid.reverse else 0.0))
+        mid.gps_speed = fit.speed_mps
         mid.usable_heading = True
         return mid
 
@@ -444,7 +461,8 @@ class Engine:
             age = ep.t_s - old.t_s
             if age > 3.0 * vp.lookback_s:
                 break
-            if age >= vp.lookback_s and old.usable_heading:
+            # a base needs a GPS heading to replay from, unless the car has not moved since (standstill)
+            if age >= vp.lookback_s and (old.usable_heading or ep.odo.dist_m - old.odo.dist_m < STILL_DISTANCE_M):
                 base = old
                 break
             increments.append(old.inc)
@@ -453,7 +471,8 @@ class Engine:
             thr = vp.max_error_m
         else:
             increments.reverse()  # oldest first; base.inc (into the base) is not replayed
-            err = interval_dr_error_m(base.east_m, base.north_m, base.gps_yaw, increments, ep.east_m, ep.north_m)
+            yaw = base.gps_yaw if base.usable_heading else 0.0  # no translation to rotate when standing
+            err = interval_dr_error_m(base.east_m, base.north_m, yaw, increments, ep.east_m, ep.north_m)
             thr = vp.max_error_m + vp.error_per_m * (ep.odo.dist_m - base.odo.dist_m)
         self._val_error = err
         self._errors.append(err)
@@ -500,6 +519,30 @@ class Engine:
             d_sensor = h.odo.yaw_rad - base.odo.yaw_rad
             self._drift.update(drift_sign(d_sensor, d_gps))
         self._drift_base = h
+
+    def _learn_latency(self, h: _Epoch) -> None:
+        """Receiver latency (beyond the paper): while accelerating, a late fix shows a speed behind the wheels'.
+
+        The GNSS speed fitted at the middle epoch is compared with the wheel speed
+        there (odometry distance differenced over the fit window); with a residual
+        latency r the GNSS speed reads v - a r, so sign((v_wheel - v_gnss) a) steps r.
+        Multiplying by the sign of a cancels a wheel-scale residual between
+        acceleration and braking.
+        """
+        lp = self.params.latency
+        if not lp.enabled:
+            return
+        d = lp.speed_window_s  # wheel speed over [t - d, t + d], the one before over [t - 3d, t - d]
+        poses = [self._history.at(h.t_s + k * d) for k in (1, -1, -3)]
+        if None in poses:
+            return
+        after, mid, before = (p_.dist_m for p_ in poses)
+        v_wheel = (after - mid) / (2 * d)
+        accel = (v_wheel - (mid - before) / (2 * d)) / (2 * d)
+        if abs(accel) < lp.min_accel_mps2 or v_wheel < self.params.validation.min_speed_mps:
+            return
+        diff = v_wheel - h.gps_speed
+        self._latency.update(1 if diff * accel > 0 else -1)
 
     def _learn_mount(self, ep: _Epoch) -> None:
         """3.4.2: compare the DR climb with the GNSS height change over a window; step the mount angle."""
@@ -566,6 +609,9 @@ class Engine:
         if ep.fix not in self._pos_fixes:
             self._reject(Reason.FIX_TYPE)
             return
+        if self._standstill:
+            self._reject(Reason.STANDSTILL)
+            return
         if not self._trusted:
             self._reject(Reason.NOT_TRUSTED)
             return
@@ -593,7 +639,7 @@ class Engine:
     # ------------------------------------------------------------------ outputs
     def calibration(self) -> Calibration:
         """The learned sensor errors now."""
-        return Calibration(self._drift.value, self._mount.value, self._scale.value)
+        return Calibration(self._drift.value, self._mount.value, self._scale.value, self._latency.value, learned=True)
 
     def calibration_settled(self) -> bool:
         p = self.params
