@@ -221,7 +221,9 @@ RAW_LOG_SUFFIXES = (".nmea", ".ubx", ".pos", ".log", ".asc", ".blf", ".trc", ".b
 
 def _raw_streams(folder: Path, config: dict[str, Any]):
     """Raw device logs in the folder (None if there are none)."""
-    logs = sorted(p.name for p in folder.iterdir() if p.suffix.lower() in RAW_LOG_SUFFIXES)
+    # the folder and one level down (e.g. raw/), as the raw-log loader searches
+    candidates = [p for p in folder.iterdir()] + [q for p in folder.iterdir() if p.is_dir() for q in p.iterdir()]
+    logs = sorted(str(p.relative_to(folder)) for p in candidates if p.suffix.lower() in RAW_LOG_SUFFIXES)
     if not logs:
         return None
     try:
