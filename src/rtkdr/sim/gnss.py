@@ -265,6 +265,8 @@ def _draw_bursts(rng: np.random.Generator, g, zones, tr, t, legs, motion, script
                      up_sign * MULTIPATH_UP_FRACTION * peak, bool(rng.random() < g.multipath_fooled_prob))
 
     for leg, s_m, peak in scripted:
+        if peak <= 0:  # a preset's scripted burst switched off
+            continue
         t0 = time_at_s(legs, motion, int(leg), float(s_m))
         bursts.append(make(t0, g.multipath_max_s, float(peak)))
     if g.multipath_rate_per_min > 0:
