@@ -19,6 +19,7 @@ LANE_FORMAT = "rtkdr-lanes"
 LANE_FORMAT_VERSION = 1
 POINT_STEP_M = 1.0  # along the driven path; offset lines stay under 2 m/point while |kappa * offset| < 1
 COORD_DECIMALS = 9  # 1e-9 deg ~ 0.1 mm
+END_TOL_M = 1e-6  # element-length sums differ by ulps
 
 
 def lane_id(road_id: str, index: int) -> str:
@@ -83,6 +84,7 @@ def lane_ids_at(legs: list[Leg], leg_index: np.ndarray, s_m: np.ndarray) -> np.n
     for k, leg in enumerate(legs):
         sel = leg_index == k
         for road in leg.roads:
-            inside = sel & (s_m >= road.s0_m) & ((s_m < road.s1_m) | (road.s1_m >= leg.path.length_m))
+            last = road.s1_m >= leg.path.length_m - END_TOL_M  # the last road holds the car parked at the end
+            inside = sel & (s_m >= road.s0_m) & ((s_m < road.s1_m) | last)
             out[inside] = lane_id(road.road_id, road.lane_index)
     return out
