@@ -6,7 +6,7 @@ the same check compares the fused track's lane with the reference's lane.
 
 A lane is the polygon of its centreline buffered by ``width_m / 2`` with flat
 caps, in the drive's plane (``east_m``, ``north_m``). A point is in the lane
-whose polygon contains it; where polygons overlap (joins, merges) the lane with
+whose polygon contains it (edge included); where polygons overlap (joins, merges) the lane with
 the nearest centreline wins; outside every polygon the lane is ``""``.
 """
 
@@ -67,7 +67,8 @@ class PlaneLanes:
         ok = np.isfinite(e) & np.isfinite(n)
         inside = np.zeros((len(self.lanes), len(e)), bool)
         for k, lane in enumerate(self.lanes):
-            inside[k, ok] = shapely.contains_xy(lane.polygon, e[ok], n[ok])
+            # on the edge counts as inside (a shared lane line is then a tie, settled by the nearest centreline)
+            inside[k, ok] = shapely.intersects_xy(lane.polygon, e[ok], n[ok])
         count = inside.sum(axis=0)
         one = count == 1
         ids[one] = np.array([self.lanes[k].lane_id for k in np.argmax(inside[:, one], axis=0)], dtype=object)

@@ -17,6 +17,7 @@ import tempfile
 from datetime import datetime, timezone
 from pathlib import Path
 
+from rtkdr import __version__
 from rtkdr.eval import evaluate_drive, rtk_only_track
 from rtkdr.eval.metrics import SegmentMetrics
 from rtkdr.eval.report import fmt, metric_rows, plot_lateral
@@ -147,7 +148,7 @@ def report_html(
                  f"track is in the reference's lane.</p><p id=\"lane-match-rate\">{esc(text)}</p></section>")
     body = f"""<style>{REPORT_CSS}</style>
 <h1>rtkdr report: {esc(drive.name)}</h1>
-<p class="dim">written {datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")} &middot; track: {esc(fused.name)}
+<p class="dim">rtkdr {esc(__version__)} &middot; track: {esc(fused.name)}
 {"(run by this report)" if run is not None else "(given)"}</p>
 {_drive_section(drive)}
 <section id="metrics-section"><h2>Metrics against the reference</h2>
