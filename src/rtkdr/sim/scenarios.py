@@ -289,7 +289,7 @@ PRESETS: dict[str, Preset] = {
                TunnelRoute(), build_tunnel),
         Preset("hills", "Rolling grades and crests up to 8 %, stops on a steep climb and on the level, ~6 min.",
                HillsRoute(), build_hills),
-        Preset("parking", "Street, parking aisle, reverse into a bay, 2.5 min parked, drive out; low speed, ~5.5 min.",
+        Preset("parking", "Street, parking aisle, reverse into a bay, 2.5 min parked, drive out; low speed, ~6 min.",
                ParkingRoute(), build_parking),
     )
 }
