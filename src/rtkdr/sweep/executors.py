@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 from concurrent.futures import Executor, ProcessPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -43,6 +44,13 @@ class EngineSpec:
         return f"Dask cluster at {self.address}"
 
 
+def _ignore_sigint() -> None:
+    """Worker initializer: Ctrl-C reaches the whole process group, but only the parent should act on it
+    (it journals what finished, cancels the queue and stops the workers) instead of every worker
+    printing a KeyboardInterrupt traceback."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 @contextmanager
 def local_processes(workers: int | None = None) -> Iterator[Executor]:
     """A process pool; ``workers`` defaults to ``os.cpu_count()``.
@@ -50,12 +58,18 @@ def local_processes(workers: int | None = None) -> Iterator[Executor]:
     'spawn', not fork: the parent may hold threads (a Dask client, rich's
     refresh thread) and forking a threaded process can deadlock the child.
     """
-    pool = ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=multiprocessing.get_context("spawn"))
+    pool = ProcessPoolExecutor(
+        max_workers=workers or os.cpu_count(), mp_context=multiprocessing.get_context("spawn"), initializer=_ignore_sigint
+    )
     try:
         yield pool
     except BaseException:
-        # interrupted: do not wait for queued jobs (the journal has the finished ones)
+        # interrupted: drop the queue and stop the running jobs now rather than waiting for them
+        # (they are not in the journal, so the next run does them); Python 3.11 has no public
+        # way to stop the workers, hence the guarded private attribute
         pool.shutdown(wait=False, cancel_futures=True)
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            proc.terminate()
         raise
     pool.shutdown(wait=True)
 
