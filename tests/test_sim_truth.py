@@ -24,7 +24,6 @@ TOL_M = 0.002
 
 def _dr_error(sim, undo_errors: bool = False, apply_undo: bool = True) -> tuple[float, float]:
     """Max |DR - reference| [m] at the reference epochs, and the distance driven [m]."""
-    t0 = sim.params.start_unix_s
     wh, yr, ref = sim.tables["wheels.csv"].columns, sim.tables["yaw_rate.csv"].columns, sim.tables["reference.csv"].columns
     truth = sim.truth_sensors
     rl, rr = wh["rl_mps"], wh["rr_mps"]
@@ -49,7 +48,6 @@ def _dr_error(sim, undo_errors: bool = False, apply_undo: bool = True) -> tuple[
     inside = (ref["t_s"] >= t_w[0]) & (ref["t_s"] <= t_w[-1])
     err = np.hypot(e_at - e_ref, n_at - n_ref)[inside]
     distance = float(np.sum(np.abs(np.diff(sim.truth_at(ref["t_s"]).sigma_m).clip(min=0))))
-    del t0
     return float(err.max()), distance
 
 
