@@ -54,6 +54,9 @@ class DrConfig:
 
     yaw_rate_timeout_s: float = _p(0.5, "a yaw-rate sample older than this is stale: heading held, fault counted")
     history_s: float = _p(4.0, "odometry pose history kept to place GNSS fixes in time")
+    wheel_latency_s: float = _p(0.0, "wheel-speed samples stamped this long after the instant they describe (CAN latency)")
+    yaw_rate_latency_s: float = _p(0.0, "yaw-rate samples stamped this long after the instant they describe")
+    imu_latency_s: float = _p(0.0, "IMU samples stamped this long after the instant they describe")
 
 
 @dataclass(frozen=True)
@@ -161,6 +164,7 @@ class FusionConfig:
     blend_time_s: float = _p(0.5, "a position correction converges linearly in about this time")
     min_correction_mps: float = _p(0.05, "slowest convergence speed")
     max_correction_mps: float = _p(2.0, "fastest convergence speed: bounds every output step")
+    pre_init_max_move_m: float = _p(0.3, "before a heading exists, the last fix is output while the car moved less than this")
     converged_m: float = _p(0.05, "remaining correction below which the mode is gnss, not blend")
     gate_sigma: float = _p(4.0, "innovation gate: |GNSS - output| <= gate_sigma * sqrt(std^2 + h_std^2) + margin")
     gate_margin_m: float = _p(0.3, "innovation gate margin")

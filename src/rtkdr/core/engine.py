@@ -131,6 +131,8 @@ class Engine:
         self._stale_yaw_rps = deg(p.error.stale_yaw_heading_dps)
         self._min_heading_std = deg(p.error.min_heading_std_deg)
         self._yaw_timeout = p.dr.yaw_rate_timeout_s
+        self._wheel_lat = p.dr.wheel_latency_s  # outputs are stamped with the instant they describe
+        self._yaw_lat = p.dr.yaw_rate_latency_s
         self._ss_gyro = deg(p.standstill.max_gyro_dps)
         # --- calibrations (3.4) ---
         self._drift = BinaryIController(
@@ -171,6 +173,7 @@ class Engine:
         self._history = PoseHistory(int(p.dr.history_s * MAX_SENSOR_RATE_HZ))
         # --- fused output ---
         self._init = False
+        self._pre_fix: _Epoch | None = None  # before initialisation: the last usable fix
         self._e = self._n = self._yaw = NAN
         self._h_std = NAN
         self._heading_std = deg(p.error.initial_heading_std_deg)
@@ -214,7 +217,7 @@ class Engine:
             self.rejections["yaw rate: nan/inf"] += 1
             return
         self._yaw_raw = s.yaw_rate_rps
-        self._yaw_t = s.t_s
+        self._yaw_t = s.t_s - self._yaw_lat
 
     def add_imu(self, s: Imu) -> None:
         """3.1: update the road slope from acc_x, acc_z and the pitch gyro (-gyro_y)."""
@@ -227,7 +230,7 @@ class Engine:
         self.imu_seen = True
         pitch_rate = -s.gyro_y_rps if gyro_ok else 0.0
         self._pitch_rate = pitch_rate
-        t_prev, self._imu_t = self._imu_t, s.t_s
+        t_prev, self._imu_t = self._imu_t, s.t_s  # a constant IMU latency only shifts the slope by its lag: ignored
         if not p.enabled or t_prev is None:
             if p.enabled and acc_ok:
                 self._slope = slope_from_accel_rad(s.acc_x_mps2, s.acc_z_mps2, 0.0, self._mount.value)
@@ -263,7 +266,7 @@ class Engine:
             self.rejections["wheel speed: nan/inf"] += 1
             return None
         reverse = s.reverse or v < 0.0
-        return self._speed_step(s.t_s, -abs(v) if reverse else v, reverse, None)
+        return self._speed_step(s.t_s - self._wheel_lat, -abs(v) if reverse else v, reverse, None)
 
     def add_wheel_speeds(self, s: WheelSpeeds) -> StepOutput | None:
         src = self.params.vehicle.speed_source
@@ -277,7 +280,7 @@ class Engine:
             self.rejections["wheel speeds: nan/inf"] += 1
             return None
         reverse = s.reverse or v < 0.0
-        return self._speed_step(s.t_s, -abs(v) if reverse else v, reverse, None)
+        return self._speed_step(s.t_s - self._wheel_lat, -abs(v) if reverse else v, reverse, None)
 
     def add_wheel_ticks(self, s: WheelTicks) -> StepOutput | None:
         """Cumulative pulse counters -> distance (3.1: pulses x metres per pulse)."""
@@ -289,8 +292,9 @@ class Engine:
         if vp.ticks_per_rev <= 0 or vp.wheel_circumference_m <= 0:
             raise ValueError("wheel ticks need vehicle.ticks_per_rev and vehicle.wheel_circumference_m")
         prev, self._ticks = self._ticks, ticks
+        t = s.t_s - self._wheel_lat
         if prev is None or self._t is None:
-            return self._speed_step(s.t_s, 0.0, s.reverse, 0.0)
+            return self._speed_step(t, 0.0, s.reverse, 0.0)
         deltas = [b - a for a, b in zip(prev, ticks)]
         if vp.ticks_wrap > 0:  # counters wrap: take the shortest way round
             half = 0.5 * vp.ticks_wrap
@@ -298,11 +302,11 @@ class Engine:
         chosen = {"rear": deltas[2:], "front": deltas[:2]}.get(vp.speed_source, deltas)
         dist = abs(sum(chosen) / len(chosen)) * vp.wheel_circumference_m / vp.ticks_per_rev
         reverse = s.reverse or sum(chosen) < 0
-        dt = s.t_s - self._t
+        dt = t - self._t
         speed = dist / dt if dt > 0 else 0.0
         if reverse:
             dist, speed = -dist, -speed
-        return self._speed_step(s.t_s, speed, reverse, dist)
+        return self._speed_step(t, speed, reverse, dist)
 
     # ------------------------------------------------------------------ the step
     def _speed_step(self, t: float, v: float, reverse: bool, dist_m: float | None) -> StepOutput | None:
@@ -480,7 +484,15 @@ class Engine:
         self._trusted = len(self._errors) == vp.consecutive_epochs and all(e < t for e, t in zip(self._errors, self._thresholds))
 
     def _try_initialise(self, ep: _Epoch, heading_epoch: _Epoch | None) -> None:
-        """Initialisation: a GNSS position and a GPS heading (needs motion)."""
+        """Initialisation: a GNSS position and a GPS heading (needs motion).
+
+        Until the heading is known the output position is the last usable fix
+        (mode still ``init``, no heading) while the car has moved less than
+        ``fusion.pre_init_max_move_m`` since it, its error the receiver's std plus
+        that distance: a parked car has a position from its first fix.
+        """
+        if ep.fix in self._pos_fixes:
+            self._pre_fix = ep
         if heading_epoch is None or ep.fix not in self._pos_fixes:
             self._reject(Reason.NO_HEADING)
             return
@@ -532,6 +544,8 @@ class Engine:
         lp = self.params.latency
         if not lp.enabled:
             return
+        if self.params.scale.enabled and not self._scale.settled(self.params.scale.settled_flips):
+            return  # a wheel-scale error reads as latency while accelerating: wait until the scale has settled
         d = lp.speed_window_s  # wheel speed over [t - d, t + d], the one before over [t - 3d, t - d]
         poses = [self._history.at(h.t_s + k * d) for k in (1, -1, -3)]
         if None in poses:
@@ -654,6 +668,12 @@ class Engine:
         if not self._init:
             mode, status = Mode.INIT, Status.INITIALISING
             e = n = yaw = h_std = NAN
+            pre = self._pre_fix
+            moved = self._dist - pre.odo.dist_m if pre is not None else math.inf
+            # without a heading the fix cannot be carried forward: shown only while the car has hardly moved
+            if moved <= self.params.fusion.pre_init_max_move_m and t - pre.t_s <= self.params.gnss.timeout_s:
+                e, n = pre.east_m, pre.north_m
+                h_std = pre.std_m + moved
         else:
             e, n, yaw = self._e, self._n, wrap_pi(self._yaw)
             h_std = math.hypot(self._h_std, corr)

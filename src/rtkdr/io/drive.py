@@ -30,6 +30,7 @@ WHEEL_FORMS = {
 }
 IMU_COLUMNS = ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2", "gyro_x_dps", "gyro_y_dps", "gyro_z_dps")
 VEHICLE_KEYS = ("ticks_per_rev", "wheel_circumference_m", "ticks_wrap")  # drive.toml [vehicle] -> Params.vehicle
+LATENCY_KEYS = ("wheel_latency_s", "yaw_rate_latency_s", "imu_latency_s")  # drive.toml [vehicle] -> Params.dr
 
 
 @dataclass(frozen=True)
@@ -70,7 +71,9 @@ class Drive:
     def vehicle_overrides(self) -> dict[str, Any]:
         """Params overrides the folder implies (tick geometry from drive.toml [vehicle])."""
         vehicle = self.config.get("vehicle", {})
-        return {f"vehicle.{k}": float(vehicle[k]) for k in VEHICLE_KEYS if k in vehicle}
+        out = {f"vehicle.{k}": float(vehicle[k]) for k in VEHICLE_KEYS if k in vehicle}
+        out.update({f"dr.{k}": float(vehicle[k]) for k in LATENCY_KEYS if k in vehicle})
+        return out
 
     @property
     def t_range_s(self) -> tuple[float, float]:

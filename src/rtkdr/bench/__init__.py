@@ -1,0 +1,1 @@
+"""Benchmarks as a library: the accuracy suite against the simulator's truth."""
