@@ -241,10 +241,14 @@ def test_position_blending_never_steps_more_than_its_limit():
     e = np.array([s.east_m for s in steps])
     n = np.array([s.north_m for s in steps])
     t = np.array([s.t_s for s in steps])
+    fused = np.array([s.mode != Mode.INIT for s in steps])
     ok = np.isfinite(e)
     step = np.hypot(np.diff(e[ok]), np.diff(n[ok]))
     driven = 10.0 * np.diff(t[ok])
-    assert (step - driven).max() <= p.fusion.max_correction_mps * 0.01 + 1e-9
+    after_init = fused[ok][:-1]  # steps that start from a fused output
+    assert (step - driven)[after_init].max() <= p.fusion.max_correction_mps * 0.01 + 1e-9
+    # the one step from the parked pre-init position to the initialised one is bounded too
+    assert (step - driven).max() <= p.fusion.pre_init_max_move_m + 1e-9
     # and the output did follow the GNSS: the last output is within 5 cm of it north-wise
     assert n[-1] - np.interp(t[-1], truth.t_s, truth.north_m) == pytest.approx(3.0, abs=0.05)
 
@@ -275,7 +279,10 @@ def test_output_says_init_until_gnss_and_motion():
     truth = make_truth(20.0, lambda t: 0.0 if t < 10 else 10.0, lambda t: 0.0)
     steps = run(eng, sensor_samples(truth))
     early = [s for s in steps if s.t_s < truth.t_s[0] + 9.5]
-    assert all(s.mode == Mode.INIT and math.isnan(s.east_m) for s in early)
+    assert all(s.mode == Mode.INIT and math.isnan(s.yaw_rad) for s in early)
+    # parked: the position is the fix itself (no heading yet), error the receiver's std
+    parked = early[-1]
+    assert parked.east_m == pytest.approx(truth.east_m[0], abs=1e-9) and parked.h_std_m == pytest.approx(0.02)
     assert steps[-1].mode in (Mode.GNSS, Mode.BLEND)
     assert steps[-1].east_m == pytest.approx(truth.east_m[-1], abs=0.05)
 
