@@ -27,6 +27,8 @@ COMMANDS: tuple[str, ...] = (
     "rtkdr.cli.simulate",
     "rtkdr.cli.view",
     "rtkdr.cli.report",
+    "rtkdr.cli.info",
+    "rtkdr.cli.convert",
 )
 
 for _name in COMMANDS:

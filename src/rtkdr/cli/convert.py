@@ -1,0 +1,40 @@
+"""``rtkdr convert DRIVE -o OUT``: any drive (CSV tables or raw logs) as normalised tables."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.markup import escape
+from rich.table import Table
+
+from rtkdr.cli.common import console, err_console, user_errors
+
+
+def register(app: typer.Typer) -> None:
+    @app.command()
+    @user_errors
+    def convert(
+        drive: Path = typer.Argument(..., help="drive folder (CSV tables and/or raw logs)"),
+        output: Path = typer.Option(..., "--output", "-o", help="drive folder to write (new or empty)"),
+        fmt: str = typer.Option("csv", "--format", "-f", help="csv (readable by every rtkdr command) or parquet (pyarrow)"),
+        force: bool = typer.Option(False, "--force", help="write into a non-empty folder (its old tables are replaced)"),
+    ) -> None:
+        """Write a drive's streams as DRIVE_FORMAT tables (gnss, wheels, yaw_rate, imu, reference, segments)."""
+        from rtkdr.io.convert import ConvertError, convert_drive
+
+        try:
+            result = convert_drive(drive, output, fmt.lower(), overwrite=force)
+        except ConvertError as exc:
+            err_console.print(f"[bold red]error:[/] {escape(str(exc))}", soft_wrap=True)
+            raise typer.Exit(2) from None
+        t = Table(title=f"wrote {escape(str(result.out))} ({result.fmt})", title_justify="left")
+        t.add_column("file")
+        t.add_column("rows", justify="right")
+        for name, rows in result.files:
+            t.add_row(escape(name), str(rows) if name.endswith(f".{result.fmt}") else "copied" if name != "drive.toml" else "copied + note")
+        console.print(t)
+        for d in result.dropped:
+            console.print(f"[yellow]not written:[/] {d.table}: {d.count} x {escape(d.reason)}")
+        for note in result.notes:
+            console.print(f"[dim]note:[/] {escape(note)}")
