@@ -222,3 +222,13 @@ def test_cli_user_errors_are_friendly(tmp_path, extra, message):
 def test_cli_missing_drive_folder_is_a_user_error(tmp_path):
     res = _invoke(["sweep", str(tmp_path / "nope"), "--grid", "validation.max_error_m=[0.1]", "--out", str(tmp_path / "o")])
     assert res.exit_code == 2 and "no such drive folder" in res.output
+
+
+def test_scheduler_address_engine_gives_the_identical_table(plan, reference_run, tmp_path):
+    """--scheduler ADDR: here the address of a small in-test cluster stands in for a remote one."""
+    from distributed import LocalCluster
+
+    out, _ = reference_run
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        execute_sweep(plan, EngineSpec("dask", address=cluster.scheduler_address), tmp_path)
+    assert rows(tmp_path) == rows(out)
