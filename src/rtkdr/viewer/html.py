@@ -29,8 +29,12 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
-import plotly.graph_objects as go
-from plotly.subplots import make_subplots
+
+try:
+    import plotly.graph_objects as go
+    from plotly.subplots import make_subplots
+except ImportError as exc:  # an optional dependency: say which extra brings it
+    raise ImportError(f"the viewer and the report need plotly: pip install 'rtkdr[viewer]' ({exc})") from exc
 
 from rtkdr.core.types import Fix
 from rtkdr.eval.metrics import MAX_GAP_S, error_series, reference_grid

@@ -16,8 +16,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import shapely
-from shapely.geometry import LineString, Polygon
+
+try:
+    import shapely
+    from shapely.geometry import LineString, Polygon
+except ImportError as exc:  # an optional dependency: say which extra brings it
+    raise ImportError(f"lane maps need shapely: pip install 'rtkdr[viewer]' ({exc})") from exc
 
 from rtkdr.eval.metrics import MAX_GAP_S, interpolate_track
 from rtkdr.io.drive import Reference
