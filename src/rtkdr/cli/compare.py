@@ -21,8 +21,8 @@ def register(app: typer.Typer) -> None:
     @user_errors
     def compare(
         drive: Path = typer.Argument(..., help="drive folder with reference.csv"),
-        a: Path = typer.Option(None, "--a", help="TOML parameter file of set A (default: the defaults)"),
-        b: Path = typer.Option(None, "--b", help="TOML parameter file of set B (default: the defaults)"),
+        a: Path = typer.Option(None, "--a", help="TOML parameter file of set A (default: the defaults, with the drive.toml settings)"),
+        b: Path = typer.Option(None, "--b", help="TOML parameter file of set B (default: the defaults, with the drive.toml settings)"),
         set_a: list[str] = typer.Option(None, "--set-a", help="override one parameter of A: key=value"),
         set_b: list[str] = typer.Option(None, "--set-b", help="override one parameter of B: key=value"),
         json_out: str = typer.Option(None, "--json", help="also write the comparison as JSON to this file ('-': print it instead of the tables)"),
