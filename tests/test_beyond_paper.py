@@ -69,11 +69,11 @@ def test_latency_configured_and_estimated():
     """Fixes stamped 0.15 s late, speed going up and down: configured, the error vanishes; estimated, it is found."""
     truth = make_truth(300.0, lambda t: 15.0 + 5.0 * math.sin(t / 8.0), lambda t: 0.0)
     samples = sensor_samples(truth, gnss_latency_s=0.15, seed=14)
-    late = err_m(run(Engine(Params().with_overrides({"latency.enabled": False})), samples), truth, truth.t_s[0] + 100)
+    late = err_m(run(Engine(Params()), samples), truth, truth.t_s[0] + 100)
     assert np.median(late) > 1.0  # 0.15 s at ~15 m/s: the output trails by ~2 m
-    configured = err_m(run(Engine(Params().with_overrides({"gnss.latency_s": 0.15, "latency.enabled": False})), samples), truth, truth.t_s[0] + 100)
+    configured = err_m(run(Engine(Params().with_overrides({"gnss.latency_s": 0.15})), samples), truth, truth.t_s[0] + 100)
     assert np.median(configured) < 0.05
-    eng = Engine(Params())
+    eng = Engine(Params().with_overrides({"latency.enabled": True}))
     estimated = err_m(run(eng, samples), truth, truth.t_s[0] + 200)
     assert eng.calibration().gnss_latency_s == pytest.approx(0.15, abs=0.02)
     assert np.median(estimated) < 0.3

@@ -142,7 +142,7 @@ class ScaleConfig:
 class LatencyConfig:
     """Receiver latency estimation (beyond the paper), binary I-controller on top of gnss.latency_s."""
 
-    enabled: bool = _p(True, "estimate the residual GNSS latency while accelerating with trusted GNSS")
+    enabled: bool = _p(False, "estimate the residual GNSS latency while accelerating (experimental: biased on some simulated drives)")
     min_accel_mps2: float = _p(0.5, "acceleration below which the speeds carry no latency information")
     speed_window_s: float = _p(0.1, "half-window of the wheel speed compared with the GNSS speed at an epoch")
     step_init_s: float = _p(0.005, "first controller step")

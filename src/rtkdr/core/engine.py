@@ -90,7 +90,7 @@ class Reason:
 class _Epoch:
     """One GNSS epoch in the interval-DR ring buffer (3.2, 3.3)."""
 
-    __slots__ = ("t_s", "east_m", "north_m", "up_m", "fix", "std_m", "odo", "reverse", "inc", "gps_yaw", "gps_speed", "usable_heading")
+    __slots__ = ("t_s", "east_m", "north_m", "up_m", "fix", "std_m", "odo", "reverse", "inc", "gps_yaw", "gps_speed", "usable_heading", "dr_yaw")
 
     def __init__(self, t_s, east_m, north_m, up_m, fix, std_m, odo: OdoPose, reverse: bool):
         self.t_s = t_s
@@ -104,6 +104,7 @@ class _Epoch:
         self.inc = Increment(0.0, 0.0, 0.0)  # from the previous epoch to this one
         self.gps_yaw = NAN  # vehicle grid yaw from the 5-point fit centred here
         self.gps_speed = NAN  # fitted horizontal speed [m/s]
+        self.dr_yaw = NAN  # fused heading at a standstill epoch (validation base only)
         self.usable_heading = False
 
 
@@ -413,6 +414,10 @@ class Engine:
             o0 = prev.odo
             ep.inc = relative_increment(o0.east_m, o0.north_m, o0.yaw_rad, odo.east_m, odo.north_m, odo.yaw_rad)
         epochs.append(ep)
+        if self._standstill and self._init:
+            # a standing car keeps its heading: the DR heading lets interval DR validate from this epoch once it
+            # moves off, long before a GPS heading can be fitted (it is not used for blending or learning)
+            ep.dr_yaw = self._yaw - (self._odo_yaw - odo.yaw_rad)
         heading_epoch = self._fit_heading()
         self._validate(ep)
         if not self._init:
@@ -465,8 +470,11 @@ class Engine:
             age = ep.t_s - old.t_s
             if age > 3.0 * vp.lookback_s:
                 break
-            # a base needs a GPS heading to replay from, unless the car has not moved since (standstill)
-            if age >= vp.lookback_s and (old.usable_heading or ep.odo.dist_m - old.odo.dist_m < STILL_DISTANCE_M):
+            # a base needs a heading to replay from: a GPS one, the held DR one of a standstill epoch, or none
+            # at all when the car has not moved since
+            if age >= vp.lookback_s and (
+                old.usable_heading or math.isfinite(old.dr_yaw) or ep.odo.dist_m - old.odo.dist_m < STILL_DISTANCE_M
+            ):
                 base = old
                 break
             increments.append(old.inc)
@@ -475,7 +483,7 @@ class Engine:
             thr = vp.max_error_m
         else:
             increments.reverse()  # oldest first; base.inc (into the base) is not replayed
-            yaw = base.gps_yaw if base.usable_heading else 0.0  # no translation to rotate when standing
+            yaw = base.gps_yaw if base.usable_heading else base.dr_yaw if math.isfinite(base.dr_yaw) else 0.0
             err = interval_dr_error_m(base.east_m, base.north_m, yaw, increments, ep.east_m, ep.north_m)
             thr = vp.max_error_m + vp.error_per_m * (ep.odo.dist_m - base.odo.dist_m)
         self._val_error = err
@@ -550,9 +558,11 @@ class Engine:
         poses = [self._history.at(h.t_s + k * d) for k in (1, -1, -3)]
         if None in poses:
             return
-        after, mid, before = (p_.dist_m for p_ in poses)
-        v_wheel = (after - mid) / (2 * d)
-        accel = (v_wheel - (mid - before) / (2 * d)) / (2 * d)
+        after, mid, before = poses
+        # horizontal speeds (the GNSS speed is horizontal): chords of the 2D odometry
+        v_wheel = math.hypot(after.east_m - mid.east_m, after.north_m - mid.north_m) / (2 * d)
+        v_before = math.hypot(mid.east_m - before.east_m, mid.north_m - before.north_m) / (2 * d)
+        accel = (v_wheel - v_before) / (2 * d)
         if abs(accel) < lp.min_accel_mps2 or v_wheel < self.params.validation.min_speed_mps:
             return
         diff = v_wheel - h.gps_speed

@@ -229,7 +229,12 @@ def _merge_labels(rows: list[tuple[float, float, str]]) -> list[tuple[float, flo
 
 
 def _drive_toml(scenario: str, seed: int, p: SimParams, description: str) -> dict:
-    vehicle: dict[str, object] = {"track_width_m": p.vehicle.track_width_m, "wheelbase_m": p.vehicle.wheelbase_m}
+    # The CAN/IMU stamping latencies are part of the vehicle's integration spec (known to whoever wires the
+    # car), so the folder declares them, as a real drive.toml would; rtkdr reads them as dr.*_latency_s.
+    vehicle: dict[str, object] = {
+        "track_width_m": p.vehicle.track_width_m, "wheelbase_m": p.vehicle.wheelbase_m,
+        "wheel_latency_s": p.wheels.latency_s, "yaw_rate_latency_s": p.yaw.latency_s, "imu_latency_s": p.imu.latency_s,
+    }
     if p.wheels.form == "ticks":
         vehicle.update(ticks_per_rev=p.vehicle.ticks_per_rev, wheel_circumference_m=p.vehicle.wheel_circumference_m,
                        ticks_wrap=2 ** p.vehicle.tick_counter_bits)
