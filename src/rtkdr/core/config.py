@@ -119,7 +119,7 @@ class MountConfig:
     fixes: tuple[int, ...] = _p((4, 5), "fix codes whose heights are good enough (RTK)")
     step_init_deg: float = _p(0.2, "first controller step")
     step_min_deg: float = _p(0.005, "smallest step")
-    step_max_deg: float = _p(1.0, "largest step")
+    step_max_deg: float = _p(0.2, "largest step (larger steps outrun the slope filter's lag and oscillate)")
     max_deg: float = _p(10.0, "mount-angle limit")
     settled_flips: int = _p(6, "sign reversals after which the mount angle counts as settled")
 
