@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+from rich import box
 from rich.markup import escape
 from rich.table import Table
 
@@ -28,7 +29,7 @@ def register(app: typer.Typer) -> None:
         except ConvertError as exc:
             err_console.print(f"[bold red]error:[/] {escape(str(exc))}", soft_wrap=True)
             raise typer.Exit(2) from None
-        t = Table(title=f"wrote {escape(str(result.out))} ({result.fmt})", title_justify="left")
+        t = Table(title=f"wrote {escape(str(result.out))} ({result.fmt})", title_justify="left", box=box.SIMPLE_HEAD)
         t.add_column("file")
         t.add_column("rows", justify="right")
         for name, rows in result.files:

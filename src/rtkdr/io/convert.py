@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import tomli_w
 
 from rtkdr import __version__
 from rtkdr.core.types import WheelSpeed, WheelSpeeds, WheelTicks
@@ -270,7 +271,7 @@ def _toml_text(drive: Drive, source: Path, fmt: str) -> str:
     body = path.read_text(encoding="utf-8") if path.exists() else ""
     if "name" not in drive.config:
         # the drive's name came from its folder name; keep it, as the output folder has another name
-        header += f'name = "{drive.name}"\n'
+        header += tomli_w.dumps({"name": drive.name})
     return header + body
 
 
