@@ -33,7 +33,13 @@ def register(app: typer.Typer) -> None:
         t.add_column("file")
         t.add_column("rows", justify="right")
         for name, rows in result.files:
-            t.add_row(escape(name), str(rows) if name.endswith(f".{result.fmt}") else "copied" if name != "drive.toml" else "copied + note")
+            if name.endswith(f".{result.fmt}"):
+                what = str(rows)
+            elif name == "drive.toml":
+                what = "copied + note" if (result.source / "drive.toml").exists() else "written (name + note)"
+            else:
+                what = "copied"
+            t.add_row(escape(name), what)
         console.print(t)
         for d in result.dropped:
             console.print(f"[yellow]not written:[/] {d.table}: {d.count} x {escape(d.reason)}")

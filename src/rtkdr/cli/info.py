@@ -23,15 +23,8 @@ def _short_end(start: str, end: str) -> str:
     return end.split("T", 1)[1] if start[:10] == end[:10] and "T" in end else end
 
 
-def print_inventory(inv) -> None:
-    """The inventory as rich tables (what a user reads before running a drive)."""
-    from rtkdr.io.inventory import RAW_SUMMARY_SOURCE, STREAMS
-
-    console.print(f"[bold]{escape(inv.name)}[/]  ({escape(inv.folder)})")
-    if inv.description:
-        console.print(f"[dim]{escape(inv.description)}[/]")
-    if not inv.streams:
-        console.print("[yellow]no streams: no table or raw log with records[/]")
+def _print_streams(inv) -> None:
+    from rtkdr.io.inventory import STREAMS
 
     # one UTC date for the whole drive (the usual case): it goes in the title, the columns keep the time of day
     dates = {x[:10] for st in inv.streams for x in (st.start_utc, st.end_utc)}
@@ -57,6 +50,19 @@ def print_inventory(inv) -> None:
     if any(s.recorded_order for s in inv.streams):
         t.caption = "* from raw logs: order counts as recorded (before sorting, de-duplication)"
     console.print(t)
+
+
+def print_inventory(inv) -> None:
+    """The inventory as rich tables (what a user reads before running a drive)."""
+    from rtkdr.io.inventory import RAW_SUMMARY_SOURCE
+
+    console.print(f"[bold]{escape(inv.name)}[/]  ({escape(inv.folder)})")
+    if inv.description:
+        console.print(f"[dim]{escape(inv.description)}[/]")
+    if not inv.streams:
+        console.print("[yellow]no streams: no table or raw log with records[/]")
+    else:
+        _print_streams(inv)
 
     q = inv.gnss_quality
     if q is not None:
