@@ -168,14 +168,16 @@ class FusionConfig:
     converged_m: float = _p(0.05, "remaining correction below which the mode is gnss, not blend")
     gate_sigma: float = _p(4.0, "innovation gate: |GNSS - output| <= gate_sigma * sqrt(std^2 + h_std^2) + margin")
     gate_margin_m: float = _p(0.3, "innovation gate margin")
-    gate_reset_s: float = _p(10.0, "trusted fixes gated this long in a row open the gate (recovery if h_std was too small)")
+    latch_sigma: float = _p(3.0, "after a validation failure: |GNSS - output| <= latch_sigma * h_std + margin (receiver std ignored)")
+    gate_reset_s: float = _p(60.0, "trusted fixes gated this long in a row open the gate (recovery if h_std was too small)")
 
 
 @dataclass(frozen=True)
 class ErrorConfig:
     """3.5.3: the DR error estimate."""
 
-    distance_error_frac: float = _p(0.003, "position error growth per metre driven (scale residual)")
+    distance_error_frac: float = _p(0.003, "position error growth per metre driven while the wheel scale is not yet settled")
+    calibrated_distance_error_frac: float = _p(0.0007, "... once the wheel-scale controller has settled")
     heading_drift_dps: float = _p(0.01, "heading error growth: expected residual yaw-rate offset error")
     initial_heading_std_deg: float = _p(2.0, "heading std right after initialisation")
     min_heading_std_deg: float = _p(0.05, "heading std floor after a GPS heading update")

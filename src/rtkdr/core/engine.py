@@ -197,6 +197,7 @@ class Engine:
         self._mount_base: _Epoch | None = None
         self._scale_base: _Epoch | None = None
         self._gated_since = math.inf
+        self._latched = False  # a validation failure happened: GNSS must return to DR before it is applied
         self._reason = Reason.NO_HEADING
         self.rejections: Counter[str] = Counter()  # counted per reason: samples ignored, fixes not applied
         self._dispatch = {
@@ -373,7 +374,8 @@ class Engine:
                 self._heading_std += offset_err * dt
             if not yaw_fresh:  # turning unobserved: the heading may be off by up to this rate
                 self._heading_std += self._stale_yaw_rps * dt
-            self._h_std = grow_h_std_m(self._h_std, dist_2d, self._heading_std, p.error.distance_error_frac)
+            frac = p.error.calibrated_distance_error_frac if self._scale.settled(p.scale.settled_flips) else p.error.distance_error_frac
+            self._h_std = grow_h_std_m(self._h_std, dist_2d, self._heading_std, frac)
         self._process_pending()
         return self.state()
 
@@ -490,6 +492,10 @@ class Engine:
         self._errors.append(err)
         self._thresholds.append(thr)
         self._trusted = len(self._errors) == vp.consecutive_epochs and all(e < t for e, t in zip(self._errors, self._thresholds))
+        if self._init and err > thr:
+            # GNSS jumped or ramped away from DR: even once it is self-consistent again it must come back to
+            # where DR says the car is (a multipath plateau is consistent with itself, not with DR)
+            self._latched = True
 
     def _try_initialise(self, ep: _Epoch, heading_epoch: _Epoch | None) -> None:
         """Initialisation: a GNSS position and a GPS heading (needs motion).
@@ -612,8 +618,11 @@ class Engine:
             self._consistent = 0
             return
         resid = wrap_pi(h.gps_yaw - (prev.gps_yaw + (h.odo.yaw_rad - prev.odo.yaw_rad)))
-        self._heading_resid.append(resid)
-        self._consistent = self._consistent + 1 if abs(resid) < self._hdg_consistency else 0
+        if abs(resid) < self._hdg_consistency:
+            self._consistent += 1
+            self._heading_resid.append(resid)  # the spread of the headings that are blended, not of rejected ones
+        else:
+            self._consistent = 0
         if not (self._trusted and self._consistent >= fp.heading_consistent_epochs and h.fix in self._hdg_fixes):
             return
         yaw_gps_now = h.gps_yaw + (self._odo_yaw - h.odo.yaw_rad)
@@ -646,7 +655,11 @@ class Engine:
         innov_e = ep.east_m - (self._e - de)
         innov_n = ep.north_m - (self._n - dn)
         innov = math.hypot(innov_e, innov_n)
-        gate = fp.gate_sigma * math.hypot(ep.std_m, self._h_std) + fp.gate_margin_m
+        if self._latched:
+            # the receiver's std is not believed after a detected jump: only DR's own error bound counts
+            gate = fp.latch_sigma * self._h_std + fp.gate_margin_m
+        else:
+            gate = fp.gate_sigma * math.hypot(ep.std_m, self._h_std) + fp.gate_margin_m
         if innov > gate:
             if self._gated_since == math.inf:
                 self._gated_since = self._t
@@ -654,6 +667,7 @@ class Engine:
                 self._reject(Reason.GATE)
                 return
         self._gated_since = math.inf
+        self._latched = False
         self._corr_e, self._corr_n = innov_e, innov_n
         self._corr_speed = correction_speed_mps(innov, fp.blend_time_s, fp.min_correction_mps, fp.max_correction_mps)
         self._h_std = ep.std_m  # 3.5.3: replaced by the receiver's std
