@@ -646,6 +646,8 @@ class Engine:
             self._reject(Reason.STANDSTILL)
             return
         if not self._trusted:
+            # the gate's reset counts only an unbroken run of trusted fixes (a multipath plateau ends in a ramp)
+            self._gated_since = math.inf
             self._reject(Reason.NOT_TRUSTED)
             return
         if ep.std_m > self._h_std:
