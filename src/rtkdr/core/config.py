@@ -82,6 +82,7 @@ class ValidationConfig:
     fit_points: int = _p(5, "GNSS fixes in the heading curve fit (tangent at the middle one)")
     min_speed_mps: float = _p(2.0, "fitted speed below which no GPS heading is formed")
     min_baseline_m: float = _p(1.0, "fitted span of the fixes below which no GPS heading is formed")
+    max_heading_noise_deg: float = _p(1.0, "no GPS heading when sqrt(2) x receiver std / fitted span exceeds this (only with a reported std)")
     lookback_s: float = _p(1.0, "interval DR is replayed from the newest epoch at least this old")
     max_error_m: float = _p(0.5, "interval-DR vs GNSS error below which an epoch agrees")
     error_per_m: float = _p(0.01, "allowed error growth per metre of replayed distance")

@@ -90,7 +90,7 @@ class Reason:
 class _Epoch:
     """One GNSS epoch in the interval-DR ring buffer (3.2, 3.3)."""
 
-    __slots__ = ("t_s", "east_m", "north_m", "up_m", "fix", "std_m", "odo", "reverse", "inc", "gps_yaw", "gps_speed", "usable_heading", "dr_yaw")
+    __slots__ = ("t_s", "east_m", "north_m", "up_m", "fix", "std_m", "odo", "reverse", "inc", "gps_yaw", "gps_speed", "usable_heading", "dr_yaw", "reported_std")
 
     def __init__(self, t_s, east_m, north_m, up_m, fix, std_m, odo: OdoPose, reverse: bool):
         self.t_s = t_s
@@ -105,6 +105,7 @@ class _Epoch:
         self.gps_yaw = NAN  # vehicle grid yaw from the 5-point fit centred here
         self.gps_speed = NAN  # fitted horizontal speed [m/s]
         self.dr_yaw = NAN  # fused heading at a standstill epoch (validation base only)
+        self.reported_std = False  # std_m came from the receiver (not a per-fix default)
         self.usable_heading = False
 
 
@@ -128,6 +129,7 @@ class Engine:
         self._hdg_fixes = frozenset(p.gnss.heading_fixes)
         self._mount_fixes = frozenset(p.mount.fixes)
         self._hdg_consistency = deg(p.fusion.heading_consistency_deg)
+        self._max_heading_noise = deg(p.validation.max_heading_noise_deg)
         self._heading_drift_rps = deg(p.error.heading_drift_dps)
         self._stale_yaw_rps = deg(p.error.stale_yaw_heading_dps)
         self._min_heading_std = deg(p.error.min_heading_std_deg)
@@ -407,6 +409,7 @@ class Engine:
             east -= c * lx - s * ly
             north -= s * lx + c * ly
         ep = _Epoch(t_fix, east, north, g.up_m, int(g.fix), std, odo, self._reverse)
+        ep.reported_std = math.isfinite(g.h_std_m)
         epochs = self._epochs
         if epochs:
             prev = epochs[-1]
@@ -453,6 +456,9 @@ class Engine:
         fit = fit_heading([e.t_s for e in window], [e.east_m for e in window], [e.north_m for e in window])
         mid = window[n // 2]
         if not (fit.speed_mps >= vp.min_speed_mps and fit.span_m >= vp.min_baseline_m and math.isfinite(fit.course_rad)):
+            return None
+        # a receiver that reports its std tells how noisy the heading is: ~ sqrt(2) std / span [rad]
+        if mid.reported_std and math.sqrt(2.0) * mid.std_m / fit.span_m > self._max_heading_noise:
             return None
         # the course is the direction of travel; the vehicle's nose points the other way in reverse
         mid.gps_yaw = wrap_pi(fit.course_rad + (math.pi if mid.reverse else 0.0))
