@@ -56,7 +56,8 @@ def test_standstill_ten_minutes_no_drift_and_offset_learned_at_rest():
 def test_reverse_does_not_turn_the_heading(flag):
     """Forward 40 s, then 25 s backwards at 3 m/s with a gentle turn: heading stays the nose direction."""
     truth = make_truth(70.0, lambda t: 10.0 if t < 40 else (0.0 if t < 45 else -3.0), lambda t: 0.0 if t < 45 else 0.02)
-    steps = run(Engine(Params()), sensor_samples(truth, gnss_noise_m=0.01, reverse_flag=flag, seed=13))
+    # RTK fixed, 1 cm: at 3 m/s the 5-point heading is then precise enough (sqrt(2) x 1 cm / 1.2 m = 0.7 deg)
+    steps = run(Engine(Params()), sensor_samples(truth, gnss_noise_m=0.01, gnss_std_m=0.01, reverse_flag=flag, seed=13))
     back = [s for s in steps if s.t_s > truth.t_s[0] + 47]
     assert all(s.reverse for s in back)
     yaw_true = np.interp([s.t_s for s in back], truth.t_s, truth.yaw_rad)
@@ -146,8 +147,13 @@ def test_rejected_gnss_says_why():
     truth = make_truth(40.0, lambda t: 15.0, lambda t: 0.0)
     samples = sensor_samples(truth, seed=19)
     samples = [s._replace(fix=1, h_std_m=3.0) if isinstance(s, GnssPosition) and s.t_s > truth.t_s[0] + 30 else s for s in samples]
-    eng = Engine(Params())
+    # isolate the std rule: keep the noisy receiver's headings (their own noise check would otherwise stop trust)
+    eng = Engine(Params().with_overrides({"validation.max_heading_noise_deg": 90.0}))
     steps = run(eng, samples)
     assert steps[-1].gnss_reject_reason == "receiver std above DR error"
     assert eng.rejections["receiver std above DR error"] > 50
     assert Calibration().learned is False
+    # with the noise check on, such a receiver gives no headings and trust lapses: said so too
+    eng2 = Engine(Params())
+    steps2 = run(eng2, samples)
+    assert steps2[-1].gnss_reject_reason == "validation: interval DR disagrees"
