@@ -165,7 +165,6 @@ class FusionConfig:
     blend_time_s: float = _p(0.5, "a position correction converges linearly in about this time")
     min_correction_mps: float = _p(0.05, "slowest convergence speed")
     max_correction_mps: float = _p(2.0, "fastest convergence speed: bounds every output step")
-    pre_init_max_move_m: float = _p(0.3, "before a heading exists, the last fix is output while the car moved less than this")
     converged_m: float = _p(0.05, "remaining correction below which the mode is gnss, not blend")
     gate_sigma: float = _p(4.0, "innovation gate: |GNSS - output| <= gate_sigma * sqrt(std^2 + h_std^2) + margin")
     gate_margin_m: float = _p(0.3, "innovation gate margin")

@@ -59,6 +59,8 @@ from rtkdr.core.validation import fit_heading, interval_dr_error_m
 NAN = math.nan
 MAX_SENSOR_RATE_HZ = 200.0  # sizes the pose history ring: history_s x this many poses
 MAX_PENDING_FIXES = 32  # fixes waiting for the speed sensor to pass their time
+PRE_INIT_MIN_CHORD_M = 0.05  # fixes closer than this give no course before initialisation
+PRE_INIT_MAX_HELD_M = 0.3  # before any course, the first fix is shown while the car moved less than this
 STILL_DISTANCE_M = 0.01  # driven less than this since an epoch: it validates without a heading
 WARM_START_STEPS = 4  # a carried-over calibration restarts with this many minimum steps
 
@@ -177,6 +179,7 @@ class Engine:
         # --- fused output ---
         self._init = False
         self._pre_fix: _Epoch | None = None  # before initialisation: the last usable fix
+        self._pre_course = NAN  # ... and the direction from the one before it
         self._e = self._n = self._yaw = NAN
         self._h_std = NAN
         self._heading_std = deg(p.error.initial_heading_std_deg)
@@ -507,12 +510,14 @@ class Engine:
         """Initialisation: a GNSS position and a GPS heading (needs motion).
 
         Until the heading is known the output position is the last usable fix
-        (mode still ``init``, no heading) while the car has moved less than
-        ``fusion.pre_init_max_move_m`` since it, its error the receiver's std plus
-        that distance: a parked car has a position from its first fix.
+        (mode still ``init``, no heading), carried forward by the distance driven
+        since along the course of the last two fixes; its error the receiver's
+        std plus that distance. A parked car has a position from its first fix.
         """
         if ep.fix in self._pos_fixes:
-            self._pre_fix = ep
+            prev, self._pre_fix = self._pre_fix, ep
+            if prev is not None and math.hypot(ep.east_m - prev.east_m, ep.north_m - prev.north_m) > PRE_INIT_MIN_CHORD_M:
+                self._pre_course = math.atan2(ep.north_m - prev.north_m, ep.east_m - prev.east_m)
         if heading_epoch is None or ep.fix not in self._pos_fixes:
             self._reject(Reason.NO_HEADING)
             return
@@ -702,9 +707,14 @@ class Engine:
             e = n = yaw = h_std = NAN
             pre = self._pre_fix
             moved = self._dist - pre.odo.dist_m if pre is not None else math.inf
-            # without a heading the fix cannot be carried forward: shown only while the car has hardly moved
-            if moved <= self.params.fusion.pre_init_max_move_m and t - pre.t_s <= self.params.gnss.timeout_s:
+            course = self._pre_course
+            # carried forward along the course of the last two fixes (no heading yet); with no course yet,
+            # shown only while the car has hardly moved (a held position would jump when the next fix comes)
+            if (math.isfinite(course) or moved <= PRE_INIT_MAX_HELD_M) and t - pre.t_s <= self.params.gnss.timeout_s:
                 e, n = pre.east_m, pre.north_m
+                if moved > 0.0 and math.isfinite(course):
+                    e += moved * math.cos(course)
+                    n += moved * math.sin(course)
                 h_std = pre.std_m + moved
         else:
             e, n, yaw = self._e, self._n, wrap_pi(self._yaw)
