@@ -403,3 +403,11 @@ def read_nmea(stream: IO[bytes], *, name: str, report: ReadReport, context: Read
     yield from asm.finish()
     if asm.context_date_used:
         report.note(f"{name}: date from ReaderContext.date (no RMC/ZDA date before the first epoch)")
+
+
+# Public for incremental parsing (rtkdr.live.stream_nmea feeds a live byte stream
+# sentence by sentence through the same scanning and epoch assembly as read_nmea).
+SENTENCE_RE = _SENTENCE_RE
+TRUNCATED_RE = _TRUNCATED_RE
+PARSE_ERRORS = _PARSE_ERRORS
+NmeaAssembler = _NmeaAssembler

@@ -399,3 +399,8 @@ def read_ubx(stream: IO[bytes], *, name: str, report: ReadReport,
         elif key == ESF_MEAS:
             yield from st.esf(payload, where)
     yield from st.finish()
+
+
+# Public for incremental parsing (rtkdr.live.stream_nmea frames a live byte stream
+# itself and hands NAV/ESF frames to the same epoch state as read_ubx).
+UbxState = _UbxState

@@ -1,0 +1,462 @@
+"""The real-time loop: sources -> one bounded queue -> the estimator thread -> outputs.
+
+Threads: one per source (GNSS, CAN) and the NMEA server's accept thread
+produce; the *estimator thread* alone touches the :class:`~rtkdr.core.Engine`
+(single-threaded by design), the CAN decoder, the outputs and the recorder.
+
+Order and time. Items are processed in arrival order; the engine works on
+*sample* times (receiver UTC for fixes, bus timestamps for CAN). Inputs that
+arrive late or out of order are handled, never fatal:
+
+* a speed sample not newer than the last step is dropped and counted
+  ("wheel: not newer than the last step");
+* a GNSS fix is queued by the engine until the speed sensor has passed its
+  time of validity (normal: a receiver delivers a fix 20-100 ms after its time);
+  one that arrives after a later speed step is processed at the next step and
+  counted in ``events`` (a replay of the record processes it one step earlier);
+* a fix older than the engine's pose history is refused by the engine and
+  counted (``engine: fix older than the pose history``);
+* a yaw-rate/IMU sample is used as it comes (the engine keeps the latest).
+
+So a session whose inputs arrive in time order -- a replay feeder that
+delivers in time order, as the tests do -- gives exactly ``run_drive``'s
+samples in ``run_drive``'s order, hence the same track.
+
+Queue. Bounded (``queue_max``): when full, the oldest CAN frame is dropped
+first (a newer one carries the same signals), a GNSS fix only if there is no
+frame to drop; every drop is counted. CAN frames of ids the ``[can]`` map
+does not use are dropped before the queue, in the CAN thread (counted as
+``ignored``), so a flood of them never evicts a frame rtkdr needs.
+
+Health. Every ``HEALTH_PERIOD_S`` the estimator thread derives each source's
+state (connected / reconnecting / silent after ``silence_timeout_s`` / flood
+above ``flood_fps`` / ended) and the fault tags of :class:`LiveStatus`.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+import threading
+import time
+from collections import Counter, deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from rtkdr.core import Calibration, Engine, Params
+from rtkdr.core.types import GnssFix, GnssPosition, Imu, StepOutput, WheelSpeed, WheelSpeeds, WheelTicks, YawRate
+from rtkdr.io.errors import ReadReport
+from rtkdr.io.projection import Plane, crs_for_drive
+from rtkdr.io.readers.can import CanDecoder
+from rtkdr.io.readers.canmap import CanMap
+from rtkdr.io.readers.context import ReaderContext
+from rtkdr.live.clock import Clock, Pacer, RealClock
+from rtkdr.live.outputs import CanOutput, NmeaServer, OutputFix, nmea_sentences
+from rtkdr.live.record import Recorder
+from rtkdr.live.sources import CanFrame, CanSource, GnssSource, SourceTiming
+from rtkdr.live.status import LiveStatus, SourceState, SourceStatus
+
+HEALTH_PERIOD_S = 0.05  # wall time between health checks of the estimator thread
+QUEUE_POLL_S = 0.02
+LATENCY_WINDOW = 4096  # recent steps kept for the status' latency percentiles
+SPEED_TYPES = (WheelSpeed, WheelSpeeds, WheelTicks)
+
+
+@dataclass(frozen=True)
+class LiveConfig:
+    """Everything a live session needs (the CLI builds it; tests build it directly).
+
+    gnss_url / can_url: see :mod:`rtkdr.live.sources` (None: not configured).
+    can_map: the drive.toml ``[can]`` map (DBC path inside); needed for a CAN bus or log.
+    can_bus_name: the ``[can]`` channel the live bus stands for (default: the map's ``channel``).
+    origin_deg: (lat, lon) centre of the TM plane; None: the first fix.
+    speed: file sources' pace (1 = real time, N = N times faster, 0 = as fast as possible).
+    silence_timeout_s: a source with nothing for this long is ``silent``.
+    flood_fps: CAN frames per second above which the bus is ``flood``.
+    queue_max: input queue bound (items).
+    reconnect_min_s / reconnect_max_s: reconnect backoff, doubling from min to max.
+    epoch_idle_s: a GNSS byte gap this long closes the open epoch.
+    nmea_every: NMEA sentences every N steps (1 = every step).
+    date: UTC date for NMEA without RMC/ZDA (default: the host's UTC date at start).
+    """
+
+    gnss_url: str | None = None
+    can_url: str | None = None
+    can_map: CanMap | None = None
+    params: Params = field(default_factory=Params)
+    calibration: Calibration | None = None
+    calib_file: Path | None = None
+    origin_deg: tuple[float, float] | None = None
+    can_out: str | None = None
+    nmea_out: str | None = None
+    record_dir: Path | None = None
+    can_bus_name: str | None = None
+    speed: float = 1.0
+    silence_timeout_s: float = 0.5
+    flood_fps: float = 5000.0
+    queue_max: int = 4096
+    reconnect_min_s: float = 0.05
+    reconnect_max_s: float = 2.0
+    epoch_idle_s: float = 0.03
+    nmea_every: int = 1
+    date: dt.date | None = None
+
+
+class InputQueue:
+    """Bounded FIFO shared by the sources; drops the oldest CAN frame first when full (counted)."""
+
+    def __init__(self, maxlen: int, drops: Counter, lock: threading.Lock):
+        self.maxlen = maxlen
+        self._q: deque = deque()
+        self._cond = threading.Condition()
+        self._drops = drops
+        self._drops_lock = lock
+
+    def put(self, item: tuple) -> None:
+        with self._cond:
+            if len(self._q) >= self.maxlen:
+                self._evict()
+            self._q.append(item)
+            self._cond.notify()
+
+    def _evict(self) -> None:
+        for i, it in enumerate(self._q):
+            if it[0] == "frame":
+                del self._q[i]
+                reason = "queue full: oldest CAN frame dropped"
+                break
+        else:
+            self._q.popleft()
+            reason = "queue full: oldest input dropped (no CAN frame to drop)"
+        with self._drops_lock:
+            self._drops[reason] += 1
+
+    def get(self, timeout: float) -> tuple | None:
+        with self._cond:
+            if not self._q:
+                self._cond.wait(timeout)
+            return self._q.popleft() if self._q else None
+
+    def __len__(self) -> int:
+        return len(self._q)
+
+
+class _NotConfigured:
+    """Stands in for a source that was not given (its status says so)."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def snapshot(self, *_: Any, **__: Any) -> SourceStatus:
+        return SourceStatus(self.name, "", SourceState.NOT_CONFIGURED)
+
+
+class LiveLoop:
+    """A live session. ``start()``, then ``status()`` at any time, ``stop()`` to end (flushes the record)."""
+
+    def __init__(self, cfg: LiveConfig, clock: Clock | None = None,
+                 on_output: Callable[[StepOutput, OutputFix], None] | None = None):
+        self.cfg = cfg
+        self.clock = clock or RealClock()
+        self.on_output = on_output
+        self._stop = threading.Event()
+        self._drops: Counter = Counter()
+        self._events: Counter = Counter()
+        self._lock = threading.Lock()  # guards drops/events/snapshot fields read by status()
+        self.queue = InputQueue(cfg.queue_max, self._drops, self._lock)
+        self.engine = Engine(cfg.params, cfg.calibration)
+        self.calibration_start = self.engine.calibration()
+        self.plane: Plane | None = None
+        self._plane_srs: str | None = None
+        self.steps = 0
+        self.outputs = 0
+        self._last_step_t = -math.inf
+        self._last_fix: GnssFix | None = None
+        self._latency_s: deque[float] = deque(maxlen=LATENCY_WINDOW)
+        self.latencies_s: list[float] | None = None  # all of them, when a benchmark asks (enable_latency_log)
+        self._state = self.engine.state()
+        self._error = ""
+        self._health_t = 0.0
+        self._gnss_state = SourceState.NOT_CONFIGURED
+        self._can_state = SourceState.NOT_CONFIGURED
+        self._faults: tuple[str, ...] = ()
+        self._engine_rej: dict[str, int] = {}
+        self._progress = threading.Condition()
+        # --- decoding ---
+        self.decoder: CanDecoder | None = None
+        self.decode_report = ReadReport("can decode")
+        if cfg.can_map is not None:
+            self.decoder = CanDecoder(cfg.can_map, self.decode_report)
+        self._bus_name = cfg.can_bus_name or (cfg.can_map.channel if cfg.can_map is not None else None)
+        # --- sources ---
+        timing = SourceTiming(cfg.reconnect_min_s, cfg.reconnect_max_s, cfg.epoch_idle_s)
+        pacer = Pacer(self.clock, cfg.speed)
+        date = cfg.date or dt.datetime.now(dt.timezone.utc).date()
+        ctx = ReaderContext(date=date, can_map=cfg.can_map)
+        self.gnss_source: GnssSource | None = None
+        self.can_source: CanSource | None = None
+        if cfg.gnss_url:
+            self.gnss_source = GnssSource(cfg.gnss_url, self._put_gnss, self.clock, timing, ctx, pacer)
+        if cfg.can_url:
+            if self.decoder is None:
+                raise ValueError("a CAN source needs the [can] map (--drive-config drive.toml with a [can] table)")
+            self.can_source = CanSource(cfg.can_url, self._put_can, self.clock, timing, self.decoder.ids, ctx, pacer)
+        # --- outputs (opened in start) ---
+        self.can_out: CanOutput | None = None
+        self.nmea: NmeaServer | None = None
+        self.recorder: Recorder | None = None
+        self._thread = threading.Thread(target=self._run, name="rtkdr-live-estimator", daemon=False)
+        self._started = False
+        self._stopped = False
+        self.busy = False  # the estimator thread is processing an item it took off the queue
+
+    # ------------------------------------------------------------------ lifecycle
+    def start(self) -> "LiveLoop":
+        cfg = self.cfg
+        try:
+            if cfg.can_out:
+                self.can_out = CanOutput(cfg.can_out)
+            if cfg.nmea_out:
+                self.nmea = NmeaServer(cfg.nmea_out)
+            if cfg.record_dir is not None:
+                self.recorder = Recorder(cfg.record_dir, cfg.params, cfg.calib_file)
+        except BaseException:
+            self._close_outputs()
+            raise
+        if cfg.origin_deg is not None:
+            self._make_plane(*cfg.origin_deg)
+        self._started = True
+        self._thread.start()
+        for s in (self.gnss_source, self.can_source):
+            if s is not None:
+                s.start()
+        return self
+
+    def stop(self, timeout_s: float = 10.0) -> LiveStatus:
+        """Stop the sources, drain what they queued, close outputs, flush the record; the final status."""
+        if self._stopped:
+            return self.status()
+        self._stopped = True
+        for s in (self.gnss_source, self.can_source):
+            if s is not None:
+                s.stop()
+        for s in (self.gnss_source, self.can_source):
+            if s is not None and s.is_alive():
+                s.join(timeout_s)
+        self._stop.set()
+        if self._started:
+            self._thread.join(timeout_s)
+        self._close_outputs()
+        return self.status()
+
+    def _close_outputs(self) -> None:
+        if self.recorder is not None:
+            self.recorder.close(self._plane_srs, self._notes())
+        if self.nmea is not None:
+            self.nmea.close()
+        if self.can_out is not None:
+            self.can_out.close()
+
+    def __enter__(self) -> "LiveLoop":
+        return self.start()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.stop()
+
+    @property
+    def running(self) -> bool:
+        return self._thread.is_alive()
+
+    def calibration(self) -> Calibration:
+        """The calibration learned so far (read it after stop(): the engine is then idle)."""
+        return self.engine.calibration()
+
+    def enable_latency_log(self) -> None:
+        """Keep every step's latency (benchmarks); the status keeps only the recent ones."""
+        self.latencies_s = []
+
+    # ------------------------------------------------------------------ producers (source threads)
+    def _put_gnss(self, rec: Any, t_rx: float) -> None:
+        self.queue.put(("gnss" if isinstance(rec, GnssFix) else "sample", t_rx, rec))
+
+    def _put_can(self, item: Any, t_rx: float) -> None:
+        self.queue.put(("frame" if isinstance(item, CanFrame) else "sample", t_rx, item))
+
+    # ------------------------------------------------------------------ estimator thread
+    def _run(self) -> None:
+        q = self.queue
+        try:
+            while True:
+                item = q.get(QUEUE_POLL_S)
+                if item is not None:
+                    self.busy = True
+                    self._process(item)
+                    self.busy = False
+                    with self._progress:
+                        self._progress.notify_all()
+                now = time.monotonic()
+                if item is None or now - self._health_t >= HEALTH_PERIOD_S:
+                    self._health_t = now
+                    self._health()
+                if item is None and self._stop.is_set():
+                    break  # the sources have stopped and the queue is drained
+        except Exception as exc:  # noqa: BLE001 - the loop must report, not vanish
+            # a bug, not an input problem (those are counted where they happen): keep it visible in the status
+            with self._lock:
+                self._error = f"{type(exc).__name__}: {exc}"
+            raise
+        finally:
+            self._health()
+
+    def _process(self, item: tuple) -> None:
+        kind, t_rx, payload = item
+        if kind == "frame":
+            dec = self.decoder
+            assert dec is not None
+            f: CanFrame = payload
+            for rec in dec.decode(f.t_s, f.frame_id, f.is_extended, self._bus_name, f.data, "live frame"):
+                self._sample(rec, t_rx)
+        elif kind == "gnss":
+            self._gnss(payload)
+        else:
+            self._sample(payload, t_rx)
+
+    def _make_plane(self, lat0: float, lon0: float) -> None:
+        crs = crs_for_drive(self.cfg.params.projection.crs, lat0, lon0)
+        self.plane = Plane.from_crs(crs)
+        self._plane_srs = crs.srs
+
+    def _gnss(self, g: GnssFix) -> None:
+        if self.plane is None:
+            self._make_plane(g.lat_deg, g.lon_deg)
+        assert self.plane is not None
+        e, n = self.plane.to_grid(np.array([g.lat_deg]), np.array([g.lon_deg]))
+        if g.t_s < self._last_step_t:
+            with self._lock:
+                self._events["gnss fix after a later speed step (processed at the next step)"] += 1
+        self._last_fix = g
+        self.engine.add_gnss(GnssPosition(g.t_s, float(e[0]), float(n[0]), g.height_m, g.fix, g.h_std_m))
+        if self.recorder is not None:
+            self.recorder.gnss(g)
+
+    def _sample(self, s: Any, t_rx: float) -> None:
+        is_speed = isinstance(s, SPEED_TYPES)
+        if is_speed and not s.t_s > self._last_step_t:
+            with self._lock:
+                self._drops["wheel: not newer than the last step"] += 1
+            return
+        if self.recorder is not None:
+            self.recorder.sample(s)
+        out = self.engine.add(s)
+        if out is None:
+            return
+        self._last_step_t = out.t_s
+        self.steps += 1
+        self._emit(out, t_rx)
+
+    def _emit(self, out: StepOutput, t_rx: float) -> None:
+        plane = self.plane
+        if plane is not None and math.isfinite(out.east_m):
+            lat_a, lon_a = plane.to_geodetic(np.array([out.east_m]), np.array([out.north_m]))
+            lat, lon = float(lat_a[0]), float(lon_a[0])
+            heading = float(plane.true_heading_deg(np.array([out.yaw_rad]), lat_a, lon_a)[0])
+        else:
+            lat = lon = heading = math.nan
+        g = self._last_fix
+        o = OutputFix(
+            out.t_s, lat, lon, heading, out.speed_mps, out.h_std_m, math.degrees(out.heading_std_rad), out.mode,
+            out.status, out.reverse, out.standstill, out.gnss_trusted,
+            int(g.fix) if g is not None else 0, g.height_m if g is not None else math.nan,
+            g.num_sv if g is not None else math.nan, g.hdop if g is not None else math.nan,
+            self._gnss_state, self._can_state, sum(self._drops.values()),
+        )
+        if self.can_out is not None:
+            self.can_out.send(o)
+        if self.nmea is not None and self.steps % self.cfg.nmea_every == 0:
+            self.nmea.broadcast(nmea_sentences(o))
+        lat_s = time.perf_counter() - t_rx
+        with self._lock:
+            self._latency_s.append(lat_s)
+        if self.latencies_s is not None:
+            self.latencies_s.append(lat_s)
+        if self.recorder is not None:
+            self.recorder.step(out, lat, lon, heading)
+        self.outputs += 1
+        self._state = out
+        if self.on_output is not None:
+            self.on_output(out, o)
+
+    def _health(self) -> None:
+        g = self._snap_gnss()
+        c = self._snap_can()
+        faults = []
+        for name, st in (("gnss", g), ("can", c)):
+            if st.state in (SourceState.RECONNECTING, SourceState.SILENT, SourceState.FLOOD):
+                faults.append(f"{name}-{st.state.value}")
+        if self.can_out is not None and self.can_out.errors:
+            faults.append("can-out-errors")
+        with self._lock:
+            self._gnss_state, self._can_state = g.state, c.state
+            self._faults = tuple(faults)
+            self._engine_rej = dict(self.engine.rejections)  # copied here: only this thread mutates it
+        with self._progress:
+            self._progress.notify_all()
+
+    # ------------------------------------------------------------------ status
+    def _snap_gnss(self) -> SourceStatus:
+        src = self.gnss_source or _NotConfigured("gnss")
+        return src.snapshot(self.cfg.silence_timeout_s)
+
+    def _snap_can(self) -> SourceStatus:
+        src = self.can_source or _NotConfigured("can")
+        st = src.snapshot(self.cfg.silence_timeout_s, self.cfg.flood_fps)
+        if self.decode_report.rejected:
+            rej = dict(st.rejected)
+            for k, v in self.decode_report.rejected.items():
+                rej[k] = rej.get(k, 0) + v
+            st = SourceStatus(**{**st.__dict__, "rejected": rej})
+        return st
+
+    def _notes(self) -> list[str]:
+        with self._lock:
+            return [f"{k}: {v}" for k, v in sorted(self._events.items())] + [f"dropped, {k}: {v}" for k, v in sorted(self._drops.items())]
+
+    def status(self) -> LiveStatus:
+        g, c = self._snap_gnss(), self._snap_can()
+        faults = []
+        for name, st in (("gnss", g), ("can", c)):
+            if st.state in (SourceState.RECONNECTING, SourceState.SILENT, SourceState.FLOOD):
+                faults.append(f"{name}-{st.state.value}")
+        with self._lock:
+            lat = sorted(self._latency_s)
+        p50 = lat[len(lat) // 2] * 1e3 if lat else math.nan
+        p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))] * 1e3 if lat else math.nan
+        with self._lock:
+            drops = dict(self._drops)
+            events = dict(self._events)
+            if self.can_out is not None and self.can_out.errors:
+                faults.append("can-out-errors")
+            error = self._error
+            engine_rej = dict(self._engine_rej)
+        st = self._state
+        return LiveStatus(
+            running=self.running, gnss=g, can=c, steps=self.steps, outputs=self.outputs, mode=st.mode,
+            fusion_status=st.status, last_t_s=st.t_s, queue_len=len(self.queue), drops=drops,
+            faults=tuple(faults), events=events, engine_rejections=engine_rej,
+            nmea_clients=self.nmea.n_clients if self.nmea is not None else 0,
+            latency_p50_ms=p50, latency_p99_ms=p99, error=error,
+        )
+
+    def wait_until(self, predicate: Callable[["LiveLoop"], bool], timeout_s: float) -> bool:
+        """Block until ``predicate(loop)`` holds (re-checked after every processed item and health check)."""
+        deadline = time.monotonic() + timeout_s
+        with self._progress:
+            while not predicate(self):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self._progress.wait(min(left, HEALTH_PERIOD_S))
+        return True

@@ -1,0 +1,314 @@
+"""Outputs of ``rtkdr live``: CAN frames (``rtkdr_output.dbc``) and NMEA GGA/RMC/GST on a TCP server.
+
+One :class:`OutputFix` per wheel-speed step is written to both. The CAN set
+is RTKDR_POSITION, RTKDR_MOTION, RTKDR_STATUS in that order, with one rolling
+COUNTER (docs/live.md lists every signal with unit and scale).
+
+NMEA sentences are formatted here rather than with pynmeagps because the
+output runs at the wheel-speed rate (~80 Hz): pynmeagps writes the time with
+10 ms resolution, which would give consecutive steps the same time stamp.
+Here the time has 1 ms, latitude/longitude 7 decimals of minutes (0.2 mm),
+and every sentence parses with pynmeagps (tests check it).
+
+GGA quality from the mode: gnss/blend -> the last fix's quality, dr -> 6
+(dead reckoning), init -> 0 (the engine may already carry a pre-init position
+along the last fixes' course: it is written, with quality 0 and RMC status V). GGA altitude is the last fix's ellipsoidal height
+with geoid separation 0 (rtkdr does not estimate height; a reader adding the
+two gets the ellipsoidal height back). GST: rms = h_std, the std of latitude
+and longitude each h_std / sqrt(2), so hypot(std_lat, std_lon) = h_std (how
+rtkdr's own NMEA reader forms h_std_m).
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import threading
+import time
+from dataclasses import dataclass
+from importlib import resources
+from typing import Any, NamedTuple
+
+from rtkdr.core.types import Fix, Mode, Status
+from rtkdr.live.status import STATE_CODES, SourceState
+
+OUTPUT_DBC = "rtkdr_output.dbc"
+POSITION_ID, MOTION_ID, STATUS_ID = 0x5A0, 0x5A1, 0x5A2
+MODE_CODES = {Mode.INIT: 0, Mode.GNSS: 1, Mode.BLEND: 2, Mode.DR: 3}
+STATUS_CODES = {Status.INITIALISING: 0, Status.CALIBRATING: 1, Status.FUSED: 2, Status.DR_ONLY: 3}
+H_STD_NA_M = 655.35  # RTKDR_MOTION.H_STD raw 0xFFFF: not available
+HEADING_STD_NA_DEG = 327.67
+SECONDS_PER_DAY = 86400.0
+MPS_TO_KNOT = 3600.0 / 1852.0
+NMEA_CLIENT_MAX_BACKLOG_BYTES = 256 * 1024  # a client this far behind is disconnected (counted)
+_RMC_MODE = {Fix.SINGLE: "A", Fix.DGNSS: "D", Fix.PPS: "P", Fix.RTK_FIXED: "R", Fix.RTK_FLOAT: "F",
+             Fix.DEAD_RECKONING: "E", Fix.MANUAL: "M", Fix.SIMULATION: "S"}
+
+
+def output_dbc_path() -> str:
+    """Path of the DBC rtkdr ships for its output (inside the package data)."""
+    return str(resources.files("rtkdr.data").joinpath(OUTPUT_DBC))
+
+
+def load_output_dbc(strict: bool = True) -> Any:
+    import cantools
+
+    return cantools.database.load_file(output_dbc_path(), strict=strict)
+
+
+class OutputFix(NamedTuple):
+    """What one step writes: the StepOutput in edge units plus the session's health."""
+
+    t_s: float
+    lat_deg: float  # nan while mode is init
+    lon_deg: float
+    heading_deg: float  # true compass [0, 360); nan if unknown
+    speed_mps: float
+    h_std_m: float
+    heading_std_deg: float
+    mode: str
+    status: str
+    reverse: bool
+    standstill: bool
+    gnss_trusted: bool
+    last_fix: int  # GGA quality of the last fix received (0 none)
+    last_height_m: float
+    last_num_sv: float
+    last_hdop: float
+    gnss_state: SourceState
+    can_state: SourceState
+    dropped: int
+
+
+def _clamp(v: float, lo: float, hi: float) -> float:
+    return lo if v < lo else hi if v > hi else v
+
+
+# ---------------------------------------------------------------------------- CAN
+class CanOutput:
+    """Encodes each step with the shipped DBC and sends it on a python-can bus (``INTERFACE:CHANNEL``)."""
+
+    def __init__(self, channel_url: str):
+        import can
+
+        interface, sep, channel = channel_url.partition(":")
+        if not sep or not interface or not channel:
+            raise ValueError(f"--can-out {channel_url!r}: expected INTERFACE:CHANNEL, e.g. socketcan:can1 or virtual:out")
+        self.db = load_output_dbc()
+        self._pos = self.db.get_message_by_frame_id(POSITION_ID)
+        self._mot = self.db.get_message_by_frame_id(MOTION_ID)
+        self._sta = self.db.get_message_by_frame_id(STATUS_ID)
+        self.bus = can.Bus(interface=interface, channel=channel)
+        self._can = can
+        self.counter = 0
+        self.sent = 0
+        self.errors = 0
+        self.last_error = ""
+
+    def frames(self, o: OutputFix) -> list[tuple[int, bytes]]:
+        """(frame id, payload) of the three messages of a step (also used by tests)."""
+        valid = math.isfinite(o.lat_deg) and math.isfinite(o.lon_deg)
+        pos = self._pos.encode({
+            "LATITUDE": _clamp(o.lat_deg, -90.0, 90.0) if valid else 0.0,
+            "LONGITUDE": _clamp(o.lon_deg, -180.0, 180.0) if valid else 0.0,
+            "POSITION_VALID": int(valid),
+        })
+        hdg_ok = math.isfinite(o.heading_deg)
+        hdg = round(o.heading_deg, 2) % 360.0 if hdg_ok else 0.0  # 359.996 rounds to 360.00: wrap to 0
+        mot = self._mot.encode({
+            "HEADING": _clamp(hdg, 0.0, 359.99),
+            "SPEED": _clamp(o.speed_mps, -327.68, 327.67) if math.isfinite(o.speed_mps) else 0.0,
+            "H_STD": _clamp(o.h_std_m, 0.0, H_STD_NA_M) if math.isfinite(o.h_std_m) else H_STD_NA_M,
+            "MODE": MODE_CODES.get(o.mode, 0),
+            "STATUS": STATUS_CODES.get(o.status, 0),
+            "HEADING_VALID": int(hdg_ok),
+            "REVERSE": int(o.reverse),
+            "COUNTER": self.counter,
+            "GNSS_FIX": int(_clamp(o.last_fix, 0, 15)),
+        })
+        tod = (o.t_s % SECONDS_PER_DAY) if math.isfinite(o.t_s) else 0.0
+        hs = o.heading_std_deg
+        sta = self._sta.encode({
+            "TIME_OF_DAY": round(tod, 3),
+            "GNSS_STATE": STATE_CODES[o.gnss_state],
+            "CAN_STATE": STATE_CODES[o.can_state],
+            "HEADING_STD": _clamp(hs, 0.0, HEADING_STD_NA_DEG) if math.isfinite(hs) else HEADING_STD_NA_DEG,
+            "DROPPED": o.dropped % 256,
+            "COUNTER": self.counter,
+            "GNSS_TRUSTED": int(o.gnss_trusted),
+            "STANDSTILL": int(o.standstill),
+        })
+        return [(POSITION_ID, pos), (MOTION_ID, mot), (STATUS_ID, sta)]
+
+    def send(self, o: OutputFix) -> None:
+        msgs = self.frames(o)
+        self.counter = (self.counter + 1) % 16
+        for fid, data in msgs:
+            try:
+                self.bus.send(self._can.Message(arbitration_id=fid, data=data, is_extended_id=False), timeout=0.0)
+                self.sent += 1
+            except self._can.CanError as exc:
+                # a full TX queue or a bus-off must not stop the estimator: counted and reported
+                self.errors += 1
+                self.last_error = str(exc)[:200]
+
+    def close(self) -> None:
+        self.bus.shutdown()
+
+
+# ---------------------------------------------------------------------------- NMEA
+def _checksum(body: str) -> str:
+    c = 0
+    for ch in body.encode("ascii"):
+        c ^= ch
+    return f"{c:02X}"
+
+
+def _sentence(body: str) -> bytes:
+    return f"${body}*{_checksum(body)}\r\n".encode("ascii")
+
+
+def _hhmmss(t_s: float) -> tuple[str, str]:
+    """UTC time of day 'hhmmss.sss' and date 'ddmmyy' of unix seconds."""
+    ms_total = int(round(t_s * 1000.0))
+    day, ms = divmod(ms_total, 86_400_000)
+    h, rem = divmod(ms, 3_600_000)
+    m, rem = divmod(rem, 60_000)
+    s, msec = divmod(rem, 1000)
+    d = time.gmtime(day * 86400)
+    return f"{h:02d}{m:02d}{s:02d}.{msec:03d}", f"{d.tm_mday:02d}{d.tm_mon:02d}{d.tm_year % 100:02d}"
+
+
+def _latlon(lat: float, lon: float) -> str:
+    """'ddmm.mmmmmmm,N,dddmm.mmmmmmm,E' (7 decimals of minutes: 0.2 mm)."""
+    out = []
+    for v, width, pos, neg in ((lat, 2, "N", "S"), (lon, 3, "E", "W")):
+        a = abs(v)
+        deg = int(a)
+        minutes = round((a - deg) * 60.0, 7)
+        if minutes >= 60.0:  # rounding carried into the next degree
+            deg, minutes = deg + 1, minutes - 60.0
+        out.append(f"{deg:0{width}d}{minutes:010.7f},{pos if v >= 0 else neg}")
+    return ",".join(out)
+
+
+def _num(v: float, fmt: str) -> str:
+    return format(v, fmt) if math.isfinite(v) else ""
+
+
+def gga_quality(o: OutputFix) -> int:
+    if o.mode in (Mode.GNSS, Mode.BLEND):
+        return o.last_fix
+    if o.mode == Mode.DR:
+        return int(Fix.DEAD_RECKONING)
+    return int(Fix.NONE)
+
+
+def nmea_sentences(o: OutputFix, talker: str = "GN") -> bytes:
+    """GGA + RMC + GST of one step."""
+    hms, dmy = _hhmmss(o.t_s)
+    valid = math.isfinite(o.lat_deg) and math.isfinite(o.lon_deg)
+    q = gga_quality(o) if valid else 0
+    pos = _latlon(o.lat_deg, o.lon_deg) if valid else ",,,"
+    valid_rmc = valid and o.mode != Mode.INIT  # a pre-init position is carried along, not yet fused: RMC says V
+    sv = f"{int(o.last_num_sv):02d}" if math.isfinite(o.last_num_sv) else ""
+    gga = (f"{talker}GGA,{hms},{pos},{q},{sv},{_num(o.last_hdop, '.1f')},"
+           f"{_num(o.last_height_m, '.3f') if valid else ''},M,{'0.000' if valid else ''},M,,")
+    # course over ground: the heading, turned round while reversing
+    cog = (o.heading_deg + (180.0 if o.reverse else 0.0)) % 360.0 if math.isfinite(o.heading_deg) else math.nan
+    mode = _RMC_MODE.get(q, "N") if valid_rmc else "N"
+    rmc = (f"{talker}RMC,{hms},{'A' if valid_rmc else 'V'},{pos},{_num(abs(o.speed_mps) * MPS_TO_KNOT, '.3f')},"
+           f"{_num(cog, '.2f')},{dmy},,,{mode},{'S' if valid_rmc else 'V'}")
+    h = o.h_std_m if valid else math.nan
+    axis = h / math.sqrt(2.0) if math.isfinite(h) else math.nan
+    gst = f"{talker}GST,{hms},{_num(h, '.3f')},{_num(axis, '.3f')},{_num(axis, '.3f')},0.0,{_num(axis, '.4f')},{_num(axis, '.4f')},"
+    return _sentence(gga) + _sentence(rmc) + _sentence(gst)
+
+
+@dataclass
+class _Client:
+    sock: socket.socket
+    addr: str
+    backlog: bytearray
+
+
+class NmeaServer:
+    """A TCP server (``tcp://HOST:PORT``; port 0 picks a free one) broadcasting NMEA to every client.
+
+    ``broadcast`` never blocks the estimator: each client has a non-blocking
+    socket and a backlog; a client more than 256 KiB behind is disconnected
+    and counted. Accepting runs in its own thread.
+    """
+
+    def __init__(self, url: str):
+        if not url.startswith("tcp://"):
+            raise ValueError(f"--nmea-out {url!r}: expected tcp://HOST:PORT")
+        host, _, port = url[len("tcp://"):].rpartition(":")
+        if not host or not port.isdigit():
+            raise ValueError(f"--nmea-out {url!r}: expected tcp://HOST:PORT")
+        self.sock = socket.create_server((host, int(port)), reuse_port=False)
+        self.sock.settimeout(0.05)
+        self.address = self.sock.getsockname()[:2]
+        self._clients: list[_Client] = []
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self.sent_bytes = 0
+        self.dropped_clients = 0
+        self.accepted = 0
+        self._thread = threading.Thread(target=self._accept_loop, name="rtkdr-live-nmea-server", daemon=False)
+        self._thread.start()
+
+    @property
+    def port(self) -> int:
+        return int(self.address[1])
+
+    @property
+    def n_clients(self) -> int:
+        with self._lock:
+            return len(self._clients)
+
+    def _accept_loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                conn, addr = self.sock.accept()
+            except socket.timeout:
+                continue
+            except OSError:
+                if self._stop.is_set():
+                    return
+                continue  # a failed accept (client gone during the handshake): keep serving
+            conn.setblocking(False)
+            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            with self._lock:
+                self._clients.append(_Client(conn, f"{addr[0]}:{addr[1]}", bytearray()))
+                self.accepted += 1
+
+    def broadcast(self, data: bytes) -> None:
+        with self._lock:
+            keep = []
+            for c in self._clients:
+                c.backlog += data
+                try:
+                    n = c.sock.send(c.backlog)
+                    del c.backlog[:n]
+                except BlockingIOError:
+                    pass
+                except OSError:
+                    c.sock.close()  # client went away
+                    continue
+                if len(c.backlog) > NMEA_CLIENT_MAX_BACKLOG_BYTES:
+                    self.dropped_clients += 1
+                    c.sock.close()
+                    continue
+                keep.append(c)
+            self._clients = keep
+            self.sent_bytes += len(data)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join()
+        with self._lock:
+            for c in self._clients:
+                c.sock.close()
+            self._clients = []
+        self.sock.close()

@@ -1,0 +1,203 @@
+"""``--record DIR``: the live session as a drive folder that ``rtkdr run DIR`` replays bit for bit.
+
+Written as the session runs (line-buffered CSV, flushed on stop):
+
+* ``gnss.csv``, ``wheels.csv``, ``yaw_rate.csv``, ``imu.csv`` -- every input the
+  estimator was given, as received (after decoding), in the order processed;
+* ``track.csv`` -- every output step (the same columns as ``rtkdr run``);
+* ``drive.toml`` -- name, and ``[projection] crs`` = the exact plane the live
+  session used (TM on ``--origin`` or the first fix), so the replay projects
+  the fixes to the same grid coordinates;
+* ``params.toml`` (the session's parameters) and ``calib_start.json`` (a copy
+  of the ``--calib`` file, if any); ``README.md`` gives the replay command.
+
+Bit for bit: floats are written with ``repr`` (shortest round-trip form), and
+angles that the drive format keeps in degrees (``yaw_rate_dps``, ``gyro_*_dps``,
+``course_deg``) are written as the decimal whose ``x * pi/180`` -- what the
+drive reader computes -- is exactly the radians the engine got (found by
+stepping a few ulps round ``degrees(x)``; a value with none is counted in
+``inexact_angles``). The replay then gives the same samples; it gives the
+same *order* when the live loop processed the inputs in time order, which
+the loop counts (``LiveStatus.events["gnss fix after a later speed step"]``:
+a fix that arrived after the wheel step following its time is processed one
+step later live than in a replay).
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+from pathlib import Path
+from typing import IO, Any
+
+from rtkdr.core.config import Params
+from rtkdr.core.types import GnssFix, Imu, StepOutput, WheelSpeed, WheelSpeeds, WheelTicks, YawRate
+from rtkdr.io.track import CSV_ORDER, DEFAULT_FLOAT_FORMAT, FLAG_COLUMNS, FLOAT_FORMAT, NUMERIC_COLUMNS
+
+DEG = math.pi / 180.0  # the drive reader's factor (rtkdr.io.drive.DEG)
+ULP_SEARCH = 8
+
+_TRACK_FACTORS = {name: (attr, f) for name, attr, f in NUMERIC_COLUMNS}
+
+
+def _f(v: float) -> str:
+    """A float as the shortest text that reads back to the same float; nan -> empty field."""
+    return repr(float(v)) if math.isfinite(v) else ""
+
+
+def exact_degrees(x_rad: float) -> tuple[str, bool]:
+    """Decimal degrees ``d`` with ``float(d) * DEG == x_rad`` exactly (True), else the nearest (False)."""
+    if not math.isfinite(x_rad):
+        return "", True
+    d = x_rad / DEG
+    if d * DEG == x_rad:
+        return repr(d), True
+    lo = hi = d
+    for _ in range(ULP_SEARCH):
+        lo, hi = math.nextafter(lo, -math.inf), math.nextafter(hi, math.inf)
+        for c in (lo, hi):
+            if c * DEG == x_rad:
+                return repr(c), True
+    return repr(d), False
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(v)
+
+
+def params_toml(params: Params) -> str:
+    lines = ["# rtkdr parameters of the live session (rtkdr run DIR --params DIR/params.toml)"]
+    for section, body in params.to_dict().items():
+        lines.append(f"\n[{section}]")
+        lines += [f"{k} = {_toml_value(v)}" for k, v in body.items()]
+    return "\n".join(lines) + "\n"
+
+
+class Recorder:
+    """Appends inputs and outputs to a drive folder; ``close(crs)`` writes drive.toml and flushes."""
+
+    def __init__(self, folder: Path, params: Params, calib_file: Path | None = None, name: str | None = None):
+        self.folder = Path(folder)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.name = name or self.folder.name
+        self.params = params
+        self._files: dict[str, IO[str]] = {}
+        self._wheel_form: str | None = None
+        self.rows: dict[str, int] = {}
+        self.inexact_angles = 0
+        self.refused: dict[str, int] = {}  # inputs that cannot go in the folder's format (counted, reported)
+        (self.folder / "params.toml").write_text(params_toml(params))
+        self.calib_copy: Path | None = None
+        if calib_file is not None:
+            self.calib_copy = self.folder / "calib_start.json"
+            shutil.copyfile(calib_file, self.calib_copy)
+        self._track = self._open("track.csv", ",".join(CSV_ORDER),
+                                 "# rtkdr live: fused track as output; heading_deg true compass [0, 360); h_std_m 1-sigma horizontal")
+
+    def _open(self, name: str, header: str, comment: str) -> IO[str]:
+        f = (self.folder / name).open("w", encoding="utf-8", newline="", buffering=1 << 16)
+        f.write(comment + "\n" + header + "\n")
+        self._files[name] = f
+        self.rows[name] = 0
+        return f
+
+    def _write(self, name: str, header: str, comment: str, row: list[str]) -> None:
+        f = self._files.get(name) or self._open(name, header, comment)
+        f.write(",".join(row) + "\n")
+        self.rows[name] += 1
+
+    def _deg(self, x: float) -> str:
+        text, exact = exact_degrees(x)
+        if not exact:
+            self.inexact_angles += 1
+        return text
+
+    # ------------------------------------------------------------------ inputs
+    def gnss(self, g: GnssFix) -> None:
+        self._write(
+            "gnss.csv",
+            "t_s,lat_deg,lon_deg,height_m,fix,h_std_m,std_north_m,std_east_m,num_sv,hdop,speed_mps,course_deg",
+            "# rtkdr live: GNSS fixes as received (receiver UTC t_s)",
+            [_f(g.t_s), _f(g.lat_deg), _f(g.lon_deg), _f(g.height_m), str(int(g.fix)), _f(g.h_std_m), _f(g.std_north_m),
+             _f(g.std_east_m), _f(g.num_sv), _f(g.hdop), _f(g.speed_mps), self._deg(g.course_rad)],
+        )
+
+    def sample(self, s: Any) -> None:
+        if isinstance(s, (WheelSpeeds, WheelSpeed, WheelTicks)):
+            form = type(s).__name__
+            if self._wheel_form is None:
+                self._wheel_form = form
+            elif form != self._wheel_form:
+                # wheels.csv holds one form; a second kind of speed input cannot be replayed from it
+                key = f"wheels.csv: {form} after {self._wheel_form} (not recorded)"
+                self.refused[key] = self.refused.get(key, 0) + 1
+                return
+            rev = "1" if s.reverse else "0"
+            if isinstance(s, WheelSpeeds):
+                self._write("wheels.csv", "t_s,fl_mps,fr_mps,rl_mps,rr_mps,reverse", "# rtkdr live: wheel speeds as received",
+                            [_f(s.t_s), _f(s.fl_mps), _f(s.fr_mps), _f(s.rl_mps), _f(s.rr_mps), rev])
+            elif isinstance(s, WheelTicks):
+                self._write("wheels.csv", "t_s,fl_ticks,fr_ticks,rl_ticks,rr_ticks,reverse", "# rtkdr live: wheel ticks as received",
+                            [_f(s.t_s), _f(s.fl_ticks), _f(s.fr_ticks), _f(s.rl_ticks), _f(s.rr_ticks), rev])
+            else:
+                self._write("wheels.csv", "t_s,speed_mps,reverse", "# rtkdr live: vehicle speed as received",
+                            [_f(s.t_s), _f(s.speed_mps), rev])
+        elif isinstance(s, YawRate):
+            self._write("yaw_rate.csv", "t_s,yaw_rate_dps", "# rtkdr live: yaw rate as received (+ left)",
+                        [_f(s.t_s), self._deg(s.yaw_rate_rps)])
+        elif isinstance(s, Imu):
+            self._write("imu.csv", "t_s,acc_x_mps2,acc_y_mps2,acc_z_mps2,gyro_x_dps,gyro_y_dps,gyro_z_dps",
+                        "# rtkdr live: IMU as received (vehicle frame, specific force)",
+                        [_f(s.t_s), _f(s.acc_x_mps2), _f(s.acc_y_mps2), _f(s.acc_z_mps2),
+                         self._deg(s.gyro_x_rps), self._deg(s.gyro_y_rps), self._deg(s.gyro_z_rps)])
+
+    # ------------------------------------------------------------------ outputs
+    def step(self, out: StepOutput, lat_deg: float, lon_deg: float, heading_deg: float) -> None:
+        """One track row, formatted exactly as rtkdr.io.track.write_track_csv formats it."""
+        values = {"lat_deg": lat_deg, "lon_deg": lon_deg, "heading_deg": heading_deg}
+        row = []
+        for name in CSV_ORDER:
+            if name in _TRACK_FACTORS:
+                attr, factor = _TRACK_FACTORS[name]
+                v = values[attr] if attr in values else float(getattr(out, attr)) * factor
+                row.append(FLOAT_FORMAT.get(name, DEFAULT_FLOAT_FORMAT) % v if math.isfinite(v) else "")
+            elif name in FLAG_COLUMNS:
+                row.append("1" if getattr(out, name) else "0")
+            else:
+                row.append(str(getattr(out, name)))
+        self._track.write(",".join(row) + "\n")
+        self.rows["track.csv"] += 1
+
+    # ------------------------------------------------------------------ end
+    def flush(self) -> None:
+        for f in self._files.values():
+            f.flush()
+
+    def close(self, crs_srs: str | None, notes: list[str]) -> None:
+        """Flush and close the tables; write drive.toml (with the plane) and README.md."""
+        for f in self._files.values():
+            f.close()
+        self._files = {}
+        lines = [f"name = {_toml_value(self.name)}", 'description = "recorded by rtkdr live"']
+        if crs_srs:
+            lines += ["", "[projection]", f"crs = {_toml_value(crs_srs)}  # the live session's plane"]
+        (self.folder / "drive.toml").write_text("\n".join(lines) + "\n")
+        replay = f"rtkdr run {self.folder} --params {self.folder / 'params.toml'}"
+        if self.calib_copy is not None:
+            replay += f" --calib {self.calib_copy}"
+        body = [f"# {self.name}", "", "Recorded by `rtkdr live`. Replay:", "", f"    {replay}", "",
+                "Rows: " + ", ".join(f"{k} {v}" for k, v in sorted(self.rows.items()))]
+        if self.inexact_angles:
+            body.append(f"Angles without an exact degree form (replay may differ in the last bit): {self.inexact_angles}")
+        for k, v in sorted(self.refused.items()):
+            body.append(f"Not recorded: {k}: {v}")
+        body += [f"Note: {n}" for n in notes]
+        (self.folder / "README.md").write_text("\n".join(body) + "\n")

@@ -1,0 +1,104 @@
+"""Typed status of a live session: per-source state and counters, the fusion state, every drop counted.
+
+A :class:`LiveStatus` is an immutable snapshot (``LiveLoop.status()``); the
+loop keeps the mutable counters to itself and copies them out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import Enum
+
+
+class SourceState(str, Enum):
+    """What a source is doing now (the CAN/NMEA status encodings use these names)."""
+
+    CONNECTED = "connected"  # open and delivering
+    RECONNECTING = "reconnecting"  # lost (unplugged, dropped, not there yet): retrying with backoff
+    SILENT = "silent"  # open, but nothing received for longer than the silence timeout
+    ENDED = "ended"  # a file source reached its end
+    NOT_CONFIGURED = "not-configured"
+    FLOOD = "flood"  # CAN: frame rate above the flood threshold (frames are still read)
+
+
+STATE_CODES = {  # RTKDR_STATUS.GNSS_STATE / CAN_STATE (rtkdr_output.dbc VAL_ tables)
+    SourceState.CONNECTED: 0,
+    SourceState.RECONNECTING: 1,
+    SourceState.SILENT: 2,
+    SourceState.ENDED: 3,
+    SourceState.NOT_CONFIGURED: 4,
+    SourceState.FLOOD: 5,
+}
+
+
+@dataclass(frozen=True)
+class SourceStatus:
+    """One input source.
+
+    ``connects``: successful opens (1 = never lost). ``disconnects``: losses seen.
+    ``received``: bytes (GNSS) or frames (CAN) read. ``items``: fixes / mapped
+    frames handed to the loop. ``ignored``: CAN frames of ids the [can] map does
+    not use (never queued). ``age_s``: clock time since the last byte/frame
+    (inf if none yet). ``frame_rate_hz``: CAN frames per second over the last window.
+    ``rejected``: reasons the source refused input (parse errors, checksums...).
+    """
+
+    name: str
+    url: str
+    state: SourceState
+    connects: int = 0
+    disconnects: int = 0
+    received: int = 0
+    items: int = 0
+    ignored: int = 0
+    age_s: float = math.inf
+    frame_rate_hz: float = 0.0
+    last_error: str = ""
+    rejected: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class LiveStatus:
+    """A snapshot of the session.
+
+    ``faults``: short tags of what is wrong now, e.g. ``("can-silent",)``,
+    ``("gnss-reconnecting",)``, ``("can-flood",)``; empty when all is well.
+    ``drops``: every input the loop did not use, by reason (queue overflow,
+    late samples, the engine's own rejections prefixed ``engine: ``).
+    ``events``: noteworthy but not dropped (e.g. a GNSS fix processed after a
+    later speed step). ``engine_rejections``: :attr:`rtkdr.core.Engine.rejections`
+    (samples the estimator ignored, fixes it did not apply, by reason).
+    ``latency_p99_ms``: input receipt -> output written, over the recent steps.
+    """
+
+    running: bool
+    gnss: SourceStatus
+    can: SourceStatus
+    steps: int
+    outputs: int
+    mode: str
+    fusion_status: str
+    last_t_s: float
+    queue_len: int
+    drops: dict[str, int]
+    faults: tuple[str, ...]
+    events: dict[str, int] = field(default_factory=dict)
+    engine_rejections: dict[str, int] = field(default_factory=dict)
+    nmea_clients: int = 0
+    latency_p50_ms: float = math.nan
+    latency_p99_ms: float = math.nan
+    error: str = ""
+
+    @property
+    def n_dropped(self) -> int:
+        return sum(self.drops.values())
+
+    def summary(self) -> str:
+        """One line for a terminal."""
+        faults = ",".join(self.faults) or "ok"
+        return (
+            f"steps {self.steps} mode {self.mode} ({self.fusion_status}) | gnss {self.gnss.state.value} "
+            f"{self.gnss.items} fixes | can {self.can.state.value} {self.can.items} frames "
+            f"{self.can.frame_rate_hz:.0f} fps | dropped {self.n_dropped} | p99 {self.latency_p99_ms:.2f} ms | {faults}"
+        )
