@@ -29,6 +29,7 @@ COMMANDS: tuple[str, ...] = (
     "rtkdr.cli.report",
     "rtkdr.cli.info",
     "rtkdr.cli.convert",
+    "rtkdr.cli.live",
 )
 
 for _name in COMMANDS:

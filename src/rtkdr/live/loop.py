@@ -56,7 +56,7 @@ from rtkdr.io.readers.context import ReaderContext
 from rtkdr.live.clock import Clock, Pacer, RealClock
 from rtkdr.live.outputs import CanOutput, NmeaServer, OutputFix, nmea_sentences
 from rtkdr.live.record import Recorder
-from rtkdr.live.sources import CanFrame, CanSource, GnssSource, SourceTiming
+from rtkdr.live.sources import CanFrame, CanSource, GnssSource, OrderedGate, SourceTiming
 from rtkdr.live.status import LiveStatus, SourceState, SourceStatus
 
 HEALTH_PERIOD_S = 0.05  # wall time between health checks of the estimator thread
@@ -204,6 +204,12 @@ class LiveLoop:
             if self.decoder is None:
                 raise ValueError("a CAN source needs the [can] map (--drive-config drive.toml with a [can] table)")
             self.can_source = CanSource(cfg.can_url, self._put_can, self.clock, timing, self.decoder.ids, ctx, pacer)
+        if (self.gnss_source is not None and self.can_source is not None
+                and self.gnss_source.spec.kind == "file" and self.can_source.spec.kind == "file"):
+            # two logs replayed together: deliver in one time order, so the session reproduces rtkdr run
+            gate = OrderedGate(2)
+            self.gnss_source.gate, self.gnss_source.gate_index = gate, 1
+            self.can_source.gate, self.can_source.gate_index = gate, 0
         # --- outputs (opened in start) ---
         self.can_out: CanOutput | None = None
         self.nmea: NmeaServer | None = None
@@ -348,6 +354,10 @@ class LiveLoop:
             with self._lock:
                 self._drops["wheel: not newer than the last step"] += 1
             return
+        if not is_speed and s.t_s == self._last_step_t:
+            # bus order put a wheel frame before a yaw/IMU frame of the same stamp; run_drive merges yaw first
+            with self._lock:
+                self._events["yaw/IMU sample stamped like the step before it (a replay orders it first)"] += 1
         if self.recorder is not None:
             self.recorder.sample(s)
         out = self.engine.add(s)

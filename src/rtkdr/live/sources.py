@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Any, Callable
 from urllib.parse import parse_qs
 
-from rtkdr.core.types import GnssFix
+from rtkdr.core.types import GnssFix, Imu, YawRate
 from rtkdr.io.errors import DriveFormatError, ReadReport
 from rtkdr.io.readers.context import ReaderContext
 from rtkdr.live.clock import Clock, Pacer
@@ -131,6 +131,74 @@ def parse_can_url(url: str) -> CanUrl:
         raise SourceUrlError(f"--can {url!r}: expected socketcan:can0, virtual:NAME, INTERFACE:CHANNEL or file://can.log")
     return CanUrl("bus", interface=interface, channel=channel)
 
+
+# ---------------------------------------------------------------------------- file replay order
+RANK_YAW, RANK_IMU, RANK_WHEELS, RANK_GNSS = 0, 1, 2, 3  # run_drive's merge order on equal times
+
+
+def merge_rank(rec: Any) -> int:
+    if isinstance(rec, GnssFix):
+        return RANK_GNSS
+    if isinstance(rec, YawRate):
+        return RANK_YAW
+    if isinstance(rec, Imu):
+        return RANK_IMU
+    return RANK_WHEELS
+
+
+def _rank_ties(records):
+    """Records of one log with equal time stamps in run_drive's merge order (yaw rate, IMU, wheels).
+
+    A log may stamp a wheel frame and a yaw frame with the same microsecond in
+    either order; ``rtkdr run`` merges yaw rate first, so the replay does too.
+    """
+    batch: list = []
+    for r in records:
+        if batch and r.t_s != batch[0].t_s:
+            batch.sort(key=merge_rank)  # stable: same-kind records keep the log's order
+            yield from batch
+            batch = []
+        batch.append(r)
+    batch.sort(key=merge_rank)
+    yield from batch
+
+
+class OrderedGate:
+    """Lets several file sources deliver in one global time order (run_drive's merge order).
+
+    Each source posts the key ``(t_s, rank)`` of its next record and waits
+    until that key is the smallest of all sources' next keys (a source that
+    has not posted yet is waited for; an ended one no longer counts). So two
+    log files replayed by two threads reach the queue exactly as
+    ``heapq.merge`` would order them, and a file session reproduces ``rtkdr run``.
+    """
+
+    def __init__(self, n: int):
+        self._heads: list[tuple[float, int] | None] = [None] * n
+        self._ended = [False] * n
+        self._cond = threading.Condition()
+
+    def wait_turn(self, i: int, key: tuple[float, int], stop: threading.Event) -> bool:
+        with self._cond:
+            self._heads[i] = key
+            self._cond.notify_all()
+            while not stop.is_set():
+                others = [(h, j) for j, h in enumerate(self._heads) if j != i and not self._ended[j]]
+                if all(h is not None for h, _ in others) and all((key, i) < (h, j) for h, j in others):  # type: ignore[operator]
+                    return True
+                self._cond.wait(CAN_RECV_TIMEOUT_S)
+            return False
+
+    def delivered(self, i: int) -> None:
+        """Record ``i``'s head went out: the others wait for its next key."""
+        with self._cond:
+            self._heads[i] = None
+
+    def end(self, i: int) -> None:
+        with self._cond:
+            self._ended[i] = True
+            self._heads[i] = None
+            self._cond.notify_all()
 
 # ---------------------------------------------------------------------------- base
 @dataclass
@@ -291,6 +359,8 @@ class GnssSource(_Source):
         self.sink = sink
         self.context = context
         self.pacer = pacer if self.spec.kind == "file" else None  # a live stream comes at its own pace
+        self.gate: OrderedGate | None = None  # set by the loop when two file sources replay together
+        self.gate_index = 0
         if self.spec.kind == "file" and not Path(self.spec.target).is_file():
             raise SourceUrlError(f"--gnss {url!r}: no such file")
 
@@ -300,9 +370,13 @@ class GnssSource(_Source):
 
     def _deliver(self, records: list, t_rx: float) -> None:
         for r in records:
+            if self.gate is not None and not self.gate.wait_turn(self.gate_index, (r.t_s, merge_rank(r)), self.stop_event):
+                return
             if self.pacer is not None and not self.pacer.wait_until(r.t_s, self.stop_event):
                 return
             self.sink(r, t_rx)
+            if self.gate is not None:
+                self.gate.delivered(self.gate_index)
             with self._lock:  # counted once queued: "items >= n" means the first n are in the loop's queue
                 self.c.items += 1 if isinstance(r, GnssFix) else 0
 
@@ -366,6 +440,9 @@ class GnssSource(_Source):
         except OSError as exc:
             self._lost(exc)
             return
+        finally:
+            if self.gate is not None:
+                self.gate.end(self.gate_index)
         with self._lock:
             self.c.state = SourceState.ENDED
 
@@ -392,6 +469,8 @@ class CanSource(_Source):
         self.ids = mapped_ids
         self.context = context
         self.pacer = pacer if self.spec.kind == "file" else None
+        self.gate: OrderedGate | None = None
+        self.gate_index = 0
         if self.spec.kind == "file" and not Path(self.spec.path).is_file():
             raise SourceUrlError(f"--can {url!r}: no such file")
 
@@ -455,8 +534,10 @@ class CanSource(_Source):
         records = open_reader(Path(self.spec.path), kind="can", report=self.report, context=self.context)
         try:
             self._connected()
-            for rec in records:
+            for rec in _rank_ties(records):
                 if self.stop_event.is_set():
+                    break
+                if self.gate is not None and not self.gate.wait_turn(self.gate_index, (rec.t_s, merge_rank(rec)), self.stop_event):
                     break
                 if self.pacer is not None and not self.pacer.wait_until(rec.t_s, self.stop_event):
                     break
@@ -464,10 +545,14 @@ class CanSource(_Source):
                 self.sink(rec, time.perf_counter())
                 with self._lock:
                     self.c.items += 1
+                if self.gate is not None:
+                    self.gate.delivered(self.gate_index)
         except (OSError, DriveFormatError) as exc:
             self._lost(exc)
             return
         finally:
             records.close()  # a stop mid-file closes the log now, not at garbage collection
+            if self.gate is not None:
+                self.gate.end(self.gate_index)
         with self._lock:
             self.c.state = SourceState.ENDED

@@ -1,0 +1,127 @@
+"""``rtkdr live``: real-time fusion on the car (a thin layer over :class:`rtkdr.live.LiveLoop`)."""
+
+from __future__ import annotations
+
+import signal
+import threading
+import tomllib
+from pathlib import Path
+
+import typer
+
+from rtkdr.cli.common import ParamsOption, SetOption, console, err_console, load_params, user_errors
+
+STATUS_EVERY_S = 1.0
+
+
+def _origin(text: str | None) -> tuple[float, float] | None:
+    if text is None:
+        return None
+    lat, sep, lon = text.partition(",")
+    try:
+        origin = (float(lat), float(lon))
+    except ValueError:
+        raise typer.BadParameter(f"--origin {text!r}: expected LAT,LON in degrees, e.g. 37.7210,-122.4723") from None
+    if not sep or not (abs(origin[0]) <= 90 and abs(origin[1]) <= 180):
+        raise typer.BadParameter(f"--origin {text!r}: expected LAT,LON in degrees, e.g. 37.7210,-122.4723")
+    return origin
+
+
+def register(app: typer.Typer) -> None:
+    @app.command()
+    @user_errors
+    def live(
+        gnss: str = typer.Option(None, "--gnss", help="receiver: serial:///dev/ttyACM0?baud=115200 | tcp://HOST:PORT | file://log.nmea (NMEA/UBX; &proto=nmea|ubx)"),
+        can_url: str = typer.Option(None, "--can", help="vehicle bus: socketcan:can0 | virtual:NAME | INTERFACE:CHANNEL (python-can) | file://can.log"),
+        dbc: Path = typer.Option(None, "--dbc", help="vehicle DBC (overrides the [can] dbc of --drive-config)"),
+        drive_config: Path = typer.Option(None, "--drive-config", help="drive.toml with the [can] map (which DBC signal is which input)"),
+        calib: Path = typer.Option(None, "--calib", help="start from this calibration (rtkdr.io.calib JSON)"),
+        save_calib: Path = typer.Option(None, "--save-calib", help="write the calibration learned in this session on exit"),
+        nmea_out: str = typer.Option(None, "--nmea-out", help="serve NMEA GGA/RMC/GST on tcp://HOST:PORT"),
+        can_out: str = typer.Option(None, "--can-out", help="send RTKDR_* frames (rtkdr_output.dbc) on INTERFACE:CHANNEL"),
+        record: Path = typer.Option(None, "--record", help="record the session as a drive folder (rtkdr run DIR replays it)"),
+        origin: str = typer.Option(None, "--origin", help="LAT,LON centre of the plane (default: the first fix)"),
+        speed: float = typer.Option(1.0, "--speed", help="file:// sources: 1 = real time, N = N x faster, 0 = as fast as possible"),
+        silence_s: float = typer.Option(0.5, "--silence-s", help="a source quiet this long is reported silent"),
+        flood_fps: float = typer.Option(5000.0, "--flood-fps", help="CAN frame rate reported as a flood"),
+        nmea_every: int = typer.Option(1, "--nmea-every", help="NMEA every N steps (1 = at the wheel-speed rate)"),
+        duration_s: float = typer.Option(0.0, "--duration-s", help="stop after this long (0 = until Ctrl-C or the files end)"),
+        quiet: bool = typer.Option(False, "--quiet", "-q", help="no status line every second"),
+        params: Path = ParamsOption,
+        set_: list[str] = SetOption,
+    ) -> None:
+        """Fuse a live receiver and vehicle bus in real time; publish on CAN and NMEA/TCP; Ctrl-C stops (the record is flushed)."""
+        from rtkdr.core import Params
+        from rtkdr.io.calib import load_calibration, save_calibration
+        from rtkdr.io.errors import DriveFormatError
+        from rtkdr.io.readers.canmap import parse_can_map
+        from rtkdr.live import LiveConfig, LiveLoop
+        from rtkdr.live.sources import SourceState, SourceUrlError
+
+        if gnss is None and can_url is None:
+            raise typer.BadParameter("give at least --gnss or --can")
+        base, overrides = load_params(params, set_)
+        p = (base or Params()).with_overrides(overrides)
+        can_map = None
+        if drive_config is not None:
+            try:
+                table = tomllib.loads(drive_config.read_text())
+            except OSError as exc:
+                raise DriveFormatError(drive_config, f"cannot read: {exc.strerror}") from exc
+            except tomllib.TOMLDecodeError as exc:
+                raise DriveFormatError(drive_config, f"not valid TOML: {exc}") from exc
+            if "can" in table:
+                can_table = dict(table["can"])
+                if dbc is not None:
+                    can_table["dbc"] = str(dbc.resolve())
+                can_map = parse_can_map(can_table, drive_config.parent, source=drive_config)
+        if can_url is not None and can_map is None:
+            raise DriveFormatError(drive_config or "--drive-config", "--can needs the [can] map: --drive-config drive.toml with a [can] table (and --dbc)")
+        cal = load_calibration(calib) if calib is not None else None
+        cfg = LiveConfig(
+            gnss_url=gnss, can_url=can_url, can_map=can_map, params=p, calibration=cal, calib_file=calib,
+            origin_deg=_origin(origin), can_out=can_out, nmea_out=nmea_out, record_dir=record, speed=speed,
+            silence_timeout_s=silence_s, flood_fps=flood_fps, nmea_every=nmea_every,
+        )
+        try:
+            loop = LiveLoop(cfg)
+            loop.start()
+        except (SourceUrlError, ValueError, OSError) as exc:
+            raise DriveFormatError("rtkdr live", str(exc)) from exc
+        if loop.nmea is not None:
+            console.print(f"NMEA on tcp://{loop.nmea.address[0]}:{loop.nmea.port}")
+
+        stop = threading.Event()
+        previous = signal.signal(signal.SIGINT, lambda *_: stop.set())  # Ctrl-C: stop cleanly, flush the record
+        try:
+            waited = 0.0
+            while not stop.wait(STATUS_EVERY_S):
+                waited += STATUS_EVERY_S
+                st = loop.status()
+                if not quiet:
+                    err_console.print(st.summary(), highlight=False)
+                sources = [s for s in (st.gnss, st.can) if s.state != SourceState.NOT_CONFIGURED]
+                if sources and all(s.state == SourceState.ENDED for s in sources) and st.queue_len == 0:
+                    break  # every source was a file and all have ended
+                if duration_s and waited >= duration_s:
+                    break
+                if st.error:
+                    break
+        finally:
+            signal.signal(signal.SIGINT, previous)
+            final = loop.stop()
+        console.print(final.summary())
+        if final.drops:
+            console.print("dropped: " + ", ".join(f"{k} {v}" for k, v in sorted(final.drops.items())))
+        if final.events:
+            console.print("events: " + ", ".join(f"{k} {v}" for k, v in sorted(final.events.items())))
+        if final.engine_rejections:
+            console.print("estimator: " + ", ".join(f"{k} {v}" for k, v in sorted(final.engine_rejections.items(), key=lambda kv: -kv[1])))
+        if record is not None:
+            console.print(f"[green]recorded[/] {record} ({loop.steps} steps)")
+        if save_calib is not None:
+            save_calibration(loop.calibration(), save_calib, drive=str(record or "live"))
+            console.print(f"[green]wrote[/] {save_calib}")
+        if final.error:
+            err_console.print(f"[bold red]error:[/] the estimator stopped: {final.error}")
+            raise typer.Exit(1)
