@@ -92,7 +92,7 @@ class Reason:
 class _Epoch:
     """One GNSS epoch in the interval-DR ring buffer (3.2, 3.3)."""
 
-    __slots__ = ("t_s", "east_m", "north_m", "up_m", "fix", "std_m", "odo", "reverse", "inc", "gps_yaw", "gps_speed", "usable_heading", "dr_yaw", "reported_std")
+    __slots__ = ("t_s", "east_m", "north_m", "up_m", "fix", "std_m", "odo", "reverse", "inc", "gps_yaw", "gps_speed", "usable_heading", "dr_yaw", "standing", "reported_std")
 
     def __init__(self, t_s, east_m, north_m, up_m, fix, std_m, odo: OdoPose, reverse: bool):
         self.t_s = t_s
@@ -106,7 +106,8 @@ class _Epoch:
         self.inc = Increment(0.0, 0.0, 0.0)  # from the previous epoch to this one
         self.gps_yaw = NAN  # vehicle grid yaw from the 5-point fit centred here
         self.gps_speed = NAN  # fitted horizontal speed [m/s]
-        self.dr_yaw = NAN  # fused heading at a standstill epoch (validation base only)
+        self.dr_yaw = NAN  # fused heading at this epoch (validation only)
+        self.standing = False  # the car was standing still at this epoch
         self.reported_std = False  # std_m came from the receiver (not a per-fix default)
         self.usable_heading = False
 
@@ -422,10 +423,12 @@ class Engine:
             o0 = prev.odo
             ep.inc = relative_increment(o0.east_m, o0.north_m, o0.yaw_rad, odo.east_m, odo.north_m, odo.yaw_rad)
         epochs.append(ep)
-        if self._standstill and self._init:
-            # a standing car keeps its heading: the DR heading lets interval DR validate from this epoch once it
-            # moves off, long before a GPS heading can be fitted (it is not used for blending or learning)
+        if self._init:
+            # the fused heading at this epoch (never blended or learned from): validation also replays from it,
+            # which catches a GNSS ramp whose own 5-point heading is tilted the same way as its positions; and a
+            # standing car keeps its heading, so a standstill epoch can be a base once it moves off
             ep.dr_yaw = self._yaw - (self._odo_yaw - odo.yaw_rad)
+            ep.standing = self._standstill
         heading_epoch = self._fit_heading()
         self._validate(ep)
         if not self._init:
@@ -484,7 +487,7 @@ class Engine:
             # a base needs a heading to replay from: a GPS one, the held DR one of a standstill epoch, or none
             # at all when the car has not moved since
             if age >= vp.lookback_s and (
-                old.usable_heading or math.isfinite(old.dr_yaw) or ep.odo.dist_m - old.odo.dist_m < STILL_DISTANCE_M
+                old.usable_heading or (old.standing and math.isfinite(old.dr_yaw)) or ep.odo.dist_m - old.odo.dist_m < STILL_DISTANCE_M
             ):
                 base = old
                 break
@@ -494,8 +497,10 @@ class Engine:
             thr = vp.max_error_m
         else:
             increments.reverse()  # oldest first; base.inc (into the base) is not replayed
-            yaw = base.gps_yaw if base.usable_heading else base.dr_yaw if math.isfinite(base.dr_yaw) else 0.0
-            err = interval_dr_error_m(base.east_m, base.north_m, yaw, increments, ep.east_m, ep.north_m)
+            yaws = [y for y in (base.gps_yaw if base.usable_heading else NAN, base.dr_yaw) if math.isfinite(y)] or [0.0]
+            # the paper replays from the base's GPS heading; replaying from the fused heading too, and keeping the
+            # worse, also catches a ramp that tilts the GPS heading with it (0.0: no motion since, no rotation)
+            err = max(interval_dr_error_m(base.east_m, base.north_m, y, increments, ep.east_m, ep.north_m) for y in yaws)
             thr = vp.max_error_m + vp.error_per_m * (ep.odo.dist_m - base.odo.dist_m)
         self._val_error = err
         self._errors.append(err)
