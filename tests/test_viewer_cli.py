@@ -95,14 +95,15 @@ def test_report_with_track(tracks, tmp_path):
 def test_report_with_simulated_lanes(tmp_path):
     sim = pytest.importorskip("rtkdr.sim", reason="the simulator is not in this checkout")
     folder = tmp_path / "drive"
-    sim.write_drive(sim.simulate("tunnel-1km", seed=2), folder)
+    sim.write_drive(sim.simulate("tunnel-1km", seed=0), folder)
     out = tmp_path / "report.html"
     res = runner.invoke(app, ["report", str(folder), "-o", str(out)])  # finds DRIVE/lanes.geojson itself
     assert res.exit_code == 0, res.output
     html = out.read_text()
     m = re.search(r'id="lane-match-rate">RTK only: ([\d.]+) %.*?RTK\+DR: ([\d.]+) %', html)
     assert m, "no lane-match line"
-    assert float(m.group(2)) > 90.0  # RTK+DR keeps its lane through the tunnel
+    assert float(m.group(2)) > 90.0  # RTK+DR keeps its lane through the tunnel ...
+    assert float(m.group(2)) > float(m.group(1))  # ... where RTK alone has no position
     assert '<div id="lanes"' in html and "segment: tunnel" in html
 
 

@@ -169,6 +169,9 @@ def _data_line(line: str, line_no: int, idx: dict[str, int], ts: str, geodetic: 
         return num[i] if i is not None and i < len(num) else math.nan
 
     q = col("Q")
+    if not math.isfinite(q):  # the header names no Q column (or the line is too short for it)
+        report.reject("no Q (solution quality) field", where)
+        return None
     if q != int(q) or int(q) not in Q_TO_FIX:
         report.reject("no solution (Q=0)" if q == 0 else "unknown Q", where)
         return None
