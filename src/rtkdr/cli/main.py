@@ -21,6 +21,7 @@ COMMANDS: tuple[str, ...] = (
     "rtkdr.cli.eval_cmd",
     "rtkdr.cli.params",
     "rtkdr.cli.demo",
+    "rtkdr.cli.bench",
     "rtkdr.cli.replay",
     "rtkdr.cli.compare",
     "rtkdr.cli.sweep",
