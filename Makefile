@@ -22,6 +22,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/throughput.py
+	$(PY) benchmarks/accuracy.py
 
 clean:
 	rm -rf $(VENV) rtkdr-demo
