@@ -35,6 +35,7 @@ class VehicleConfig:
     wheel_circumference_m: float = _p(0.0, "nominal rolling circumference for tick counters")
     ticks_wrap: float = _p(0.0, "tick counter modulus (e.g. 65536); 0 = counters never wrap")
     max_gap_s: float = _p(0.5, "a speed-sensor gap longer than this is bridged at the last speed and counted")
+    track_width_m: float = _p(1.6, "rear track width: yaw rate from the rear wheel-speed difference (drive.toml [vehicle] track_width_m)")
 
 
 @dataclass(frozen=True)
@@ -193,6 +194,45 @@ class StandstillConfig:
 
 
 @dataclass(frozen=True)
+class MonitorConfig:
+    """Sensor fault detection and handling (docs/faults.md): plausibility limits and time-outs."""
+
+    max_abs_time_s: float = _p(1e10, "a time stamp beyond +/- this (year 2286 in unix seconds) is not a time: sample dropped")
+    time_jump_s: float = _p(0.5, "a sample this much older than its stream's last one is a backwards time jump (less: out of order)")
+    flag_hold_s: float = _p(1.0, "an event flag (spike, glitch, duplicate, ...) stays in the faults column this long")
+    max_speed_mps: float = _p(100.0, "wheel speed above this (360 km/h) is implausible: treated as a glitch / dropped")
+    max_yaw_rate_dps: float = _p(120.0, "yaw rate beyond this is a spike (a car at its grip limit stays well below)")
+    max_yaw_accel_dps2: float = _p(300.0, "yaw-rate change faster than this (beyond the step allowance) is a spike")
+    yaw_step_allowance_dps: float = _p(1.0, "yaw-rate change always accepted between two samples (quantisation, noise)")
+    yaw_stuck_s: float = _p(1.0, "identical raw yaw-rate values for this long, while the wheels/gyro disagree: stuck")
+    yaw_stuck_min_dps: float = _p(1.0, "disagreement of the low-passed wheel/gyro yaw rate with a frozen yaw rate that makes it stuck")
+    alt_yaw_tau_s: float = _p(0.5, "low-pass time constant of the wheel-difference / gyro yaw rate (noise)")
+    alt_learn_tau_s: float = _p(5.0, "time constant of learning the wheel-difference scale and gyro offset against the yaw rate")
+    alt_learn_min_s: float = _p(10.0, "learning time before the wheel/gyro yaw rate may replace the yaw-rate sensor")
+    alt_min_speed_mps: float = _p(3.0, "speed below which the wheel-difference scale is not learned")
+    substitute_heading_dps: float = _p(0.3, "extra heading error growth while the yaw rate comes from the wheels or the gyro")
+    wheel_timeout_s: float = _p(0.2, "speed sensor silent this long: the engine steps on the yaw/IMU samples at a bridged speed")
+    bridge_rate_hz: float = _p(50.0, "highest rate of those bridging steps")
+    max_decel_mps2: float = _p(15.0, "wheel speed falling faster than this (beyond tyre grip) is a dropout: bridged at the last speed")
+    dropout_release_mps: float = _p(1.0, "a dropout ends when the wheels read within this of the bridged (or GNSS) speed")
+    max_bridge_s: float = _p(10.0, "a dropout bridged longer than this: the wheels are believed again")
+    bridge_accel_mps2: float = _p(0.5, "speed uncertainty growth while the speed is bridged: the position error grows by this x time x dt")
+    glitch_abs_mps: float = _p(0.3, "one of four wheels further than this + glitch_frac x median (+ turn allowance) from the median: glitch")
+    glitch_frac: float = _p(0.03, "relative part of the four-wheel outlier tolerance")
+    imu_acc_rail_mps2: float = _p(19.0, "|acc| at or above this: accelerometer saturated (2 g parts clip at 19.6 m/s^2)")
+    imu_gyro_rail_dps: float = _p(240.0, "|gyro| at or above this: gyro saturated (250 deg/s parts)")
+    imu_saturation_hold_s: float = _p(0.5, "slope update frozen this long after the last saturated IMU sample (clipped vibration)")
+    imu_timeout_s: float = _p(0.5, "IMU silent this long: flagged stale (slope held)")
+    gnss_frozen_speed_mps: float = _p(1.0, "a bitwise repeated GNSS position while the wheels read above this: frozen fix, dropped")
+    max_plane_coord_m: float = _p(1e7, "a GNSS plane coordinate beyond this is out of any projection's range: dropped")
+    clock_window_s: float = _p(1.0, "GNSS chord speed over about this long is compared with the wheels (clock-offset check)")
+    clock_tau_s: float = _p(20.0, "forgetting time constant of the clock-offset regression")
+    clock_min_info_mps2: float = _p(0.5, "rms acceleration seen in the regression below which the clock offset is not judged")
+    clock_max_residual_mps: float = _p(1.5, "a wheel-vs-GNSS speed difference beyond this is a GNSS error, not a clock offset: not used")
+    max_clock_offset_s: float = _p(0.1, "estimated GNSS-vs-CAN clock offset beyond this: flagged clock-offset")
+
+
+@dataclass(frozen=True)
 class ProjectionConfig:
     crs: str = _p("tm", "plane for positions: tm (centred on the drive) | utm | any pyproj CRS, e.g. EPSG:5186")
 
@@ -210,10 +250,12 @@ SECTIONS: dict[str, type] = {
     "fusion": FusionConfig,
     "error": ErrorConfig,
     "standstill": StandstillConfig,
+    "monitor": MonitorConfig,
     "projection": ProjectionConfig,
 }
 
 UNIT_SUFFIXES: tuple[tuple[str, str], ...] = (
+    ("_dps2", "deg/s^2"),
     ("_mps2", "m/s^2"),
     ("_mps", "m/s"),
     ("_dps", "deg/s"),
@@ -252,6 +294,7 @@ class Params:
     fusion: FusionConfig = field(default_factory=FusionConfig)
     error: ErrorConfig = field(default_factory=ErrorConfig)
     standstill: StandstillConfig = field(default_factory=StandstillConfig)
+    monitor: MonitorConfig = field(default_factory=MonitorConfig)
     projection: ProjectionConfig = field(default_factory=ProjectionConfig)
 
     # ---- building -------------------------------------------------------

@@ -34,6 +34,18 @@ from rtkdr.core.angles import wrap_pi
 from rtkdr.core.calibration import BinaryIController, drift_sign, mount_sign, scale_sign
 from rtkdr.core.config import Params
 from rtkdr.core.dr import Increment, OdoPose, PoseHistory, dr_step, relative_increment
+from rtkdr.core.monitor import (
+    FLAG_SEPARATOR,
+    ClockOffsetMonitor,
+    DropoutMonitor,
+    EventFlags,
+    Flag,
+    Limits,
+    StreamClock,
+    YawMonitor,
+    repair_wheels,
+    wheel_outliers,
+)
 from rtkdr.core.fusion import (
     blended_heading_std_rad,
     correction_speed_mps,
@@ -63,6 +75,14 @@ PRE_INIT_MIN_CHORD_M = 0.05  # fixes closer than this give no course before init
 PRE_INIT_MAX_HELD_M = 0.3  # before any course, the first fix is shown while the car moved less than this
 STILL_DISTANCE_M = 0.01  # driven less than this since an epoch: it validates without a heading
 WARM_START_STEPS = 4  # a carried-over calibration restarts with this many minimum steps
+STREAMS = ("gnss", "speed sample", "yaw rate", "imu")  # stream names in rejection reasons and time guards
+REGULAR_STREAMS = frozenset(("speed sample", "yaw rate", "imu"))  # fixed-rate sensors: a gap in them is a time jump
+DROP_REASON = {  # the rejection text of a sample dropped by its stream's time guard
+    Flag.NAN_INPUT: "nan/inf or implausible time stamp",
+    Flag.DUPLICATE: "time not increasing",  # the same stamp again: the reason the engine always gave
+    Flag.OUT_OF_ORDER: "out of order (older than the last sample)",
+    Flag.TIME_JUMP: "time jumped back (dropped until time passes again)",
+}
 
 
 @dataclass(frozen=True)
@@ -206,6 +226,32 @@ class Engine:
         self._latched = False  # a validation failure happened: GNSS must return to DR before it is applied
         self._reason = Reason.NO_HEADING
         self.rejections: Counter[str] = Counter()  # counted per reason: samples ignored, fixes not applied
+        # --- fault monitor (rtkdr.core.monitor, docs/faults.md) ---
+        self._lim = Limits.of(p.monitor)
+        self._clocks = {name: StreamClock() for name in STREAMS}
+        self._yawmon = YawMonitor()
+        self._dropout = DropoutMonitor()
+        self._clockmon = ClockOffsetMonitor()
+        self._events = EventFlags()
+        self._imu_lat = p.dr.imu_latency_s
+        self._track_m = p.vehicle.track_width_m
+        self._wheel_t = -math.inf  # time of the last real (not bridged) speed-sensor step
+        self._yaw_sensor_t = -math.inf  # time of the last yaw rate from the sensor itself
+        self._yaw_subst_t = -math.inf  # time the yaw rate was last taken from the wheels/gyro
+        self._imu_last_t = -math.inf
+        self._imu_sat_until = -math.inf  # slope update frozen until then (saturation)
+        self._imu_acc = NAN  # longitudinal acceleration the IMU saw last (inf at a rail) [m/s^2]
+        self._imu_acc_t = -math.inf
+        self._gnss_t = -math.inf  # last accepted fix (time of validity)
+        self._gnss_recent: deque[tuple[float, float, float]] = deque(maxlen=MAX_PENDING_FIXES)  # (t, e, n) for chord speeds
+        self._gnss_speed = NAN  # GNSS chord speed over ~monitor.clock_window_s [m/s]
+        self._gnss_speed_t = -math.inf
+        self._gnss_step_speed = NAN  # fix-to-fix GNSS speed (the dropout check's witness) [m/s]
+        self._gnss_step_t = -math.inf
+        self._clock_queue: deque[GnssPosition] = deque(maxlen=MAX_PENDING_FIXES)  # fixes waiting for the clock check
+        self._clock_base: deque[tuple[float, float, float, OdoPose]] = deque(maxlen=MAX_PENDING_FIXES)
+        self._t_bridge = -math.inf  # last bridging step (speed sensor silent)
+        self._bridged_since = math.inf  # first step of the current bridged stretch (dropout or silence)
         self._dispatch = {
             GnssPosition: self.add_gnss,
             WheelSpeed: self.add_wheel_speed,
@@ -220,21 +266,76 @@ class Engine:
         """Feed any sample type; returns the new state after a speed-sensor sample, else None."""
         return self._dispatch[type(sample)](sample)
 
-    def add_yaw_rate(self, s: YawRate) -> None:
-        if not math.isfinite(s.yaw_rate_rps):
-            self.rejections["yaw rate: nan/inf"] += 1
-            return
-        self._yaw_raw = s.yaw_rate_rps
-        self._yaw_t = s.t_s - self._yaw_lat
+    def add_yaw_rate(self, s: YawRate) -> StepOutput | None:
+        """Yaw rate after the spike and stuck checks; returns a bridged step while the speed sensor is silent."""
+        if not self._admit("yaw rate", s.t_s):
+            return None
+        t = s.t_s - self._yaw_lat
+        r = s.yaw_rate_rps
+        if not math.isfinite(r):
+            self._drop("yaw rate: nan/inf", Flag.NAN_INPUT)
+            return self._bridge(t)
+        ym, lim = self._yawmon, self._lim
+        stuck = ym.update_stuck(t, r, r - self._drift.value, lim)
+        if ym.is_spike(t, r, lim):
+            self._drop("yaw rate: spike replaced by the last good value", Flag.YAW_SPIKE)
+            if not math.isfinite(ym.good):
+                return self._bridge(t)  # nothing good yet to replace it with
+            r = ym.good
+        else:
+            ym.accept(t, r)
+        self._yaw_sensor_t = t
+        alt = ym.alternative(t, lim) if stuck else NAN
+        if math.isfinite(alt):
+            # frozen raw values while the wheels/gyro turn: take the yaw rate from them (offset-free + the offset DR removes)
+            self._drop("yaw rate: stuck, taken from the wheels/gyro", Flag.YAW_STUCK)
+            r = alt + self._drift.value
+            self._yaw_subst_t = t
+        elif stuck:
+            self._drop("yaw rate: stuck, no wheels/gyro to replace it", Flag.YAW_STUCK)
+        self._yaw_raw = r
+        self._yaw_t = t
+        return self._bridge(t)
 
-    def add_imu(self, s: Imu) -> None:
-        """3.1: update the road slope from acc_x, acc_z and the pitch gyro (-gyro_y)."""
+    def add_imu(self, s: Imu) -> StepOutput | None:
+        """3.1 slope update, unless the IMU is saturated; returns a bridged step while the speed sensor is silent."""
+        if not self._admit("imu", s.t_s):
+            return None
+        t = s.t_s - self._imu_lat
+        cfg = self._lim.cfg
+        acc = [abs(a) for a in (s.acc_x_mps2, s.acc_y_mps2, s.acc_z_mps2) if math.isfinite(a)]
+        gyro = [abs(w) for w in (s.gyro_x_rps, s.gyro_y_rps, s.gyro_z_rps) if math.isfinite(w)]
+        if math.isfinite(s.acc_x_mps2) and math.isfinite(s.acc_z_mps2):
+            # the dropout check's witness: what the IMU sees along the road (a rail reads as a violent acceleration)
+            phi = self._slope + self._mount.value
+            self._imu_acc = s.acc_x_mps2 * math.cos(phi) - s.acc_z_mps2 * math.sin(phi)
+            if max(abs(s.acc_x_mps2), abs(s.acc_z_mps2)) >= cfg.imu_acc_rail_mps2:
+                self._imu_acc = math.inf
+            self._imu_acc_t = t
+        if any(a >= cfg.imu_acc_rail_mps2 for a in acc) or any(w >= self._lim.imu_gyro_rail_rps for w in gyro):
+            # clipped at a rail: the samples around it are clipped vibration too, so the slope is frozen for a while
+            self._imu_sat_until = t + cfg.imu_saturation_hold_s
+            self._drop("imu: saturated (slope update frozen)", Flag.IMU_SATURATED)
+            return self._bridge(t)
+        if t < self._imu_sat_until:
+            self._drop("imu: after a saturation (slope update frozen)", Flag.IMU_SATURATED)
+            return self._bridge(t)
+        if math.isfinite(s.gyro_z_rps):
+            dt = t - self._yawmon.gyro_t
+            self._yawmon.gyro_rate(t, s.gyro_z_rps, dt if 0 < dt <= cfg.imu_timeout_s else 0.0,
+                                   self._yaw_raw - self._drift.value, self._yaw_ok(t), self._lim)
+        if self._slope_update(s):
+            self._imu_last_t = t
+        return self._bridge(t)
+
+    def _slope_update(self, s: Imu) -> bool:
+        """3.1: update the road slope from acc_x, acc_z and the pitch gyro (-gyro_y); False if the sample is unusable."""
         p = self.params.slope
         gyro_ok = math.isfinite(s.gyro_y_rps)
         acc_ok = math.isfinite(s.acc_x_mps2) and math.isfinite(s.acc_z_mps2)
         if not (gyro_ok or acc_ok):
-            self.rejections["imu: nan/inf"] += 1
-            return
+            self._drop("imu: nan/inf", Flag.NAN_INPUT)
+            return False
         self.imu_seen = True
         pitch_rate = -s.gyro_y_rps if gyro_ok else 0.0
         self._pitch_rate = pitch_rate
@@ -242,11 +343,11 @@ class Engine:
         if not p.enabled or t_prev is None:
             if p.enabled and acc_ok:
                 self._slope = slope_from_accel_rad(s.acc_x_mps2, s.acc_z_mps2, 0.0, self._mount.value)
-            return
+            return True
         dt = s.t_s - t_prev
         if dt <= 0.0:
             self.rejections["imu: time not increasing"] += 1
-            return
+            return False
         if acc_ok:
             # the acceleration the accelerometers see along the road (their slope removed): it reacts at
             # once when the car starts to accelerate, before the low-passed whpAcc does
@@ -261,48 +362,89 @@ class Engine:
             a, slope_acc = 0.0, 0.0
         self._slope = complementary_slope_rad(self._slope, slope_acc, pitch_rate, dt, a)
 
+
+        return True
+
     def add_gnss(self, g: GnssPosition) -> None:
         """Queue a fix; it is processed once the speed sensor has passed its time of validity."""
-        if not (math.isfinite(g.east_m) and math.isfinite(g.north_m) and math.isfinite(g.t_s)):
-            self._reject(Reason.NAN)
+        if not self._admit("gnss", g.t_s):
             return
+        cfg = self._lim.cfg
+        lim_m = cfg.max_plane_coord_m
+        if not (math.isfinite(g.east_m) and math.isfinite(g.north_m) and abs(g.east_m) <= lim_m and abs(g.north_m) <= lim_m
+                and _finite_number(g.fix)):
+            self._reject(Reason.NAN)
+            self._events.raise_(Flag.NAN_INPUT, self._now())
+            return
+        if not (math.isfinite(g.up_m) and math.isfinite(g.h_std_m)):
+            # an unusable height or std is unknown, not an error in the position
+            g = g._replace(up_m=g.up_m if math.isfinite(g.up_m) else NAN, h_std_m=g.h_std_m if math.isfinite(g.h_std_m) else NAN)
+        recent = self._gnss_recent
+        if recent and (g.east_m, g.north_m) == recent[-1][1:] and abs(self._speed) > cfg.gnss_frozen_speed_mps:
+            # a receiver never repeats a position to the last digit while the car moves: a frozen solution
+            self._drop("gnss: frozen position while moving", Flag.GNSS_FROZEN)
+            return
+        t_fix = g.t_s - self._lat_s - self._latency.value
+        self._gnss_t = t_fix
+        if g.fix in self._pos_fixes:
+            self._gnss_chord_speed(t_fix, g.east_m, g.north_m)
         self._pending.append(g)
+        self._clock_queue.append(g)
 
     def add_wheel_speed(self, s: WheelSpeed) -> StepOutput | None:
+        if not self._admit("speed sample", s.t_s):
+            return None
         v = s.speed_mps
         if not math.isfinite(v):
-            self.rejections["wheel speed: nan/inf"] += 1
+            self._drop("wheel speed: nan/inf", Flag.NAN_INPUT)
             return None
-        reverse = s.reverse or v < 0.0
-        return self._speed_step(s.t_s - self._wheel_lat, -abs(v) if reverse else v, reverse, None)
+        return self._wheel_step(s.t_s - self._wheel_lat, v, s.reverse)
 
     def add_wheel_speeds(self, s: WheelSpeeds) -> StepOutput | None:
+        """Four wheels: a single-wheel glitch is rebuilt from its axle partner; feeds the wheel-difference yaw rate."""
+        if not self._admit("speed sample", s.t_s):
+            return None
+        t = s.t_s - self._wheel_lat
+        lim = self._lim
+        wheels = (s.fl_mps, s.fr_mps, s.rl_mps, s.rr_mps)
+        yaw_now = self._yaw_raw - self._drift.value
+        bad = wheel_outliers(wheels, yaw_now, self._track_m, lim)
+        if bad:
+            fixed = repair_wheels(wheels, bad, yaw_now, self._track_m, s.reverse) if len(bad) < len(wheels) else None
+            if fixed is None:
+                self._drop("wheel speeds: nan/inf", Flag.NAN_INPUT)
+                return None
+            nonfinite = any(not math.isfinite(wheels[i]) for i in bad)
+            self._drop("wheel speeds: one wheel rebuilt from its axle partner", Flag.NAN_INPUT if nonfinite else Flag.WHEEL_GLITCH)
+            wheels = fixed
+        fl, fr, rl, rr = wheels
+        dt = t - self._yawmon.alt_t
+        self._yawmon.wheel_rate(t, rl, rr, s.reverse, self._track_m, dt if 0 < dt <= lim.cfg.wheel_timeout_s else 0.0,
+                                yaw_now, self._yaw_ok(t) and not bad, lim)
         src = self.params.vehicle.speed_source
         if src == "rear":
-            v = 0.5 * (s.rl_mps + s.rr_mps)
+            v = 0.5 * (rl + rr)
         elif src == "front":
-            v = 0.5 * (s.fl_mps + s.fr_mps)
+            v = 0.5 * (fl + fr)
         else:
-            v = 0.25 * (s.fl_mps + s.fr_mps + s.rl_mps + s.rr_mps)
-        if not math.isfinite(v):
-            self.rejections["wheel speeds: nan/inf"] += 1
-            return None
-        reverse = s.reverse or v < 0.0
-        return self._speed_step(s.t_s - self._wheel_lat, -abs(v) if reverse else v, reverse, None)
+            v = 0.25 * (fl + fr + rl + rr)
+        return self._wheel_step(t, v, s.reverse)
 
     def add_wheel_ticks(self, s: WheelTicks) -> StepOutput | None:
         """Cumulative pulse counters -> distance (3.1: pulses x metres per pulse)."""
+        if not self._admit("speed sample", s.t_s):
+            return None
         vp = self.params.vehicle
         ticks = (s.fl_ticks, s.fr_ticks, s.rl_ticks, s.rr_ticks)
         if not all(math.isfinite(x) for x in ticks):
-            self.rejections["wheel ticks: nan/inf"] += 1
+            self._drop("wheel ticks: nan/inf", Flag.NAN_INPUT)
             return None
         if vp.ticks_per_rev <= 0 or vp.wheel_circumference_m <= 0:
             raise ValueError("wheel ticks need vehicle.ticks_per_rev and vehicle.wheel_circumference_m")
         prev, self._ticks = self._ticks, ticks
         t = s.t_s - self._wheel_lat
         if prev is None or self._t is None:
-            return self._speed_step(t, 0.0, s.reverse, 0.0)
+            return self._step(t, 0.0, s.reverse, 0.0)
         deltas = [b - a for a, b in zip(prev, ticks)]
         if vp.ticks_wrap > 0:  # counters wrap: take the shortest way round
             half = 0.5 * vp.ticks_wrap
@@ -314,7 +456,164 @@ class Engine:
         speed = dist / dt if dt > 0 else 0.0
         if reverse:
             dist, speed = -dist, -speed
-        return self._speed_step(t, speed, reverse, dist)
+        if abs(speed) > self._lim.cfg.max_speed_mps:
+            self._drop("wheel ticks: implausible speed", Flag.WHEEL_GLITCH)
+            return None
+        return self._step(t, speed, reverse, dist)
+
+
+    # ------------------------------------------------------------------ fault monitor (docs/faults.md)
+    def _now(self) -> float:
+        """The engine's time for event flags (inf before the first step: pinned when first shown)."""
+        return self._t if self._t is not None else math.inf
+
+    def _drop(self, reason: str, flag: str) -> None:
+        """Count a dropped or replaced sample and raise its flag."""
+        self.rejections[reason] += 1
+        self._events.raise_(flag, self._now())
+
+    def _admit(self, stream: str, t_s: float) -> bool:
+        """The stream's time guard: nan, duplicate, out-of-order and backwards-jumped samples are dropped and counted."""
+        clock = self._clocks[stream]
+        cfg = self._lim.cfg
+        flag = clock.check(t_s, cfg.max_abs_time_s, cfg.time_jump_s)
+        if flag is not None:
+            self._drop(f"{stream}: {DROP_REASON[flag]}", flag)
+            return False
+        if stream in REGULAR_STREAMS and clock.gap_s > cfg.time_jump_s and clock.gap_s != math.inf:
+            # a fixed-rate sensor silent this long: its clock jumped forwards (or it restarted); the gap is bridged
+            self._drop(f"{stream}: gap (time jumped forwards or the stream restarted)", Flag.TIME_JUMP)
+        return True
+
+    def _yaw_ok(self, t: float) -> bool:
+        """The yaw-rate sensor is fresh, changing and not replaced: good enough to learn the alternative rates from."""
+        ym = self._yawmon
+        return (t - self._yaw_sensor_t <= self._yaw_timeout and t - self._yaw_subst_t > self._yaw_timeout and not ym.stuck
+                and t - ym.same_since <= 0.5 * self._lim.cfg.yaw_stuck_s)
+
+    def _gnss_chord_speed(self, t_fix: float, east_m: float, north_m: float) -> None:
+        """GNSS speed over about monitor.clock_window_s (the chord of the fixes): the bridged speed's reference."""
+        recent = self._gnss_recent
+        window = self._lim.cfg.clock_window_s
+        while recent and t_fix - recent[0][0] > 2.0 * window:
+            recent.popleft()
+        base = None
+        for item in recent:
+            if t_fix - item[0] >= window:
+                base = item
+        if recent and 0 < t_fix - recent[-1][0] <= self.params.gnss.max_epoch_gap_s:
+            last = recent[-1]
+            self._gnss_step_speed = math.hypot(east_m - last[1], north_m - last[2]) / (t_fix - last[0])
+            self._gnss_step_t = t_fix
+        recent.append((t_fix, east_m, north_m))
+        if base is not None:
+            self._gnss_speed = math.hypot(east_m - base[1], north_m - base[2]) / (t_fix - base[0])
+            self._gnss_speed_t = t_fix
+
+    def _fresh_gnss_speed(self, t: float) -> float:
+        return self._gnss_speed if t - self._gnss_speed_t <= self.params.gnss.timeout_s else NAN
+
+    def _fresh_gnss_step_speed(self, t: float) -> float:
+        return self._gnss_step_speed if t - self._gnss_step_t <= self.params.gnss.timeout_s else NAN
+
+    def _wheel_step(self, t: float, v: float, reverse: bool) -> StepOutput | None:
+        """A speed sample after the plausibility and dropout checks."""
+        if abs(v) > self._lim.cfg.max_speed_mps:
+            self._drop("wheel speed: implausible", Flag.WHEEL_GLITCH)
+            return None
+        imu_fresh = t - self._imu_acc_t <= self._lim.cfg.imu_timeout_s
+        # the IMU, where there is one, must not see the braking the wheels claim (a real hard stop it does see)
+        imu_calm = not imu_fresh or abs(self._imu_acc) < 0.5 * self._lim.cfg.max_decel_mps2
+        v_use, bridged = self._dropout.check(t, v, self._fresh_gnss_step_speed(t), imu_calm, self._lim)
+        if bridged:
+            self._drop("wheel speed: dropout bridged at the last speed", Flag.WHEEL_DROPOUT)
+        reverse = reverse or v_use < 0.0
+        return self._step(t, -abs(v_use) if reverse else v_use, reverse, None, bridged=bridged)
+
+    def _bridge(self, t: float) -> StepOutput | None:
+        """The speed sensor is silent: step on this yaw/IMU sample at the GNSS chord speed (else the last speed)."""
+        cfg = self._lim.cfg
+        if self._t is None or t - self._t <= cfg.wheel_timeout_s or t - self._t_bridge < 1.0 / cfg.bridge_rate_hz:
+            return None
+        self._t_bridge = t
+        v_gnss = self._fresh_gnss_speed(t)
+        v = math.copysign(v_gnss, -1.0 if self._reverse else 1.0) if math.isfinite(v_gnss) else self._speed
+        self._drop("speed sensor silent: bridged step", Flag.WHEELS_STALE)
+        return self._step(t, v, self._reverse, None, bridged=True)
+
+    def _step(self, t: float, v: float, reverse: bool, dist_m: float | None, bridged: bool = False) -> StepOutput | None:
+        """The DR step with what the monitor adds: a substitute for a stale yaw rate, the extra error growth, the clock check."""
+        cfg = self._lim.cfg
+        if not bridged:
+            self._wheel_t = t
+            self._bridged_since = math.inf
+        elif self._bridged_since == math.inf:
+            self._bridged_since = t
+        if self._t is not None and t - self._yaw_t > self._yaw_timeout:
+            alt = self._yawmon.alternative(t, self._lim)
+            if math.isfinite(alt):  # no yaw-rate sensor: the wheel difference / gyro keeps the heading going
+                self._yaw_raw, self._yaw_t, self._yaw_subst_t = alt + self._drift.value, t, t
+                self.rejections["yaw rate stale: taken from the wheels/gyro"] += 1
+        dt = t - self._t if self._t is not None else 0.0
+        if self._init and dt > 0.0:
+            # 3.5.3 on top of the engine's growth: what the monitor's substitutes do not know
+            if t - self._yaw_subst_t <= self._yaw_timeout:
+                self._heading_std += self._lim.substitute_heading_rps * dt
+            if bridged:
+                self._h_std += cfg.bridge_accel_mps2 * (t - self._bridged_since) * dt
+        out = self._speed_step(t, v, reverse, dist_m)
+        if out is not None:
+            self._clock_check()
+            out = self.state()
+        return out
+
+    def _clock_check(self) -> None:
+        """Fixes the speed sensor has passed: GNSS chord speed vs odometry chord speed -> clock-offset regression."""
+        lat = self._lat_s + self._latency.value
+        cfg = self._lim.cfg
+        queue, bases = self._clock_queue, self._clock_base
+        while queue and queue[0].t_s - lat <= self._t:
+            g = queue.popleft()
+            t_fix = g.t_s - lat
+            odo = self._history.at(t_fix)
+            if odo is None or g.fix not in self._pos_fixes:
+                continue
+            while bases and t_fix - bases[0][0] > 2.0 * cfg.clock_window_s:
+                bases.popleft()
+            base = None
+            for item in bases:
+                if t_fix - item[0] >= cfg.clock_window_s:
+                    base = item
+            bases.append((t_fix, g.east_m, g.north_m, odo))
+            if base is None:
+                continue
+            dt = t_fix - base[0]
+            b = base[3]
+            v_wheel = math.hypot(odo.east_m - b.east_m, odo.north_m - b.north_m) / dt
+            v_gnss = math.hypot(g.east_m - base[1], g.north_m - base[2]) / dt
+            if v_wheel >= cfg.alt_min_speed_mps and abs(v_wheel - v_gnss) <= cfg.clock_max_residual_mps:
+                self._clockmon.add(0.5 * (t_fix + base[0]), v_wheel, v_gnss, self._lim)
+
+    def _fault_flags(self, t: float) -> str:
+        """StepOutput.faults: the event flags still held plus the conditions that last."""
+        cfg = self._lim.cfg
+        flags = set(self._events.active(t, cfg.flag_hold_s))
+        if self._t is not None:
+            if t - self._gnss_t > self.params.gnss.timeout_s:
+                flags.add(Flag.GNSS_STALE)
+            if t - self._yaw_sensor_t > self._yaw_timeout:
+                flags.add(Flag.YAW_STALE)
+            if self._yawmon.stuck:
+                flags.add(Flag.YAW_STUCK)
+            if self.imu_seen and t - self._imu_last_t > cfg.imu_timeout_s:
+                flags.add(Flag.IMU_SATURATED if t < self._imu_sat_until + cfg.imu_timeout_s else Flag.IMU_STALE)
+            if t - self._wheel_t > cfg.wheel_timeout_s:
+                flags.add(Flag.WHEEL_DROPOUT if self._dropout.held else Flag.WHEELS_STALE)
+        if self._init and self._reason in (Reason.NOT_TRUSTED, Reason.GATE):
+            flags.add(Flag.GNSS_REJECTED)
+        if abs(self._clockmon.offset_s) > cfg.max_clock_offset_s:
+            flags.add(Flag.CLOCK_OFFSET)
+        return FLAG_SEPARATOR.join(sorted(flags))
 
     # ------------------------------------------------------------------ the step
     def _speed_step(self, t: float, v: float, reverse: bool, dist_m: float | None) -> StepOutput | None:
@@ -733,5 +1032,13 @@ class Engine:
             t, e, n, yaw, self._speed, h_std, mode, status,
             self._slope, self._drift.value, self._mount.value, self._scale.value,
             self._val_error, self._trusted, self._reason, self._heading_std, corr,
-            self._standstill, self._reverse,
+            self._standstill, self._reverse, self._fault_flags(t),
         )
+
+
+def _finite_number(x) -> bool:
+    """A usable number (fix codes arrive as ints, or floats from a reader that saw a blank)."""
+    try:
+        return math.isfinite(x)
+    except TypeError:
+        return False

@@ -171,6 +171,7 @@ class StepOutput(NamedTuple):
     correction_m: float  # 3.5.2 remaining position correction being blended in
     standstill: bool
     reverse: bool
+    faults: str = ""  # active fault flags joined by ";" (the track CSV is comma-separated; docs/faults.md); "" when none
 
 
 STEP_FIELDS: tuple[str, ...] = StepOutput._fields

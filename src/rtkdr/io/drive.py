@@ -29,7 +29,7 @@ WHEEL_FORMS = {
     "ticks": ("fl_ticks", "fr_ticks", "rl_ticks", "rr_ticks"),
 }
 IMU_COLUMNS = ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2", "gyro_x_dps", "gyro_y_dps", "gyro_z_dps")
-VEHICLE_KEYS = ("ticks_per_rev", "wheel_circumference_m", "ticks_wrap")  # drive.toml [vehicle] -> Params.vehicle
+VEHICLE_KEYS = ("ticks_per_rev", "wheel_circumference_m", "ticks_wrap", "track_width_m")  # drive.toml [vehicle] -> Params.vehicle
 LATENCY_KEYS = ("wheel_latency_s", "yaw_rate_latency_s", "imu_latency_s")  # drive.toml [vehicle] -> Params.dr
 
 

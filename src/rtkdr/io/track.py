@@ -37,11 +37,11 @@ NUMERIC_COLUMNS: tuple[tuple[str, str, float], ...] = (
     ("correction_m", "correction_m", 1.0),
 )
 FLAG_COLUMNS: tuple[str, ...] = ("gnss_trusted", "standstill", "reverse")
-TEXT_COLUMNS: tuple[str, ...] = ("mode", "status", "gnss_reject_reason")
+TEXT_COLUMNS: tuple[str, ...] = ("mode", "status", "gnss_reject_reason", "faults")
 CSV_ORDER: tuple[str, ...] = (
     "t_s", "lat_deg", "lon_deg", "heading_deg", "h_std_m", "mode", "status", "east_m", "north_m", "speed_mps",
     "slope_deg", "yaw_offset_dps", "mount_pitch_deg", "wheel_scale", "validation_error_m", "gnss_trusted",
-    "gnss_reject_reason", "heading_std_deg", "correction_m", "standstill", "reverse",
+    "gnss_reject_reason", "heading_std_deg", "correction_m", "standstill", "reverse", "faults",
 )
 REQUIRED = ("t_s", "lat_deg", "lon_deg")
 FLOAT_FORMAT = {"lat_deg": "%.9f", "lon_deg": "%.9f", "t_s": "%.6f", "wheel_scale": "%.6f", "yaw_offset_dps": "%.5f"}
@@ -73,6 +73,7 @@ class Track:
     correction_m: np.ndarray
     standstill: np.ndarray
     reverse: np.ndarray
+    faults: np.ndarray  # active fault flags per row, joined by ";" ("" none; docs/faults.md)
 
     def __len__(self) -> int:
         return len(self.t_s)
@@ -89,6 +90,7 @@ class Track:
             nan if h_std_m is None else np.asarray(h_std_m, float),
             empty if mode is None else np.asarray(mode, dtype=object), empty,
             nan, nan, nan, nan, nan, nan, nan, nan, np.zeros(n, bool), empty, nan, nan, np.zeros(n, bool), np.zeros(n, bool),
+            empty,
         )
 
 

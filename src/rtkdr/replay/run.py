@@ -148,7 +148,7 @@ def track_from_steps(steps: list, plane: Plane) -> Track:
         empty = np.zeros(0)
         cols = {f: empty for f in STEP_FIELDS}
     else:
-        cols = {f: np.asarray(c, dtype=object if f in ("mode", "status", "gnss_reject_reason") else None) for f, c in zip(STEP_FIELDS, zip(*steps))}
+        cols = {f: np.asarray(c, dtype=object if f in ("mode", "status", "gnss_reject_reason", "faults") else None) for f, c in zip(STEP_FIELDS, zip(*steps))}
     east = np.asarray(cols["east_m"], dtype=float)
     north = np.asarray(cols["north_m"], dtype=float)
     lat, lon = plane.to_geodetic(east, north) if len(east) else (east, east)
@@ -160,6 +160,7 @@ def track_from_steps(steps: list, plane: Plane) -> Track:
         f("t_s"), lat, lon, heading, f("h_std_m"), o("mode"), o("status"), east, north, f("speed_mps"),
         f("slope_rad"), f("yaw_offset_rps"), f("mount_pitch_rad"), f("wheel_scale"), f("validation_error_m"),
         b("gnss_trusted"), o("gnss_reject_reason"), f("heading_std_rad"), f("correction_m"), b("standstill"), b("reverse"),
+        o("faults"),
     )
 
 
