@@ -235,6 +235,7 @@ class Engine:
         self._events = EventFlags()
         self._imu_lat = p.dr.imu_latency_s
         self._track_m = p.vehicle.track_width_m
+        self._axle_diff = (0.0, 0.0)  # last good right-minus-left wheel speed, front and rear axle [m/s]
         self._wheel_t = -math.inf  # time of the last real (not bridged) speed-sensor step
         self._yaw_sensor_t = -math.inf  # time of the last yaw rate from the sensor itself
         self._yaw_subst_t = -math.inf  # time the yaw rate was last taken from the wheels/gyro
@@ -410,13 +411,15 @@ class Engine:
         yaw_now = self._yaw_raw - self._drift.value
         bad = wheel_outliers(wheels, yaw_now, self._track_m, lim)
         if bad:
-            fixed = repair_wheels(wheels, bad, yaw_now, self._track_m, s.reverse) if len(bad) < len(wheels) else None
+            fixed = repair_wheels(wheels, bad, self._axle_diff) if len(bad) < len(wheels) else None
             if fixed is None:
                 self._drop("wheel speeds: nan/inf", Flag.NAN_INPUT)
                 return None
             nonfinite = any(not math.isfinite(wheels[i]) for i in bad)
             self._drop("wheel speeds: one wheel rebuilt from its axle partner", Flag.NAN_INPUT if nonfinite else Flag.WHEEL_GLITCH)
             wheels = fixed
+        else:
+            self._axle_diff = (wheels[1] - wheels[0], wheels[3] - wheels[2])
         fl, fr, rl, rr = wheels
         dt = t - self._yawmon.alt_t
         self._yawmon.wheel_rate(t, rl, rr, s.reverse, self._track_m, dt if 0 < dt <= lim.cfg.wheel_timeout_s else 0.0,
@@ -533,7 +536,7 @@ class Engine:
     def _bridge(self, t: float) -> StepOutput | None:
         """The speed sensor is silent: step on this yaw/IMU sample at the GNSS chord speed (else the last speed)."""
         cfg = self._lim.cfg
-        if self._t is None or t - self._t <= cfg.wheel_timeout_s or t - self._t_bridge < 1.0 / cfg.bridge_rate_hz:
+        if self._t is None or t - self._wheel_t <= cfg.wheel_timeout_s or t - self._t < 1.0 / cfg.bridge_rate_hz:
             return None
         self._t_bridge = t
         v_gnss = self._fresh_gnss_speed(t)

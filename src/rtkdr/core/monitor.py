@@ -86,6 +86,14 @@ class StreamClock:
         return None
 
 
+def learn(prev: float, x: float, dt_s: float, learned_s: float, tau_s: float) -> float:
+    """Running mean over the first ``tau_s`` of learning, then an exponential average with that time constant."""
+    if not math.isfinite(prev) or learned_s <= 0.0:
+        return x
+    k = max(dt_s / tau_s, dt_s / (learned_s + dt_s)) if tau_s > 0 else 1.0
+    return prev + (x - prev) * (1.0 if k > 1.0 else k)
+
+
 def lowpass(prev: float, x: float, dt_s: float, tau_s: float) -> float:
     """First-order low-pass step; the first finite sample (prev nan) is taken as it is."""
     if not math.isfinite(prev):
@@ -168,7 +176,7 @@ class YawMonitor:
         sign = -1.0 if reverse and v >= 0.0 else 1.0
         if yaw_ok and abs(v) >= lim.cfg.alt_min_speed_mps and not reverse:
             k_obs = (rr_mps - rl_mps - yaw_true_rps * track_m) / v
-            self.alt_k = lowpass(self.alt_k if self.alt_learned_s > 0 else NAN, k_obs, dt_s, lim.cfg.alt_learn_tau_s)
+            self.alt_k = learn(self.alt_k, k_obs, dt_s, self.alt_learned_s, lim.cfg.alt_learn_tau_s)
             self.alt_learned_s += dt_s
         r = sign * (rr_mps - rl_mps - self.alt_k * abs(v) * (1.0 if v >= 0 else -1.0)) / track_m
         self.alt = r
@@ -180,8 +188,7 @@ class YawMonitor:
         if not math.isfinite(gyro_z_rps):
             return
         if yaw_ok and math.isfinite(yaw_true_rps):
-            self.gyro_off = lowpass(self.gyro_off if self.gyro_learned_s > 0 else NAN, gyro_z_rps - yaw_true_rps, dt_s,
-                                    lim.cfg.alt_learn_tau_s)
+            self.gyro_off = learn(self.gyro_off, gyro_z_rps - yaw_true_rps, dt_s, self.gyro_learned_s, lim.cfg.alt_learn_tau_s)
             self.gyro_learned_s += dt_s
         self.gyro = gyro_z_rps - self.gyro_off
         self.gyro_t = t_s
@@ -214,16 +221,19 @@ SAME_SIDE = (2, 3, 0, 1)  # the wheel on the same side of the other axle
 RIGHT = (False, True, False, True)
 
 
-def repair_wheels(wheels: tuple[float, float, float, float], bad: list[int], yaw_rps: float, track_m: float,
-                  reverse: bool) -> tuple[float, float, float, float] | None:
-    """Rebuild each bad wheel from its axle partner (+/- yaw rate x track), else from the same side; None if impossible."""
+def repair_wheels(wheels: tuple[float, float, float, float], bad: list[int],
+                  axle_diff_mps: tuple[float, float]) -> tuple[float, float, float, float] | None:
+    """Rebuild each bad wheel from its axle partner and that axle's last good right-minus-left difference
+    (``axle_diff_mps``: front, rear), else from the same side of the other axle; None if impossible.
+
+    Only the wheels' own history is used, so the result does not depend on how the yaw-rate
+    samples interleave with the wheel samples.
+    """
     out = list(wheels)
-    r = yaw_rps if math.isfinite(yaw_rps) else 0.0
-    sign = -1.0 if reverse else 1.0  # magnitudes in reverse: the right wheel is the slower in a left turn
     for i in bad:
         j = PARTNER[i]
         if j not in bad:
-            diff = sign * r * track_m  # v_right - v_left
+            diff = axle_diff_mps[0 if i < 2 else 1]
             out[i] = out[j] + (diff if RIGHT[i] else -diff)
         elif SAME_SIDE[i] not in bad:
             out[i] = out[SAME_SIDE[i]]
@@ -301,7 +311,8 @@ class ClockOffsetMonitor:
             self.n_w = f * self.n_w + 1.0
             det = self.s_vv * self.s_aa - self.s_va * self.s_va
             # judged only with enough acceleration seen (rms over the window) and a well-posed 2x2 system
-            if self.s_aa >= cfg.clock_min_info_mps2 ** 2 * self.n_w and det > 1e-9 * self.s_vv * self.s_aa:
+            if (self.n_w >= cfg.clock_min_pairs and self.s_aa >= cfg.clock_min_info_mps2 ** 2 * self.n_w
+                    and det > 1e-9 * self.s_vv * self.s_aa):
                 self.offset_s = (self.s_vv * self.s_ay - self.s_va * self.s_vy) / det
         self.last_v, self.last_t = v_wheel_mps, t_mid_s
 
