@@ -96,7 +96,8 @@ class DriftConfig:
     """3.4.1: yaw-rate drift offset, binary I-controller (adaptive step)."""
 
     enabled: bool = _p(True, "learn the yaw-rate offset while GNSS is trusted")
-    window_s: float = _p(2.0, "window over which GPS and sensor heading changes are compared")
+    window_s: float = _p(2.0, "time between offset updates (and the shortest comparison)")
+    baseline_s: float = _p(6.0, "longest span of trusted GPS headings a comparison reaches back over (12 s oscillated in simulation)")
     min_distance_m: float = _p(10.0, "minimum distance driven in a window")
     step_init_dps: float = _p(0.05, "first controller step")
     step_min_dps: float = _p(0.0005, "smallest step (resolution once settled)")
@@ -170,6 +171,8 @@ class FusionConfig:
     gate_sigma: float = _p(4.0, "innovation gate: |GNSS - output| <= gate_sigma * sqrt(std^2 + h_std^2) + margin")
     gate_margin_m: float = _p(0.3, "innovation gate margin")
     latch_sigma: float = _p(3.0, "after a validation failure: |GNSS - output| <= latch_sigma * h_std + margin (receiver std ignored)")
+    latch_small_m: float = _p(1.0, "after a validation failure, a correction above latch_sigma x receiver std + this ...")
+    latch_confirm_s: float = _p(30.0, "... needs GNSS trusted without a break for this long (longer than a multipath plateau)")
     gate_reset_s: float = _p(60.0, "trusted fixes gated this long in a row open the gate (recovery if h_std was too small)")
 
 

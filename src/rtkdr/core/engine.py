@@ -74,6 +74,7 @@ MAX_PENDING_FIXES = 32  # fixes waiting for the speed sensor to pass their time
 PRE_INIT_MIN_CHORD_M = 0.05  # fixes closer than this give no course before initialisation
 PRE_INIT_MAX_HELD_M = 0.3  # before any course, the first fix is shown while the car moved less than this
 STILL_DISTANCE_M = 0.01  # driven less than this since an epoch: it validates without a heading
+MAX_DRIFT_BASES = 512  # bounds the drift baseline buffer whatever the GNSS rate
 WARM_START_STEPS = 4  # a carried-over calibration restarts with this many minimum steps
 STREAMS = ("gnss", "speed sample", "yaw rate", "imu")  # stream names in rejection reasons and time guards
 REGULAR_STREAMS = frozenset(("speed sample", "yaw rate", "imu"))  # fixed-rate sensors: a gap in them is a time jump
@@ -107,6 +108,7 @@ class Reason:
     NAN = "nan/inf in fix"
     NO_HEADING = "waiting for a GPS heading"
     STANDSTILL = "standstill: position held"
+    LATCH = "after a jump: large correction waits for longer consistency"
 
 
 class _Epoch:
@@ -219,11 +221,13 @@ class Engine:
         self._heading_resid: deque[float] = deque(maxlen=p.error.heading_epochs)
         self._consistent = 0
         self._last_heading_epoch: _Epoch | None = None
-        self._drift_base: _Epoch | None = None
+        self._drift_bases: deque[_Epoch] = deque(maxlen=MAX_DRIFT_BASES)  # trusted heading epochs of the drift baseline (3.4.1)
+        self._drift_t = -math.inf  # time of the last drift update
         self._mount_base: _Epoch | None = None
         self._scale_base: _Epoch | None = None
         self._gated_since = math.inf
         self._latched = False  # a validation failure happened: GNSS must return to DR before it is applied
+        self._trusted_since = math.inf  # when the current run of trusted epochs began
         self._reason = Reason.NO_HEADING
         self.rejections: Counter[str] = Counter()  # counted per reason: samples ignored, fixes not applied
         # --- fault monitor (rtkdr.core.monitor, docs/faults.md) ---
@@ -542,13 +546,18 @@ class Engine:
         v_gnss = self._fresh_gnss_speed(t)
         v = math.copysign(v_gnss, -1.0 if self._reverse else 1.0) if math.isfinite(v_gnss) else self._speed
         self._drop("speed sensor silent: bridged step", Flag.WHEELS_STALE)
-        return self._step(t, v, self._reverse, None, bridged=True)
+        return self._step(t, v, self._reverse, None, bridged=True, silent=True)
 
-    def _step(self, t: float, v: float, reverse: bool, dist_m: float | None, bridged: bool = False) -> StepOutput | None:
-        """The DR step with what the monitor adds: a substitute for a stale yaw rate, the extra error growth, the clock check."""
+    def _step(self, t: float, v: float, reverse: bool, dist_m: float | None, bridged: bool = False,
+              silent: bool = False) -> StepOutput | None:
+        """The DR step with what the monitor adds: a substitute for a stale yaw rate, the extra error growth, the clock check.
+
+        bridged: the speed is not the sensor's (dropout or silence); silent: no speed sample at all.
+        """
         cfg = self._lim.cfg
-        if not bridged:
+        if not silent:
             self._wheel_t = t
+        if not bridged:
             self._bridged_since = math.inf
         elif self._bridged_since == math.inf:
             self._bridged_since = t
@@ -743,7 +752,8 @@ class Engine:
             self._learn_mount(ep)
             self._learn_scale(ep)
         else:
-            self._drift_base = self._mount_base = self._scale_base = None
+            self._drift_bases.clear()
+            self._mount_base = self._scale_base = None
         if heading_epoch is not None:
             self._blend_heading(heading_epoch)
         self._blend_position(ep)
@@ -807,7 +817,10 @@ class Engine:
         self._val_error = err
         self._errors.append(err)
         self._thresholds.append(thr)
+        was_trusted = self._trusted
         self._trusted = len(self._errors) == vp.consecutive_epochs and all(e < t for e, t in zip(self._errors, self._thresholds))
+        if self._trusted and not was_trusted:
+            self._trusted_since = self._t
         if self._init and err > thr:
             # GNSS jumped or ramped away from DR: even once it is self-consistent again it must come back to
             # where DR says the car is (a multipath plateau is consistent with itself, not with DR)
@@ -848,21 +861,29 @@ class Engine:
 
     # ------------------------------------------------------------------ 3.4
     def _learn_drift(self, h: _Epoch) -> None:
-        """3.4.1: compare GPS and sensor heading changes over a window; step the offset."""
+        """3.4.1: compare GPS and sensor heading changes; step the offset every ``window_s``.
+
+        The comparison spans up to ``baseline_s`` of trusted heading epochs (a
+        sliding baseline): the GPS heading noise divides by the baseline, so a
+        longer one gives a cleaner sign than consecutive short windows.
+        """
         dp = self.params.drift
         if not dp.enabled:
             return
-        base = self._drift_base
-        if base is None or h.t_s - base.t_s > 3.0 * dp.window_s:
-            self._drift_base = h
-            return
-        if h.t_s - base.t_s < dp.window_s:
+        bases = self._drift_bases
+        if bases and h.t_s - bases[-1].t_s > 3.0 * dp.window_s:
+            bases.clear()  # a gap in trusted headings: start a new baseline
+        bases.append(h)
+        while h.t_s - bases[0].t_s > dp.baseline_s:
+            bases.popleft()
+        base = bases[0]
+        if h.t_s - base.t_s < dp.window_s or h.t_s - self._drift_t < dp.window_s:
             return
         if h.odo.dist_m - base.odo.dist_m >= dp.min_distance_m:
             d_gps = wrap_pi(h.gps_yaw - base.gps_yaw)
             d_sensor = h.odo.yaw_rad - base.odo.yaw_rad
             self._drift.update(drift_sign(d_sensor, d_gps))
-        self._drift_base = h
+            self._drift_t = h.t_s
 
     def _learn_latency(self, h: _Epoch) -> None:
         """Receiver latency (beyond the paper): while accelerating, a late fix shows a speed behind the wheels'.
@@ -976,8 +997,14 @@ class Engine:
         innov_n = ep.north_m - (self._n - dn)
         innov = math.hypot(innov_e, innov_n)
         if self._latched:
-            # the receiver's std is not believed after a detected jump: only DR's own error bound counts
+            # the receiver's std is not believed after a detected jump: only DR's own error bound counts; and a
+            # large correction waits until GNSS has stayed self-consistent for longer than a multipath plateau
+            # lasts (after long DR the error bound is wide, and a plateau looks just like our own drift)
             gate = fp.latch_sigma * self._h_std + fp.gate_margin_m
+            small = fp.latch_sigma * ep.std_m + fp.latch_small_m
+            if innov > small and self._t - self._trusted_since < fp.latch_confirm_s:
+                self._reject(Reason.LATCH)
+                return
         else:
             gate = fp.gate_sigma * math.hypot(ep.std_m, self._h_std) + fp.gate_margin_m
         if innov > gate:
