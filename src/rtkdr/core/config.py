@@ -118,7 +118,7 @@ class MountConfig:
     """
 
     enabled: bool = _p(True, "learn the IMU mount pitch while GNSS is trusted")
-    window_m: float = _p(30.0, "distance over which climbs are compared")
+    window_m: float = _p(60.0, "distance over which climbs are compared (shorter than the slope filter's lag at highway speed oscillates)")
     fixes: tuple[int, ...] = _p((4, 5), "fix codes whose heights are good enough (RTK)")
     step_init_deg: float = _p(0.2, "first controller step")
     step_min_deg: float = _p(0.005, "smallest step")
