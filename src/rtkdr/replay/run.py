@@ -18,7 +18,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from rtkdr.core import Calibration, Engine, Params
-from rtkdr.core.types import STEP_FIELDS, GnssPosition, YawRate
+from rtkdr.core.types import STEP_FIELDS, GnssPosition, StepOutput, YawRate
 from rtkdr.io.drive import Drive
 from rtkdr.io.errors import ReadReport
 from rtkdr.io.projection import Plane
@@ -102,8 +102,13 @@ def run_drive(
     params: Params | None = None,
     calibration: Calibration | None = None,
     progress: Callable[[float], None] | None = None,
+    on_sample: Callable[[object, StepOutput | None], None] | None = None,
 ) -> RunResult:
-    """Run the estimator over a whole drive; one track row per speed-sensor step."""
+    """Run the estimator over a whole drive; one track row per speed-sensor step.
+
+    on_sample(sample, out): called after every input sample with the engine's
+    output for it (None for non-speed samples), e.g. to record a trace.
+    """
     params = params or params_for_drive(drive)
     if not drive.gnss:
         raise RunError(f"{drive.folder}: no GNSS source (gnss.csv or a receiver log)")
@@ -122,6 +127,8 @@ def run_drive(
         out = add(sample)
         if out is not None:
             steps.append(out)
+        if on_sample is not None:
+            on_sample(sample, out)
         if progress is not None and n % PROGRESS_EVERY == 0:
             progress(n / max(n_total, 1))
     wall = time.perf_counter() - t0

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,15 +30,16 @@ from typing import Any, Callable
 import numpy as np
 
 import rtkdr
-from rtkdr.core import Calibration, Engine, Params
+from rtkdr.core import Calibration, Params
 from rtkdr.core.types import STEP_FIELDS, GnssPosition, WheelSpeed, WheelSpeeds, WheelTicks
 from rtkdr.io.drive import Drive
-from rtkdr.replay.run import PROGRESS_EVERY, RunError, RunResult, merged_samples, plane_for, track_from_steps
+from rtkdr.io.track import TEXT_COLUMNS as TRACK_TEXT_COLUMNS
+from rtkdr.replay.run import RunResult, run_drive
 
 GEODETIC_FIELDS: tuple[str, ...] = ("lat_deg", "lon_deg", "heading_deg")
 STREAM_FIELDS: tuple[str, ...] = ("sample_kind", "gnss_fixes")
 TRACE_COLUMNS: tuple[str, ...] = STEP_FIELDS + GEODETIC_FIELDS + STREAM_FIELDS
-TEXT_FIELDS: frozenset[str] = frozenset({"mode", "status", "gnss_reject_reason", "sample_kind"})
+TEXT_FIELDS: frozenset[str] = frozenset({*TRACK_TEXT_COLUMNS, "sample_kind"})
 BOOL_FIELDS: frozenset[str] = frozenset({"gnss_trusted", "standstill", "reverse"})
 INT_FIELDS: frozenset[str] = frozenset({"gnss_fixes"})
 
@@ -163,34 +163,15 @@ def trace_drive(
     calibration: Calibration | None = None,
     progress: Callable[[float], None] | None = None,
 ) -> tuple[RunResult, Trace]:
-    """Run the estimator over a drive like :func:`rtkdr.replay.run_drive`, keeping every step.
-
-    The loop mirrors ``run_drive`` (same plane, same merged sample order, same
-    engine) because ``run_drive`` does not expose the raw steps nor which
-    sample produced them; ``tests/test_replay_trace.py`` checks that both give
-    the same track, so a change to one that is not made to the other is caught.
-    """
-    from rtkdr.replay.run import params_for_drive
-
-    params = params or params_for_drive(drive)
-    if not drive.gnss:
-        raise RunError(f"{drive.folder}: no GNSS source (gnss.csv or a receiver log)")
-    if not drive.wheels:
-        raise RunError(f"{drive.folder}: no speed source (wheels.csv or a CAN log with a [can] map)")
-    plane = plane_for(drive, params)
-    notes: list[str] = []
-    engine = Engine(params, calibration)
-    cal0 = engine.calibration()
-    n_total = len(drive.gnss) + len(drive.wheels) + len(drive.yaw_rate) + len(drive.imu)
+    """Run the estimator over a drive with :func:`rtkdr.replay.run_drive`, keeping every step and
+    which sample produced it (through run_drive's ``on_sample`` hook)."""
     steps: list = []
     kinds: list[str] = []
     gnss_counts: list[int] = []
     pending_fixes = 0
-    add = engine.add
-    t0 = time.perf_counter()
-    n = 0
-    for n, sample in enumerate(merged_samples(drive, plane, notes), start=1):
-        out = add(sample)
+
+    def record(sample, out) -> None:
+        nonlocal pending_fixes
         if out is not None:
             steps.append(out)
             kinds.append(SAMPLE_KINDS.get(type(sample), type(sample).__name__))
@@ -198,24 +179,8 @@ def trace_drive(
             pending_fixes = 0
         elif isinstance(sample, GnssPosition):
             pending_fixes += 1
-        if progress is not None and n % PROGRESS_EVERY == 0:
-            progress(n / max(n_total, 1))
-    wall = time.perf_counter() - t0
-    if progress is not None:
-        progress(1.0)
-    result = RunResult(
-        drive_name=drive.name,
-        track=track_from_steps(steps, plane),
-        plane=plane,
-        params=params,
-        calibration_start=cal0,
-        calibration_end=engine.calibration(),
-        engine_rejections=dict(engine.rejections),
-        read_reports=drive.reports,
-        notes=notes,
-        n_samples=n,
-        wall_s=wall,
-    )
+
+    result = run_drive(drive, params, calibration, progress, on_sample=record)
     return result, trace_from_steps(steps, kinds, gnss_counts, result)
 
 
