@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
@@ -327,6 +328,24 @@ def parse_fault(text: str, duration_s: float | None = None) -> Fault:
     return Fault(name, t0, t1, params)
 
 
+def write_fault_tables(drive: Drive, folder: str | Path) -> list[str]:
+    """Write the (faulty) streams and segments of ``drive`` over the CSV tables of ``folder``; returns the file names.
+
+    Written to files, a fault meets the readers' own checks first: a row with nan in a
+    required column or out of time order is rejected (and counted) when the folder is read.
+    """
+    from rtkdr.io.convert import drive_tables, write_csv_table
+
+    folder = Path(folder)
+    tables, _ = drive_tables(drive)
+    names = []
+    for name in ("gnss", "wheels", "yaw_rate", "imu", "segments"):
+        if name in tables:
+            write_csv_table(tables[name], folder / f"{name}.csv", f"rtkdr faults injected: {name}")
+            names.append(f"{name}.csv")
+    return names
+
+
 def gnss_outage(drive: Drive, t_start_s: float, t_end_s: float) -> Drive:
     """Remove every GNSS fix in [t_start_s, t_end_s] (absolute times; a tunnel the receiver never saw the end of)."""
     kept = [g for g in drive.gnss if not (t_start_s <= g.t_s <= t_end_s)]
@@ -340,4 +359,4 @@ def mid_gnss_outage(drive: Drive, duration_s: float) -> Drive:
     return gnss_outage(drive, mid - 0.5 * duration_s, mid + 0.5 * duration_s)
 
 
-__all__ = ["FAULTS", "Fault", "FaultSpec", "apply_faults", "gnss_outage", "mid_gnss_outage", "parse_fault"]
+__all__ = ["FAULTS", "Fault", "FaultSpec", "apply_faults", "gnss_outage", "mid_gnss_outage", "parse_fault", "write_fault_tables"]

@@ -19,6 +19,7 @@ def register(app: typer.Typer) -> None:
         set_: list[str] = SetOption,
         calib: Path = typer.Option(None, "--calib", help="start from a calibration saved by a previous run"),
         save_calib: Path = typer.Option(None, "--save-calib", help="write the calibration learned on this drive"),
+        faults: list[str] = typer.Option([], "--fault", help="inject a fault first: NAME[@t0:t1][,key=value] (docs/faults.md)"),
     ) -> None:
         """Run the RTK-DR estimator over a drive and write the fused track (with diagnostics)."""
         from rtkdr.io.drive import load_drive
@@ -30,6 +31,14 @@ def register(app: typer.Typer) -> None:
         base, overrides = load_params(params, set_)
         start = load_calibration(calib) if calib is not None else None
         d = load_drive(drive)
+        if faults:
+            from rtkdr.faults import apply_faults, parse_fault
+
+            t0, t1 = d.t_range_s
+            try:
+                d = apply_faults(d, [parse_fault(f, t1 - t0) for f in faults])
+            except ValueError as exc:
+                raise typer.BadParameter(str(exc), param_hint="--fault") from exc
         p = params_for_drive(d, base, overrides)
         with progress_bar() as bar:
             task = bar.add_task(f"running {d.name}", total=1.0)

@@ -33,6 +33,7 @@ def register(app: typer.Typer) -> None:
         seed: int = typer.Option(0, "--seed", help="Random seed: same seed, same files."),
         sets: list[str] = typer.Option([], "--set", help="Override a parameter: --set gnss.rate_hz=5 (TOML literal values)."),
         list_: bool = typer.Option(False, "--list", help="List the presets and exit."),
+        faults: list[str] = typer.Option([], "--fault", help="Inject a fault: NAME[@t0:t1][,key=value] (s from the start; docs/faults.md)."),
     ) -> None:
         """Simulate a drive (GNSS, wheels, yaw rate, IMU) with its ground truth and lane map."""
         console = Console()
@@ -63,5 +64,15 @@ def register(app: typer.Typer) -> None:
                 sim = simulate(scenario, seed, overrides)
                 write_drive(sim, out)
                 console.print(f"wrote {out}: {sim.scenario}, seed {seed}, {sim.duration_s / 60.0:.1f} min", highlight=False)
+                if faults:
+                    from rtkdr.faults import apply_faults, parse_fault, write_fault_tables
+                    from rtkdr.io.drive import load_drive
+
+                    try:
+                        parsed = [parse_fault(f, sim.duration_s) for f in faults]
+                    except ValueError as exc:
+                        raise typer.BadParameter(str(exc), param_hint="--fault") from exc
+                    write_fault_tables(apply_faults(load_drive(out), parsed, seed), out)
+                    console.print(f"faults: {', '.join(faults)} (segments fault:<name>)", highlight=False)
         except ParamError as exc:
             raise typer.BadParameter(str(exc), param_hint="--set") from exc

@@ -111,6 +111,10 @@ class Reason:
     LATCH = "after a jump: large correction waits for longer consistency"
 
 
+GNSS_BENIGN_REASONS = frozenset(("", Reason.FIX_TYPE, Reason.STD, Reason.TOO_OLD, Reason.NAN, Reason.NO_HEADING, Reason.STANDSTILL))
+"""Reasons a fix is not applied that say nothing against GNSS (every other reason raises ``gnss-rejected``)."""
+
+
 class _Epoch:
     """One GNSS epoch in the interval-DR ring buffer (3.2, 3.3)."""
 
@@ -257,6 +261,7 @@ class Engine:
         self._clock_base: deque[tuple[float, float, float, OdoPose]] = deque(maxlen=MAX_PENDING_FIXES)
         self._t_bridge = -math.inf  # last bridging step (speed sensor silent)
         self._bridged_since = math.inf  # first step of the current bridged stretch (dropout or silence)
+        self._wheel_clock_suspect_s = 0.0  # the speed stream jumped forwards this much and has not jumped back
         self._dispatch = {
             GnssPosition: self.add_gnss,
             WheelSpeed: self.add_wheel_speed,
@@ -486,10 +491,15 @@ class Engine:
         flag = clock.check(t_s, cfg.max_abs_time_s, cfg.time_jump_s)
         if flag is not None:
             self._drop(f"{stream}: {DROP_REASON[flag]}", flag)
+            if flag == Flag.TIME_JUMP and stream == "speed sample":
+                self._wheel_clock_suspect_s = 0.0  # the clock came back: the samples are on time again
             return False
         if stream in REGULAR_STREAMS and clock.gap_s > cfg.time_jump_s and clock.gap_s != math.inf:
             # a fixed-rate sensor silent this long: its clock jumped forwards (or it restarted); the gap is bridged
             self._drop(f"{stream}: gap (time jumped forwards or the stream restarted)", Flag.TIME_JUMP)
+            if stream == "speed sample":
+                # its samples may now describe the car up to the gap earlier: their speed is suspect until it jumps back
+                self._wheel_clock_suspect_s = clock.gap_s
         return True
 
     def _yaw_ok(self, t: float) -> bool:
@@ -573,6 +583,8 @@ class Engine:
                 self._heading_std += self._lim.substitute_heading_rps * dt
             if bridged:
                 self._h_std += cfg.bridge_accel_mps2 * (t - self._bridged_since) * dt
+            if self._wheel_clock_suspect_s > 0.0:  # speeds possibly late by the jump: off by up to accel x jump
+                self._h_std += cfg.bridge_accel_mps2 * self._wheel_clock_suspect_s * dt
         out = self._speed_step(t, v, reverse, dist_m)
         if out is not None:
             self._clock_check()
@@ -621,8 +633,8 @@ class Engine:
                 flags.add(Flag.IMU_SATURATED if t < self._imu_sat_until + cfg.imu_timeout_s else Flag.IMU_STALE)
             if t - self._wheel_t > cfg.wheel_timeout_s:
                 flags.add(Flag.WHEEL_DROPOUT if self._dropout.held else Flag.WHEELS_STALE)
-        if self._init and self._reason in (Reason.NOT_TRUSTED, Reason.GATE):
-            flags.add(Flag.GNSS_REJECTED)
+        if self._init and self._reason not in GNSS_BENIGN_REASONS:
+            flags.add(Flag.GNSS_REJECTED)  # GNSS disagrees with DR (validation, gate, latch: whatever fusion calls it)
         if abs(self._clockmon.offset_s) > cfg.max_clock_offset_s:
             flags.add(Flag.CLOCK_OFFSET)
         return FLAG_SEPARATOR.join(sorted(flags))

@@ -22,6 +22,7 @@ from rtkdr.io.track import Track
 from rtkdr.replay import RunResult, params_for_drive, run_drive
 
 RECOVERY_TOL_M = 0.3  # damage below this counts as recovered (lane-level: a tenth of a lane)
+RECOVERY_HOLD_S = 1.0  # ... with the fault's flag gone for at least this long
 FLAG_SEPARATOR = ";"
 
 
@@ -37,7 +38,7 @@ class FaultImpact:
     max_damage_m: float  # max |faulty - clean| during the window and up to recovery
     max_error_m: float  # max horizontal error against the reference, window + 10 s after
     clean_max_error_m: float  # the clean run's over the same epochs
-    recovery_s: float  # from the window's end until damage < RECOVERY_TOL_M and the flag is gone (inf: never)
+    recovery_s: float  # from the window's end to the first epoch back within RECOVERY_TOL_M, flag gone (inf: never)
     h_std_ok: bool  # h_std never below the clean run's (by more than 1 mm) in the window
     result: RunResult
 
@@ -75,17 +76,15 @@ def measure(drive: Drive, fault: Fault, flag: str | None, clean: RunResult | Non
     inside_rows = (tt >= seg.t_start_s) & (tt <= seg.t_end_s)
     flagged = flag_mask(result.track, flag) if flag else np.zeros(len(tt), bool)
     share = float(flagged[inside_rows].mean()) if flag and inside_rows.any() else math.nan
-    # recovery: the last epoch after the window with damage above tolerance, or a flagged row
+    # recovery: the first reference epoch after the window back within tolerance of the clean run, with the flag
+    # gone from then on for at least RECOVERY_HOLD_S
     after = t > seg.t_end_s
-    bad_t = t[after & ~(damage < RECOVERY_TOL_M)]  # nan (no position) counts as not recovered
-    last_bad = float(bad_t.max()) if len(bad_t) else seg.t_end_s
-    if flag:
-        fl_after = tt[(tt > seg.t_end_s) & flagged]
-        if len(fl_after):
-            last_bad = max(last_bad, float(fl_after.max()))
-    recovery = last_bad - seg.t_end_s
-    if len(bad_t) and bad_t.max() >= t[-1] - 1e-9:
-        recovery = math.inf
+    recovery = math.inf
+    fl_t = tt[flagged] if flag else np.zeros(0)
+    for ti, dmg in zip(t[after], damage[after]):
+        if dmg < RECOVERY_TOL_M and not ((fl_t >= ti) & (fl_t <= ti + RECOVERY_HOLD_S)).any():
+            recovery = float(ti - seg.t_end_s)
+            break
     judged = (t >= seg.t_start_s) & (t <= seg.t_end_s + max(settle_s, 0.0 if not math.isfinite(recovery) else recovery))
     window = (t >= seg.t_start_s) & (t <= seg.t_end_s + settle_s)
     finite_damage = damage[judged & np.isfinite(damage)]
