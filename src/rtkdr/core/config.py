@@ -201,6 +201,7 @@ class MonitorConfig:
     """Sensor fault detection and handling (docs/faults.md): plausibility limits and time-outs."""
 
     max_abs_time_s: float = _p(1e10, "a time stamp beyond +/- this (year 2286 in unix seconds) is not a time: sample dropped")
+    time_outlier_s: float = _p(10.0, "a stamp this far ahead of its stream's last one is dropped unless the next one confirms the jump")
     time_jump_s: float = _p(0.5, "a sample this much older than its stream's last one is a backwards time jump (less: out of order)")
     flag_hold_s: float = _p(1.0, "an event flag (spike, glitch, duplicate, ...) stays in the faults column this long")
     max_speed_mps: float = _p(100.0, "wheel speed above this (360 km/h) is implausible: treated as a glitch / dropped")

@@ -82,7 +82,7 @@ DROP_REASON = {  # the rejection text of a sample dropped by its stream's time g
     Flag.NAN_INPUT: "nan/inf or implausible time stamp",
     Flag.DUPLICATE: "time not increasing",  # the same stamp again: the reason the engine always gave
     Flag.OUT_OF_ORDER: "out of order (older than the last sample)",
-    Flag.TIME_JUMP: "time jumped back (dropped until time passes again)",
+    Flag.TIME_JUMP: "time jumped (back: dropped until time passes again; far ahead: until a second stamp confirms)",
 }
 
 
@@ -488,7 +488,7 @@ class Engine:
         """The stream's time guard: nan, duplicate, out-of-order and backwards-jumped samples are dropped and counted."""
         clock = self._clocks[stream]
         cfg = self._lim.cfg
-        flag = clock.check(t_s, cfg.max_abs_time_s, cfg.time_jump_s)
+        flag = clock.check(t_s, cfg.max_abs_time_s, cfg.time_jump_s, cfg.time_outlier_s)
         if flag is not None:
             self._drop(f"{stream}: {DROP_REASON[flag]}", flag)
             if flag == Flag.TIME_JUMP and stream == "speed sample":

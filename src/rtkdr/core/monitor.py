@@ -63,17 +63,29 @@ class Limits:
 class StreamClock:
     """One stream's time guard: drops nan, duplicate, out-of-order and backwards-jumped samples."""
 
-    __slots__ = ("last_t", "jumped_back", "gap_s")
+    __slots__ = ("last_t", "jumped_back", "gap_s", "ahead_t")
 
     def __init__(self) -> None:
         self.last_t = -math.inf
         self.jumped_back = False  # a backwards jump is being waited out
         self.gap_s = 0.0  # time since the stream's previous accepted sample (after an accept)
+        self.ahead_t = NAN  # a stamp far ahead, held back until a second one confirms the jump
 
-    def check(self, t_s: float, max_abs_time_s: float, jump_s: float) -> str | None:
-        """None if the sample is accepted (its time becomes the stream's last), else the flag to raise."""
+    def check(self, t_s: float, max_abs_time_s: float, jump_s: float, outlier_s: float = math.inf) -> str | None:
+        """None if the sample is accepted (its time becomes the stream's last), else the flag to raise.
+
+        A stamp more than ``outlier_s`` ahead of the stream's last one is dropped unless the next
+        sample confirms it (a real clock jump): one garbage stamp in the future must not block
+        the stream until that time.
+        """
         if not (math.isfinite(t_s) and abs(t_s) <= max_abs_time_s):
             return Flag.NAN_INPUT
+        if math.isfinite(self.last_t) and t_s - self.last_t > outlier_s:
+            confirmed = math.isfinite(self.ahead_t) and 0.0 <= t_s - self.ahead_t <= outlier_s
+            if not confirmed:
+                self.ahead_t = t_s
+                return Flag.TIME_JUMP
+        self.ahead_t = NAN
         if t_s == self.last_t:
             return Flag.DUPLICATE
         if t_s < self.last_t:
