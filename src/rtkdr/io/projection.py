@@ -65,6 +65,12 @@ class Plane:
     def from_crs(cls, crs: CRS) -> "Plane":
         return cls(crs, Transformer.from_crs(WGS84, crs, always_xy=True), Transformer.from_crs(crs, WGS84, always_xy=True))
 
+    @property
+    def description(self) -> str:
+        """A readable name: the CRS name, or its PROJ string for a custom plane (e.g. the drive's TM)."""
+        name = self.crs.name
+        return self.crs.to_proj4() if name in ("", "unknown") else name
+
     def to_grid(self, lat_deg, lon_deg) -> tuple[np.ndarray, np.ndarray]:
         """Geodetic [deg] -> (east_m, north_m) in the plane."""
         e, n = self._fwd.transform(np.asarray(lon_deg, dtype=float), np.asarray(lat_deg, dtype=float))

@@ -103,7 +103,7 @@ def _reads_section(drive: Drive, run: RunResult | None) -> str:
         rej = [[reason, str(n)] for reason, n in sorted(run.engine_rejections.items(), key=lambda kv: -kv[1])]
         out.append("<h3>Estimator: samples ignored / GNSS fixes not applied</h3>")
         out.append(_table(["reason", "count"], rej, table_id="engine-rejections") if rej else "<p>none</p>")
-        out.append(f'<p class="dim">{run.n_samples} samples in {run.wall_s:.2f} s; plane {esc(run.plane.crs.name)}; '
+        out.append(f'<p class="dim">{run.n_samples} samples in {run.wall_s:.2f} s; plane {esc(run.plane.description)}; '
                    + esc("; ".join(run.notes)) + "</p>")
     out.append("</section>")
     return "\n".join(out)
