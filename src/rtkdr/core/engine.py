@@ -334,6 +334,10 @@ class Engine:
             dt = t - self._yawmon.gyro_t
             self._yawmon.gyro_rate(t, s.gyro_z_rps, dt if 0 < dt <= cfg.imu_timeout_s else 0.0,
                                    self._yaw_raw - self._drift.value, self._yaw_ok(t), self._lim)
+        used = (s.acc_x_mps2, s.acc_z_mps2, s.gyro_y_rps)
+        if not all(math.isfinite(x) for x in used) and any(math.isfinite(x) for x in used):
+            # the slope filter falls back on what is left (gyro only, or accelerometers only): counted, not silent
+            self._drop("imu: nan/inf in acc_x/acc_z/gyro_y (the rest used)", Flag.NAN_INPUT)
         if self._slope_update(s):
             self._imu_last_t = t
         return self._bridge(t)
