@@ -393,6 +393,9 @@ class Engine:
         if not (math.isfinite(g.up_m) and math.isfinite(g.h_std_m)):
             # an unusable height or std is unknown, not an error in the position
             g = g._replace(up_m=g.up_m if math.isfinite(g.up_m) else NAN, h_std_m=g.h_std_m if math.isfinite(g.h_std_m) else NAN)
+        if g.t_s < self._clocks["gnss"].last_t:  # an older fix: only the epoch logic sees it (and counts it)
+            self._pending.append(g)
+            return
         recent = self._gnss_recent
         if recent and (g.east_m, g.north_m) == recent[-1][1:] and abs(self._speed) > cfg.gnss_frozen_speed_mps:
             # a receiver never repeats a position to the last digit while the car moves: a frozen solution
@@ -494,6 +497,11 @@ class Engine:
         cfg = self._lim.cfg
         flag = clock.check(t_s, cfg.max_abs_time_s, cfg.time_jump_s, cfg.time_outlier_s)
         if flag is not None:
+            if stream == "gnss" and t_s < clock.last_t:
+                # an older fix goes on to the epoch logic, which counts it (fix older than the pose history / time not
+                # increasing): flagged here, counted once there
+                self._events.raise_(flag, self._now())
+                return True
             self._drop(f"{stream}: {DROP_REASON[flag]}", flag)
             if flag == Flag.TIME_JUMP and stream == "speed sample":
                 self._wheel_clock_suspect_s = 0.0  # the clock came back: the samples are on time again
