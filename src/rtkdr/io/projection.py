@@ -69,7 +69,7 @@ class Plane:
     def description(self) -> str:
         """A readable name: the CRS name, or its PROJ string for a custom plane (e.g. the drive's TM)."""
         name = self.crs.name
-        return self.crs.to_proj4() if name in ("", "unknown") else name
+        return self.crs.srs if name in ("", "unknown") else name  # srs: the string the plane was made from
 
     def to_grid(self, lat_deg, lon_deg) -> tuple[np.ndarray, np.ndarray]:
         """Geodetic [deg] -> (east_m, north_m) in the plane."""
