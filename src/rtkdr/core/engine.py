@@ -69,6 +69,7 @@ from rtkdr.core.types import (
 from rtkdr.core.validation import fit_heading, interval_dr_error_m
 
 NAN = math.nan
+INF = math.inf
 MAX_SENSOR_RATE_HZ = 200.0  # sizes the pose history ring: history_s x this many poses
 MAX_PENDING_FIXES = 32  # fixes waiting for the speed sensor to pass their time
 PRE_INIT_MIN_CHORD_M = 0.05  # fixes closer than this give no course before initialisation
@@ -313,16 +314,21 @@ class Engine:
             return None
         t = s.t_s - self._imu_lat
         cfg = self._lim.cfg
-        acc = [abs(a) for a in (s.acc_x_mps2, s.acc_y_mps2, s.acc_z_mps2) if math.isfinite(a)]
-        gyro = [abs(w) for w in (s.gyro_x_rps, s.gyro_y_rps, s.gyro_z_rps) if math.isfinite(w)]
-        if math.isfinite(s.acc_x_mps2) and math.isfinite(s.acc_z_mps2):
-            # the dropout check's witness: what the IMU sees along the road (a rail reads as a violent acceleration)
+        ax, az, gy = s.acc_x_mps2, s.acc_z_mps2, s.gyro_y_rps
+        ax_ok, az_ok, gy_ok = math.isfinite(ax), math.isfinite(az), math.isfinite(gy)
+        acc_ok = ax_ok and az_ok
+        acc_seen = NAN
+        rail, gyro_rail = cfg.imu_acc_rail_mps2, self._lim.imu_gyro_rail_rps
+        if acc_ok:
+            # the acceleration the accelerometers see along the road (their slope removed): the slope filter's
+            # weight and the dropout check's witness (a rail reads as a violent acceleration)
             phi = self._slope + self._mount.value
-            self._imu_acc = s.acc_x_mps2 * math.cos(phi) - s.acc_z_mps2 * math.sin(phi)
-            if max(abs(s.acc_x_mps2), abs(s.acc_z_mps2)) >= cfg.imu_acc_rail_mps2:
-                self._imu_acc = math.inf
+            acc_seen = ax * math.cos(phi) - az * math.sin(phi)
+            self._imu_acc = math.inf if (abs(ax) >= rail or abs(az) >= rail) else acc_seen
             self._imu_acc_t = t
-        if any(a >= cfg.imu_acc_rail_mps2 for a in acc) or any(w >= self._lim.imu_gyro_rail_rps for w in gyro):
+        # a finite axis at a rail (non-finite axes are counted below, not taken as a rail)
+        if (rail <= abs(ax) < INF or rail <= abs(s.acc_y_mps2) < INF or rail <= abs(az) < INF
+                or gyro_rail <= abs(s.gyro_x_rps) < INF or gyro_rail <= abs(gy) < INF or gyro_rail <= abs(s.gyro_z_rps) < INF):
             # clipped at a rail: the samples around it are clipped vibration too, so the slope is frozen for a while
             self._imu_sat_until = t + cfg.imu_saturation_hold_s
             self._drop("imu: saturated (slope update frozen)", Flag.IMU_SATURATED)
@@ -334,19 +340,20 @@ class Engine:
             dt = t - self._yawmon.gyro_t
             self._yawmon.gyro_rate(t, s.gyro_z_rps, dt if 0 < dt <= cfg.imu_timeout_s else 0.0,
                                    self._yaw_raw - self._drift.value, self._yaw_ok(t), self._lim)
-        used = (s.acc_x_mps2, s.acc_z_mps2, s.gyro_y_rps)
-        if not all(math.isfinite(x) for x in used) and any(math.isfinite(x) for x in used):
+        if not (acc_ok and gy_ok) and (ax_ok or az_ok or gy_ok):
             # the slope filter falls back on what is left (gyro only, or accelerometers only): counted, not silent
             self._drop("imu: nan/inf in acc_x/acc_z/gyro_y (the rest used)", Flag.NAN_INPUT)
-        if self._slope_update(s):
+        if self._slope_update(s, acc_ok, gy_ok, acc_seen):
             self._imu_last_t = t
         return self._bridge(t)
 
-    def _slope_update(self, s: Imu) -> bool:
-        """3.1: update the road slope from acc_x, acc_z and the pitch gyro (-gyro_y); False if the sample is unusable."""
+    def _slope_update(self, s: Imu, acc_ok: bool, gyro_ok: bool, acc_seen: float) -> bool:
+        """3.1: update the road slope from acc_x, acc_z and the pitch gyro (-gyro_y); False if the sample is unusable.
+
+        acc_ok / gyro_ok: acc_x and acc_z / gyro_y are finite; acc_seen: the acceleration along the road the
+        accelerometers see, their slope removed [m/s^2] (nan without them).
+        """
         p = self.params.slope
-        gyro_ok = math.isfinite(s.gyro_y_rps)
-        acc_ok = math.isfinite(s.acc_x_mps2) and math.isfinite(s.acc_z_mps2)
         if not (gyro_ok or acc_ok):
             self._drop("imu: nan/inf", Flag.NAN_INPUT)
             return False
@@ -363,10 +370,7 @@ class Engine:
             self.rejections["imu: time not increasing"] += 1
             return False
         if acc_ok:
-            # the acceleration the accelerometers see along the road (their slope removed): it reacts at
-            # once when the car starts to accelerate, before the low-passed whpAcc does
-            phi = self._slope + self._mount.value
-            acc_seen = s.acc_x_mps2 * math.cos(phi) - s.acc_z_mps2 * math.sin(phi)
+            # acc_seen reacts at once when the car starts to accelerate, before the low-passed whpAcc does
             whp = 0.0 if self._standstill else self._whp_acc  # at rest the wheels see no acceleration
             # and while whpAcc still lags behind what the IMU sees, the accelerometer slope is wrong: lean on the gyro
             acc_mag = max(abs(whp), abs(acc_seen)) + p.disagreement_gain * abs(acc_seen - whp)
@@ -375,8 +379,6 @@ class Engine:
         else:
             a, slope_acc = 0.0, 0.0
         self._slope = complementary_slope_rad(self._slope, slope_acc, pitch_rate, dt, a)
-
-
         return True
 
     def add_gnss(self, g: GnssPosition) -> None:
@@ -597,11 +599,10 @@ class Engine:
                 self._h_std += cfg.bridge_accel_mps2 * (t - self._bridged_since) * dt
             if self._wheel_clock_suspect_s > 0.0:  # speeds possibly late by the jump: off by up to accel x jump
                 self._h_std += cfg.bridge_accel_mps2 * self._wheel_clock_suspect_s * dt
-        out = self._speed_step(t, v, reverse, dist_m)
-        if out is not None:
-            self._clock_check()
-            out = self.state()
-        return out
+        if not self._speed_step(t, v, reverse, dist_m):
+            return None
+        self._clock_check()
+        return self.state()
 
     def _clock_check(self) -> None:
         """Fixes the speed sensor has passed: GNSS chord speed vs odometry chord speed -> clock-offset regression."""
@@ -652,18 +653,18 @@ class Engine:
         return FLAG_SEPARATOR.join(sorted(flags))
 
     # ------------------------------------------------------------------ the step
-    def _speed_step(self, t: float, v: float, reverse: bool, dist_m: float | None) -> StepOutput | None:
-        """One real-time DR step (3.2) at a speed-sensor sample; then pending GNSS fixes."""
+    def _speed_step(self, t: float, v: float, reverse: bool, dist_m: float | None) -> bool:
+        """One real-time DR step (3.2) at a speed-sensor sample; then pending GNSS fixes. False: no step."""
         p = self.params
         if self._t is None:
             self._t, self._speed, self._reverse = t, v, reverse
             self._history.append(OdoPose(t, 0.0, 0.0, 0.0, 0.0, 0.0))
             self._process_pending()
-            return self.state()
+            return True
         dt = t - self._t
         if not dt > 0.0:
             self.rejections["speed sample: time not increasing"] += 1
-            return None
+            return False
         if dt > p.vehicle.max_gap_s:
             self.rejections["speed sensor gap bridged"] += 1
         v_prev = self._speed
@@ -718,7 +719,7 @@ class Engine:
             frac = p.error.calibrated_distance_error_frac if self._scale.settled(p.scale.settled_flips) else p.error.distance_error_frac
             self._h_std = grow_h_std_m(self._h_std, dist_2d, self._heading_std, frac)
         self._process_pending()
-        return self.state()
+        return True
 
     # ------------------------------------------------------------------ GNSS
     def _process_pending(self) -> None:
