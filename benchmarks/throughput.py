@@ -25,6 +25,7 @@ GNSS_EVERY = 10  # 10 Hz GNSS
 G = 9.80665
 TARGET_SAMPLES_PER_S = 200_000
 TARGET_P99_MS = 0.2
+REPEATS = 3
 
 
 def synthetic_stream(minutes: float, seed: int = 0) -> list:
@@ -66,14 +67,18 @@ def main() -> None:
     samples = synthetic_stream(args.minutes)
     n = len(samples)
 
-    # 1) throughput: the plain loop a replay runs
-    eng = Engine(Params())
-    add = eng.add
-    gc.collect()
-    t0 = time.perf_counter()
-    for s in samples:
-        add(s)
-    wall = time.perf_counter() - t0
+    # 1) throughput: the plain loop a replay runs, REPEATS times (the best is the machine's speed, the
+    #    median shows how noisy the machine was; these machines are shared)
+    walls = []
+    for _ in range(REPEATS):
+        eng = Engine(Params())
+        add = eng.add
+        gc.collect()
+        t0 = time.perf_counter()
+        for s in samples:
+            add(s)
+        walls.append(time.perf_counter() - t0)
+    wall = min(walls)
     final = eng.state()
 
     # 2) latency of every call (a separate pass: timing every call costs time itself)
@@ -109,7 +114,8 @@ def main() -> None:
         ("input samples", f"{n:,}", ""),
         ("drive time", f"{drive_s:,.0f} s", ""),
         ("core wall time", f"{wall:.2f} s", f"{drive_s / wall:,.0f}x real time"),
-        ("throughput", f"{rate:,.0f} samples/s", f"target >= {TARGET_SAMPLES_PER_S:,}: {'PASS' if rate >= TARGET_SAMPLES_PER_S else 'FAIL'}"),
+        ("throughput (best)", f"{rate:,.0f} samples/s", f"target >= {TARGET_SAMPLES_PER_S:,}: {'PASS' if rate >= TARGET_SAMPLES_PER_S else 'FAIL'}"),
+        (f"throughput (median of {REPEATS})", f"{n / sorted(walls)[len(walls) // 2]:,.0f} samples/s", ""),
         ("step latency p50", f"{p50 * 1000:.1f} us", ""),
         ("step latency p99", f"{p99 * 1000:.1f} us", f"target < {TARGET_P99_MS * 1000:.0f} us: {'PASS' if p99 < TARGET_P99_MS else 'FAIL'}"),
         ("step latency max", f"{lat_ms.max() * 1000:.0f} us", "(includes GC pauses)"),

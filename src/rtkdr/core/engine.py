@@ -75,6 +75,7 @@ MAX_PENDING_FIXES = 32  # fixes waiting for the speed sensor to pass their time
 PRE_INIT_MIN_CHORD_M = 0.05  # fixes closer than this give no course before initialisation
 PRE_INIT_MAX_HELD_M = 0.3  # before any course, the first fix is shown while the car moved less than this
 STILL_DISTANCE_M = 0.01  # driven less than this since an epoch: it validates without a heading
+FLAG_REFRESH_S = 0.05  # time-out fault flags are re-evaluated at least this often [s]
 MAX_DRIFT_BASES = 512  # bounds the drift baseline buffer whatever the GNSS rate
 WARM_START_STEPS = 4  # a carried-over calibration restarts with this many minimum steps
 STREAMS = ("gnss", "speed sample", "yaw rate", "imu")  # stream names in rejection reasons and time guards
@@ -207,6 +208,8 @@ class Engine:
         # --- fused output ---
         self._init = False
         self._pre_fix: _Epoch | None = None  # before initialisation: the last usable fix
+        self._settled = False  # calibration_settled(), once true
+        self._faults, self._faults_key, self._faults_t = "", None, -math.inf  # _faults_now() cache
         self._pre_course = NAN  # ... and the direction from the one before it
         self._e = self._n = self._yaw = NAN
         self._h_std = NAN
@@ -1052,10 +1055,21 @@ class Engine:
         return Calibration(self._drift.value, self._mount.value, self._scale.value, self._latency.value, learned=True)
 
     def calibration_settled(self) -> bool:
+        if self._settled:  # flips only accumulate: once settled, always settled
+            return True
         p = self.params
-        return (not p.drift.enabled or self._drift.settled(p.drift.settled_flips)) and (
+        self._settled = (not p.drift.enabled or self._drift.settled(p.drift.settled_flips)) and (
             not p.scale.enabled or self._scale.settled(p.scale.settled_flips)
         )
+        return self._settled
+
+    def _faults_now(self, t: float) -> str:
+        """The fault flags, recomputed when an event was raised, the GNSS verdict changed, or every
+        FLAG_REFRESH_S (the time-out conditions): building them at every 100 Hz step cost a sixth of the step."""
+        key = (self._events.n_raised, self._reason)
+        if key != self._faults_key or not t - self._faults_t < FLAG_REFRESH_S:
+            self._faults, self._faults_key, self._faults_t = self._fault_flags(t), key, t
+        return self._faults
 
     def state(self) -> StepOutput:
         """The output and diagnostics after the last step (see :class:`StepOutput`)."""
@@ -1087,7 +1101,7 @@ class Engine:
             t, e, n, yaw, self._speed, h_std, mode, status,
             self._slope, self._drift.value, self._mount.value, self._scale.value,
             self._val_error, self._trusted, self._reason, self._heading_std, corr,
-            self._standstill, self._reverse, self._fault_flags(t),
+            self._standstill, self._reverse, self._faults_now(t),
         )
 
 

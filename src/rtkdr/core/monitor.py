@@ -332,12 +332,14 @@ class ClockOffsetMonitor:
 class EventFlags:
     """Flags raised by single events (a spike, a dropped sample): shown for flag_hold_s after the last one."""
 
-    __slots__ = ("last",)
+    __slots__ = ("last", "n_raised")
 
     def __init__(self) -> None:
         self.last: dict[str, float] = {}
+        self.n_raised = 0  # counts every raise, so a reader can tell whether anything changed
 
     def raise_(self, flag: str, t_s: float) -> None:
+        self.n_raised += 1
         if math.isfinite(t_s):
             prev = self.last.get(flag, -math.inf)
             self.last[flag] = t_s if t_s > prev else prev
