@@ -165,6 +165,18 @@ class Engine:
         self._stale_yaw_rps = deg(p.error.stale_yaw_heading_dps)
         self._min_heading_std = deg(p.error.min_heading_std_deg)
         self._yaw_timeout = p.dr.yaw_rate_timeout_s
+        # the parameters of the per-step path, looked up once (the step runs at 100 Hz)
+        self._max_gap_s = p.vehicle.max_gap_s
+        self._time_guard = (p.monitor.max_abs_time_s, p.monitor.time_jump_s, p.monitor.time_outlier_s)
+        self._time_jump_s = p.monitor.time_jump_s
+        self._whp_tau_s = p.slope.whp_acc_tau_s
+        self._still_speed_mps = p.standstill.speed_mps
+        self._still_min_s = p.standstill.min_duration_s
+        self._still_offset_tau_s = p.drift.standstill_tau_s
+        self._drift_on = p.drift.enabled
+        self._dist_frac = p.error.distance_error_frac
+        self._dist_frac_settled = p.error.calibrated_distance_error_frac
+        self._scale_settled_flips = p.scale.settled_flips
         self._wheel_lat = p.dr.wheel_latency_s  # outputs are stamped with the instant they describe
         self._yaw_lat = p.dr.yaw_rate_latency_s
         self._ss_gyro = deg(p.standstill.max_gyro_dps)
@@ -499,8 +511,10 @@ class Engine:
     def _admit(self, stream: str, t_s: float) -> bool:
         """The stream's time guard: nan, duplicate, out-of-order and backwards-jumped samples are dropped and counted."""
         clock = self._clocks[stream]
+        flag = clock.check(t_s, *self._time_guard)
+        if flag is None and clock.gap_s <= self._time_jump_s:
+            return True  # the common case: on time, no gap
         cfg = self._lim.cfg
-        flag = clock.check(t_s, cfg.max_abs_time_s, cfg.time_jump_s, cfg.time_outlier_s)
         if flag is not None:
             if stream == "gnss" and t_s < clock.last_t:
                 # an older fix goes on to the epoch logic, which counts it (fix older than the pose history / time not
@@ -658,7 +672,6 @@ class Engine:
     # ------------------------------------------------------------------ the step
     def _speed_step(self, t: float, v: float, reverse: bool, dist_m: float | None) -> bool:
         """One real-time DR step (3.2) at a speed-sensor sample; then pending GNSS fixes. False: no step."""
-        p = self.params
         if self._t is None:
             self._t, self._speed, self._reverse = t, v, reverse
             self._history.append(OdoPose(t, 0.0, 0.0, 0.0, 0.0, 0.0))
@@ -668,20 +681,20 @@ class Engine:
         if not dt > 0.0:
             self.rejections["speed sample: time not increasing"] += 1
             return False
-        if dt > p.vehicle.max_gap_s:
+        if dt > self._max_gap_s:
             self.rejections["speed sensor gap bridged"] += 1
         v_prev = self._speed
         self._t, self._speed, self._reverse = t, v, reverse
         # whpAcc: the wheel speed differentiated, low-passed (3.1)
         acc_raw = (v - v_prev) / dt
-        k = dt / p.slope.whp_acc_tau_s
+        k = dt / self._whp_tau_s
         self._whp_acc += (acc_raw - self._whp_acc) * (1.0 if k > 1.0 else k)
         # standstill: wheels (and the pitch gyro where there is one) quiet for a while
-        if abs(v) < p.standstill.speed_mps and abs(v_prev) < p.standstill.speed_mps and abs(self._pitch_rate) < self._ss_gyro:
+        if abs(v) < self._still_speed_mps and abs(v_prev) < self._still_speed_mps and abs(self._pitch_rate) < self._ss_gyro:
             self._still_s += dt
         else:
             self._still_s = 0.0
-        self._standstill = self._still_s >= p.standstill.min_duration_s
+        self._standstill = self._still_s >= self._still_min_s
         # distance: pulses, or the trapezoid of the speeds; scaled by the learned wheel scale
         scale = self._scale.value
         dist = (dist_m if dist_m is not None else 0.5 * (v_prev + v) * dt) * scale
@@ -692,8 +705,8 @@ class Engine:
             dyaw = 0.0
         elif self._standstill:
             # the offset is observed directly at rest (issue: beyond the paper); heading held
-            kk = dt / p.drift.standstill_tau_s
-            if p.drift.enabled:
+            kk = dt / self._still_offset_tau_s
+            if self._drift_on:
                 self._drift.value += (self._yaw_raw - self._drift.value) * (1.0 if kk > 1.0 else kk)
             dyaw = 0.0
         else:
@@ -715,11 +728,11 @@ class Engine:
             # 3.5.3: the error estimate grows
             if not self._standstill:
                 # the residual offset error: at least the configured drift, more while the controller still moves
-                offset_err = math.hypot(self._heading_drift_rps, self._drift.step) if p.drift.enabled else self._heading_drift_rps
+                offset_err = math.hypot(self._heading_drift_rps, self._drift.step) if self._drift_on else self._heading_drift_rps
                 self._heading_std += offset_err * dt
             if not yaw_fresh:  # turning unobserved: the heading may be off by up to this rate
                 self._heading_std += self._stale_yaw_rps * dt
-            frac = p.error.calibrated_distance_error_frac if self._scale.settled(p.scale.settled_flips) else p.error.distance_error_frac
+            frac = self._dist_frac_settled if self._scale.flips >= self._scale_settled_flips else self._dist_frac
             self._h_std = grow_h_std_m(self._h_std, dist_2d, self._heading_std, frac)
         self._process_pending()
         return True
