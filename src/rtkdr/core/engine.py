@@ -169,6 +169,10 @@ class Engine:
         self._max_gap_s = p.vehicle.max_gap_s
         self._time_guard = (p.monitor.max_abs_time_s, p.monitor.time_jump_s, p.monitor.time_outlier_s)
         self._time_jump_s = p.monitor.time_jump_s
+        self._wheel_timeout_s = p.monitor.wheel_timeout_s
+        self._bridge_period_s = 1.0 / p.monitor.bridge_rate_hz
+        self._gnss_timeout_s = p.gnss.timeout_s
+        self._converged_m = p.fusion.converged_m
         self._whp_tau_s = p.slope.whp_acc_tau_s
         self._still_speed_mps = p.standstill.speed_mps
         self._still_min_s = p.standstill.min_duration_s
@@ -580,8 +584,7 @@ class Engine:
 
     def _bridge(self, t: float) -> StepOutput | None:
         """The speed sensor is silent: step on this yaw/IMU sample at the GNSS chord speed (else the last speed)."""
-        cfg = self._lim.cfg
-        if self._t is None or t - self._wheel_t <= cfg.wheel_timeout_s or t - self._t < 1.0 / cfg.bridge_rate_hz:
+        if self._t is None or t - self._wheel_t <= self._wheel_timeout_s or t - self._t < self._bridge_period_s:
             return None
         self._t_bridge = t
         v_gnss = self._fresh_gnss_speed(t)
@@ -1105,10 +1108,10 @@ class Engine:
         else:
             e, n, yaw = self._e, self._n, wrap_pi(self._yaw)
             h_std = math.hypot(self._h_std, corr)
-            if t - self._t_applied > self.params.gnss.timeout_s:
+            if t - self._t_applied > self._gnss_timeout_s:
                 mode, status = Mode.DR, Status.DR_ONLY
             else:
-                mode = Mode.BLEND if corr > self.params.fusion.converged_m else Mode.GNSS
+                mode = Mode.BLEND if corr > self._converged_m else Mode.GNSS
                 status = Status.FUSED if self.calibration_settled() else Status.CALIBRATING
         return StepOutput(
             t, e, n, yaw, self._speed, h_std, mode, status,
