@@ -66,7 +66,6 @@ def read_table(
     with handle:
         rows = csv.reader(handle)
         header: list[str] | None = None
-        header_line = 0
         values: dict[str, list[float]] = {}
         texts: dict[str, list[str]] = {}
         lines: list[int] = []
@@ -79,7 +78,6 @@ def read_table(
                     continue
                 if header is None:
                     header = [c.strip() for c in row]
-                    header_line = line_no
                     for name in required:
                         if name not in header:
                             raise DriveFormatError(path, f"missing required column '{name}' (header: {', '.join(header)})", line=line_no, column=name)
@@ -135,6 +133,5 @@ def read_table(
             raise DriveFormatError(path, f"not UTF-8 text: {exc.reason}") from exc
     if header is None:
         raise DriveFormatError(path, "empty file: no header row")
-    del header_line
     report.accept(kind, len(lines))
     return Table(path, {k: np.asarray(v, dtype=float) for k, v in values.items()}, np.asarray(lines, dtype=int), texts)

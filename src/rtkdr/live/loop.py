@@ -47,7 +47,7 @@ from typing import Any, Callable
 import numpy as np
 
 from rtkdr.core import Calibration, Engine, Params
-from rtkdr.core.types import GnssFix, GnssPosition, Imu, StepOutput, WheelSpeed, WheelSpeeds, WheelTicks, YawRate
+from rtkdr.core.types import GnssFix, GnssPosition, StepOutput, WheelSpeed, WheelSpeeds, WheelTicks
 from rtkdr.io.errors import ReadReport
 from rtkdr.io.projection import Plane, crs_for_drive
 from rtkdr.io.readers.can import CanDecoder

@@ -12,7 +12,6 @@ import math
 import time
 from dataclasses import dataclass, field
 from operator import attrgetter
-from pathlib import Path
 from typing import Any, Callable, Iterable
 
 import numpy as np
@@ -170,6 +169,3 @@ def track_from_steps(steps: list, plane: Plane) -> Track:
         o("faults"),
     )
 
-
-def drive_folder_name(path: Path) -> str:
-    return path.resolve().name

@@ -40,8 +40,6 @@ import cantools
 from rtkdr.core.types import Imu, WheelSpeed, WheelSpeeds, WheelTicks, YawRate
 from rtkdr.io.errors import DriveFormatError, ReadReport
 from rtkdr.io.readers.canmap import (
-    ACC_KEYS,
-    GYRO_KEYS,
     IMU_KEYS,
     WHEEL_SPEED_KEYS,
     WHEEL_TICK_KEYS,
