@@ -30,7 +30,7 @@ import math
 from collections import Counter, deque
 from dataclasses import dataclass
 
-from rtkdr.core.angles import wrap_pi
+from rtkdr.core.angles import TWO_PI, wrap_pi
 from rtkdr.core.calibration import BinaryIController, drift_sign, mount_sign, scale_sign
 from rtkdr.core.config import Params
 from rtkdr.core.dr import Increment, OdoPose, PoseHistory, dr_step, relative_increment
@@ -225,7 +225,7 @@ class Engine:
         self._init = False
         self._pre_fix: _Epoch | None = None  # before initialisation: the last usable fix
         self._settled = False  # calibration_settled(), once true
-        self._faults, self._faults_key, self._faults_t = "", None, -math.inf  # _faults_now() cache
+        self._faults, self._faults_n, self._faults_reason, self._faults_t = "", -1, None, -math.inf  # _faults_now() cache
         self._pre_course = NAN  # ... and the direction from the one before it
         self._e = self._n = self._yaw = NAN
         self._h_std = NAN
@@ -1082,9 +1082,9 @@ class Engine:
     def _faults_now(self, t: float) -> str:
         """The fault flags, recomputed when an event was raised, the GNSS verdict changed, or every
         FLAG_REFRESH_S (the time-out conditions): building them at every 100 Hz step cost a sixth of the step."""
-        key = (self._events.n_raised, self._reason)
-        if key != self._faults_key or not t - self._faults_t < FLAG_REFRESH_S:
-            self._faults, self._faults_key, self._faults_t = self._fault_flags(t), key, t
+        n_raised, reason = self._events.n_raised, self._reason
+        if n_raised != self._faults_n or reason is not self._faults_reason or not t - self._faults_t < FLAG_REFRESH_S:
+            self._faults, self._faults_n, self._faults_reason, self._faults_t = self._fault_flags(t), n_raised, reason, t
         return self._faults
 
     def state(self) -> StepOutput:
@@ -1106,7 +1106,7 @@ class Engine:
                     n += moved * math.sin(course)
                 h_std = pre.std_m + moved
         else:
-            e, n, yaw = self._e, self._n, wrap_pi(self._yaw)
+            e, n, yaw = self._e, self._n, (self._yaw + math.pi) % TWO_PI - math.pi  # wrap_pi, inlined: every step
             h_std = math.hypot(self._h_std, corr)
             if t - self._t_applied > self._gnss_timeout_s:
                 mode, status = Mode.DR, Status.DR_ONLY
