@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import typer
@@ -50,8 +51,8 @@ def register(app: typer.Typer) -> None:
             console.print(f"[yellow]note:[/] {note}")
         cal = result.calibration_end
         console.print(
-            f"calibration: yaw-rate offset {cal.yaw_offset_rps * 57.29577951308232:+.3f} deg/s, "
-            f"mount pitch {cal.mount_pitch_rad * 57.29577951308232:+.2f} deg, wheel scale {cal.wheel_scale:.4f}, "
+            f"calibration: yaw-rate offset {math.degrees(cal.yaw_offset_rps):+.3f} deg/s, "
+            f"mount pitch {math.degrees(cal.mount_pitch_rad):+.2f} deg, wheel scale {cal.wheel_scale:.4f}, "
             f"GNSS latency {cal.gnss_latency_s:+.3f} s" + (f" (started from {calib})" if calib else "")
         )
         if save_calib is not None:

@@ -422,7 +422,7 @@ class Engine:
             # a receiver never repeats a position to the last digit while the car moves: a frozen solution
             self._drop("gnss: frozen position while moving", Flag.GNSS_FROZEN)
             return
-        t_fix = g.t_s - self._lat_s - self._latency.value
+        t_fix = g.t_s - self._gnss_latency_s()
         self._gnss_t = t_fix
         if g.fix in self._pos_fixes:
             self._gnss_chord_speed(t_fix, g.east_m, g.north_m)
@@ -626,7 +626,7 @@ class Engine:
 
     def _clock_check(self) -> None:
         """Fixes the speed sensor has passed: GNSS chord speed vs odometry chord speed -> clock-offset regression."""
-        lat = self._lat_s + self._latency.value
+        lat = self._gnss_latency_s()
         cfg = self._lim.cfg
         queue, bases = self._clock_queue, self._clock_base
         while queue and queue[0].t_s - lat <= self._t:
@@ -741,9 +741,13 @@ class Engine:
         return True
 
     # ------------------------------------------------------------------ GNSS
+    def _gnss_latency_s(self) -> float:
+        """Receiver latency: the configured one plus what was learned; a fix stamped t is valid at t - this [s]."""
+        return self._lat_s + self._latency.value
+
     def _process_pending(self) -> None:
         t_now = self._t
-        lat = self._lat_s + self._latency.value
+        lat = self._gnss_latency_s()
         while self._pending and self._pending[0].t_s - lat <= t_now:
             self._process_fix(self._pending.popleft())
 
@@ -753,7 +757,7 @@ class Engine:
 
     def _process_fix(self, g: GnssPosition) -> None:
         p = self.params
-        t_fix = g.t_s - self._lat_s - self._latency.value
+        t_fix = g.t_s - self._gnss_latency_s()
         odo = self._history.at(t_fix)
         if odo is None:
             self._reject(Reason.TOO_OLD)

@@ -123,7 +123,7 @@ def read_track_csv(path: str | Path, report: ReadReport | None = None) -> Track:
     report = report if report is not None else ReadReport(path.name)
     optional = tuple(c for c in CSV_ORDER if c not in REQUIRED and c not in TEXT_COLUMNS)
     # positions may be empty (mode init): read them as optional and require only t_s
-    tab = read_table(path, ("t_s",), tuple(c for c in optional) + ("lat_deg", "lon_deg"), report, text=TEXT_COLUMNS, kind="track")
+    tab = read_table(path, ("t_s",), optional + ("lat_deg", "lon_deg"), report, text=TEXT_COLUMNS, kind="track")
     for col in REQUIRED:
         if col not in tab.columns:
             raise DriveFormatError(path, f"missing required column '{col}'", line=1, column=col)
