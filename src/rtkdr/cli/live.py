@@ -12,6 +12,29 @@ import typer
 from rtkdr.cli.common import ParamsOption, SetOption, console, err_console, load_params, user_errors
 
 STATUS_EVERY_S = 1.0
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _session_params(vehicle: dict, base, overrides: dict, source: Path | None):
+    """Parameters as ``rtkdr run`` forms them: defaults, drive.toml ``[vehicle]``, the --params file, --set."""
+    from rtkdr.core import Params
+    from rtkdr.io.drive import LATENCY_KEYS, VEHICLE_KEYS
+    from rtkdr.io.errors import DriveFormatError
+
+    implied = {}
+    for k, v in vehicle.items():
+        if k not in VEHICLE_KEYS + LATENCY_KEYS:
+            continue  # other [vehicle] keys are for the readers, as in rtkdr run
+        try:
+            implied[f"{'vehicle' if k in VEHICLE_KEYS else 'dr'}.{k}"] = float(v)
+        except (TypeError, ValueError):
+            raise DriveFormatError(source or "--drive-config", f"[vehicle] {k} = {v!r}: expected a number") from None
+    p = Params().with_overrides(implied, source=f"{source} [vehicle]")
+    if base is not None:
+        # the user's parameter file wins for every key it sets differently from the defaults (as in rtkdr run)
+        default_rows = {k: v for k, v, _, _ in Params().rows()}
+        p = p.with_overrides({k: v for k, v, _, _ in base.rows() if default_rows[k] != v}, source="parameters")
+    return p.with_overrides(overrides) if overrides else p
 
 
 def _origin(text: str | None) -> tuple[float, float] | None:
@@ -61,8 +84,8 @@ def register(app: typer.Typer) -> None:
         if gnss is None and can_url is None:
             raise typer.BadParameter("give at least --gnss or --can")
         base, overrides = load_params(params, set_)
-        p = (base or Params()).with_overrides(overrides)
         can_map = None
+        table: dict = {}
         if drive_config is not None:
             try:
                 table = tomllib.loads(drive_config.read_text())
@@ -75,13 +98,15 @@ def register(app: typer.Typer) -> None:
                 if dbc is not None:
                     can_table["dbc"] = str(dbc.resolve())
                 can_map = parse_can_map(can_table, drive_config.parent, source=drive_config)
+        vehicle = dict(table.get("vehicle", {}))
+        p = _session_params(vehicle, base, overrides, drive_config)
         if can_url is not None and can_map is None:
             raise DriveFormatError(drive_config or "--drive-config", "--can needs the [can] map: --drive-config drive.toml with a [can] table (and --dbc)")
         cal = load_calibration(calib) if calib is not None else None
         cfg = LiveConfig(
             gnss_url=gnss, can_url=can_url, can_map=can_map, params=p, calibration=cal, calib_file=calib,
             origin_deg=_origin(origin), can_out=can_out, nmea_out=nmea_out, record_dir=record, speed=speed,
-            silence_timeout_s=silence_s, flood_fps=flood_fps, nmea_every=nmea_every,
+            silence_timeout_s=silence_s, flood_fps=flood_fps, nmea_every=nmea_every, vehicle=vehicle or None,
         )
         try:
             loop = LiveLoop(cfg)
@@ -92,7 +117,8 @@ def register(app: typer.Typer) -> None:
             console.print(f"NMEA on tcp://{loop.nmea.address[0]}:{loop.nmea.port}")
 
         stop = threading.Event()
-        previous = signal.signal(signal.SIGINT, lambda *_: stop.set())  # Ctrl-C: stop cleanly, flush the record
+        # Ctrl-C, and SIGTERM (what systemd and docker send): stop cleanly, flush the record, save the calibration
+        previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in STOP_SIGNALS}
         try:
             waited = 0.0
             while not stop.wait(STATUS_EVERY_S):
@@ -108,7 +134,8 @@ def register(app: typer.Typer) -> None:
                 if st.error:
                     break
         finally:
-            signal.signal(signal.SIGINT, previous)
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
             final = loop.stop()
         console.print(final.summary())
         if final.drops:

@@ -103,6 +103,7 @@ class LiveConfig:
     epoch_idle_s: float = 0.03
     nmea_every: int = 1
     date: dt.date | None = None
+    vehicle: dict[str, Any] | None = None  # drive.toml [vehicle] of the session (copied into the record)
 
 
 class InputQueue:
@@ -228,7 +229,7 @@ class LiveLoop:
             if cfg.nmea_out:
                 self.nmea = NmeaServer(cfg.nmea_out)
             if cfg.record_dir is not None:
-                self.recorder = Recorder(cfg.record_dir, cfg.params, cfg.calib_file)
+                self.recorder = Recorder(cfg.record_dir, cfg.params, cfg.calib_file, vehicle=cfg.vehicle)
         except BaseException:
             self._close_outputs()
             raise
@@ -260,7 +261,7 @@ class LiveLoop:
 
     def _close_outputs(self) -> None:
         if self.recorder is not None:
-            self.recorder.close(self._plane_srs, self._notes())
+            self.recorder.close(self._notes())
         if self.nmea is not None:
             self.nmea.close()
         if self.can_out is not None:
@@ -334,6 +335,8 @@ class LiveLoop:
         crs = crs_for_drive(self.cfg.params.projection.crs, lat0, lon0)
         self.plane = Plane.from_crs(crs)
         self._plane_srs = crs.srs
+        if self.recorder is not None:
+            self.recorder.set_plane(crs.srs)  # on disk now: a record cut short still replays on this plane
 
     def _gnss(self, g: GnssFix) -> None:
         if self.plane is None:
@@ -408,6 +411,8 @@ class LiveLoop:
                 faults.append(f"{name}-{st.state.value}")
         if self.can_out is not None and self.can_out.errors:
             faults.append("can-out-errors")
+        if self.recorder is not None:
+            self.recorder.flush_if_due()
         with self._lock:
             self._gnss_state, self._can_state = g.state, c.state
             self._faults = tuple(faults)

@@ -1,13 +1,25 @@
 """``--record DIR``: the live session as a drive folder that ``rtkdr run DIR`` replays bit for bit.
 
-Written as the session runs (line-buffered CSV, flushed on stop):
+Crash-safe: written as the session runs, so what is on disk is a drive
+folder at any moment (a SIGTERM, a kill -9 or a power cut loses at most the
+last ``FLUSH_EVERY_S``):
+
+* ``drive.toml``, ``params.toml`` and ``README.md`` are written at start;
+  ``drive.toml`` is rewritten (atomically, by rename) when the plane is known;
+* table rows are collected in memory and written as whole lines with one
+  ``write`` per table, then ``fsync``-ed, at least every ``FLUSH_EVERY_S``
+  (the loop calls :meth:`Recorder.flush_if_due`): a kill never leaves half a
+  row, so the folder always replays with ``rtkdr run``.
+
+The files:
 
 * ``gnss.csv``, ``wheels.csv``, ``yaw_rate.csv``, ``imu.csv`` -- every input the
   estimator was given, as received (after decoding), in the order processed;
 * ``track.csv`` -- every output step (the same columns as ``rtkdr run``);
-* ``drive.toml`` -- name, and ``[projection] crs`` = the exact plane the live
+* ``drive.toml`` -- name, ``[projection] crs`` = the exact plane the live
   session used (TM on ``--origin`` or the first fix), so the replay projects
-  the fixes to the same grid coordinates;
+  the fixes to the same grid coordinates, and the ``[vehicle]`` table of
+  ``--drive-config`` (tick geometry, latencies), so the replay uses the same;
 * ``params.toml`` (the session's parameters) and ``calib_start.json`` (a copy
   of the ``--calib`` file, if any); ``README.md`` gives the replay command.
 
@@ -26,7 +38,9 @@ step later live than in a replay).
 from __future__ import annotations
 
 import math
+import os
 import shutil
+import time
 from pathlib import Path
 from typing import IO, Any
 
@@ -36,6 +50,7 @@ from rtkdr.io.track import CSV_ORDER, DEFAULT_FLOAT_FORMAT, FLAG_COLUMNS, FLOAT_
 
 DEG = math.pi / 180.0  # the drive reader's factor (rtkdr.io.drive.DEG)
 ULP_SEARCH = 8
+FLUSH_EVERY_S = 0.5  # wall time between flushes: a crash loses at most this much of the record
 
 _TRACK_FACTORS = {name: (attr, f) for name, attr, f in NUMERIC_COLUMNS}
 
@@ -81,37 +96,111 @@ def params_toml(params: Params) -> str:
     return "\n".join(lines) + "\n"
 
 
-class Recorder:
-    """Appends inputs and outputs to a drive folder; ``close(crs)`` writes drive.toml and flushes."""
+class _Table:
+    """One CSV table: rows pending in memory, appended as whole lines by ``flush``."""
 
-    def __init__(self, folder: Path, params: Params, calib_file: Path | None = None, name: str | None = None):
+    def __init__(self, path: Path, header: str, comment: str):
+        self.path = path
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self.pending: list[str] = [comment + "\n" + header + "\n"]
+        self.rows = 0
+
+    def flush(self, sync: bool) -> None:
+        if self.pending:
+            data = "".join(self.pending).encode("utf-8")
+            self.pending = []
+            view = memoryview(data)
+            while view:  # one write for a regular file; the loop only guards against a short write
+                view = view[os.write(self.fd, view):]
+            if sync:
+                os.fsync(self.fd)
+
+    def close(self) -> None:
+        self.flush(sync=True)
+        os.close(self.fd)
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+class Recorder:
+    """Appends inputs and outputs to a drive folder that replays at any moment (see the module docstring).
+
+    ``vehicle``: the ``[vehicle]`` table of the session's drive.toml (copied to
+    the record's drive.toml); ``crs_srs``: the plane, if known at start
+    (``set_plane`` later otherwise). ``close(notes)`` flushes and finishes the README.
+    """
+
+    def __init__(self, folder: Path, params: Params, calib_file: Path | None = None, name: str | None = None,
+                 vehicle: dict[str, Any] | None = None, crs_srs: str | None = None):
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
         self.name = name or self.folder.name
         self.params = params
-        self._files: dict[str, IO[str]] = {}
+        self.vehicle = dict(vehicle or {})
+        self.crs_srs = crs_srs
+        self._tables: dict[str, _Table] = {}
         self._wheel_form: str | None = None
         self.rows: dict[str, int] = {}
         self.inexact_angles = 0
+        self.flushes = 0
+        self._last_flush = time.monotonic()
         self.refused: dict[str, int] = {}  # inputs that cannot go in the folder's format (counted, reported)
-        (self.folder / "params.toml").write_text(params_toml(params))
+        _write_atomic(self.folder / "params.toml", params_toml(params))
         self.calib_copy: Path | None = None
         if calib_file is not None:
             self.calib_copy = self.folder / "calib_start.json"
             shutil.copyfile(calib_file, self.calib_copy)
-        self._track = self._open("track.csv", ",".join(CSV_ORDER),
-                                 "# rtkdr live: fused track as output; heading_deg true compass [0, 360); h_std_m 1-sigma horizontal")
+        self._write_drive_toml()
+        self._write_readme(["Session in progress (or ended without a clean stop): the tables hold everything up to the last flush."])
+        self._open("track.csv", ",".join(CSV_ORDER),
+                   "# rtkdr live: fused track as output; heading_deg true compass [0, 360); h_std_m 1-sigma horizontal")
+        self.flush(sync=True)
 
-    def _open(self, name: str, header: str, comment: str) -> IO[str]:
-        f = (self.folder / name).open("w", encoding="utf-8", newline="", buffering=1 << 16)
-        f.write(comment + "\n" + header + "\n")
-        self._files[name] = f
+    def _write_drive_toml(self) -> None:
+        lines = [f"name = {_toml_value(self.name)}", 'description = "recorded by rtkdr live"']
+        if self.crs_srs:
+            lines += ["", "[projection]", f"crs = {_toml_value(self.crs_srs)}  # the live session's plane"]
+        if self.vehicle:
+            lines += ["", "[vehicle]  # from the session's --drive-config"]
+            lines += [f"{k} = {_toml_value(v)}" for k, v in self.vehicle.items()]
+        _write_atomic(self.folder / "drive.toml", "\n".join(lines) + "\n")
+
+    def _write_readme(self, notes: list[str]) -> None:
+        replay = f"rtkdr run {self.folder} --params {self.folder / 'params.toml'}"
+        if self.calib_copy is not None:
+            replay += f" --calib {self.calib_copy}"
+        body = [f"# {self.name}", "", "Recorded by `rtkdr live`. Replay:", "", f"    {replay}", ""]
+        if self.rows:
+            body.append("Rows: " + ", ".join(f"{k} {v}" for k, v in sorted(self.rows.items())))
+        if self.inexact_angles:
+            body.append(f"Angles without an exact degree form (replay may differ in the last bit): {self.inexact_angles}")
+        for k, v in sorted(self.refused.items()):
+            body.append(f"Not recorded: {k}: {v}")
+        body += [f"Note: {n}" for n in notes]
+        _write_atomic(self.folder / "README.md", "\n".join(body) + "\n")
+
+    def set_plane(self, crs_srs: str) -> None:
+        """The session's plane is now known: drive.toml gets it (replaced atomically)."""
+        if crs_srs != self.crs_srs:
+            self.crs_srs = crs_srs
+            self._write_drive_toml()
+
+    def _open(self, name: str, header: str, comment: str) -> _Table:
+        t = _Table(self.folder / name, header, comment)
+        self._tables[name] = t
         self.rows[name] = 0
-        return f
+        return t
 
     def _write(self, name: str, header: str, comment: str, row: list[str]) -> None:
-        f = self._files.get(name) or self._open(name, header, comment)
-        f.write(",".join(row) + "\n")
+        t = self._tables.get(name) or self._open(name, header, comment)
+        t.pending.append(",".join(row) + "\n")
         self.rows[name] += 1
 
     def _deg(self, x: float) -> str:
@@ -119,7 +208,6 @@ class Recorder:
         if not exact:
             self.inexact_angles += 1
         return text
-
     # ------------------------------------------------------------------ inputs
     def gnss(self, g: GnssFix) -> None:
         self._write(
@@ -173,31 +261,25 @@ class Recorder:
                 row.append("1" if getattr(out, name) else "0")
             else:
                 row.append(str(getattr(out, name)))
-        self._track.write(",".join(row) + "\n")
+        self._tables["track.csv"].pending.append(",".join(row) + "\n")
         self.rows["track.csv"] += 1
 
     # ------------------------------------------------------------------ end
-    def flush(self) -> None:
-        for f in self._files.values():
-            f.flush()
+    def flush(self, sync: bool = True) -> None:
+        """Append the pending rows of every table (whole lines), fsync if ``sync``."""
+        for t in self._tables.values():
+            t.flush(sync)
+        self.flushes += 1
+        self._last_flush = time.monotonic()
 
-    def close(self, crs_srs: str | None, notes: list[str]) -> None:
-        """Flush and close the tables; write drive.toml (with the plane) and README.md."""
-        for f in self._files.values():
-            f.close()
-        self._files = {}
-        lines = [f"name = {_toml_value(self.name)}", 'description = "recorded by rtkdr live"']
-        if crs_srs:
-            lines += ["", "[projection]", f"crs = {_toml_value(crs_srs)}  # the live session's plane"]
-        (self.folder / "drive.toml").write_text("\n".join(lines) + "\n")
-        replay = f"rtkdr run {self.folder} --params {self.folder / 'params.toml'}"
-        if self.calib_copy is not None:
-            replay += f" --calib {self.calib_copy}"
-        body = [f"# {self.name}", "", "Recorded by `rtkdr live`. Replay:", "", f"    {replay}", "",
-                "Rows: " + ", ".join(f"{k} {v}" for k, v in sorted(self.rows.items()))]
-        if self.inexact_angles:
-            body.append(f"Angles without an exact degree form (replay may differ in the last bit): {self.inexact_angles}")
-        for k, v in sorted(self.refused.items()):
-            body.append(f"Not recorded: {k}: {v}")
-        body += [f"Note: {n}" for n in notes]
-        (self.folder / "README.md").write_text("\n".join(body) + "\n")
+    def flush_if_due(self) -> None:
+        """Flush when ``FLUSH_EVERY_S`` has passed since the last flush (called often by the loop)."""
+        if time.monotonic() - self._last_flush >= FLUSH_EVERY_S:
+            self.flush()
+
+    def close(self, notes: list[str]) -> None:
+        """Flush and close the tables; finish the README (rows, notes)."""
+        for t in self._tables.values():
+            t.close()
+        self._tables = {}
+        self._write_readme(notes)
