@@ -31,12 +31,13 @@ def user_errors(fn: Callable) -> Callable:
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         from rtkdr.eval import EvalError
+        from rtkdr.export import ExportError
         from rtkdr.io.calib import CalibrationFileError
         from rtkdr.replay import RunError
 
         try:
             return fn(*args, **kwargs)
-        except (*USER_ERRORS, RunError, EvalError, CalibrationFileError) as exc:
+        except (*USER_ERRORS, RunError, EvalError, CalibrationFileError, ExportError) as exc:
             err_console.print(f"[bold red]error:[/] {escape(str(exc))}", soft_wrap=True)
             raise typer.Exit(2) from None
 

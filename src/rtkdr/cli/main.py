@@ -30,6 +30,7 @@ COMMANDS: tuple[str, ...] = (
     "rtkdr.cli.report",
     "rtkdr.cli.info",
     "rtkdr.cli.convert",
+    "rtkdr.cli.export",
     "rtkdr.cli.live",
 )
 
