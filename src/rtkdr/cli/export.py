@@ -38,4 +38,4 @@ def register(app: typer.Typer) -> None:
         t = read_track_csv(track)
         res = export_track(t, output, ExportOptions(plane=plane, points=points))
         skipped = f", {res.n_skipped} rows without a position skipped" if res.n_skipped else ""
-        console.print(f"[green]wrote[/] {res.path} ({res.format_name}): {res.n_written} points{skipped}")
+        console.print(f"[green]wrote[/] {res.path} ({res.format_name}): {res.n_written} points{skipped}", soft_wrap=True)
