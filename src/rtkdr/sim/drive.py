@@ -8,10 +8,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from rtkdr.sim.geodesy import LocalGrid
-from rtkdr.sim.gnss import GnssTruth, simulate_gnss
+from rtkdr.sim.gnss import SOLUTIONS, GnssTruth, simulate_gnss
 from rtkdr.sim.lanes import lane_ids_at, lane_map
 from rtkdr.sim.params import ParamError, SimParams, apply_overrides, resolve_drawn, to_dict
 from rtkdr.sim.profile import Limits, Motion
+from rtkdr.sim.profiles import DEFAULT_GNSS_PROFILE, DEFAULT_VEHICLE_PROFILE, GnssProfile, VehicleProfile, gnss_profile, vehicle_profile
 from rtkdr.sim.scenarios import PRESETS, SUITE, SUITE_DESCRIPTION, Route, preset_params
 from rtkdr.sim.sensors import (
     Table,
@@ -43,7 +44,8 @@ class SimDrive:
     """One simulated drive, in memory.
 
     ``tables``: file name -> :class:`~rtkdr.sim.sensors.Table` (gnss.csv,
-    wheels.csv, yaw_rate.csv, imu.csv, reference.csv, segments.csv);
+    wheels.csv, yaw_rate.csv, imu.csv unless the car has no IMU,
+    reference.csv, segments.csv);
     ``drive_toml``, ``truth_sensors`` and ``lanes`` are the JSON/TOML-able
     contents of drive.toml, truth_sensors.json and lanes.geojson. ``params``
     are the parameters actually used (draws resolved). ``legs`` and
@@ -62,6 +64,8 @@ class SimDrive:
     legs: tuple[Leg, ...]
     motion: Motion
     grid: LocalGrid
+    gnss_profile: GnssProfile
+    vehicle_profile: VehicleProfile
 
     @property
     def duration_s(self) -> float:
@@ -84,6 +88,8 @@ def _validate(p: SimParams) -> None:
                       ("gnss.rate_hz", p.gnss.rate_hz), ("reference_rate_hz", p.reference_rate_hz)):
         if not 0 < rate <= MAX_SENSOR_RATE_HZ:
             raise ParamError(f"{key} must be in (0, {MAX_SENSOR_RATE_HZ:g}] Hz, got {rate}")
+    if p.gnss.solution not in SOLUTIONS:
+        raise ParamError(f"gnss.solution must be one of {', '.join(SOLUTIONS)}, got {p.gnss.solution!r}")
     if p.wheels.form not in ("four", "speed", "ticks"):
         raise ParamError(f"wheels.form must be 'four', 'speed' or 'ticks', got {p.wheels.form!r}")
     for key, value in (("profile.accel_mps2", p.profile.accel_mps2), ("profile.decel_mps2", p.profile.decel_mps2),
@@ -97,15 +103,20 @@ def _validate(p: SimParams) -> None:
             raise ParamError(f"{key} must be a finite number, got {value}")
 
 
-def simulate(scenario: str, seed: int = 0, overrides: dict[str, object] | None = None) -> SimDrive:
+def simulate(scenario: str, seed: int = 0, overrides: dict[str, object] | None = None,
+             gnss_profile: str = DEFAULT_GNSS_PROFILE, vehicle_profile: str = DEFAULT_VEHICLE_PROFILE) -> SimDrive:
     """Simulate preset ``scenario`` with ``seed``; ``overrides`` maps dotted keys to values.
 
-    Raises :class:`~rtkdr.sim.params.ParamError` for an unknown scenario or a
-    bad override (the message names it).
+    ``gnss_profile`` / ``vehicle_profile`` name a receiver and a car
+    (:mod:`rtkdr.sim.profiles`); their settings sit between the preset's
+    defaults and ``overrides``. Raises :class:`~rtkdr.sim.params.ParamError`
+    for an unknown scenario or profile or a bad override (the message names it).
     """
     if scenario not in PRESETS:
         raise ParamError(f"unknown scenario '{scenario}' (known: {', '.join(PRESETS)})")
-    params = resolve_drawn(apply_overrides(preset_params(scenario), overrides), seed)
+    gp, vp = _gnss_profile(gnss_profile), _vehicle_profile(vehicle_profile)
+    params = apply_overrides(apply_overrides(apply_overrides(preset_params(scenario), gp.overrides), vp.overrides), overrides)
+    params = resolve_drawn(params, seed)
     _validate(params)
     preset = PRESETS[scenario]
     try:
@@ -132,20 +143,34 @@ def simulate(scenario: str, seed: int = 0, overrides: dict[str, object] | None =
         "reference.csv": reference,
         "segments.csv": _segments(params, legs, motion, gnss_truth, reverse_spans),
     }
+    if not params.imu.present:  # simulated all the same (its streams are its own), just not written
+        del tables["imu.csv"]
     truth = _truth_sensors(scenario, seed, params, grid, scales, knots, bias, gnss_truth, lane_spans, motion)
+    truth["profiles"] = _profiles_record(gp, vp)
     return SimDrive(
         scenario=scenario,
         seed=seed,
         description=preset.description,
         params=params,
         tables=tables,
-        drive_toml=_drive_toml(scenario, seed, params, preset.description),
+        drive_toml=_drive_toml(scenario, seed, params, preset.description, gp, vp),
         truth_sensors=truth,
         lanes=lane_map(legs, grid, params.lane_width_m),
         legs=tuple(legs),
         motion=motion,
         grid=grid,
+        gnss_profile=gp,
+        vehicle_profile=vp,
     )
+
+
+# the function arguments shadow the module-level resolvers inside simulate()
+_gnss_profile, _vehicle_profile = gnss_profile, vehicle_profile
+
+
+def _profiles_record(gp: GnssProfile, vp: VehicleProfile) -> dict:
+    return {"gnss": {"name": gp.name, "description": gp.description, "sets": gp.overrides},
+            "vehicle": {"name": vp.name, "description": vp.description, "sets": vp.overrides}}
 
 
 def _reverse_spans(legs: list[Leg], motion: Motion) -> list[tuple[float, float]]:
@@ -228,7 +253,7 @@ def _merge_labels(rows: list[tuple[float, float, str]]) -> list[tuple[float, flo
     return out
 
 
-def _drive_toml(scenario: str, seed: int, p: SimParams, description: str) -> dict:
+def _drive_toml(scenario: str, seed: int, p: SimParams, description: str, gp: GnssProfile, vp: VehicleProfile) -> dict:
     # The CAN/IMU stamping latencies are part of the vehicle's integration spec (known to whoever wires the
     # car), so the folder declares them, as a real drive.toml would; rtkdr reads them as dr.*_latency_s.
     vehicle: dict[str, object] = {
@@ -243,7 +268,8 @@ def _drive_toml(scenario: str, seed: int, p: SimParams, description: str) -> dic
         "description": f"Simulated by rtkdr.sim: {description}",
         "vehicle": vehicle,
         "gnss": {"has_std": p.gnss.has_std, "rate_hz": p.gnss.rate_hz},
-        "sim": {"scenario": scenario, "seed": seed, "truth": "truth_sensors.json", "lanes": "lanes.geojson"},
+        "sim": {"scenario": scenario, "seed": seed, "truth": "truth_sensors.json", "lanes": "lanes.geojson",
+                "gnss_profile": gp.name, "vehicle_profile": vp.name},
     }
 
 
@@ -283,6 +309,7 @@ def _truth_sensors(scenario, seed, p: SimParams, grid: LocalGrid, scales, knots,
             "saturation_dps": p.yaw.saturation_dps,
         },
         "imu": {
+            "present": p.imu.present,
             "rate_hz": p.imu.rate_hz,
             "latency_s": p.imu.latency_s,
             "mount_pitch_deg": p.imu.mount_pitch_deg,
@@ -292,10 +319,17 @@ def _truth_sensors(scenario, seed, p: SimParams, grid: LocalGrid, scales, knots,
             "vibration_mps2": p.imu.vibration_mps2,
         },
         "gnss": {
+            "solution": p.gnss.solution,
+            "has_std": p.gnss.has_std,
             "rate_hz": p.gnss.rate_hz,
             "latency_s": p.gnss.latency_s,
-            "error_std_m": {"rtk_fixed": p.gnss.fixed_std_m, "rtk_float": p.gnss.float_std_m, "single": p.gnss.single_std_m},
-            "error_tau_s": {"rtk_fixed": p.gnss.fixed_tau_s, "rtk_float": p.gnss.float_tau_s, "single": p.gnss.single_tau_s},
+            "error_std_m": {"rtk_fixed": p.gnss.fixed_std_m, "rtk_float": p.gnss.float_std_m, "single": p.gnss.single_std_m,
+                            "dgps": p.gnss.dgps_std_m},
+            "error_tau_s": {"rtk_fixed": p.gnss.fixed_tau_s, "rtk_float": p.gnss.float_tau_s, "single": p.gnss.single_tau_s,
+                            "dgps": p.gnss.dgps_tau_s},
+            "urban_error_factor": p.gnss.urban_error_factor,
+            "side_bias_std_m": {"open": p.gnss.side_bias_open_m, "urban": p.gnss.side_bias_urban_m},
+            "side_bias_tau_s": p.gnss.side_bias_tau_s,
             "outages": [[t0 + a, t0 + b] for a, b in gt.outages],
             "multipath_bursts": [
                 {"t_start_s": t0 + b.t_start_s, "t_end_s": t0 + b.t_end_s, "peak_m": b.peak_m, "bias_east_m": b.east_m,

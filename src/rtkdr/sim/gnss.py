@@ -1,4 +1,4 @@
-"""Low-cost RTK receiver model: fix types, correlated errors, multipath that lies, outages.
+"""Low-cost GNSS receiver model: fix types, correlated errors, multipath that lies, outages.
 
 Per epoch (true instants ``k / rate_hz``, stamped ``+ latency_s``):
 
@@ -21,6 +21,16 @@ Per epoch (true instants ``k / rate_hz``, stamped ``+ latency_s``):
 5. *Reported std*: per axis, the nominal std of the reported type times a
    slowly varying log-normal factor; ``h_std_m = hypot(std_north_m, std_east_m)``.
 
+Receivers without RTK (``solution`` "dgps" or "single", see
+:mod:`rtkdr.sim.profiles`) run the same chain with its states mapped down
+(fixed and float -> DGPS, or everything -> single); their errors may grow in
+urban zones (``urban_error_factor``) and carry a *sideways bias*, a
+Gauss-Markov process across the road (``side_bias_*``), as in a street
+canyon where the error stays on one side for tens of seconds. Their reported
+std may under-report (``urban_report_std_factor``) or come from HDOP alone
+(``std_from_hdop_m``). Every added mechanism draws from its own stream and is
+off by default, so the RTK default is byte-identical to what it was.
+
 The antenna is at the reference point (rear-axle centre).
 """
 
@@ -39,10 +49,18 @@ from rtkdr.sim.trajectory import Leg, leg_time_span, time_at_s, truth_at
 
 # NMEA GGA quality codes (DRIVE_FORMAT.md)
 FIX_SINGLE = 1
+FIX_DGPS = 2
 FIX_RTK_FIXED = 4
 FIX_RTK_FLOAT = 5
 # solution-type ranking, best first, for "the worse of two"
-_RANK = {FIX_RTK_FIXED: 0, FIX_RTK_FLOAT: 1, FIX_SINGLE: 2}
+_RANK = {FIX_RTK_FIXED: 0, FIX_RTK_FLOAT: 1, FIX_DGPS: 2, FIX_SINGLE: 3}
+SOLUTIONS = ("rtk", "dgps", "single")
+# what each solution mode reports for the chain's (fixed, float, single) states
+_MAP_DOWN = {"rtk": {}, "dgps": {FIX_RTK_FIXED: FIX_DGPS, FIX_RTK_FLOAT: FIX_DGPS},
+             "single": {FIX_RTK_FIXED: FIX_SINGLE, FIX_RTK_FLOAT: FIX_SINGLE}}
+# best type a mode claims while fooled; the type a burst it notices degrades to
+_BEST = {"rtk": FIX_RTK_FIXED, "dgps": FIX_DGPS, "single": FIX_SINGLE}
+_NOTICED = {"rtk": FIX_RTK_FLOAT, "dgps": FIX_SINGLE, "single": FIX_SINGLE}
 # urban Markov chain: where a state goes when it is left (probabilities)
 _URBAN_NEXT = {
     FIX_RTK_FIXED: ((FIX_RTK_FLOAT, 0.7), (FIX_SINGLE, 0.3)),
@@ -173,6 +191,8 @@ def simulate_gnss(p: SimParams, seed: int, legs: list[Leg], motion: Motion, grid
         reacq[(t >= t1) & (t < t1 + single_s)] = FIX_SINGLE
         reacq[(t >= t1 + single_s) & (t < t1 + single_s + float_s)] = FIX_RTK_FLOAT
         state = _worse(state, reacq)
+    for high, low in _MAP_DOWN[g.solution].items():
+        state[state == high] = low
 
     # 3. correlated errors per solution type
     err = {axis: np.zeros(n) for axis in ("e", "n", "u")}
@@ -183,9 +203,26 @@ def simulate_gnss(p: SimParams, seed: int, legs: list[Leg], motion: Motion, grid
             scale = g.up_std_factor if axis == "u" else 1.0
             process = gauss_markov(rng, n, dt, std * scale, tau)
             err[axis][sel] = process[sel]
+    if g.solution == "dgps":  # own stream: the RTK streams above stay as they were
+        rng_dgps = rng_for(seed, "gnss-dgps")
+        sel = state == FIX_DGPS
+        for axis in ("e", "n", "u"):
+            scale = g.up_std_factor if axis == "u" else 1.0
+            err[axis][sel] = gauss_markov(rng_dgps, n, dt, g.dgps_std_m * scale, g.dgps_tau_s)[sel]
+    if g.urban_error_factor != 1.0:
+        for axis in ("e", "n", "u"):
+            err[axis] = np.where(urban, err[axis] * g.urban_error_factor, err[axis])
+    side_m = _side_bias(g, seed, n, dt, urban)
+    if side_m is not None:
+        # left of the direction of travel: grid yaw + 90 deg (a reversing car's canyon is the same street)
+        err["e"] += -np.sin(tr.yaw_rad) * side_m
+        err["n"] += np.cos(tr.yaw_rad) * side_m
 
     # 4. multipath bursts
     bursts = _draw_bursts(rng, g, zones, tr, t, legs, motion, scripted_bursts)
+    if g.multipath_open_rate_per_min > 0:
+        opened = _draw_open_bursts(rng_for(seed, "gnss-open-bursts"), g, zones, tr, t, bursts)
+        bursts = sorted(bursts + opened, key=lambda b: b.t_start_s)
     reported = state.copy()
     claimed_std = np.full(n, np.nan)
     for b in bursts:
@@ -195,13 +232,17 @@ def simulate_gnss(p: SimParams, seed: int, legs: list[Leg], motion: Motion, grid
         err["u"] += env * b.up_m
         inside = (t >= b.t_start_s) & (t < b.t_end_s)
         if b.fooled:
-            reported[inside] = FIX_RTK_FIXED
-            claimed_std[inside] = g.multipath_fooled_std_m
+            reported[inside] = _BEST[g.solution]
+            if g.solution == "rtk":  # an RTK receiver that lies claims a centimetre std too
+                claimed_std[inside] = g.multipath_fooled_std_m
         else:
-            reported[inside] = _worse(state[inside], np.full(inside.sum(), FIX_RTK_FLOAT))
+            reported[inside] = _worse(state[inside], np.full(inside.sum(), _NOTICED[g.solution]))
 
     # 5. reported std
-    nominal = np.select([reported == FIX_RTK_FIXED, reported == FIX_RTK_FLOAT], [g.fixed_std_m, g.float_std_m], g.single_std_m)
+    nominal = np.select([reported == FIX_RTK_FIXED, reported == FIX_RTK_FLOAT, reported == FIX_DGPS],
+                        [g.fixed_std_m, g.float_std_m, g.dgps_std_m], g.single_std_m)
+    if g.report_std_factor != 1.0 or g.urban_report_std_factor != 1.0:
+        nominal = nominal * g.report_std_factor * np.where(urban, g.urban_report_std_factor, 1.0)
     nominal = np.where(np.isnan(claimed_std), nominal, claimed_std / math.sqrt(2.0))
     jit_n = np.exp(gauss_markov(rng, n, dt, g.report_jitter, REPORT_JITTER_TAU_S))
     jit_e = np.exp(gauss_markov(rng, n, dt, g.report_jitter, REPORT_JITTER_TAU_S))
@@ -222,18 +263,58 @@ def simulate_gnss(p: SimParams, seed: int, legs: list[Leg], motion: Motion, grid
         "fix": reported.astype(int),
     }
     fmts = {"t_s": "%.6f", "lat_deg": "%.10f", "lon_deg": "%.10f", "height_m": "%.4f", "fix": "%d"}
+    hdop = np.round(HDOP_TIMES_SATS / sats, 2)
+    if g.std_from_hdop_m > 0:  # no error model behind it: hdop times a nominal range error, whatever the multipath
+        std_n = std_e = hdop * g.std_from_hdop_m / math.sqrt(2.0)
     if g.has_std:
         cols.update({"h_std_m": np.hypot(std_n, std_e), "std_north_m": std_n, "std_east_m": std_e})
         fmts.update({"h_std_m": "%.4f", "std_north_m": "%.4f", "std_east_m": "%.4f"})
     cols.update({
         "num_sv": sats,
-        "hdop": np.round(HDOP_TIMES_SATS / sats, 2),
+        "hdop": hdop,
         "speed_mps": speed,
         "course_deg": np.where(speed >= COURSE_MIN_SPEED_MPS, course, np.nan),
     })
     fmts.update({"num_sv": "%d", "hdop": "%.2f", "speed_mps": "%.3f", "course_deg": "%.2f"})
     cols = {k: v[present] for k, v in cols.items()}
     return Table("gnss.csv", cols, fmts), GnssTruth(tuple(zones), tuple(outages), tuple(bursts))
+
+
+def _side_bias(g, seed: int, n: int, dt: float, urban: np.ndarray) -> np.ndarray | None:
+    """Across-road bias [m] per epoch (left positive), or None when it is off.
+
+    One unit Gauss-Markov process scaled by the zone's std, so the bias keeps
+    its side across a zone boundary and only its size changes.
+    """
+    if g.side_bias_open_m <= 0 and g.side_bias_urban_m <= 0:
+        return None
+    unit = gauss_markov(rng_for(seed, "gnss-side-bias"), n, dt, 1.0, g.side_bias_tau_s)
+    return unit * np.where(urban, g.side_bias_urban_m, g.side_bias_open_m)
+
+
+def _draw_open_bursts(rng: np.random.Generator, g, zones, tr, t, existing: list[Burst]) -> list[Burst]:
+    """Poisson bursts in open-sky zones (trucks, sound walls): same law as urban ones, never overlapping them."""
+    out: list[Burst] = []
+    taken = list(existing)
+    for z0, z1, kind in zones:
+        if kind != "open":
+            continue
+        cursor = z0
+        while True:
+            cursor += rng.exponential(60.0 / g.multipath_open_rate_per_min)
+            dur = rng.uniform(g.multipath_min_s, g.multipath_max_s)
+            peak = rng.uniform(g.multipath_peak_min_m, g.multipath_peak_max_m)
+            for b in taken:
+                if cursor < b.t_end_s and b.t_start_s < cursor + dur:
+                    cursor = b.t_end_s
+            dur = min(dur, z1 - cursor)
+            if dur < g.multipath_min_s:
+                break
+            burst = _burst(rng, g, tr, t, cursor, dur, peak)
+            out.append(burst)
+            taken.append(burst)
+            cursor += dur
+    return out
 
 
 def _merge(intervals: list[tuple[float, float]]) -> list[tuple[float, float]]:
@@ -252,17 +333,22 @@ def _envelope(t: np.ndarray, t0: float, t1: float, ramp_s: float) -> np.ndarray:
     return np.clip(np.minimum(t - t0, t1 - t) / ramp, 0.0, 1.0)
 
 
+def _burst(rng: np.random.Generator, g, tr, t: np.ndarray, t0: float, dur: float, peak: float) -> Burst:
+    """One burst starting at ``t0``: bias across the road at its start, random side, maybe fooling the receiver."""
+    i = int(np.clip(np.searchsorted(t, t0), 0, len(t) - 1))
+    across = tr.yaw_rad[i] + math.pi / 2 + math.radians(MULTIPATH_ACROSS_SPREAD_DEG) * rng.standard_normal()
+    side = 1.0 if rng.random() < 0.5 else -1.0
+    up_sign = 1.0 if rng.random() < 0.5 else -1.0
+    return Burst(t0, t0 + dur, peak, side * peak * math.cos(across), side * peak * math.sin(across),
+                 up_sign * MULTIPATH_UP_FRACTION * peak, bool(rng.random() < g.multipath_fooled_prob))
+
+
 def _draw_bursts(rng: np.random.Generator, g, zones, tr, t, legs, motion, scripted) -> list[Burst]:
     """Poisson bursts inside urban zones (non-overlapping), plus the preset's scripted ones."""
     bursts: list[Burst] = []
 
     def make(t0: float, dur: float, peak: float) -> Burst:
-        i = int(np.clip(np.searchsorted(t, t0), 0, len(t) - 1))
-        across = tr.yaw_rad[i] + math.pi / 2 + math.radians(MULTIPATH_ACROSS_SPREAD_DEG) * rng.standard_normal()
-        side = 1.0 if rng.random() < 0.5 else -1.0
-        up_sign = 1.0 if rng.random() < 0.5 else -1.0
-        return Burst(t0, t0 + dur, peak, side * peak * math.cos(across), side * peak * math.sin(across),
-                     up_sign * MULTIPATH_UP_FRACTION * peak, bool(rng.random() < g.multipath_fooled_prob))
+        return _burst(rng, g, tr, t, t0, dur, peak)
 
     for leg, s_m, peak in scripted:
         if peak <= 0:  # a preset's scripted burst switched off

@@ -89,6 +89,7 @@ class YawRateParams:
 class ImuParams:
     """Small IMU mounted with an unknown pitch angle; at the reference point."""
 
+    present: bool = True  # False: the car has no IMU (no imu.csv is written)
     rate_hz: float = 100.0
     latency_s: float = 0.005
     all_axes: bool = False  # False: the paper's acc_x, acc_z, gyro_y only
@@ -106,11 +107,15 @@ class ImuParams:
 
 @dataclass(frozen=True)
 class GnssParams:
-    """Low-cost RTK receiver model (see :mod:`rtkdr.sim.gnss`)."""
+    """Low-cost GNSS receiver model (see :mod:`rtkdr.sim.gnss`); the defaults are an RTK receiver."""
 
     rate_hz: float = 5.0
     latency_s: float = 0.0  # the receiver stamps its solutions with GNSS time
     has_std: bool = True  # write h_std_m / std_north_m / std_east_m
+    # What the receiver can compute at best: "rtk" (fixed/float/single), "dgps" (DGPS/SBAS or single, no
+    # corrections for RTK) or "single" (single point only). The fix-type chain runs as for "rtk" and its
+    # states are mapped down (fixed, float -> DGPS for "dgps"; everything -> single for "single").
+    solution: str = "rtk"
     # Gauss-Markov position error per horizontal axis, by fix type
     fixed_std_m: float = 0.015
     fixed_tau_s: float = 30.0
@@ -118,8 +123,19 @@ class GnssParams:
     float_tau_s: float = 20.0
     single_std_m: float = 1.5
     single_tau_s: float = 60.0
+    dgps_std_m: float = 0.8  # DGPS/SBAS solution (fix 2)
+    dgps_tau_s: float = 60.0
+    urban_error_factor: float = 1.0  # in urban zones the error std of every fix type is this times larger
+    # Sideways bias: a Gauss-Markov process ACROSS the road (left positive), the signature of a street
+    # canyon (the satellites on one side are blocked or reflected), so the error sits on one side for tens of s
+    side_bias_open_m: float = 0.0  # its std in open sky
+    side_bias_urban_m: float = 0.0  # its std in urban zones
+    side_bias_tau_s: float = 40.0
     up_std_factor: float = 1.8  # vertical error std = factor * horizontal per-axis std
     report_jitter: float = 0.2  # reported std = true std * lognormal(0, jitter), slowly varying
+    report_std_factor: float = 1.0  # reported std = nominal std of the reported type * this (* jitter)
+    urban_report_std_factor: float = 1.0  # and * this in urban zones (< urban_error_factor: it under-reports)
+    std_from_hdop_m: float = 0.0  # > 0: reported h_std_m = hdop * this (receivers without GST), no jitter
     speed_noise_mps: float = 0.05  # Doppler speed noise
     # fix-type Markov chain in urban zones: mean dwell per state
     urban_fixed_dwell_s: float = 25.0
@@ -131,6 +147,7 @@ class GnssParams:
     open_float_max_s: float = 6.0
     # multipath bursts in urban zones (Poisson in time)
     multipath_rate_per_min: float = 2.5
+    multipath_open_rate_per_min: float = 0.0  # bursts in open sky too (trucks, sound walls, overpass piers)
     multipath_min_s: float = 6.0  # whole burst duration, ramps included
     multipath_max_s: float = 20.0
     multipath_ramp_s: float = 2.5  # error ramps in and out over this time
