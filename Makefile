@@ -23,6 +23,7 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/throughput.py
 	$(PY) benchmarks/accuracy.py
+	$(PY) benchmarks/robustness.py --jobs 2
 
 clean:
 	rm -rf $(VENV) rtkdr-demo

@@ -1,4 +1,4 @@
-"""The accuracy benchmark over the simulator's suite (also: `rtkdr bench accuracy`).
+"""The accuracy benchmark over the simulator's suite (also: `rtkdr bench accuracy`); exit 1 on any FAIL.
 
     .venv/bin/python benchmarks/accuracy.py [--seeds 0 1 2] [--scenario open-highway ...] [--set key=value ...]
 """
@@ -9,7 +9,7 @@ import argparse
 import sys
 import time
 
-from rtkdr.bench.accuracy import SCENARIOS, format_table, run_suite
+from rtkdr.bench.accuracy import SCENARIOS, all_passed, format_table, run_suite
 from rtkdr.core.config import parse_override
 
 
@@ -24,7 +24,7 @@ def main() -> int:
                           progress=lambda m: print(f"  {m}", file=sys.stderr, flush=True))
     print(format_table(summaries))
     print(f"({time.perf_counter() - t0:.0f} s)")
-    return 0
+    return 0 if all_passed(summaries) else 1  # non-zero on any FAIL, like `rtkdr bench accuracy`
 
 
 if __name__ == "__main__":

@@ -195,6 +195,11 @@ def run_suite(
     return out
 
 
+def all_passed(summaries: list[ScenarioSummary]) -> bool:
+    """True when every target of every scenario is met (what the benchmark's exit code says)."""
+    return bool(summaries) and all(ch.passed for s in summaries for ch in s.checks)
+
+
 def format_table(summaries: list[ScenarioSummary]) -> str:
     """One plain-text table: metrics RTK-only beside RTK+DR, then the targets with PASS/FAIL."""
 
@@ -220,5 +225,5 @@ def format_table(summaries: list[ScenarioSummary]) -> str:
             lines.append(f"{s.scenario:<13} {ch.name:<46} {f(ch.value):>9} {ch.target:>10}  {'PASS' if ch.passed else 'FAIL'}" + (f"  ({ch.note})" if ch.note else ""))
     n_pass = sum(ch.passed for s in summaries for ch in s.checks)
     n_all = sum(len(s.checks) for s in summaries)
-    lines.append(f"\n{n_pass}/{n_all} targets met")
+    lines.append(f"\n{n_pass}/{n_all} targets met" + ("" if n_pass == n_all else "  -> FAIL"))
     return "\n".join(lines)

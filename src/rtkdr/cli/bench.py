@@ -1,14 +1,22 @@
-"""``rtkdr bench accuracy``: the simulated accuracy benchmark with PASS/FAIL per target."""
+"""``rtkdr bench accuracy`` and ``rtkdr bench robustness``: the simulated benchmarks, PASS/FAIL per target.
+
+Both exit 1 when any target fails (2 on a usage error), so scripts and CI can rely on the code.
+"""
 
 from __future__ import annotations
+
+import time
+from pathlib import Path
 
 import typer
 
 from rtkdr.cli.common import SetOption, err_console, overrides_from, user_errors
 
+FAIL_EXIT = 1
+
 
 def register(app: typer.Typer) -> None:
-    bench = typer.Typer(help="Benchmarks (the same as benchmarks/*.py).", no_args_is_help=True)
+    bench = typer.Typer(help="Benchmarks (the same as benchmarks/*.py); exit 1 on any FAIL.", no_args_is_help=True)
 
     @bench.command()
     @user_errors
@@ -17,8 +25,8 @@ def register(app: typer.Typer) -> None:
         scenario: list[str] = typer.Option(None, "--scenario", help="presets to run (default: the whole suite)"),
         set_: list[str] = SetOption,
     ) -> None:
-        """Simulate the suite, run RTK-only beside RTK+DR, score every target."""
-        from rtkdr.bench.accuracy import SCENARIOS, format_table, run_suite
+        """Simulate the suite, run RTK-only beside RTK+DR, score every target (exit 1 on a FAIL)."""
+        from rtkdr.bench.accuracy import SCENARIOS, all_passed, format_table, run_suite
 
         chosen = tuple(scenario) if scenario else SCENARIOS
         unknown = [s for s in chosen if s not in SCENARIOS]
@@ -27,5 +35,49 @@ def register(app: typer.Typer) -> None:
         with err_console.status("simulating and running ...") as status:
             summaries = run_suite(list(seeds), chosen, overrides_from(set_), progress=lambda m: status.update(m))
         typer.echo(format_table(summaries))  # plain text: the table is wider than a terminal rich would wrap at
+        if not all_passed(summaries):
+            raise typer.Exit(FAIL_EXIT)
+
+    @bench.command()
+    @user_errors
+    def robustness(
+        cell: list[str] = typer.Option(None, "--cell", help="cells to run, by name or shell pattern, e.g. 'deep-urban/*' "
+                                       "(repeat; default: the whole matrix; --list shows the names)"),
+        seeds: list[int] = typer.Option(None, "--seed", help="simulator seeds (repeat the option; default 0 1 2)"),
+        jobs: int = typer.Option(1, "--jobs", "-j", min=1, help="worker processes (results are the same for any number)"),
+        json_file: Path = typer.Option(None, "--json", help="also write every run's scores to this JSON file"),
+        list_: bool = typer.Option(False, "--list", help="print the cell names and exit"),
+        set_: list[str] = SetOption,
+    ) -> None:
+        """The estimator on every receiver and road (issue 11): scenario x GNSS profile x vehicle profile x seeds.
+
+        One row per cell (worst seed per criterion, value and PASS/FAIL); exit 1 on any FAIL.
+        """
+        from rtkdr.bench.robustness import SEEDS, CellSelectionError, run_matrix, select_cells
+        from rtkdr.bench.robustness_report import format_table, write_json
+        from rtkdr.cli.common import progress_bar
+
+        try:
+            cells = select_cells(list(cell) if cell else None)
+        except CellSelectionError as exc:
+            raise typer.BadParameter(str(exc), param_hint="--cell") from None
+        if list_:
+            typer.echo("\n".join(c.name for c in cells))
+            return
+        chosen_seeds = tuple(seeds) if seeds else SEEDS
+        t0 = time.perf_counter()
+        with progress_bar() as bar:
+            task = bar.add_task("robustness", total=len(cells) * len(chosen_seeds))
+
+            def advance(rec) -> None:
+                bar.update(task, advance=1, description=f"{rec.cell} seed {rec.seed} {'ok' if rec.passed else 'FAIL'}")
+
+            results = run_matrix(cells, chosen_seeds, jobs, overrides_from(set_), progress=advance)
+        wall = time.perf_counter() - t0
+        typer.echo(format_table(results, wall))
+        if json_file is not None:
+            err_console.print(f"wrote {write_json(results, json_file, wall)}", highlight=False, markup=False)
+        if not all(r.passed for r in results):
+            raise typer.Exit(FAIL_EXIT)
 
     app.add_typer(bench, name="bench")

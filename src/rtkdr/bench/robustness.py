@@ -1,0 +1,303 @@
+"""The robustness benchmark (issue 11, point 9): the estimator on every receiver and road the users have.
+
+A matrix of cells (scenario x GNSS profile x vehicle profile, optionally a
+GNSS rate) x seeds. Each run: simulate (``rtkdr.sim``), run the estimator
+(``rtkdr.replay``, as ``rtkdr bench accuracy`` does), evaluate the fused track
+and the GNSS-only baseline built from the drive's own fixes with the same
+evaluator as ``rtkdr eval`` (``rtkdr.eval``), and score the criteria of
+:mod:`rtkdr.bench.criteria`. A cell passes when every seed passes every
+criterion; the table shows the worst seed per criterion
+(:mod:`rtkdr.bench.robustness_report`).
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import math
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from rtkdr.bench import criteria as C
+from rtkdr.bench.criteria import Criterion, Score, score
+from rtkdr.eval.metrics import DriftStats
+
+SEEDS: tuple[int, ...] = (0, 1, 2)
+INIT_MODE = "init"  # the track's mode while the engine initialises (rtkdr.io.track)
+METRE_GNSS_PROFILES = frozenset({"dgps-1hz", "single-5hz"})  # the issue's "<= 0.7 x" receivers
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One combination a real user has. ``overrides``: simulator ``--set`` pairs (e.g. a GNSS rate)."""
+
+    scenario: str
+    gnss_profile: str = "rtk-10hz"
+    vehicle_profile: str = "can-50hz"
+    overrides: tuple[tuple[str, float], ...] = ()
+
+    @property
+    def name(self) -> str:
+        rate = dict(self.overrides).get("gnss.rate_hz")
+        gnss = self.gnss_profile + (f"@{rate:g}Hz" if rate is not None else "")
+        extra = [f"{k}={v:g}" for k, v in self.overrides if k != "gnss.rate_hz"]
+        return "/".join([self.scenario, gnss, self.vehicle_profile, *extra])
+
+    @property
+    def lateral_ratio_max(self) -> float:
+        return C.LATERAL_RATIO_MAX_METRE_GNSS if self.gnss_profile in METRE_GNSS_PROFILES else C.LATERAL_RATIO_MAX
+
+
+def _rate(hz: float) -> tuple[tuple[str, float], ...]:
+    return (("gnss.rate_hz", hz),)
+
+
+MATRIX: tuple[Cell, ...] = (
+    # open road: the paper's world, then the receivers most cars have
+    Cell("open-highway"),
+    Cell("open-highway", "dgps-1hz", "can-5hz-noimu"),
+    Cell("open-highway", "dgps-1hz", "can-50hz", _rate(0.5)),
+    Cell("open-highway", "single-5hz", "can-50hz"),
+    Cell("open-highway", "rtk-5hz-float", "ticks-100hz"),
+    Cell("open-highway", "rtk-10hz", "big-offsets"),
+    # city
+    Cell("urban-canyon"),
+    Cell("urban-canyon", "single-5hz", "can-5hz-noimu"),
+    Cell("urban-canyon", "dgps-1hz", "can-50hz"),
+    Cell("urban-canyon", "dgps-1hz", "ticks-100hz", _rate(2.0)),
+    Cell("urban-canyon", "lying-multipath", "can-50hz"),
+    Cell("deep-urban", "lying-multipath", "can-50hz"),
+    Cell("deep-urban", "single-5hz", "can-5hz-noimu"),
+    Cell("deep-urban", "dgps-1hz", "can-50hz"),
+    Cell("deep-urban", "rtk-5hz-float", "big-offsets"),
+    # tunnels
+    Cell("tunnel-1km"),
+    Cell("tunnel-1km", "dgps-1hz", "can-5hz-noimu"),
+    Cell("tunnel-2km", "rtk-5hz-float", "can-50hz"),
+    Cell("tunnel-2km", "dgps-1hz", "can-5hz-noimu"),
+    Cell("tunnel-2km", "single-5hz", "ticks-100hz"),
+    # grades, large sensor errors, low speed
+    Cell("hills", "rtk-10hz", "big-offsets"),
+    Cell("hills", "dgps-1hz", "big-offsets"),
+    Cell("hills", "rtk-5hz-float", "can-5hz-noimu"),
+    Cell("parking", "rtk-10hz", "ticks-100hz"),
+    Cell("parking", "dgps-1hz", "can-5hz-noimu"),
+)
+
+
+class CellSelectionError(ValueError):
+    """A ``--cell`` pattern that matches no cell of the matrix."""
+
+
+def select_cells(patterns: list[str] | None, matrix: tuple[Cell, ...] = MATRIX) -> tuple[Cell, ...]:
+    """Cells whose name matches any of ``patterns`` (exact or shell glob: ``'deep-urban/*'``); all if none."""
+    if not patterns:
+        return matrix
+    unmatched = [p for p in patterns if not any(fnmatch.fnmatchcase(c.name, p) for c in matrix)]
+    if unmatched:
+        raise CellSelectionError(f"no cell matches {', '.join(unmatched)} (cells: {', '.join(c.name for c in matrix)})")
+    return tuple(c for c in matrix if any(fnmatch.fnmatchcase(c.name, p) for p in patterns))
+
+
+@dataclass(frozen=True)
+class RunSeries:
+    """What one run's scoring needs, on the reference's epochs (arrays of shape (n,), metres, absolute s).
+
+    ``fused_*`` / ``gnss_*``: errors of the fused track and of the GNSS-only
+    baseline (nan where that track has no position); ``track_t_s`` and
+    ``track_initialised``: the fused track's rows (shape (m,)) and whether
+    each is past initialisation (mode not ``init``); ``fix_t_s``: times of
+    the usable fixes (fix != none); ``gnss_h_p95_m``: the baseline's
+    horizontal p95; ``drift``: the evaluator's tunnel/outage segments of the
+    fused track; ``max_step_excess_m`` and ``within_3sigma``: the
+    evaluator's figures for the fused track.
+    """
+
+    t_s: np.ndarray
+    ref_speed_mps: np.ndarray
+    fused_lat_m: np.ndarray
+    fused_h_m: np.ndarray
+    gnss_lat_m: np.ndarray
+    gnss_h_m: np.ndarray
+    track_t_s: np.ndarray
+    track_initialised: np.ndarray
+    fix_t_s: np.ndarray
+    gnss_h_p95_m: float
+    drift: tuple[DriftStats, ...]
+    max_step_excess_m: float
+    within_3sigma: float
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One cell x seed: every criterion's score, the figures behind them, and any error the run raised."""
+
+    cell: str
+    seed: int
+    scores: tuple[Score, ...]
+    fused_lat_mean_m: float = math.nan
+    gnss_lat_mean_m: float = math.nan
+    fused_h_max_m: float = math.nan
+    gnss_h_p95_m: float = math.nan
+    n_gnss_returns: int = 0
+    wall_s: float = 0.0
+    error: str = ""
+
+    @property
+    def passed(self) -> bool:
+        return not self.error and all(s.passed for s in self.scores)
+
+
+@dataclass(frozen=True)
+class CellResult:
+    """All seeds of one cell; ``worst``: per criterion the seed furthest from (or past) its limit."""
+
+    cell: Cell
+    runs: tuple[RunRecord, ...]
+    worst: tuple[tuple[int, Score], ...] = field(default=())
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.runs) and all(r.passed for r in self.runs)
+
+
+def score_series(s: RunSeries, lateral_ratio_max: float) -> tuple[tuple[Score, ...], dict[str, float]]:
+    """Every criterion on one run, and the figures behind them (for the record)."""
+    t_usable = C.first_usable_motion_s(s.t_s, s.ref_speed_mps, s.fix_t_s)
+    delay = C.init_delay_s(s.track_t_s, s.track_initialised, t_usable)
+    cover = C.coverage_from(s.t_s, s.fused_h_m, t_usable + C.INIT_WITHIN_S)
+    fused_mean, gnss_mean = C.lateral_means_m(s.fused_lat_m, s.gnss_lat_m)
+    recent = C.recent_gnss(s.t_s, s.fix_t_s)
+    h_max = C.max_error_where(s.fused_h_m, recent)
+    limit = C.divergence_limit_m(s.gnss_h_p95_m)
+    drifts = [
+        (d, C.drift_growth_pct(d.max_error_m, C.entry_error_m(s.t_s, s.fused_h_m, d.t_start_s), d.length_m))
+        for d in s.drift if d.length_m >= C.DRIFT_MIN_LENGTH_M
+    ]
+    worst_drift = max(drifts, key=lambda x: x[1] if not math.isnan(x[1]) else math.inf, default=None)
+    returns = C.gnss_return_times_s(s.fix_t_s)
+    rec = [(t, C.recovery_ratio(s.t_s, s.fused_h_m, s.gnss_h_m, t)) for t in returns]
+    rec = [(t, r) for t, r in rec if not math.isnan(r)]
+    worst_rec = max(rec, key=lambda x: x[1], default=None)
+    t0 = s.t_s[0] if len(s.t_s) else 0.0
+    scores = (
+        score(Criterion.COVERAGE, cover, C.COVERAGE_MIN),
+        score(Criterion.INIT, delay, C.INIT_WITHIN_S),
+        score(Criterion.LATERAL, C.lateral_ratio(fused_mean, gnss_mean), lateral_ratio_max,
+              detail=f"fused {fused_mean:.3f} m vs GNSS-only {gnss_mean:.3f} m"),
+        score(Criterion.DIVERGENCE, h_max, limit, detail=f"limit max({C.DIVERGENCE_FLOOR_M:g}, 3 x p95 {s.gnss_h_p95_m:.2f}) m"),
+        score(Criterion.DRIFT, worst_drift[1] if worst_drift else math.nan, C.DRIFT_PCT_MAX, applicable=worst_drift is not None,
+              detail=(f"{worst_drift[0].label} at {worst_drift[0].t_start_s - t0:.0f} s, {worst_drift[0].length_m:.0f} m"
+                      if worst_drift else "")),
+        score(Criterion.RECOVERY, worst_rec[1] if worst_rec else math.nan, C.RECOVERY_FACTOR, applicable=worst_rec is not None,
+              detail=f"GNSS back at {worst_rec[0] - t0:.0f} s" if worst_rec else ""),
+        score(Criterion.STEPS, s.max_step_excess_m, C.STEP_EXCESS_MAX_M),
+        score(Criterion.SIGMA, s.within_3sigma, C.WITHIN_3SIGMA_MIN),
+    )
+    figures = {"fused_lat_mean_m": fused_mean, "gnss_lat_mean_m": gnss_mean, "fused_h_max_m": h_max,
+               "gnss_h_p95_m": s.gnss_h_p95_m, "n_gnss_returns": len(returns)}
+    return scores, figures
+
+
+def failed_scores(message: str) -> tuple[Score, ...]:
+    """Every criterion failed with ``message`` (a run that raised: nothing was measured)."""
+    return tuple(Score(c, math.nan, math.nan, False, True, message) for c in Criterion)
+
+
+def series_of_run(drive, track) -> tuple[RunSeries, object]:
+    """The fused track and the drive's own fixes through the evaluator: (series for scoring, Evaluation)."""
+    from rtkdr.core.types import Fix
+    from rtkdr.eval import evaluate_drive
+    from rtkdr.eval.drive_eval import evaluation_plane, rtk_only_track
+    from rtkdr.eval.metrics import error_series
+
+    ev = evaluate_drive(track, drive)
+    plane = evaluation_plane(drive)
+    ref = drive.reference
+    fused = error_series(track, ref, plane)
+    gnss = error_series(rtk_only_track(drive), ref, plane)
+    series = RunSeries(
+        t_s=np.asarray(ref.t_s, float), ref_speed_mps=np.asarray(ref.speed_mps, float),
+        fused_lat_m=fused.lateral_m, fused_h_m=fused.horizontal_m, gnss_lat_m=gnss.lateral_m, gnss_h_m=gnss.horizontal_m,
+        track_t_s=np.asarray(track.t_s, float), track_initialised=np.asarray(track.mode != INIT_MODE, bool),
+        fix_t_s=np.array([g.t_s for g in drive.gnss if g.fix != Fix.NONE], float),
+        gnss_h_p95_m=ev.rtk_only.horizontal.p95_m, drift=tuple(ev.fused.drift),
+        max_step_excess_m=ev.fused.max_step_excess_m, within_3sigma=ev.fused.within_3sigma,
+    )
+    return series, ev
+
+
+def run_one(cell: Cell, seed: int, params_overrides: dict | None = None) -> RunRecord:
+    """Simulate, run and score one cell with one seed (a module-level function: it runs in worker processes)."""
+    from rtkdr.io.drive import load_drive
+    from rtkdr.replay import params_for_drive, run_drive
+    from rtkdr.sim import simulate, write_drive
+
+    t0 = time.perf_counter()
+    try:
+        sim = simulate(cell.scenario, seed=seed, overrides=dict(cell.overrides) or None,
+                       gnss_profile=cell.gnss_profile, vehicle_profile=cell.vehicle_profile)
+        with tempfile.TemporaryDirectory(prefix="rtkdr-robust-") as tmp:
+            folder = write_drive(sim, Path(tmp) / "drive")
+            drive = load_drive(folder)
+            result = run_drive(drive, params_for_drive(drive, None, params_overrides))
+            series, _ = series_of_run(drive, result.track)
+    except Exception as exc:  # recorded and shown as FAIL with its message: one broken cell must not hide the rest
+        return RunRecord(cell.name, seed, failed_scores(f"{type(exc).__name__}: {exc}"), wall_s=time.perf_counter() - t0,
+                         error=f"{type(exc).__name__}: {exc}")
+    scores, fig = score_series(series, cell.lateral_ratio_max)
+    return RunRecord(cell.name, seed, scores, wall_s=time.perf_counter() - t0, **fig)
+
+
+def worst_per_criterion(runs: tuple[RunRecord, ...]) -> tuple[tuple[int, Score], ...]:
+    """Per criterion (table order) the (seed, score): failing first, then the largest :func:`~rtkdr.bench.criteria.margin`."""
+    out = []
+    for k, crit in enumerate(Criterion):
+        cands = [(r.seed, r.scores[k]) for r in runs]
+        if any(s.criterion != crit for _, s in cands):
+            raise ValueError(f"scores out of criterion order in {runs[0].cell}")
+        if cands:  # max() keeps the first of equal keys: the lowest seed
+            out.append(max(cands, key=lambda c: (not c[1].passed, C.margin(c[1]))))
+    return tuple(out)
+
+
+def collect(cells: tuple[Cell, ...], records: list[RunRecord]) -> list[CellResult]:
+    """Group records by cell, in matrix order and seed order (so the result is the same however it was run)."""
+    out = []
+    for cell in cells:
+        runs = tuple(sorted((r for r in records if r.cell == cell.name), key=lambda r: r.seed))
+        out.append(CellResult(cell, runs, worst_per_criterion(runs)))
+    return out
+
+
+def run_matrix(cells: tuple[Cell, ...] = MATRIX, seeds: tuple[int, ...] = SEEDS, jobs: int = 1,
+               params_overrides: dict | None = None, progress: Callable[[RunRecord], None] | None = None,
+               runner: Callable[[Cell, int, dict | None], RunRecord] = run_one) -> list[CellResult]:
+    """Every cell x seed, in ``jobs`` processes (1: in this process); ``progress`` is called after each run."""
+    from rtkdr.core import Params
+
+    Params().with_overrides(params_overrides or {})  # a bad --set key fails now, not in 75 workers
+    tasks = [(cell, seed) for cell in cells for seed in seeds]
+    records: list[RunRecord] = []
+    if jobs <= 1:
+        for cell, seed in tasks:
+            records.append(runner(cell, seed, params_overrides))
+            if progress:
+                progress(records[-1])
+    else:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            futures = [pool.submit(runner, cell, seed, params_overrides) for cell, seed in tasks]
+            for fut in as_completed(futures):
+                records.append(fut.result())
+                if progress:
+                    progress(records[-1])
+    return collect(cells, records)
+
+
+def all_passed(results: list[CellResult]) -> bool:
+    return bool(results) and all(r.passed for r in results)

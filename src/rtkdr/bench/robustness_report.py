@@ -1,0 +1,120 @@
+"""The robustness benchmark's outputs: the plain-text PASS/FAIL table and the JSON document."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import Counter
+from dataclasses import asdict
+from pathlib import Path
+
+from rtkdr.bench import criteria as C
+from rtkdr.bench.criteria import Criterion, Score
+from rtkdr.bench.robustness import CellResult, all_passed
+
+# column heading and value format per criterion (coverage and 3-sigma shares shown in %)
+COLUMNS: dict[Criterion, tuple[str, str]] = {
+    Criterion.COVERAGE: ("cover %", "pct"),
+    Criterion.INIT: ("init s", "{:.1f}"),
+    Criterion.LATERAL: ("lat/GNSS", "{:.2f}"),
+    Criterion.DIVERGENCE: ("max m/lim", "div"),
+    Criterion.DRIFT: ("drift %", "{:.2f}"),
+    Criterion.RECOVERY: ("recov x", "{:.2f}"),
+    Criterion.STEPS: ("step m", "{:.2f}"),
+    Criterion.SIGMA: ("3sig %", "pct"),
+}
+LEGEND = (
+    f"cover %: positions from {C.INIT_WITHIN_S:g} s after the first moving usable fix on, >= {100 * C.COVERAGE_MIN:g}; "
+    f"init s: first position after it, <= {C.INIT_WITHIN_S:g}; "
+    f"lat/GNSS: lateral mean / GNSS-only lateral mean on the epochs GNSS covers, <= {C.LATERAL_RATIO_MAX:g} "
+    f"({C.LATERAL_RATIO_MAX_METRE_GNSS:g} for dgps-1hz, single-5hz);\n"
+    f"max m/lim: horizontal max with a fix in the last {C.RECENT_GNSS_S:g} s / max({C.DIVERGENCE_FLOOR_M:g}, "
+    f"{C.DIVERGENCE_P95_FACTOR:g} x GNSS-only p95); drift %: error growth through tunnels/outages "
+    f">= {C.DRIFT_MIN_LENGTH_M:g} m, <= {C.DRIFT_PCT_MAX:g} % of length;\n"
+    f"recov x: max error {C.RECOVERY_DELAY_S:g}-{C.RECOVERY_DELAY_S + C.RECOVERY_WINDOW_S:g} s after GNSS returns / "
+    f"max({C.RECOVERY_FLOOR_M:g} m, GNSS-only median there), <= {C.RECOVERY_FACTOR:g}; "
+    f"step m: largest step beyond the distance driven, <= {C.STEP_EXCESS_MAX_M:g}; "
+    f"3sig %: within 3 x h_std, >= {100 * C.WITHIN_3SIGMA_MIN:g}.\n"
+    "Each column: the worst seed; '-': nothing to judge (no tunnel, GNSS never lost)."
+)
+COL_W = 14
+NAME_W = 40
+
+
+def format_value(s: Score) -> str:
+    """The score's value as the table shows it (``-`` when not applicable)."""
+    if not s.applicable:
+        return "-"
+    fmt = COLUMNS[s.criterion][1]
+    if math.isnan(s.value) or math.isinf(s.value):
+        v = "nan" if math.isnan(s.value) else "inf"
+        return f"{v}/{s.limit:.0f}" if fmt == "div" and math.isfinite(s.limit) else v
+    if fmt == "pct":
+        return f"{100 * s.value:.1f}"
+    if fmt == "div":
+        return f"{s.value:.1f}/{s.limit:.0f}"
+    return fmt.format(s.value)
+
+
+def format_table(results: list[CellResult], wall_s: float | None = None) -> str:
+    """One row per cell (worst seed per criterion, value and PASS/FAIL), failure details, a summary line."""
+    head = f"{'cell':<{NAME_W}}" + "".join(f"{COLUMNS[c][0]:>{COL_W}}" for c in Criterion) + "  cell"
+    lines = [head, "-" * len(head)]
+    for r in results:
+        cols = "".join(f"{format_value(s) + (' PASS' if s.passed else ' FAIL'):>{COL_W}}" for _, s in r.worst)
+        lines.append(f"{r.cell.name:<{NAME_W}}{cols}  {'PASS' if r.passed else 'FAIL'}")
+    lines += ["", LEGEND]
+    details = []
+    for r in results:
+        for run in r.runs:
+            if run.error:
+                details.append(f"  {r.cell.name} seed {run.seed}: ERROR {run.error}")
+                continue
+            for s in run.scores:
+                if not s.passed:
+                    op = ">=" if C.HIGHER_IS_BETTER.get(s.criterion, False) else "<="
+                    details.append(f"  {r.cell.name} seed {run.seed}: {s.criterion} {s.value:.4g} (needs {op} {s.limit:.4g})"
+                                   + (f"  {s.detail}" if s.detail else ""))
+    if details:
+        lines += ["", "failures:", *details]
+    n_pass = sum(r.passed for r in results)
+    n_runs = sum(len(r.runs) for r in results)
+    failing = Counter(s.criterion.value for r in results for _, s in r.worst if not s.passed)
+    summary = f"{n_pass}/{len(results)} cells PASS ({n_runs} runs"
+    summary += f", {wall_s:.0f} s)" if wall_s is not None else ")"
+    if failing:
+        summary += "; failing criteria (cells): " + ", ".join(f"{k} {v}" for k, v in sorted(failing.items()))
+    lines += ["", summary + ("" if all_passed(results) else "  -> FAIL")]
+    return "\n".join(lines)
+
+
+def _clean(x):
+    """JSON has no nan/inf: they become null (and a string for inf, which means 'never')."""
+    if isinstance(x, float):
+        return None if math.isnan(x) else ("inf" if x == math.inf else "-inf" if x == -math.inf else x)
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    return x
+
+
+def to_json(results: list[CellResult], wall_s: float | None = None) -> dict:
+    """The whole benchmark as a JSON-able document: every run's scores and figures, each cell's verdict."""
+    cells = []
+    for r in results:
+        cells.append({
+            "cell": r.cell.name, "scenario": r.cell.scenario, "gnss_profile": r.cell.gnss_profile,
+            "vehicle_profile": r.cell.vehicle_profile, "overrides": dict(r.cell.overrides), "passed": r.passed,
+            "worst": [{"seed": seed, **asdict(s)} for seed, s in r.worst],
+            "runs": [{**asdict(run), "passed": run.passed} for run in r.runs],
+        })
+    doc = {"passed": all_passed(results), "n_cells": len(results), "n_cells_passed": sum(r.passed for r in results),
+           "wall_s": wall_s, "cells": cells}
+    return _clean(doc)
+
+
+def write_json(results: list[CellResult], path: str | Path, wall_s: float | None = None) -> Path:
+    path = Path(path)
+    path.write_text(json.dumps(to_json(results, wall_s), indent=1) + "\n", encoding="utf-8")
+    return path
