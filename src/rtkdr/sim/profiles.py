@@ -86,13 +86,16 @@ GNSS_PROFILES: dict[str, GnssProfile] = {
             "dgps-1hz",
             "Receiver without RTK corrections (SBAS/DGPS, e.g. a u-blox M8/M9 or a phone-grade chip), logging NMEA GGA + GST "
             "at 1 Hz: fix 2 in open sky, single in canyons; errors 1-6 m, biased sideways for tens of seconds "
-            "(Gauss-Markov across the road, tau 40 s); GST std 2-6 m, too small in canyons.",
+            "(Gauss-Markov across the road, tau 40 s) plus 2-6 m reflections in canyons; GST std 2-6 m, too small in canyons.",
             (
                 ("gnss.rate_hz", 1.0), ("gnss.solution", "dgps"),
                 ("gnss.dgps_std_m", 0.9), ("gnss.dgps_tau_s", 60.0), ("gnss.single_std_m", 1.8), ("gnss.single_tau_s", 45.0),
                 ("gnss.urban_error_factor", 1.8),
                 ("gnss.side_bias_open_m", 1.2), ("gnss.side_bias_urban_m", 3.0), ("gnss.side_bias_tau_s", 40.0),
                 ("gnss.report_std_factor", 2.2), ("gnss.urban_report_std_factor", 1.3), ("gnss.report_jitter", 0.25),
+                # code-phase reflections: a few metres, not the RTK presets' 8-16 m wrong-integer jumps
+                ("gnss.multipath_rate_per_min", 3.0), ("gnss.multipath_min_s", 8.0), ("gnss.multipath_max_s", 25.0),
+                ("gnss.multipath_peak_min_m", 2.0), ("gnss.multipath_peak_max_m", 6.0), ("gnss.multipath_fooled_prob", 0.7),
             ),
         ),
         GnssProfile(
@@ -112,11 +115,10 @@ GNSS_PROFILES: dict[str, GnssProfile] = {
         GnssProfile(
             "lying-multipath",
             "RTK receiver that keeps a wrong integer fix under reflections (glass towers, trucks, sound walls): bursts of "
-            "3-15 m error, 6-20 s long, every one reported as fix 4 with 2 cm std; 4 per minute in urban zones, "
-            "0.5 per minute in open sky; otherwise as rtk-10hz.",
+            "3-15 m error, every one reported as fix 4 with 2 cm std, as often as the preset has them in urban zones "
+            "(2.5 per minute unless the preset says more) and 0.5 per minute (6-20 s) in open sky too; otherwise as rtk-10hz.",
             (
-                ("gnss.multipath_rate_per_min", 4.0), ("gnss.multipath_open_rate_per_min", 0.5),
-                ("gnss.multipath_min_s", 6.0), ("gnss.multipath_max_s", 20.0),
+                ("gnss.multipath_open_rate_per_min", 0.5),
                 ("gnss.multipath_peak_min_m", 3.0), ("gnss.multipath_peak_max_m", 15.0),
                 ("gnss.multipath_fooled_prob", 1.0), ("gnss.multipath_fooled_std_m", 0.02),
             ),

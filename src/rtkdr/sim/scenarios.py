@@ -265,6 +265,109 @@ def build_parking(r: ParkingRoute, p: SimParams) -> Route:
     return Route((leg1, leg2, out.build(dwell_s=10.0)))
 
 
+# --------------------------------------------------------------------------- tunnel-2km
+@dataclass(frozen=True)
+class LongTunnelRoute:
+    approach_speed_mps: float = kph(70.0)
+    tunnel_speed_mps: float = kph(50.0)  # a city tunnel's limit (40-60 km/h)
+    tunnel_length_m: float = 2500.0
+    bend_deg: float = 50.0  # a left-hand bend in the middle of the tunnel
+    bend_radius_m: float = 700.0
+    portal_m: float = 300.0  # urban-like GNSS (float/single, multipath) this far before and after each portal
+    portal_peak_m: float = 6.0  # one scripted reflection burst at each portal every seed gets (0 = off)
+    open_before_m: float = 5200.0  # ~4.5 min at 70 km/h before the portal zone
+    open_after_m: float = 1500.0
+
+
+def build_long_tunnel(r: LongTunnelRoute, p: SimParams) -> Route:
+    b = LegBuilder(yaw0_rad=math.radians(-60.0), height0_m=p.origin_height_m)
+    L = r.open_before_m
+    bend1, bend2 = (30.0, 800.0, 100.0), (-45.0, 600.0, 100.0)
+    b.road("riverside-ro", [Straight(0.3 * L)] + curve(*bend1) + [Straight(0.4 * L)] + curve(*bend2)
+           + [Straight(0.3 * L - curve_length_m(*bend1) - curve_length_m(*bend2))], r.approach_speed_mps, 3, 1)
+    p0 = b.road("portal-in", [Straight(r.portal_m)], r.tunnel_speed_mps, 2, 0, zone="urban")
+    bend = (r.bend_deg, r.bend_radius_m, 80.0)
+    half = 0.5 * (r.tunnel_length_m - curve_length_m(*bend))
+    t0 = b.road("mountain-tunnel", [Straight(half)] + curve(*bend) + [Straight(half)], r.tunnel_speed_mps, 2, 0,
+                zone="tunnel", labels=("tunnel",))
+    b.road("portal-out", [Straight(r.portal_m)], r.tunnel_speed_mps, 2, 0, zone="urban")
+    b.road("exit-ro", [Straight(r.open_after_m)], r.approach_speed_mps, 2, 0)
+    tl = r.tunnel_length_m
+    for s, g in ((t0 - 200.0, 0.0), (t0 + 100.0, 0.02), (t0 + tl - 100.0, 0.02), (t0 + tl + 200.0, 0.0)):
+        b.grade(float(s), g)
+    # reflections off the portal walls and the slope above them: one on the way in, one just after the exit
+    return Route((b.build(dwell_s=10.0),),
+                 scripted_bursts=((0, p0 + 20.0, r.portal_peak_m), (0, t0 + tl + 40.0, r.portal_peak_m)))
+
+
+PORTAL_GNSS = dict(
+    urban_fixed_dwell_s=6.0,  # near the portals fixed is rare: float and single most of the time
+    urban_float_dwell_s=10.0,
+    urban_single_dwell_s=6.0,
+    multipath_rate_per_min=4.0,
+    multipath_peak_min_m=2.0,
+    multipath_peak_max_m=8.0,
+)
+
+
+# --------------------------------------------------------------------------- deep-urban
+@dataclass(frozen=True)
+class DeepUrbanRoute:
+    city_speed_mps: float = kph(40.0)
+    underground_speed_mps: float = kph(30.0)
+    block_m: float = 220.0  # between lights
+    light_dwell_s: float = 20.0
+    queue_stops: int = 3  # creeping in a queue before every other light
+    queue_gap_m: float = 8.0
+    queue_dwell_s: float = 4.0
+    underground_before_m: float = 160.0  # each 40 s outage: straight, an 80 deg turn, straight, all underground
+    underground_turn_deg: float = 80.0
+    underground_radius_m: float = 30.0
+    underground_after_m: float = 100.0
+    open_start_m: float = 500.0  # a wider avenue at the start (about 1 min of open sky)
+
+
+def build_deep_urban(r: DeepUrbanRoute, p: SimParams) -> Route:
+    b = LegBuilder(yaw0_rad=math.radians(0.0), height0_m=p.origin_height_m)
+    b.road("avenue", [Straight(r.open_start_m)], r.city_speed_mps, 3, 1)
+    turns = (90.0, -90.0, 0.0, 90.0, 0.0, -90.0, 90.0, 0.0)
+
+    def block(name: str, turn_deg: float, queue: bool) -> None:
+        s0 = b.road(name, [Straight(r.block_m)], r.city_speed_mps, 2, 0, zone="urban")
+        if queue:
+            for i in range(r.queue_stops):
+                b.stop(s0 + r.block_m - 40.0 - (r.queue_stops - i) * r.queue_gap_m, r.queue_dwell_s)
+        b.stop(s0 + r.block_m - 5.0, r.light_dwell_s)
+        if turn_deg:
+            b.road(f"{name}-turn", _intersection(turn_deg), r.city_speed_mps, 1, 0, zone="urban")
+
+    def underground(name: str, turn_deg: float) -> None:
+        b.road(name, [Straight(r.underground_before_m)] + curve(turn_deg, r.underground_radius_m, 10.0)
+               + [Straight(r.underground_after_m)], r.underground_speed_mps, 2, 0, zone="tunnel", labels=("tunnel",))
+
+    for k, turn in enumerate(turns[:4]):
+        block(f"canyon-{k + 1}", turn, queue=k % 2 == 0)
+    underground("underpass-1", r.underground_turn_deg)
+    for k, turn in enumerate(turns[4:]):
+        block(f"canyon-{k + 5}", turn, queue=k % 2 == 1)
+    underground("underpass-2", -r.underground_turn_deg)
+    b.road("canyon-9", [Straight(r.block_m)], r.city_speed_mps, 2, 0, zone="urban")
+    return Route((b.build(dwell_s=10.0),))
+
+
+DEEP_URBAN_GNSS = dict(
+    multipath_rate_per_min=8.0,  # a reflection burst every few seconds of canyon, mostly still claiming RTK fixed
+    multipath_min_s=5.0,
+    multipath_max_s=18.0,
+    multipath_peak_min_m=3.0,
+    multipath_peak_max_m=15.0,
+    multipath_fooled_prob=0.7,
+    urban_fixed_dwell_s=10.0,
+    urban_float_dwell_s=12.0,
+    urban_single_dwell_s=10.0,
+)
+
+
 # --------------------------------------------------------------------------- registry
 @dataclass(frozen=True)
 class Preset:
@@ -291,6 +394,12 @@ PRESETS: dict[str, Preset] = {
                HillsRoute(), build_hills),
         Preset("parking", "Street, parking aisle, reverse into a bay, 2.5 min parked, drive out; low speed, ~6 min.",
                ParkingRoute(), build_parking),
+        Preset("tunnel-2km", "4.5 min open road at 70 km/h, then a 2.5 km city tunnel at 50 km/h with a 50 deg bend, "
+               "float/single fixes and reflections near both portals, 1.5 km after it, ~11 min.",
+               LongTunnelRoute(), build_long_tunnel, gnss=PORTAL_GNSS),
+        Preset("deep-urban", "1 min avenue, then a dense downtown: stop-and-go at every light, reflection bursts that "
+               "mostly still claim RTK fixed, two 40 s underground stretches with an 80 deg turn inside, ~10 min.",
+               DeepUrbanRoute(), build_deep_urban, gnss=DEEP_URBAN_GNSS),
     )
 }
 SUITE = "suite"
