@@ -83,11 +83,16 @@ class ValidationConfig:
     fit_points: int = _p(5, "GNSS fixes in the heading curve fit (tangent at the middle one)")
     min_speed_mps: float = _p(2.0, "fitted speed below which no GPS heading is formed")
     min_baseline_m: float = _p(1.0, "fitted span of the fixes below which no GPS heading is formed")
-    max_heading_noise_deg: float = _p(1.0, "no GPS heading when sqrt(2) x receiver std / fitted span exceeds this (only with a reported std)")
+    max_heading_noise_deg: float = _p(1.0, "the heading fit reaches back until sqrt(2) x std / fitted span is below this (or max_fit_s, max_fit_points)")
     lookback_s: float = _p(1.0, "interval DR is replayed from the newest epoch at least this old")
     max_error_m: float = _p(0.5, "interval-DR vs GNSS error below which an epoch agrees")
     error_per_m: float = _p(0.01, "allowed error growth per metre of replayed distance")
     consecutive_epochs: int = _p(3, "epochs in a row that must agree before GNSS is trusted")
+    std_factor: float = _p(1.5, "the agreement threshold also allows this x hypot(std now, std at the base) (metre-level fixes)")
+    max_heading_std_deg: float = _p(10.0, "a GPS heading whose std (sqrt(2) x std / fitted span) exceeds this is not used")
+    max_fit_s: float = _p(10.0, "longest time a heading fit reaches back to get the baseline its std needs")
+    max_fit_points: int = _p(25, "most fixes in one heading fit")
+    replay_fused_heading: bool = _p(False, "also replay from the fused heading and keep the worse error (paper fusion only; locks GNSS out after a wrong heading)")
     ring_epochs: int = _p(64, "GNSS epochs kept in the interval-DR ring buffer")
 
 
@@ -145,7 +150,7 @@ class ScaleConfig:
 class LatencyConfig:
     """Receiver latency estimation (beyond the paper), binary I-controller on top of gnss.latency_s."""
 
-    enabled: bool = _p(False, "estimate the residual GNSS latency while accelerating (experimental: biased on some simulated drives)")
+    enabled: bool = _p(True, "estimate the residual GNSS latency (ekf: a filter state; paper: the binary controller below while accelerating, biased on some simulated drives)")
     min_accel_mps2: float = _p(0.5, "acceleration below which the speeds carry no latency information")
     speed_window_s: float = _p(0.1, "half-window of the wheel speed compared with the GNSS speed at an epoch")
     step_init_s: float = _p(0.005, "first controller step")
@@ -158,6 +163,7 @@ class LatencyConfig:
 class FusionConfig:
     """3.5.1 heading blending and 3.5.2 position blending."""
 
+    method: str = _p("ekf", "fusion of DR and GNSS: ekf (fixes weighted by their std against DR's covariance; default) | paper (3.5 blend)")
     heading_time_const_s: float = _p(10.0, "time since the last heading update that gives full GPS weight")
     heading_dist_const_m: float = _p(300.0, "distance since the last heading update that gives full GPS weight")
     heading_min_ratio: float = _p(0.02, "blend ratio floor per accepted GPS heading")
@@ -174,6 +180,31 @@ class FusionConfig:
     latch_small_m: float = _p(1.0, "after a validation failure, a correction above latch_sigma x receiver std + this ...")
     latch_confirm_s: float = _p(30.0, "... needs GNSS trusted without a break for this long (longer than a multipath plateau)")
     gate_reset_s: float = _p(60.0, "trusted fixes gated this long in a row open the gate (recovery if h_std was too small)")
+
+
+@dataclass(frozen=True)
+class EkfConfig:
+    """The error-state Kalman filter that weights each fix against DR (core/ekf.py; beyond the paper)."""
+
+    pos_noise_m2_per_m: float = _p(0.0004, "position random-walk variance per metre driven (wheel slip, lateral slip, road bumps)")
+    yaw_noise_dps: float = _p(0.05, "yaw-rate white noise, as heading random walk [deg per sqrt(s)]")
+    offset_walk_dps: float = _p(0.002, "yaw-rate offset random walk [deg/s per sqrt(s)]")
+    scale_walk_frac: float = _p(0.00002, "wheel-scale random walk [per sqrt(s)]")
+    latency_walk_s: float = _p(0.0002, "GNSS latency random walk [s per sqrt(s)]")
+    initial_offset_std_dps: float = _p(1.0, "yaw-rate offset std at a cold start (offsets of +/-1.5 deg/s are common)")
+    initial_scale_std_frac: float = _p(0.03, "wheel-scale std at a cold start")
+    initial_latency_std_s: float = _p(0.1, "GNSS latency std at a cold start (receiver-to-CAN clock offsets of 0-0.3 s)")
+    calibrated_offset_std_dps: float = _p(0.05, "yaw-rate offset std when a calibration file is loaded")
+    calibrated_scale_std_frac: float = _p(0.003, "wheel-scale std when a calibration file is loaded")
+    calibrated_latency_std_s: float = _p(0.02, "GNSS latency std when a calibration file is loaded")
+    standstill_offset_std_dps: float = _p(0.02, "offset std after the rate has been observed at rest (standstill.min_duration_s and longer)")
+    gate_chi2: float = _p(16.0, "innovation gate: squared Mahalanobis distance of a fix (2 dof; 16 = 1 in 3000 for a white error)")
+    corr_time_fixed_s: float = _p(0.0, "error correlation time of RTK fixed fixes: a fix counts as independent after this long")
+    corr_time_float_s: float = _p(5.0, "... of RTK float fixes")
+    corr_time_other_s: float = _p(10.0, "... of DGNSS and single fixes (canyons bias them to one side for tens of seconds)")
+    adapt_epochs: int = _p(30, "fixes over which the observed innovation spread adapts the fix weights (R inflation)")
+    max_inflation: float = _p(25.0, "largest inflation of a fix's variance from its observed spread")
+    reanchor_s: float = _p(20.0, "GNSS self-consistent (3.3 trusted) but gated this long in a row: DR is judged wrong, the covariance opens")
 
 
 @dataclass(frozen=True)
@@ -253,6 +284,7 @@ SECTIONS: dict[str, type] = {
     "scale": ScaleConfig,
     "latency": LatencyConfig,
     "fusion": FusionConfig,
+    "ekf": EkfConfig,
     "error": ErrorConfig,
     "standstill": StandstillConfig,
     "monitor": MonitorConfig,
@@ -297,6 +329,7 @@ class Params:
     scale: ScaleConfig = field(default_factory=ScaleConfig)
     latency: LatencyConfig = field(default_factory=LatencyConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)
+    ekf: EkfConfig = field(default_factory=EkfConfig)
     error: ErrorConfig = field(default_factory=ErrorConfig)
     standstill: StandstillConfig = field(default_factory=StandstillConfig)
     monitor: MonitorConfig = field(default_factory=MonitorConfig)

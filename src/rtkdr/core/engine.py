@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from rtkdr.core.angles import TWO_PI, wrap_pi
 from rtkdr.core.calibration import BinaryIController, drift_sign, mount_sign, scale_sign
 from rtkdr.core.config import Params
+from rtkdr.core import ekf
 from rtkdr.core.dr import Increment, OdoPose, PoseHistory, dr_step, relative_increment
 from rtkdr.core.monitor import (
     FLAG_SEPARATOR,
@@ -66,7 +67,7 @@ from rtkdr.core.types import (
     WheelTicks,
     YawRate,
 )
-from rtkdr.core.validation import fit_heading, interval_dr_error_m
+from rtkdr.core.validation import fit_heading, interval_dr_error_m, trusted
 
 NAN = math.nan
 INF = math.inf
@@ -77,6 +78,10 @@ PRE_INIT_MAX_HELD_M = 0.3  # before any course, the first fix is shown while the
 STILL_DISTANCE_M = 0.01  # driven less than this since an epoch: it validates without a heading
 FLAG_REFRESH_S = 0.05  # time-out fault flags are re-evaluated at least this often [s]
 MAX_DRIFT_BASES = 512  # bounds the drift baseline buffer whatever the GNSS rate
+PERIODS_FOR_TIMEOUT = 2.5  # a stream is stale after this many of its own periods (or its configured time-out, if longer)
+PERIODS_FOR_JUMP = 4.0  # a fixed-rate stream silent this many periods (or monitor.time_jump_s) has a gap
+LIMITS_REFRESH_GAPS = 16  # a stream's period-derived limits are refreshed every this many samples
+EKF_FIX_CLASS = {4: "fixed", 5: "float"}  # others: "other" (single, DGNSS, ...)
 WARM_START_STEPS = 4  # a carried-over calibration restarts with this many minimum steps
 STREAMS = ("gnss", "speed sample", "yaw rate", "imu")  # stream names in rejection reasons and time guards
 REGULAR_STREAMS = frozenset(("speed sample", "yaw rate", "imu"))  # fixed-rate sensors: a gap in them is a time jump
@@ -120,7 +125,7 @@ GNSS_BENIGN_REASONS = frozenset(("", Reason.FIX_TYPE, Reason.STD, Reason.TOO_OLD
 class _Epoch:
     """One GNSS epoch in the interval-DR ring buffer (3.2, 3.3)."""
 
-    __slots__ = ("t_s", "east_m", "north_m", "up_m", "fix", "std_m", "odo", "reverse", "inc", "gps_yaw", "gps_speed", "usable_heading", "dr_yaw", "standing", "reported_std")
+    __slots__ = ("t_s", "east_m", "north_m", "up_m", "fix", "std_m", "odo", "reverse", "inc", "gps_yaw", "gps_speed", "usable_heading", "dr_yaw", "standing", "reported_std", "gps_yaw_std")
 
     def __init__(self, t_s, east_m, north_m, up_m, fix, std_m, odo: OdoPose, reverse: bool):
         self.t_s = t_s
@@ -134,6 +139,7 @@ class _Epoch:
         self.inc = Increment(0.0, 0.0, 0.0)  # from the previous epoch to this one
         self.gps_yaw = NAN  # vehicle grid yaw from the 5-point fit centred here
         self.gps_speed = NAN  # fitted horizontal speed [m/s]
+        self.gps_yaw_std = NAN  # 1-sigma of gps_yaw from the fixes' std and the fitted span [rad]
         self.dr_yaw = NAN  # fused heading at this epoch (validation only)
         self.standing = False  # the car was standing still at this epoch
         self.reported_std = False  # std_m came from the receiver (not a per-fix default)
@@ -161,6 +167,7 @@ class Engine:
         self._mount_fixes = frozenset(p.mount.fixes)
         self._hdg_consistency = deg(p.fusion.heading_consistency_deg)
         self._max_heading_noise = deg(p.validation.max_heading_noise_deg)
+        self._max_heading_std = deg(p.validation.max_heading_std_deg)
         self._heading_drift_rps = deg(p.error.heading_drift_dps)
         self._stale_yaw_rps = deg(p.error.stale_yaw_heading_dps)
         self._min_heading_std = deg(p.error.min_heading_std_deg)
@@ -172,6 +179,8 @@ class Engine:
         self._wheel_timeout_s = p.monitor.wheel_timeout_s
         self._bridge_period_s = 1.0 / p.monitor.bridge_rate_hz
         self._gnss_timeout_s = p.gnss.timeout_s
+        self._max_epoch_gap_s = p.gnss.max_epoch_gap_s
+        self._gap_limit = {name: p.monitor.time_jump_s for name in STREAMS}  # a fixed-rate stream's gap [s]
         self._converged_m = p.fusion.converged_m
         self._whp_tau_s = p.slope.whp_acc_tau_s
         self._still_speed_mps = p.standstill.speed_mps
@@ -184,6 +193,23 @@ class Engine:
         self._wheel_lat = p.dr.wheel_latency_s  # outputs are stamped with the instant they describe
         self._yaw_lat = p.dr.yaw_rate_latency_s
         self._ss_gyro = deg(p.standstill.max_gyro_dps)
+        # --- the Kalman fusion (core/ekf.py); None: the paper's blend (fusion.method = paper) ---
+        self._ekf_on = p.fusion.method == "ekf"
+        self._P: list[list[float]] | None = None  # covariance, from initialisation on
+        kp = p.ekf
+        self._q_pos = kp.pos_noise_m2_per_m
+        self._q_yaw = deg(kp.yaw_noise_dps) ** 2
+        self._q_offset = deg(kp.offset_walk_dps) ** 2
+        self._q_scale = kp.scale_walk_frac ** 2
+        self._q_latency = kp.latency_walk_s ** 2 if p.latency.enabled else 0.0
+        self._corr_time = {"fixed": kp.corr_time_fixed_s, "float": kp.corr_time_float_s, "other": kp.corr_time_other_s}
+        self._inflation = {"fixed": 1.0, "float": 1.0, "other": 1.0}  # observed spread / claimed, per fix class
+        self._applied_t = {"fixed": -math.inf, "float": -math.inf, "other": -math.inf}
+        self._ekf_gated_since = math.inf  # first of an unbroken run of gated, validation-trusted fixes
+        self._refused_since = math.inf  # first of an unbroken run of usable fixes not applied (any reason)
+        self._still_total_s = 0.0  # time spent at standstill so far (the offset observed at rest)
+        self._nis = NAN  # squared Mahalanobis distance of the last fix (diagnostics)
+        self._still_offset_var = deg(kp.standstill_offset_std_dps) ** 2
         # --- calibrations (3.4) ---
         self._drift = BinaryIController(
             cal.yaw_offset_rps, deg(p.drift.step_init_dps), deg(p.drift.step_min_dps), deg(p.drift.step_max_dps), deg(p.drift.max_offset_dps)
@@ -197,6 +223,7 @@ class Engine:
         self._latency = BinaryIController(
             cal.gnss_latency_s, p.latency.step_init_s, p.latency.step_min_s, p.latency.step_max_s, p.latency.max_abs_s
         )
+        self._cal_learned = cal.learned
         if cal.learned:  # a calibrated car: keep what was learned, refine with fine steps
             for ctrl, flips in ((self._drift, p.drift.settled_flips), (self._mount, p.mount.settled_flips),
                                 (self._scale, p.scale.settled_flips), (self._latency, 0)):
@@ -516,8 +543,11 @@ class Engine:
         """The stream's time guard: nan, duplicate, out-of-order and backwards-jumped samples are dropped and counted."""
         clock = self._clocks[stream]
         flag = clock.check(t_s, *self._time_guard)
-        if flag is None and clock.gap_s <= self._time_jump_s:
-            return True  # the common case: on time, no gap
+        if flag is None:
+            if clock.n_gaps % LIMITS_REFRESH_GAPS == 0:
+                self._refresh_limits(stream, clock.period_s)
+            if clock.gap_s <= self._gap_limit[stream]:
+                return True  # the common case: on time, no gap
         cfg = self._lim.cfg
         if flag is not None:
             if stream == "gnss" and t_s < clock.last_t:
@@ -529,13 +559,28 @@ class Engine:
             if flag == Flag.TIME_JUMP and stream == "speed sample":
                 self._wheel_clock_suspect_s = 0.0  # the clock came back: the samples are on time again
             return False
-        if stream in REGULAR_STREAMS and clock.gap_s > cfg.time_jump_s and clock.gap_s != math.inf:
+        if stream in REGULAR_STREAMS and clock.gap_s > self._gap_limit[stream] and clock.gap_s != math.inf:
             # a fixed-rate sensor silent this long: its clock jumped forwards (or it restarted); the gap is bridged
             self._drop(f"{stream}: gap (time jumped forwards or the stream restarted)", Flag.TIME_JUMP)
             if stream == "speed sample":
                 # its samples may now describe the car up to the gap earlier: their speed is suspect until it jumps back
                 self._wheel_clock_suspect_s = clock.gap_s
         return True
+
+    def _refresh_limits(self, stream: str, period_s: float) -> None:
+        """Stale, gap and bridging limits follow each stream's own measured rate (issue 11: CAN at 5-100 Hz,
+        GNSS at 0.5-20 Hz): the configured time-outs are floors, PERIODS_FOR_TIMEOUT periods the limit."""
+        p = self.params
+        k = PERIODS_FOR_TIMEOUT * period_s
+        self._gap_limit[stream] = max(p.monitor.time_jump_s, PERIODS_FOR_JUMP * period_s)
+        if stream == "speed sample":
+            self._wheel_timeout_s = max(p.monitor.wheel_timeout_s, k)
+            self._max_gap_s = max(p.vehicle.max_gap_s, k)
+        elif stream == "yaw rate":
+            self._yaw_timeout = max(p.dr.yaw_rate_timeout_s, k)
+        elif stream == "gnss":
+            self._gnss_timeout_s = max(p.gnss.timeout_s, k)
+            self._max_epoch_gap_s = max(p.gnss.max_epoch_gap_s, k)
 
     def _yaw_ok(self, t: float) -> bool:
         """The yaw-rate sensor is fresh, changing and not replaced: good enough to learn the alternative rates from."""
@@ -553,7 +598,7 @@ class Engine:
         for item in recent:
             if t_fix - item[0] >= window:
                 base = item
-        if recent and 0 < t_fix - recent[-1][0] <= self.params.gnss.max_epoch_gap_s:
+        if recent and 0 < t_fix - recent[-1][0] <= self._max_epoch_gap_s:
             last = recent[-1]
             self._gnss_step_speed = math.hypot(east_m - last[1], north_m - last[2]) / (t_fix - last[0])
             self._gnss_step_t = t_fix
@@ -563,10 +608,10 @@ class Engine:
             self._gnss_speed_t = t_fix
 
     def _fresh_gnss_speed(self, t: float) -> float:
-        return self._gnss_speed if t - self._gnss_speed_t <= self.params.gnss.timeout_s else NAN
+        return self._gnss_speed if t - self._gnss_speed_t <= self._gnss_timeout_s else NAN
 
     def _fresh_gnss_step_speed(self, t: float) -> float:
-        return self._gnss_step_speed if t - self._gnss_step_t <= self.params.gnss.timeout_s else NAN
+        return self._gnss_step_speed if t - self._gnss_step_t <= self._gnss_timeout_s else NAN
 
     def _wheel_step(self, t: float, v: float, reverse: bool) -> StepOutput | None:
         """A speed sample after the plausibility and dropout checks."""
@@ -613,12 +658,22 @@ class Engine:
         dt = t - self._t if self._t is not None else 0.0
         if self._init and dt > 0.0:
             # 3.5.3 on top of the engine's growth: what the monitor's substitutes do not know
+            d_heading = d_pos = 0.0
             if t - self._yaw_subst_t <= self._yaw_timeout:
-                self._heading_std += self._lim.substitute_heading_rps * dt
+                d_heading = self._lim.substitute_heading_rps * dt
             if bridged:
-                self._h_std += cfg.bridge_accel_mps2 * (t - self._bridged_since) * dt
+                d_pos += cfg.bridge_accel_mps2 * (t - self._bridged_since) * dt
             if self._wheel_clock_suspect_s > 0.0:  # speeds possibly late by the jump: off by up to accel x jump
-                self._h_std += cfg.bridge_accel_mps2 * self._wheel_clock_suspect_s * dt
+                d_pos += cfg.bridge_accel_mps2 * self._wheel_clock_suspect_s * dt
+            if self._P is not None:
+                if d_heading:
+                    ekf.grow_std(self._P, ekf.YAW, d_heading)
+                if d_pos:
+                    ekf.grow_std(self._P, ekf.E, d_pos)
+                    ekf.grow_std(self._P, ekf.N, d_pos)
+            else:
+                self._heading_std += d_heading
+                self._h_std += d_pos
         if not self._speed_step(t, v, reverse, dist_m):
             return None
         self._clock_check()
@@ -656,7 +711,7 @@ class Engine:
         cfg = self._lim.cfg
         flags = set(self._events.active(t, cfg.flag_hold_s))
         if self._t is not None:
-            if t - self._gnss_t > self.params.gnss.timeout_s:
+            if t - self._gnss_t > self._gnss_timeout_s:
                 flags.add(Flag.GNSS_STALE)
             if t - self._yaw_sensor_t > self._yaw_timeout:
                 flags.add(Flag.YAW_STALE)
@@ -720,14 +775,22 @@ class Engine:
         self._dist += abs(dist)
         self._odo_e, self._odo_n, self._odo_yaw = dr_step(self._odo_e, self._odo_n, self._odo_yaw, dist_2d, dyaw)
         self._history.append(OdoPose(t, self._odo_e, self._odo_n, self._odo_yaw, self._dist, self._climb))
+        if self._standstill:
+            self._still_total_s += dt
         if self._init:
+            e0, n0 = self._e, self._n
             self._e, self._n, self._yaw = dr_step(self._e, self._n, self._yaw, dist_2d, dyaw)
+            d_east, d_north = self._e - e0, self._n - n0
             if self._corr_e or self._corr_n:  # 3.5.2: converge linearly
                 de, dn = correction_step(self._corr_e, self._corr_n, self._corr_speed, dt)
                 self._e += de
                 self._n += dn
                 self._corr_e -= de
                 self._corr_n -= dn
+            if self._P is not None:
+                self._ekf_predict(d_east, d_north, dist_2d, dt, yaw_fresh)
+                self._process_pending()
+                return True
             # 3.5.3: the error estimate grows
             if not self._standstill:
                 # the residual offset error: at least the configured drift, more while the controller still moves
@@ -739,6 +802,21 @@ class Engine:
             self._h_std = grow_h_std_m(self._h_std, dist_2d, self._heading_std, frac)
         self._process_pending()
         return True
+
+    def _ekf_predict(self, d_east: float, d_north: float, dist_2d: float, dt: float, yaw_fresh: bool) -> None:
+        """The fused pose's covariance over one DR step (core/ekf.py).
+
+        At rest the heading is held (no heading noise, the offset does not act) and, once the rate has been
+        watched for drift.standstill_tau_s, the offset's variance is capped: it is observed directly.
+        """
+        P = self._P
+        turning = yaw_fresh and not self._standstill
+        if self._standstill and self._still_s >= self._still_offset_tau_s and P[ekf.OFFSET][ekf.OFFSET] > self._still_offset_var:
+            ekf.set_variance(P, ekf.OFFSET, self._still_offset_var)
+        ekf.predict(P, d_east, d_north, dt if turning else 0.0, self._q_pos * abs(dist_2d), self._q_yaw * dt if turning else 0.0,
+                    self._q_offset * dt, self._q_scale * dt, self._q_latency * dt)
+        if not yaw_fresh:  # turning unobserved: the heading may be off by up to this rate
+            ekf.grow_std(P, ekf.YAW, self._stale_yaw_rps * dt)
 
     # ------------------------------------------------------------------ GNSS
     def _gnss_latency_s(self) -> float:
@@ -793,6 +871,16 @@ class Engine:
         if not self._init:
             self._try_initialise(ep, heading_epoch)
             return
+        if self._P is not None:
+            # the filter learns offset, scale and latency from the fix itself; the mount angle (vertical) stays 3.4.2's
+            if self._trusted:
+                self._learn_mount(ep)
+            else:
+                self._mount_base = None
+            if heading_epoch is not None:
+                self._last_heading_epoch = heading_epoch
+            self._ekf_update(ep)
+            return
         if self._trusted:
             if heading_epoch is not None:
                 self._learn_drift(heading_epoch)
@@ -807,25 +895,45 @@ class Engine:
         self._blend_position(ep)
 
     def _fit_heading(self) -> _Epoch | None:
-        """3.3.1: GPS heading at the middle of the last ``fit_points`` epochs; returns that epoch if usable."""
+        """3.3.1: GPS heading at the middle of the newest epochs; returns that epoch if usable.
+
+        The paper fits 5 fixes. Here (issue 11) the window reaches back from the newest fix until it holds
+        ``fit_points`` fixes and its driven distance is long enough for the fixes' std
+        (sqrt(2) std / span <= max_heading_noise_deg), within ``max_fit_s`` and ``max_fit_points``:
+        at 10 Hz RTK that is the paper's 5 fixes, at 1 Hz with 3 m fixes it is up to 10 s of road.
+        The heading's std (sqrt(2) std / span) is kept with it for validation and initialisation.
+        """
         vp = self.params.validation
-        n = vp.fit_points
         epochs = self._epochs
-        if len(epochs) < n:
+        n_all = len(epochs)
+        if n_all < 3:
             return None
-        window = [epochs[i] for i in range(len(epochs) - n, len(epochs))]
-        max_gap = self.params.gnss.max_epoch_gap_s
-        if any(b.t_s - a.t_s > max_gap for a, b in zip(window, window[1:])):
+        newest = epochs[-1]
+        if newest.fix not in self._hdg_fixes:
             return None
-        if any(e.fix not in self._hdg_fixes for e in window):
+        max_gap = self._max_epoch_gap_s
+        std = newest.std_m
+        k = 1  # fixes in the window
+        for i in range(n_all - 2, -1, -1):
+            old, nxt = epochs[i], epochs[i + 1]
+            if nxt.t_s - old.t_s > max_gap or old.fix not in self._hdg_fixes or newest.t_s - old.t_s > vp.max_fit_s:
+                break
+            k += 1
+            std = max(std, old.std_m)
+            if k >= vp.max_fit_points or (k >= vp.fit_points and newest.odo.dist_m - old.odo.dist_m >= max(
+                    vp.min_baseline_m, math.sqrt(2.0) * std / math.tan(self._max_heading_noise))):
+                break
+        if k < vp.fit_points:
             return None
+        window = [epochs[i] for i in range(n_all - k, n_all)]
         fit = fit_heading([e.t_s for e in window], [e.east_m for e in window], [e.north_m for e in window])
-        mid = window[n // 2]
+        mid = window[k // 2]
         if not (fit.speed_mps >= vp.min_speed_mps and fit.span_m >= vp.min_baseline_m and math.isfinite(fit.course_rad)):
             return None
-        # a receiver that reports its std tells how noisy the heading is: ~ sqrt(2) std / span [rad]
-        if mid.reported_std and math.sqrt(2.0) * mid.std_m / fit.span_m > self._max_heading_noise:
+        yaw_std = math.atan(math.sqrt(2.0) * std / fit.span_m)
+        if yaw_std > self._max_heading_std:
             return None
+        mid.gps_yaw_std = yaw_std
         # the course is the direction of travel; the vehicle's nose points the other way in reverse
         mid.gps_yaw = wrap_pi(fit.course_rad + (math.pi if mid.reverse else 0.0))
         mid.gps_speed = fit.speed_mps
@@ -837,12 +945,14 @@ class Engine:
         vp = self.params.validation
         base = None
         increments: list[Increment] = []
+        # the newest GPS headings lag half a fit window (up to max_fit_s / 2 at low rates or with metre-level fixes)
+        max_age = max(3.0 * vp.lookback_s, vp.max_fit_s)
         for old in reversed(self._epochs):
             if old is ep:
                 increments.append(old.inc)
                 continue
             age = ep.t_s - old.t_s
-            if age > 3.0 * vp.lookback_s:
+            if age > max_age:
                 break
             # a base needs a heading to replay from: a GPS one, the held DR one of a standstill epoch, or none
             # at all when the car has not moved since
@@ -857,22 +967,50 @@ class Engine:
             thr = vp.max_error_m
         else:
             increments.reverse()  # oldest first; base.inc (into the base) is not replayed
-            yaws = [y for y in (base.gps_yaw if base.usable_heading else NAN, base.dr_yaw) if math.isfinite(y)] or [0.0]
-            # the paper replays from the base's GPS heading; replaying from the fused heading too, and keeping the
-            # worse, also catches a ramp that tilts the GPS heading with it (0.0: no motion since, no rotation)
+            if base.usable_heading:
+                yaws = [base.gps_yaw]
+                if self._P is None and vp.replay_fused_heading and math.isfinite(base.dr_yaw):
+                    # paper fusion, optional: the fused heading too, keeping the worse (catches a ramp that tilts
+                    # the GPS heading with it, but a wrong fused heading then refuses good GNSS for good)
+                    yaws.append(base.dr_yaw)
+            else:
+                yaws = [base.dr_yaw if math.isfinite(base.dr_yaw) else 0.0]  # 0.0: no motion since, no rotation
             err = max(interval_dr_error_m(base.east_m, base.north_m, y, increments, ep.east_m, ep.north_m) for y in yaws)
-            thr = vp.max_error_m + vp.error_per_m * (ep.odo.dist_m - base.odo.dist_m)
+            dist = ep.odo.dist_m - base.odo.dist_m
+            # beyond the paper (issue 11): what the fixes' own errors allow, so metre-level fixes can agree
+            # (their std, and the base heading's std over the replayed distance); RTK fixed keeps the paper's gate
+            yaw_std = base.gps_yaw_std if base.usable_heading and math.isfinite(base.gps_yaw_std) else 0.0
+            off_std, scale_std = self._dr_calibration_std()
+            thr = (vp.max_error_m + vp.error_per_m * dist + vp.std_factor * math.hypot(ep.std_m, base.std_m)
+                   + dist * (math.tan(min(yaw_std, 1.0)) + scale_std + 0.5 * off_std * (ep.t_s - base.t_s)))
         self._val_error = err
         self._errors.append(err)
         self._thresholds.append(thr)
         was_trusted = self._trusted
-        self._trusted = len(self._errors) == vp.consecutive_epochs and all(e < t for e, t in zip(self._errors, self._thresholds))
+        self._trusted = trusted(self._errors, self._thresholds, vp.consecutive_epochs)
         if self._trusted and not was_trusted:
             self._trusted_since = self._t
         if self._init and err > thr:
             # GNSS jumped or ramped away from DR: even once it is self-consistent again it must come back to
             # where DR says the car is (a multipath plateau is consistent with itself, not with DR)
             self._latched = True
+
+    def _dr_calibration_std(self) -> tuple[float, float]:
+        """DR's own uncertainty for validation (issue 11): the yaw-rate offset's std [rad/s] and the wheel scale's [1].
+
+        An offset not yet learned bends the replayed interval DR by ~ distance x offset x time / 2: the threshold
+        allows it, so a cold start with a large offset can still be validated (and the offset then learned).
+        Zero for the paper's fusion, whose thresholds are the paper's.
+        """
+        if not self._ekf_on:
+            return 0.0, 0.0
+        P = self._P
+        if P is None:
+            kp = self.params.ekf
+            learned = self._cal_learned
+            return (math.radians(kp.calibrated_offset_std_dps if learned else kp.initial_offset_std_dps),
+                    kp.calibrated_scale_std_frac if learned else kp.initial_scale_std_frac)
+        return math.sqrt(P[ekf.OFFSET][ekf.OFFSET]), math.sqrt(P[ekf.SCALE][ekf.SCALE])
 
     def _try_initialise(self, ep: _Epoch, heading_epoch: _Epoch | None) -> None:
         """Initialisation: a GNSS position and a GPS heading (needs motion).
@@ -894,11 +1032,29 @@ class Engine:
         de, dn = self._odo_since(ep.odo, yaw_now)
         self._e, self._n, self._yaw = ep.east_m + de, ep.north_m + dn, yaw_now
         self._h_std = ep.std_m
+        if self._ekf_on:
+            self._P = self._initial_covariance(ep, heading_epoch)
         self._init = True
         self._t_applied = self._t_heading = self._t
         self._dist_heading = self._dist
         self._last_heading_epoch = heading_epoch
         self._reason = ""
+
+    def _initial_covariance(self, ep: _Epoch, heading_epoch: _Epoch) -> list[list[float]]:
+        """The filter's covariance at initialisation: the fix's std, the GPS heading's std plus what an unknown
+        offset turned the odometry since that epoch, and the calibrations' priors (cold or from a file)."""
+        kp, deg = self.params.ekf, math.radians
+        learned = self._cal_learned
+        offset_std = deg(kp.calibrated_offset_std_dps if learned else kp.initial_offset_std_dps)
+        if self._still_total_s >= self._still_offset_tau_s:
+            offset_std = min(offset_std, deg(kp.standstill_offset_std_dps))  # watched at rest before moving off
+        scale_std = kp.calibrated_scale_std_frac if learned else kp.initial_scale_std_frac
+        latency_std = (kp.calibrated_latency_std_s if learned else kp.initial_latency_std_s) if self.params.latency.enabled else 0.0
+        since_s = max(self._t - heading_epoch.t_s, 0.0)
+        yaw_std = math.hypot(heading_epoch.gps_yaw_std if math.isfinite(heading_epoch.gps_yaw_std) else self._heading_std,
+                             offset_std * since_s)
+        self._heading_std = yaw_std
+        return ekf.diagonal((ep.std_m ** 2, ep.std_m ** 2, yaw_std ** 2, offset_std ** 2, scale_std ** 2, latency_std ** 2))
 
     def _odo_since(self, odo: OdoPose, yaw_now_fused: float) -> tuple[float, float]:
         """Displacement from the odometry pose ``odo`` to now, rotated into the fused frame [m]."""
@@ -1001,7 +1157,7 @@ class Engine:
         fp = self.params.fusion
         prev = self._last_heading_epoch
         self._last_heading_epoch = h
-        if prev is None or h.t_s - prev.t_s > self.params.gnss.max_epoch_gap_s * 2:
+        if prev is None or h.t_s - prev.t_s > self._max_epoch_gap_s * 2:
             self._consistent = 0
             return
         resid = wrap_pi(h.gps_yaw - (prev.gps_yaw + (h.odo.yaw_rad - prev.odo.yaw_rad)))
@@ -1069,6 +1225,107 @@ class Engine:
         self._t_applied = self._t
         self._reason = ""
 
+    def _ekf_update(self, ep: _Epoch) -> None:
+        """3.5.2 with the filter: the fix weighted against DR's covariance, gated, and a way back.
+
+        The fix's variance is its std (the receiver's, else the fix type's default), inflated by the spread
+        observed for its fix class and by its error correlation (a fix counts fully only ``corr_time`` after
+        the last one applied: canyon errors stay on one side for tens of seconds). The update corrects the
+        pose, the offset, the scale and the latency together; the position part becomes the correction the
+        output converges to linearly (no jumps), as in the paper.
+
+        Ways back (issue 11: no state in which good GNSS is refused for ever): a fix that 3.3 trusts but the
+        gate refuses for ``reanchor_s`` in a row means DR is wrong (GNSS agrees with DR's shape, not with its
+        position): the position covariance opens by the innovation and the heading restarts from the GPS
+        heading. Fixes refused for twice that long for any reason reset the filter's confidence (offset
+        back to its prior), so the thresholds of 3.3 widen too.
+        """
+        kp = self.params.ekf
+        if ep.fix not in self._pos_fixes:
+            self._reject(Reason.FIX_TYPE)
+            return
+        if self._standstill:
+            self._reject(Reason.STANDSTILL)
+            return
+        P = self._P
+        t = self._t
+        cls = EKF_FIX_CLASS.get(ep.fix, "other")
+        tau = self._corr_time[cls]
+        since = t - self._applied_t[cls]
+        corr = tau / since if tau > since > 0.0 else 1.0
+        r = ep.std_m * ep.std_m * self._inflation[cls] * corr
+        de, dn = self._odo_since(ep.odo, self._yaw)
+        innov_e = ep.east_m - (self._e + self._corr_e - de)
+        innov_n = ep.north_m - (self._n + self._corr_n - dn)
+        c, s = math.cos(self._yaw), math.sin(self._yaw)
+        he, hn = ekf.position_h(dn, -de, self._speed * c, self._speed * s)
+        d2 = ekf.mahalanobis2(P, he, hn, r, innov_e, innov_n)
+        self._nis = d2
+        if self._refused_since == math.inf:
+            self._refused_since = t
+        if not self._trusted or d2 > kp.gate_chi2:
+            if t - self._refused_since >= 2.0 * kp.reanchor_s:
+                self._reset_confidence(innov_e, innov_n)
+            if not self._trusted:
+                self._ekf_gated_since = math.inf
+                self._reject(Reason.NOT_TRUSTED)
+                return
+            if self._ekf_gated_since == math.inf:
+                self._ekf_gated_since = t
+            if t - self._ekf_gated_since < kp.reanchor_s:
+                self._reject(Reason.GATE)
+                return
+            self._reanchor(innov_e, innov_n)
+        self._ekf_gated_since = self._refused_since = math.inf
+        dx = [0.0] * ekf.N_STATES
+        ekf.scalar_update(P, he, r, innov_e, dx)
+        ekf.scalar_update(P, hn, r, innov_n, dx)
+        self._inject(dx)
+        if d2 < kp.gate_chi2:  # the spread of the fixes the filter takes, against what it expected (2 for chi-square 2)
+            infl = self._inflation[cls] * (1.0 + (0.5 * d2 - 1.0) / kp.adapt_epochs)
+            self._inflation[cls] = min(max(infl, 1.0), kp.max_inflation)
+        self._applied_t[cls] = t
+        corr_m = math.hypot(self._corr_e, self._corr_n)
+        fp = self.params.fusion
+        self._corr_speed = correction_speed_mps(corr_m, fp.blend_time_s, fp.min_correction_mps, fp.max_correction_mps)
+        self._t_applied = t
+        self._reason = ""
+
+    def _inject(self, dx: list[float]) -> None:
+        """Error state into the nominal state: the pose (position as a correction to converge to), the
+        calibrations (offset, scale, latency), each kept within its configured limit."""
+        self._corr_e += dx[ekf.E]
+        self._corr_n += dx[ekf.N]
+        self._yaw += dx[ekf.YAW]
+        for ctrl, d in ((self._drift, dx[ekf.OFFSET]), (self._scale, dx[ekf.SCALE]), (self._latency, dx[ekf.LATENCY])):
+            lo, hi = ctrl.center - ctrl.limit, ctrl.center + ctrl.limit
+            v = ctrl.value + d
+            ctrl.value = lo if v < lo else hi if v > hi else v
+
+    def _reanchor(self, innov_e: float, innov_n: float) -> None:
+        """GNSS self-consistent but far from DR for reanchor_s: the position covariance opens by the innovation,
+        and the heading restarts from the newest GPS heading (its std from the fit)."""
+        P = self._P
+        ekf.inflate_position(P, innov_e * innov_e + innov_n * innov_n)
+        h = self._last_heading_epoch
+        if h is not None and h.usable_heading and self._t - h.t_s <= self.params.ekf.reanchor_s:
+            yaw_now = h.gps_yaw + (self._odo_yaw - h.odo.yaw_rad)
+            self._yaw += wrap_pi(yaw_now - self._yaw)
+            off_std = math.sqrt(P[ekf.OFFSET][ekf.OFFSET])
+            ekf.set_variance(P, ekf.YAW, h.gps_yaw_std ** 2 + (off_std * (self._t - h.t_s)) ** 2)
+        self.rejections["way back: GNSS self-consistent but far from DR, re-anchored"] += 1
+
+    def _reset_confidence(self, innov_e: float, innov_n: float) -> None:
+        """Fixes refused for 2 x reanchor_s: the filter trusts itself less (position by the innovation, heading,
+        offset back to its cold prior) so validation and gate can let GNSS in again."""
+        P = self._P
+        kp = self.params.ekf
+        ekf.inflate_position(P, innov_e * innov_e + innov_n * innov_n)
+        ekf.set_variance(P, ekf.OFFSET, max(P[ekf.OFFSET][ekf.OFFSET], math.radians(kp.initial_offset_std_dps) ** 2))
+        ekf.set_variance(P, ekf.YAW, max(P[ekf.YAW][ekf.YAW], math.radians(self.params.error.initial_heading_std_deg) ** 2))
+        self._refused_since = self._t
+        self.rejections["way back: fixes refused too long, filter confidence reset"] += 1
+
     # ------------------------------------------------------------------ outputs
     def calibration(self) -> Calibration:
         """The learned sensor errors now."""
@@ -1078,6 +1335,11 @@ class Engine:
         if self._settled:  # flips only accumulate: once settled, always settled
             return True
         p = self.params
+        P = self._P
+        if P is not None:  # the filter: settled once offset and scale are known to their calibrated-file std
+            self._settled = (math.sqrt(P[ekf.OFFSET][ekf.OFFSET]) <= math.radians(p.ekf.calibrated_offset_std_dps)
+                             and math.sqrt(P[ekf.SCALE][ekf.SCALE]) <= p.ekf.calibrated_scale_std_frac)
+            return self._settled
         self._settled = (not p.drift.enabled or self._drift.settled(p.drift.settled_flips)) and (
             not p.scale.enabled or self._scale.settled(p.scale.settled_flips)
         )
@@ -1103,7 +1365,7 @@ class Engine:
             course = self._pre_course
             # carried forward along the course of the last two fixes (no heading yet); with no course yet,
             # shown only while the car has hardly moved (a held position would jump when the next fix comes)
-            if (math.isfinite(course) or moved <= PRE_INIT_MAX_HELD_M) and t - pre.t_s <= self.params.gnss.timeout_s:
+            if (math.isfinite(course) or moved <= PRE_INIT_MAX_HELD_M) and t - pre.t_s <= self._gnss_timeout_s:
                 e, n = pre.east_m, pre.north_m
                 if moved > 0.0 and math.isfinite(course):
                     e += moved * math.cos(course)
@@ -1111,6 +1373,10 @@ class Engine:
                 h_std = pre.std_m + moved
         else:
             e, n, yaw = self._e, self._n, (self._yaw + math.pi) % TWO_PI - math.pi  # wrap_pi, inlined: every step
+            P = self._P
+            if P is not None:
+                self._h_std = math.sqrt(P[0][0] + P[1][1])
+                self._heading_std = math.sqrt(P[2][2])
             h_std = math.hypot(self._h_std, corr)
             if t - self._t_applied > self._gnss_timeout_s:
                 mode, status = Mode.DR, Status.DR_ONLY

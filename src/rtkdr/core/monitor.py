@@ -60,16 +60,22 @@ class Limits:
                    deg(cfg.yaw_stuck_min_dps), deg(cfg.substitute_heading_dps), deg(cfg.imu_gyro_rail_dps))
 
 
+PERIOD_WARMUP = 5  # gaps averaged plainly before the clipped average takes over
+PERIOD_GAIN = 0.05  # weight of a new gap in a stream's period estimate
+
+
 class StreamClock:
     """One stream's time guard: drops nan, duplicate, out-of-order and backwards-jumped samples."""
 
-    __slots__ = ("last_t", "jumped_back", "gap_s", "ahead_t")
+    __slots__ = ("last_t", "jumped_back", "gap_s", "ahead_t", "period_s", "n_gaps")
 
     def __init__(self) -> None:
         self.last_t = -math.inf
         self.jumped_back = False  # a backwards jump is being waited out
         self.gap_s = 0.0  # time since the stream's previous accepted sample (after an accept)
         self.ahead_t = NAN  # a stamp far ahead, held back until a second one confirms the jump
+        self.period_s = 0.0  # the stream's measured sample period (0 until two samples) [s]
+        self.n_gaps = 0
 
     def check(self, t_s: float, max_abs_time_s: float, jump_s: float, outlier_s: float = math.inf) -> str | None:
         """None if the sample is accepted (its time becomes the stream's last), else the flag to raise.
@@ -93,9 +99,25 @@ class StreamClock:
                 self.jumped_back = True
             return Flag.TIME_JUMP if self.jumped_back else Flag.OUT_OF_ORDER
         self.jumped_back = False
-        self.gap_s = t_s - self.last_t
+        gap = self.gap_s = t_s - self.last_t
         self.last_t = t_s
+        if gap < math.inf:
+            self._measure_period(gap)
         return None
+
+    def _measure_period(self, gap_s: float) -> None:
+        """The stream's own rate (issue 11: stale and bridging limits follow it).
+
+        A running mean over the first gaps, then an average of gaps clipped to [0.5, 2] x the
+        period, so a dropout or a burst does not move it; a rate change settles in ~20 samples.
+        """
+        n = self.n_gaps = self.n_gaps + 1
+        p = self.period_s
+        if n <= PERIOD_WARMUP:
+            self.period_s = p + (gap_s - p) / n
+        else:
+            g = 0.5 * p if gap_s < 0.5 * p else 2.0 * p if gap_s > 2.0 * p else gap_s
+            self.period_s = p + (g - p) * PERIOD_GAIN
 
 
 def learn(prev: float, x: float, dt_s: float, learned_s: float, tau_s: float) -> float:

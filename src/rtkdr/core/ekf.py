@@ -1,0 +1,165 @@
+"""Covariance of the fused pose: a small error-state Kalman filter beside the paper's blend (3.5).
+
+The engine keeps the nominal state (fused east/north/yaw, the yaw-rate offset and
+wheel scale of the calibrations, the GNSS latency); this module keeps the 6 x 6
+covariance of its errors and turns a GNSS position into a correction of each:
+
+    index  error state            unit
+    0, 1   east, north            m
+    2      yaw                    rad
+    3      yaw-rate offset        rad/s   (yaw rate = raw - offset)
+    4      wheel scale            1       (distance = raw x scale)
+    5      GNSS latency           s       (a fix stamped t is valid at t - latency)
+
+Why beyond the paper (docs/algorithm.md, "Fusion"): the paper replaces the DR
+error by the receiver's std when a fix is applied and moves the output all the
+way to it. With metre-level fixes (DGPS, single point, 1 Hz) that passes the
+receiver's noise straight through and gives no way to learn a large yaw-rate
+offset fast; weighting each fix by the two errors, and letting the position
+innovation correct heading, offset, scale and latency through their
+correlations, is what the open estimators (KF-GINS, robot_localization) do.
+
+Everything here is plain Python on lists (the predict runs at every speed
+step, where numpy's call overhead costs more than the arithmetic), sparse in
+the Jacobian's known structure.
+"""
+
+from __future__ import annotations
+
+import math
+
+N_STATES = 6
+E, N, YAW, OFFSET, SCALE, LATENCY = range(N_STATES)
+
+
+def zeros() -> list[list[float]]:
+    return [[0.0] * N_STATES for _ in range(N_STATES)]
+
+
+def diagonal(values: tuple[float, ...]) -> list[list[float]]:
+    """A covariance with the given variances (units of each state squared)."""
+    p = zeros()
+    for i, v in enumerate(values):
+        p[i][i] = v
+    return p
+
+
+def predict(p: list[list[float]], d_east_m: float, d_north_m: float, dt_s: float, q_pos_m2: float, q_yaw_rad2: float,
+            q_offset: float, q_scale: float, q_latency: float) -> None:
+    """Propagate the covariance over one DR step (3.2), in place.
+
+    d_east_m, d_north_m: the step's displacement in the plane; dt_s: its duration.
+    Linearised motion: east += d cos(yaw), north += d sin(yaw), yaw += (raw - offset) dt,
+    d = raw distance x scale, so F = I except
+    F[e][yaw] = -d_north, F[n][yaw] = d_east, F[e][scale] = d_east, F[n][scale] = d_north, F[yaw][offset] = -dt.
+    q_*: process noise added to each diagonal element (variances).
+    """
+    a = -d_north_m
+    b = d_east_m
+    c = -dt_s
+    p0, p1, p2, p3, p4 = p[0], p[1], p[2], p[3], p[4]
+    # A = F P (rows 0, 1 and 2 change)
+    r0 = [p0[j] + a * p2[j] + b * p4[j] for j in range(N_STATES)]
+    r1 = [p1[j] + b * p2[j] + d_north_m * p4[j] for j in range(N_STATES)]
+    r2 = [p2[j] + c * p3[j] for j in range(N_STATES)]
+    rows = [r0, r1, r2, p3, p[4], p[5]]
+    # P' = A F^T (columns 0, 1 and 2 change the same way)
+    for i in range(N_STATES):
+        r = rows[i]
+        x2, x3, x4 = r[2], r[3], r[4]
+        r[0] = r[0] + a * x2 + b * x4
+        r[1] = r[1] + b * x2 + d_north_m * x4
+        r[2] = x2 + c * x3
+    for i in range(N_STATES):
+        p[i] = rows[i] if i < 3 else list(rows[i])
+    p[0][0] += q_pos_m2
+    p[1][1] += q_pos_m2
+    p[2][2] += q_yaw_rad2
+    p[3][3] += q_offset
+    p[4][4] += q_scale
+    p[5][5] += q_latency
+    _symmetrise(p)
+
+
+def _symmetrise(p: list[list[float]]) -> None:
+    for i in range(N_STATES):
+        row = p[i]
+        for j in range(i + 1, N_STATES):
+            m = 0.5 * (row[j] + p[j][i])
+            row[j] = m
+            p[j][i] = m
+
+
+def position_h(j_yaw_east: float, j_yaw_north: float, v_east_mps: float, v_north_mps: float) -> tuple[list[float], list[float]]:
+    """The two measurement rows of a GNSS position (antenna already moved to the reference point).
+
+    The fix is compared at its time of validity: predicted = fused now - (odometry since then, rotated),
+    so the yaw error enters through the rotated displacement (j_yaw_*), the latency through the
+    velocity (a later time of validity moves the predicted fix along the velocity: -v).
+    """
+    he = [1.0, 0.0, j_yaw_east, 0.0, 0.0, -v_east_mps]
+    hn = [0.0, 1.0, j_yaw_north, 0.0, 0.0, -v_north_mps]
+    return he, hn
+
+
+def mahalanobis2(p: list[list[float]], he: list[float], hn: list[float], r_m2: float, innov_e: float, innov_n: float) -> float:
+    """Squared Mahalanobis distance of a 2D innovation: nu^T (H P H^T + R)^-1 nu (chi-square, 2 dof)."""
+    phe = [sum(p[i][k] * he[k] for k in range(N_STATES)) for i in range(N_STATES)]
+    phn = [sum(p[i][k] * hn[k] for k in range(N_STATES)) for i in range(N_STATES)]
+    s_ee = sum(he[i] * phe[i] for i in range(N_STATES)) + r_m2
+    s_nn = sum(hn[i] * phn[i] for i in range(N_STATES)) + r_m2
+    s_en = sum(he[i] * phn[i] for i in range(N_STATES))
+    det = s_ee * s_nn - s_en * s_en
+    if not det > 0.0:
+        return math.inf
+    return (s_nn * innov_e * innov_e - 2.0 * s_en * innov_e * innov_n + s_ee * innov_n * innov_n) / det
+
+
+def scalar_update(p: list[list[float]], h: list[float], r: float, innov: float, dx: list[float]) -> None:
+    """One scalar measurement (z - h x = innov, variance r): accumulates the correction in dx, updates p in place.
+
+    Joseph-free form P - K H P; two sequential scalar updates equal one 2D update when R is diagonal.
+    The innovation is reduced by what the earlier updates in dx already explain (sequential form).
+    """
+    ph = [sum(p[i][k] * h[k] for k in range(N_STATES)) for i in range(N_STATES)]
+    s = sum(h[i] * ph[i] for i in range(N_STATES)) + r
+    if not s > 0.0:
+        return
+    resid = innov - sum(h[i] * dx[i] for i in range(N_STATES))
+    k = [x / s for x in ph]
+    for i in range(N_STATES):
+        dx[i] += k[i] * resid
+        ki = k[i]
+        row = p[i]
+        for j in range(N_STATES):
+            row[j] -= ki * ph[j]
+    _symmetrise(p)
+    for i in range(N_STATES):
+        if p[i][i] < 0.0:
+            p[i][i] = 0.0
+
+
+def position_std_m(p: list[list[float]]) -> float:
+    """Horizontal 1-sigma (DRMS: sqrt of the east and north variances' sum) [m]."""
+    return math.sqrt(max(p[0][0] + p[1][1], 0.0))
+
+
+def inflate_position(p: list[list[float]], var_m2: float) -> None:
+    """Add var_m2 to both position variances (a re-anchor: the pose is less certain than the filter thought)."""
+    p[0][0] += var_m2
+    p[1][1] += var_m2
+
+
+def set_variance(p: list[list[float]], i: int, var: float) -> None:
+    """Reset state i to an independent variance (its correlations dropped)."""
+    for j in range(N_STATES):
+        p[i][j] = 0.0
+        p[j][i] = 0.0
+    p[i][i] = var
+
+
+def grow_std(p: list[list[float]], i: int, d_sigma: float) -> None:
+    """Grow state i's 1-sigma by d_sigma (an error that adds linearly, e.g. a bridged speed), keeping correlations."""
+    var = p[i][i]
+    sigma = math.sqrt(var) if var > 0.0 else 0.0
+    p[i][i] = (sigma + d_sigma) ** 2
