@@ -205,5 +205,5 @@ def test_late_and_out_of_order_inputs_are_counted(inputs):
         st = loop.stop()
     assert st.drops == {"wheel: not newer than the last step": 1}
     assert st.engine_rejections.get("fix older than the pose history", 0) >= 1
-    assert st.events["gnss fix after a later speed step (processed at the next step)"] == 1
+    assert st.late_fixes == 1 and not st.events  # a late fix is the normal case: counted, not an event
     assert st.error == "" and st.outputs == 301

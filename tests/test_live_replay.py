@@ -56,7 +56,7 @@ def comma():
 def test_output_dbc_loads_strict():
     db = load_output_dbc(strict=True)
     names = {m.name for m in db.messages}
-    assert names == {"RTKDR_POSITION", "RTKDR_MOTION", "RTKDR_STATUS"}
+    assert names == {"RTKDR_POSITION", "RTKDR_MOTION", "RTKDR_STATUS", "RTKDR_GNSS"}
     for m in db.messages:
         assert m.length == 8
         for s in m.signals:

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import typer
 
+from rich.markup import escape
+
 from rtkdr.cli.common import ParamsOption, SetOption, console, err_console, load_params, user_errors
 
 STATUS_EVERY_S = 1.0
@@ -48,6 +50,23 @@ def _origin(text: str | None) -> tuple[float, float] | None:
     if not sep or not (abs(origin[0]) <= 90 and abs(origin[1]) <= 180):
         raise typer.BadParameter(f"--origin {text!r}: expected LAT,LON in degrees, e.g. 37.7210,-122.4723")
     return origin
+
+
+def _say_errors(st, said: dict[str, str]) -> None:
+    """Print each source's error once when it appears or changes (the retries go on quietly)."""
+    from rtkdr.live.status import SourceState
+
+    items = [("gnss", st.gnss.url, st.gnss.state, st.gnss.last_error), ("can", st.can.url, st.can.state, st.can.last_error),
+             ("ntrip", st.corrections.url, st.corrections.state, st.corrections.last_error)]
+    items += [(name, "", SourceState.RECONNECTING, err) for name, err in st.output_errors.items()]
+    for name, url, state, err in items:
+        if state == SourceState.CONNECTED or not err:
+            said.pop(name, None)  # recovered: a new failure is said again
+            continue
+        if said.get(name) != err:
+            said[name] = err
+            where = f" {url}" if url else ""
+            err_console.print(f"[yellow]{name}{escape(where)}:[/] {escape(err)} (retrying with backoff)", highlight=False, soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:
@@ -119,11 +138,13 @@ def register(app: typer.Typer) -> None:
         stop = threading.Event()
         # Ctrl-C, and SIGTERM (what systemd and docker send): stop cleanly, flush the record, save the calibration
         previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in STOP_SIGNALS}
+        said: dict[str, str] = {}
         try:
             waited = 0.0
             while not stop.wait(STATUS_EVERY_S):
                 waited += STATUS_EVERY_S
                 st = loop.status()
+                _say_errors(st, said)
                 if not quiet:
                     err_console.print(st.summary(), highlight=False)
                 sources = [s for s in (st.gnss, st.can) if s.state != SourceState.NOT_CONFIGURED]

@@ -11,9 +11,10 @@ arrive late or out of order are handled, never fatal:
 * a speed sample not newer than the last step is dropped and counted
   ("wheel: not newer than the last step");
 * a GNSS fix is queued by the engine until the speed sensor has passed its
-  time of validity (normal: a receiver delivers a fix 20-100 ms after its time);
-  one that arrives after a later speed step is processed at the next step and
-  counted in ``events`` (a replay of the record processes it one step earlier);
+  time of validity (normal: a receiver delivers a fix 20-100 ms after its time,
+  so it usually arrives after a later speed step: counted in
+  ``LiveStatus.late_fixes``, not an event; the engine places it in time with
+  its pose history);
 * a fix older than the engine's pose history is refused by the engine and
   counted (``engine: fix older than the pose history``);
 * a yaw-rate/IMU sample is used as it comes (the engine keeps the latest).
@@ -30,7 +31,15 @@ does not use are dropped before the queue, in the CAN thread (counted as
 
 Health. Every ``HEALTH_PERIOD_S`` the estimator thread derives each source's
 state (connected / reconnecting / silent after ``silence_timeout_s`` / flood
-above ``flood_fps`` / ended) and the fault tags of :class:`LiveStatus`.
+above ``flood_fps`` / degraded / ended) and the fault tags of :class:`LiveStatus`.
+
+Never silent. Outputs come with the wheel-speed steps; when there has been
+no step for ``heartbeat_s`` (CAN silent, unplugged, not configured) the loop
+publishes a *heartbeat* on every output at that fixed rate: the last GNSS fix
+(if younger than ``gnss_only_max_age_s``) as the position with mode
+``gnss-only``, or no position (mode init), and the source states, so a
+consumer sees ``CAN_STATE = silent`` while it lasts. Heartbeats are not
+steps: they are not in the record's track.csv (a replay has no step there).
 """
 
 from __future__ import annotations
@@ -47,17 +56,17 @@ from typing import Any, Callable
 import numpy as np
 
 from rtkdr.core import Calibration, Engine, Params
-from rtkdr.core.types import GnssFix, GnssPosition, StepOutput, WheelSpeed, WheelSpeeds, WheelTicks
+from rtkdr.core.types import GnssFix, GnssPosition, Mode, StepOutput, WheelSpeed, WheelSpeeds, WheelTicks
 from rtkdr.io.errors import ReadReport
 from rtkdr.io.projection import Plane, crs_for_drive
 from rtkdr.io.readers.can import CanDecoder
 from rtkdr.io.readers.canmap import CanMap
 from rtkdr.io.readers.context import ReaderContext
 from rtkdr.live.clock import Clock, Pacer, RealClock
-from rtkdr.live.outputs import CanOutput, NmeaServer, OutputFix, nmea_sentences
+from rtkdr.live.outputs import MODE_GNSS_ONLY, CanOutput, NmeaServer, OutputFix, nmea_sentences
 from rtkdr.live.record import Recorder
 from rtkdr.live.sources import CanFrame, CanSource, GnssSource, OrderedGate, SourceTiming
-from rtkdr.live.status import LiveStatus, SourceState, SourceStatus
+from rtkdr.live.status import UNHEALTHY, CorrectionStatus, LiveStatus, SourceState, SourceStatus
 
 HEALTH_PERIOD_S = 0.05  # wall time between health checks of the estimator thread
 QUEUE_POLL_S = 0.02
@@ -104,6 +113,11 @@ class LiveConfig:
     nmea_every: int = 1
     date: dt.date | None = None
     vehicle: dict[str, Any] | None = None  # drive.toml [vehicle] of the session (copied into the record)
+    heartbeat_s: float = 0.1  # no step for this long (loop clock): publish a heartbeat at this period; 0 = off
+    gnss_only_max_age_s: float = 2.0  # a heartbeat carries the last fix as position while it is this young
+    ntrip_url: str | None = None  # ntrip://user:pass@caster:2101/MOUNT (rtkdr.live.ntrip)
+    gga_every_s: float = 10.0  # GGA upload to the caster (VRS); 0 = never
+    corrections_max_age_s: float = 10.0  # older corrections are reported stale
 
 
 class InputQueue:
@@ -159,10 +173,13 @@ class LiveLoop:
     """A live session. ``start()``, then ``status()`` at any time, ``stop()`` to end (flushes the record)."""
 
     def __init__(self, cfg: LiveConfig, clock: Clock | None = None,
-                 on_output: Callable[[StepOutput, OutputFix], None] | None = None):
+                 on_output: Callable[[StepOutput, OutputFix], None] | None = None,
+                 on_heartbeat: Callable[[OutputFix], None] | None = None):
         self.cfg = cfg
         self.clock = clock or RealClock()
         self.on_output = on_output
+        self.on_heartbeat = on_heartbeat
+        self.extra_outputs: list[Any] = []  # objects with publish(OutputFix) and close() (gpsd, Foxglove)
         self._stop = threading.Event()
         self._drops: Counter = Counter()
         self._events: Counter = Counter()
@@ -176,6 +193,11 @@ class LiveLoop:
         self.outputs = 0
         self._last_step_t = -math.inf
         self._last_fix: GnssFix | None = None
+        self._last_fix_wall = -math.inf  # loop clock (a ManualClock in tests) from here on
+        self._last_out_wall = self.clock.monotonic()
+        self.heartbeats = 0
+        self.late_fixes = 0
+        self.corrections = None  # rtkdr.live.ntrip.NtripClient when --ntrip is given
         self._latency_s: deque[float] = deque(maxlen=LATENCY_WINDOW)
         self.latencies_s: list[float] | None = None  # all of them, when a benchmark asks (enable_latency_log)
         self._state = self.engine.state()
@@ -266,6 +288,8 @@ class LiveLoop:
             self.nmea.close()
         if self.can_out is not None:
             self.can_out.close()
+        for sink in self.extra_outputs:
+            sink.close()
 
     def __enter__(self) -> "LiveLoop":
         return self.start()
@@ -305,6 +329,9 @@ class LiveLoop:
                     with self._progress:
                         self._progress.notify_all()
                 now = time.monotonic()
+                beat = self.clock.monotonic()
+                if self.cfg.heartbeat_s > 0 and beat - self._last_out_wall >= self.cfg.heartbeat_s - 1e-9 and not self._stop.is_set():
+                    self._heartbeat(beat)
                 if item is None or now - self._health_t >= HEALTH_PERIOD_S:
                     self._health_t = now
                     self._health()
@@ -344,9 +371,9 @@ class LiveLoop:
         assert self.plane is not None
         e, n = self.plane.to_grid(np.array([g.lat_deg]), np.array([g.lon_deg]))
         if g.t_s < self._last_step_t:
-            with self._lock:
-                self._events["gnss fix after a later speed step (processed at the next step)"] += 1
+            self.late_fixes += 1  # the normal case (a receiver is 20-100 ms late): the engine places it in time
         self._last_fix = g
+        self._last_fix_wall = self.clock.monotonic()
         self.engine.add_gnss(GnssPosition(g.t_s, float(e[0]), float(n[0]), g.height_m, g.fix, g.h_std_m))
         if self.recorder is not None:
             self.recorder.gnss(g)
@@ -378,18 +405,9 @@ class LiveLoop:
             heading = float(plane.true_heading_deg(np.array([out.yaw_rad]), lat_a, lon_a)[0])
         else:
             lat = lon = heading = math.nan
-        g = self._last_fix
-        o = OutputFix(
-            out.t_s, lat, lon, heading, out.speed_mps, out.h_std_m, math.degrees(out.heading_std_rad), out.mode,
-            out.status, out.reverse, out.standstill, out.gnss_trusted,
-            int(g.fix) if g is not None else 0, g.height_m if g is not None else math.nan,
-            g.num_sv if g is not None else math.nan, g.hdop if g is not None else math.nan,
-            self._gnss_state, self._can_state, sum(self._drops.values()),
-        )
-        if self.can_out is not None:
-            self.can_out.send(o)
-        if self.nmea is not None and self.steps % self.cfg.nmea_every == 0:
-            self.nmea.broadcast(nmea_sentences(o))
+        o = self._output_fix(out.t_s, lat, lon, heading, out.speed_mps, out.h_std_m, math.degrees(out.heading_std_rad),
+                             out.mode, out.status, out.reverse, out.standstill, out.gnss_trusted)
+        self._publish(o, nmea=self.steps % self.cfg.nmea_every == 0)
         lat_s = time.perf_counter() - t_rx
         with self._lock:
             self._latency_s.append(lat_s)
@@ -402,15 +420,57 @@ class LiveLoop:
         if self.on_output is not None:
             self.on_output(out, o)
 
+    def _output_fix(self, t_s, lat, lon, heading, speed, h_std, heading_std, mode, status, reverse, standstill,
+                    trusted) -> OutputFix:
+        g = self._last_fix
+        c = self.corrections
+        return OutputFix(
+            t_s, lat, lon, heading, speed, h_std, heading_std, mode, status, reverse, standstill, trusted,
+            int(g.fix) if g is not None else 0, g.height_m if g is not None else math.nan,
+            g.num_sv if g is not None else math.nan, g.hdop if g is not None else math.nan,
+            self._gnss_state, self._can_state, sum(self._drops.values()),
+            corr_age_s=c.age_s() if c is not None else math.nan,
+            corr_state=c.state if c is not None else SourceState.NOT_CONFIGURED,
+            corr_stale=(c is not None and not c.age_s() <= self.cfg.corrections_max_age_s),
+            geoid_sep_m=self.gnss_source.geoid_sep_m if self.gnss_source is not None else math.nan,
+        )
+
+    def _publish(self, o: OutputFix, nmea: bool = True) -> None:
+        self._last_out_wall = self.clock.monotonic()
+        if self.can_out is not None:
+            self.can_out.send(o)
+        if self.nmea is not None and nmea:
+            self.nmea.broadcast(nmea_sentences(o))
+        if self.corrections is not None and math.isfinite(o.lat_deg) and o.mode != Mode.INIT:
+            self.corrections.position(o)  # GGA for a VRS caster (sent every gga_every_s)
+        for sink in self.extra_outputs:
+            sink.publish(o)
+
+    def _heartbeat(self, now: float) -> None:
+        """No step for heartbeat_s: publish the last fix (gnss-only) or no position, with the source states."""
+        self._health()  # states as of now: the heartbeat is there to carry them
+        g = self._last_fix
+        if g is not None and now - self._last_fix_wall <= self.cfg.gnss_only_max_age_s:
+            heading = math.degrees(g.course_rad) % 360.0 if math.isfinite(g.course_rad) else math.nan
+            o = self._output_fix(g.t_s, g.lat_deg, g.lon_deg, heading, g.speed_mps, g.h_std_m, math.nan, MODE_GNSS_ONLY,
+                                 self._state.status, False, False, False)
+        else:
+            t = self._state.t_s if math.isfinite(self._state.t_s) else time.time()  # nothing yet: the host's UTC
+            o = self._output_fix(t, math.nan, math.nan, math.nan, math.nan, math.nan, math.nan, Mode.INIT,
+                                 self._state.status, False, False, False)
+        self._publish(o)
+        self.heartbeats += 1
+        if self.on_heartbeat is not None:
+            self.on_heartbeat(o)
+
     def _health(self) -> None:
         g = self._snap_gnss()
         c = self._snap_can()
         faults = []
         for name, st in (("gnss", g), ("can", c)):
-            if st.state in (SourceState.RECONNECTING, SourceState.SILENT, SourceState.FLOOD):
+            if st.state in UNHEALTHY:
                 faults.append(f"{name}-{st.state.value}")
-        if self.can_out is not None and self.can_out.errors:
-            faults.append("can-out-errors")
+        faults += self._output_faults()
         if self.recorder is not None:
             self.recorder.flush_if_due()
         with self._lock:
@@ -443,8 +503,9 @@ class LiveLoop:
         g, c = self._snap_gnss(), self._snap_can()
         faults = []
         for name, st in (("gnss", g), ("can", c)):
-            if st.state in (SourceState.RECONNECTING, SourceState.SILENT, SourceState.FLOOD):
+            if st.state in UNHEALTHY:
                 faults.append(f"{name}-{st.state.value}")
+        faults += self._output_faults()
         with self._lock:
             lat = sorted(self._latency_s)
         p50 = lat[len(lat) // 2] * 1e3 if lat else math.nan
@@ -452,8 +513,6 @@ class LiveLoop:
         with self._lock:
             drops = dict(self._drops)
             events = dict(self._events)
-            if self.can_out is not None and self.can_out.errors:
-                faults.append("can-out-errors")
             error = self._error
             engine_rej = dict(self._engine_rej)
         st = self._state
@@ -462,8 +521,36 @@ class LiveLoop:
             fusion_status=st.status, last_t_s=st.t_s, queue_len=len(self.queue), drops=drops,
             faults=tuple(faults), events=events, engine_rejections=engine_rej,
             nmea_clients=self.nmea.n_clients if self.nmea is not None else 0,
-            latency_p50_ms=p50, latency_p99_ms=p99, error=error,
+            latency_p50_ms=p50, latency_p99_ms=p99, error=error, heartbeats=self.heartbeats, late_fixes=self.late_fixes,
+            corrections=self.corrections.snapshot() if self.corrections is not None else CorrectionStatus(),
+            output_errors=self._output_errors(),
         )
+
+    def _output_errors(self) -> dict[str, str]:
+        out = {}
+        if self.can_out is not None and not self.can_out.is_open:
+            out["can-out"] = self.can_out.last_error
+        for sink in self.extra_outputs:
+            err = getattr(sink, "error", "")
+            if err:
+                out[sink.name] = err
+        return out
+
+    def _output_faults(self) -> list[str]:
+        faults = []
+        if self.can_out is not None:
+            if not self.can_out.is_open:
+                faults.append("can-out-down")
+            elif self.can_out.errors:
+                faults.append("can-out-errors")
+        c = self.corrections
+        if c is not None:
+            st = c.state
+            if st in UNHEALTHY:
+                faults.append(f"rtcm-{st.value}")
+            elif not c.age_s() <= self.cfg.corrections_max_age_s:
+                faults.append("rtcm-stale")
+        return faults
 
     def wait_until(self, predicate: Callable[["LiveLoop"], bool], timeout_s: float) -> bool:
         """Block until ``predicate(loop)`` holds (re-checked after every processed item and health check)."""

@@ -1,8 +1,11 @@
 """Outputs of ``rtkdr live``: CAN frames (``rtkdr_output.dbc``) and NMEA GGA/RMC/GST on a TCP server.
 
-One :class:`OutputFix` per wheel-speed step is written to both. The CAN set
-is RTKDR_POSITION, RTKDR_MOTION, RTKDR_STATUS in that order, with one rolling
-COUNTER (docs/live.md lists every signal with unit and scale).
+One :class:`OutputFix` per wheel-speed step is written to both (and a
+heartbeat at a fixed rate while there are no steps, see :mod:`rtkdr.live.loop`).
+The CAN set is RTKDR_POSITION, RTKDR_MOTION, RTKDR_STATUS, RTKDR_GNSS in that
+order, with one rolling COUNTER (docs/live.md lists every signal with unit and
+scale). ``--can-out`` that is not up yet (boot) or goes away is reopened with
+backoff; until then its frames are counted as not sent.
 
 NMEA sentences are formatted here rather than with pynmeagps because the
 output runs at the wheel-speed rate (~80 Hz): pynmeagps writes the time with
@@ -12,9 +15,13 @@ and every sentence parses with pynmeagps (tests check it).
 
 GGA quality from the mode: gnss/blend -> the last fix's quality, dr -> 6
 (dead reckoning), init -> 0 (the engine may already carry a pre-init position
-along the last fixes' course: it is written, with quality 0 and RMC status V). GGA altitude is the last fix's ellipsoidal height
-with geoid separation 0 (rtkdr does not estimate height; a reader adding the
-two gets the ellipsoidal height back). GST: rms = h_std, the std of latitude
+along the last fixes' course: it is written, with quality 0 and RMC status V).
+GGA altitude is above mean sea level: the last fix's ellipsoidal height minus
+the geoid separation the receiver reported (GGA field 11, or UBX NAV-PVT
+height - hMSL), and the separation in its field, so altitude + separation is
+the ellipsoidal height as NMEA defines it; with no separation from the
+receiver the ellipsoidal height is written with separation 0. GGA's age of
+differential is the age of the NTRIP corrections (``--ntrip``). GST: rms = h_std, the std of latitude
 and longitude each h_std / sqrt(2), so hypot(std_lat, std_lon) = h_std (how
 rtkdr's own NMEA reader forms h_std_m).
 """
@@ -33,8 +40,12 @@ from rtkdr.core.types import Fix, Mode, Status
 from rtkdr.live.status import STATE_CODES, SourceState
 
 OUTPUT_DBC = "rtkdr_output.dbc"
-POSITION_ID, MOTION_ID, STATUS_ID = 0x5A0, 0x5A1, 0x5A2
-MODE_CODES = {Mode.INIT: 0, Mode.GNSS: 1, Mode.BLEND: 2, Mode.DR: 3}
+POSITION_ID, MOTION_ID, STATUS_ID, GNSS_ID = 0x5A0, 0x5A1, 0x5A2, 0x5A3
+MODE_GNSS_ONLY = "gnss-only"  # a heartbeat's position: the last fix as it came, no fusion
+MODE_CODES = {Mode.INIT: 0, Mode.GNSS: 1, Mode.BLEND: 2, Mode.DR: 3, MODE_GNSS_ONLY: 4}
+CORR_CODES = {"not-configured": 0, "fresh": 1, "stale": 2, "lost": 3}  # RTKDR_STATUS.CORRECTIONS
+CORR_AGE_NA_S = 102.3
+CAN_OUT_RETRY_MIN_S, CAN_OUT_RETRY_MAX_S = 0.5, 5.0
 STATUS_CODES = {Status.INITIALISING: 0, Status.CALIBRATING: 1, Status.FUSED: 2, Status.DR_ONLY: 3}
 H_STD_NA_M = 655.35  # RTKDR_MOTION.H_STD raw 0xFFFF: not available
 HEADING_STD_NA_DEG = 327.67
@@ -78,6 +89,24 @@ class OutputFix(NamedTuple):
     gnss_state: SourceState
     can_state: SourceState
     dropped: int
+    corr_age_s: float = math.nan  # age of the NTRIP corrections (nan: none configured)
+    corr_state: SourceState = SourceState.NOT_CONFIGURED
+    corr_stale: bool = False  # older than corrections_max_age_s (or none received yet)
+    geoid_sep_m: float = math.nan  # the receiver's geoid separation (ellipsoid - MSL)
+
+    @property
+    def corrections(self) -> str:
+        """not-configured | fresh | stale | lost (RTKDR_STATUS.CORRECTIONS)."""
+        if self.corr_state == SourceState.NOT_CONFIGURED:
+            return "not-configured"
+        if not math.isfinite(self.corr_age_s):
+            return "lost"
+        return "stale" if self.corr_stale else "fresh"
+
+    @property
+    def altitude_msl_m(self) -> float:
+        sep = self.geoid_sep_m if math.isfinite(self.geoid_sep_m) else 0.0
+        return self.last_height_m - sep
 
 
 def _clamp(v: float, lo: float, hi: float) -> float:
@@ -86,24 +115,55 @@ def _clamp(v: float, lo: float, hi: float) -> float:
 
 # ---------------------------------------------------------------------------- CAN
 class CanOutput:
-    """Encodes each step with the shipped DBC and sends it on a python-can bus (``INTERFACE:CHANNEL``)."""
+    """Encodes each step with the shipped DBC and sends it on a python-can bus (``INTERFACE:CHANNEL[?opts]``).
+
+    A bus that cannot be opened (not up yet at boot, adapter unplugged) is not
+    fatal: it is retried with backoff from the estimator thread (a failed open
+    is fast), ``is_open`` is False meanwhile and the frames are counted in ``not_sent``.
+    """
 
     def __init__(self, channel_url: str):
         import can
 
-        interface, sep, channel = channel_url.partition(":")
-        if not sep or not interface or not channel:
-            raise ValueError(f"--can-out {channel_url!r}: expected INTERFACE:CHANNEL, e.g. socketcan:can1 or virtual:out")
+        from rtkdr.live.sources import parse_bus_url
+
+        self.spec = parse_bus_url(channel_url, "--can-out")
+        self.url = channel_url
         self.db = load_output_dbc()
         self._pos = self.db.get_message_by_frame_id(POSITION_ID)
         self._mot = self.db.get_message_by_frame_id(MOTION_ID)
         self._sta = self.db.get_message_by_frame_id(STATUS_ID)
-        self.bus = can.Bus(interface=interface, channel=channel)
+        self._gns = self.db.get_message_by_frame_id(GNSS_ID)
         self._can = can
+        self.bus = None
         self.counter = 0
         self.sent = 0
         self.errors = 0
+        self.not_sent = 0
+        self.opens = 0
+        self.open_failures = 0
         self.last_error = ""
+        self._retry_at = 0.0
+        self._retry_wait = CAN_OUT_RETRY_MIN_S
+        self._try_open()
+
+    @property
+    def is_open(self) -> bool:
+        return self.bus is not None
+
+    def _try_open(self) -> None:
+        from rtkdr.live.sources import open_bus
+
+        try:
+            self.bus = open_bus(self.spec)
+        except (self._can.CanError, OSError, ValueError, TypeError) as exc:
+            self.open_failures += 1
+            self.last_error = f"cannot open {self.url}: {type(exc).__name__}: {exc}"[:200]
+            self._retry_at = time.monotonic() + self._retry_wait
+            self._retry_wait = min(CAN_OUT_RETRY_MAX_S, 2 * self._retry_wait)
+            return
+        self.opens += 1
+        self._retry_wait = CAN_OUT_RETRY_MIN_S
 
     def frames(self, o: OutputFix) -> list[tuple[int, bytes]]:
         """(frame id, payload) of the three messages of a step (also used by tests)."""
@@ -137,12 +197,28 @@ class CanOutput:
             "COUNTER": self.counter,
             "GNSS_TRUSTED": int(o.gnss_trusted),
             "STANDSTILL": int(o.standstill),
+            "CORRECTIONS": CORR_CODES[o.corrections],
         })
-        return [(POSITION_ID, pos), (MOTION_ID, mot), (STATUS_ID, sta)]
+        age = o.corr_age_s
+        alt = o.altitude_msl_m
+        gns = self._gns.encode({
+            "CORR_AGE": _clamp(round(age, 1), 0.0, CORR_AGE_NA_S) if math.isfinite(age) else CORR_AGE_NA_S,
+            "NUM_SV": int(_clamp(o.last_num_sv, 0, 63)) if math.isfinite(o.last_num_sv) else 63,
+            "ALT_MSL": _clamp(round(alt, 1), -10000.0, 42428.7) if math.isfinite(alt) else 42428.7,
+            "COUNTER": self.counter,
+            "GNSS_FIX": int(_clamp(o.last_fix, 0, 15)),
+        })
+        return [(POSITION_ID, pos), (MOTION_ID, mot), (STATUS_ID, sta), (GNSS_ID, gns)]
 
     def send(self, o: OutputFix) -> None:
         msgs = self.frames(o)
         self.counter = (self.counter + 1) % 16
+        if self.bus is None:
+            if time.monotonic() >= self._retry_at:
+                self._try_open()
+            if self.bus is None:
+                self.not_sent += len(msgs)
+                return
         for fid, data in msgs:
             try:
                 self.bus.send(self._can.Message(arbitration_id=fid, data=data, is_extended_id=False), timeout=0.0)
@@ -153,7 +229,9 @@ class CanOutput:
                 self.last_error = str(exc)[:200]
 
     def close(self) -> None:
-        self.bus.shutdown()
+        if self.bus is not None:
+            self.bus.shutdown()
+            self.bus = None
 
 
 # ---------------------------------------------------------------------------- NMEA
@@ -197,7 +275,7 @@ def _num(v: float, fmt: str) -> str:
 
 
 def gga_quality(o: OutputFix) -> int:
-    if o.mode in (Mode.GNSS, Mode.BLEND):
+    if o.mode in (Mode.GNSS, Mode.BLEND, MODE_GNSS_ONLY):
         return o.last_fix
     if o.mode == Mode.DR:
         return int(Fix.DEAD_RECKONING)
@@ -212,8 +290,11 @@ def nmea_sentences(o: OutputFix, talker: str = "GN") -> bytes:
     pos = _latlon(o.lat_deg, o.lon_deg) if valid else ",,,"
     valid_rmc = valid and o.mode != Mode.INIT  # a pre-init position is carried along, not yet fused: RMC says V
     sv = f"{int(o.last_num_sv):02d}" if math.isfinite(o.last_num_sv) else ""
+    sep = o.geoid_sep_m if math.isfinite(o.geoid_sep_m) else 0.0
+    age = _num(o.corr_age_s, ".1f") if valid and o.corr_state != SourceState.NOT_CONFIGURED else ""
+    has_alt = valid and math.isfinite(o.last_height_m)
     gga = (f"{talker}GGA,{hms},{pos},{q},{sv},{_num(o.last_hdop, '.1f')},"
-           f"{_num(o.last_height_m, '.3f') if valid else ''},M,{'0.000' if valid else ''},M,,")
+           f"{_num(o.altitude_msl_m, '.3f') if has_alt else ''},M,{format(sep, '.3f') if has_alt else ''},M,{age},")
     # course over ground: the heading, turned round while reversing
     cog = (o.heading_deg + (180.0 if o.reverse else 0.0)) % 360.0 if math.isfinite(o.heading_deg) else math.nan
     mode = _RMC_MODE.get(q, "N") if valid_rmc else "N"

@@ -51,6 +51,9 @@ READ_CHUNK_BYTES = 4096
 CAN_RECV_TIMEOUT_S = 0.02  # a blocked recv re-checks the stop event this often
 RATE_WINDOW_S = 1.0  # CAN frame rate is measured over this window (loop clock)
 SERIAL_DEFAULT_BAUD = 115200
+DEGRADED_HOLD_S = 2.0  # a corrupt input keeps the GNSS state degraded this long (loop clock)
+NO_FIX_DEGRADED_S = 3.0  # bytes arriving but no fix for this long: degraded
+CORRUPT_MARKERS = ("checksum", "junk", "non-NMEA", "non-UBX", "truncated", "unparseable", "implausible")  # reject reasons that mean garbage
 
 
 class SourceUrlError(ValueError):
@@ -117,19 +120,63 @@ class CanUrl:
     interface: str = ""
     channel: str = ""
     path: str = ""
+    options: tuple[tuple[str, Any], ...] = ()  # python-can Bus keyword arguments from the URL's query
+
+    @property
+    def bus_kwargs(self) -> dict[str, Any]:
+        return dict(self.options)
+
+
+def _option_value(text: str) -> Any:
+    """A URL option as python-can wants it: int, float, bool (true/false) or the text."""
+    low = text.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def parse_bus_url(url: str, option: str = "--can") -> CanUrl:
+    """``INTERFACE:CHANNEL[?key=value&...]`` -> a python-can bus; the options go to ``can.Bus`` as keywords.
+
+    E.g. ``socketcan:can0?bitrate=500000``, ``pcan:PCAN_USBBUS1?bitrate=500000``,
+    ``udp_multicast:239.74.163.2?port=43113``, ``virtual:car?preserve_timestamps=true``.
+    """
+    interface, sep, rest = url.partition(":")
+    channel, _, query = rest.partition("?")
+    if not sep or not interface or not channel or "/" in interface:
+        raise SourceUrlError(f"{option} {url!r}: expected socketcan:can0, virtual:NAME or INTERFACE:CHANNEL[?bitrate=500000]"
+                             + (" or file://can.log" if option == "--can" else ""))
+    opts = []
+    for k, v in parse_qs(query, keep_blank_values=True).items():
+        if not k.isidentifier():
+            raise SourceUrlError(f"{option} {url!r}: option {k!r} is not a python-can keyword")
+        opts.append((k, _option_value(v[-1])))
+    for reserved in ("interface", "channel"):
+        if reserved in dict(opts):
+            raise SourceUrlError(f"{option} {url!r}: give the {reserved} before '?', not as an option")
+    return CanUrl("bus", interface=interface, channel=channel, options=tuple(opts))
+
+
+def open_bus(spec: CanUrl):
+    """``can.Bus`` for a parsed URL (raises python-can's errors, OSError, ValueError, TypeError on bad options)."""
+    import can
+
+    return can.Bus(interface=spec.interface, channel=spec.channel, **spec.bus_kwargs)
 
 
 def parse_can_url(url: str) -> CanUrl:
-    """``socketcan:can0`` | ``virtual:NAME`` | ``INTERFACE:CHANNEL`` (python-can) | ``file://PATH``."""
+    """``socketcan:can0`` | ``virtual:NAME`` | ``INTERFACE:CHANNEL[?opts]`` (python-can) | ``file://PATH``."""
     if url.startswith("file://"):
         path = url[len("file://"):]
         if not path:
             raise SourceUrlError(f"--can {url!r}: no file given")
         return CanUrl("file", path=path)
-    interface, sep, channel = url.partition(":")
-    if not sep or not interface or not channel:
-        raise SourceUrlError(f"--can {url!r}: expected socketcan:can0, virtual:NAME, INTERFACE:CHANNEL or file://can.log")
-    return CanUrl("bus", interface=interface, channel=channel)
+    return parse_bus_url(url, "--can")
 
 
 # ---------------------------------------------------------------------------- file replay order
@@ -215,6 +262,10 @@ class _Counters:
     win_count: int = 0
     rate_hz: float = 0.0
     extra_rejects: dict[str, int] = field(default_factory=dict)
+    connected_at: float = -math.inf  # loop clock
+    last_item_rx: float = -math.inf  # loop clock: last fix handed on
+    last_bad_rx: float = -math.inf  # loop clock: last corrupt input seen
+    corrupt: int = 0
 
 
 class _Source(threading.Thread):
@@ -230,6 +281,7 @@ class _Source(threading.Thread):
         self.c = _Counters()
         self.report = ReadReport(f"{name} {url}")
         self._lock = threading.Lock()
+        self.degradable = False  # GNSS: garbage on the line is a state of its own (degraded)
 
     def stop(self) -> None:
         self.stop_event.set()
@@ -240,6 +292,7 @@ class _Source(threading.Thread):
             self.c.connects += 1
             self.c.state = SourceState.CONNECTED
             self.c.last_error = ""
+            self.c.connected_at = self.clock.monotonic()
 
     def _lost(self, exc: BaseException | str) -> None:
         with self._lock:
@@ -281,6 +334,9 @@ class _Source(threading.Thread):
             if state == SourceState.CONNECTED or state == SourceState.FLOOD:
                 if age > silence_timeout_s:
                     state = SourceState.SILENT
+                elif self.degradable and (now - c.last_bad_rx < DEGRADED_HOLD_S
+                                          or now - max(c.last_item_rx, c.connected_at) > NO_FIX_DEGRADED_S):
+                    state = SourceState.DEGRADED  # bytes come, but garbage or no fix in them
                 elif flood_fps is not None and c.rate_hz > flood_fps:
                     state = SourceState.FLOOD
                 else:
@@ -355,6 +411,8 @@ class GnssSource(_Source):
     def __init__(self, url: str, sink: Callable[[Any, float], None], clock: Clock, timing: SourceTiming,
                  context: ReaderContext, pacer: Pacer | None = None):
         super().__init__("gnss", url, clock, timing)
+        self.degradable = True
+        self._current: GnssStreamParser | None = None
         self.spec = parse_gnss_url(url)
         self.sink = sink
         self.context = context
@@ -366,9 +424,24 @@ class GnssSource(_Source):
 
     def _parser(self) -> GnssStreamParser:
         # one parser per connection: a reconnect starts a new byte stream (half a sentence is never joined)
-        return GnssStreamParser(self.report.source, self.report, self.context, self.spec.protocol)
+        self._current = GnssStreamParser(self.report.source, self.report, self.context, self.spec.protocol)
+        return self._current
+
+    @property
+    def geoid_sep_m(self) -> float:
+        """The receiver's latest geoid separation (nan until it gave one)."""
+        p = self._current
+        return p.geoid_sep_m if p is not None else math.nan
+
+    def _check_corrupt(self) -> None:
+        n = sum(v for k, v in self.report.rejected.items() if any(m in k for m in CORRUPT_MARKERS))
+        if n != self.c.corrupt:
+            with self._lock:
+                self.c.corrupt = n
+                self.c.last_bad_rx = self.clock.monotonic()
 
     def _deliver(self, records: list, t_rx: float) -> None:
+        self._check_corrupt()
         for r in records:
             if self.gate is not None and not self.gate.wait_turn(self.gate_index, (r.t_s, merge_rank(r)), self.stop_event):
                 return
@@ -378,7 +451,9 @@ class GnssSource(_Source):
             if self.gate is not None:
                 self.gate.delivered(self.gate_index)
             with self._lock:  # counted once queued: "items >= n" means the first n are in the loop's queue
-                self.c.items += 1 if isinstance(r, GnssFix) else 0
+                if isinstance(r, GnssFix):
+                    self.c.items += 1
+                    self.c.last_item_rx = self.clock.monotonic()
 
     def run(self) -> None:
         if self.spec.kind == "file":
@@ -392,7 +467,8 @@ class GnssSource(_Source):
                 else:
                     tr = _TcpTransport(self.spec.target, self.timing.epoch_idle_s)
             except (OSError, ValueError) as exc:
-                self._lost(exc)
+                # e.g. a device that does not exist (yet): the OS error and the path, then retry with backoff
+                self._lost(f"cannot open: {exc}")
                 if not self._backoff(attempt):
                     break
                 attempt += 1
@@ -475,9 +551,7 @@ class CanSource(_Source):
             raise SourceUrlError(f"--can {url!r}: no such file")
 
     def _open_bus(self):
-        import can
-
-        return can.Bus(interface=self.spec.interface, channel=self.spec.channel)
+        return open_bus(self.spec)
 
     def run(self) -> None:
         if self.spec.kind == "file":
@@ -489,8 +563,9 @@ class CanSource(_Source):
         while not self.stop_event.is_set():
             try:
                 bus = self._open_bus()
-            except (can.CanError, OSError, ValueError, ImportError) as exc:
-                self._lost(exc)
+            except (can.CanError, OSError, ValueError, TypeError, ImportError) as exc:
+                # not up yet at boot, unplugged adapter, a wrong option: said in the status, retried with backoff
+                self._lost(f"cannot open {self.spec.interface}:{self.spec.channel}: {type(exc).__name__}: {exc}")
                 if not self._backoff(attempt):
                     break
                 attempt += 1

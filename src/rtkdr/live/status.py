@@ -20,6 +20,7 @@ class SourceState(str, Enum):
     ENDED = "ended"  # a file source reached its end
     NOT_CONFIGURED = "not-configured"
     FLOOD = "flood"  # CAN: frame rate above the flood threshold (frames are still read)
+    DEGRADED = "degraded"  # bytes arrive but are garbage (bad checksums, junk) or give no fix
 
 
 STATE_CODES = {  # RTKDR_STATUS.GNSS_STATE / CAN_STATE (rtkdr_output.dbc VAL_ tables)
@@ -29,7 +30,9 @@ STATE_CODES = {  # RTKDR_STATUS.GNSS_STATE / CAN_STATE (rtkdr_output.dbc VAL_ ta
     SourceState.ENDED: 3,
     SourceState.NOT_CONFIGURED: 4,
     SourceState.FLOOD: 5,
+    SourceState.DEGRADED: 6,
 }
+UNHEALTHY = (SourceState.RECONNECTING, SourceState.SILENT, SourceState.FLOOD, SourceState.DEGRADED)
 
 
 @dataclass(frozen=True)
@@ -56,6 +59,52 @@ class SourceStatus:
     frame_rate_hz: float = 0.0
     last_error: str = ""
     rejected: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def n_rejected(self) -> int:
+        return sum(self.rejected.values())
+
+    def brief(self, what: str) -> str:
+        """``gnss connected 120 fixes, 3 rejected (bad checksum 3), last error: ...`` for the status line."""
+        text = f"{self.name} {self.state.value} {self.items} {what}"
+        if self.rejected:
+            top = sorted(self.rejected.items(), key=lambda kv: -kv[1])[:2]
+            text += f", {self.n_rejected} rejected (" + "; ".join(f"{k} {v}" for k, v in top) + ")"
+        if self.last_error and self.state != SourceState.CONNECTED:
+            text += f", last error: {self.last_error[:80]}"
+        return text
+
+
+@dataclass(frozen=True)
+class CorrectionStatus:
+    """The NTRIP corrections (``--ntrip``): state, bytes/messages forwarded to the receiver, age.
+
+    ``age_s``: host-clock time since the last RTCM message was written to the
+    receiver (inf before the first). ``messages``: RTCM3 message counts by type
+    (checked with pyrtcm). ``gga_sent``: GGA sentences uploaded (VRS).
+    """
+
+    state: SourceState = SourceState.NOT_CONFIGURED
+    url: str = ""
+    connects: int = 0
+    disconnects: int = 0
+    bytes_forwarded: int = 0
+    messages: dict[int, int] = field(default_factory=dict)
+    rejected: dict[str, int] = field(default_factory=dict)
+    gga_sent: int = 0
+    age_s: float = math.inf
+    last_error: str = ""
+
+    def brief(self) -> str:
+        if self.state == SourceState.NOT_CONFIGURED:
+            return "rtcm not-configured"
+        age = f"age {self.age_s:.1f} s" if math.isfinite(self.age_s) else "no corrections yet"
+        text = f"rtcm {self.state.value} {sum(self.messages.values())} msgs {age}"
+        if self.rejected:
+            text += f", {sum(self.rejected.values())} rejected"
+        if self.last_error and self.state != SourceState.CONNECTED:
+            text += f", last error: {self.last_error[:80]}"
+        return text
 
 
 @dataclass(frozen=True)
@@ -89,6 +138,10 @@ class LiveStatus:
     latency_p50_ms: float = math.nan
     latency_p99_ms: float = math.nan
     error: str = ""
+    heartbeats: int = 0
+    late_fixes: int = 0
+    corrections: CorrectionStatus = field(default_factory=CorrectionStatus)
+    output_errors: dict[str, str] = field(default_factory=dict)  # output name -> why it is not sending now
 
     @property
     def n_dropped(self) -> int:
@@ -97,8 +150,11 @@ class LiveStatus:
     def summary(self) -> str:
         """One line for a terminal."""
         faults = ",".join(self.faults) or "ok"
-        return (
-            f"steps {self.steps} mode {self.mode} ({self.fusion_status}) | gnss {self.gnss.state.value} "
-            f"{self.gnss.items} fixes | can {self.can.state.value} {self.can.items} frames "
-            f"{self.can.frame_rate_hz:.0f} fps | dropped {self.n_dropped} | p99 {self.latency_p99_ms:.2f} ms | {faults}"
-        )
+        parts = [f"steps {self.steps} mode {self.mode} ({self.fusion_status})", self.gnss.brief("fixes"),
+                 self.can.brief("frames") + f" {self.can.frame_rate_hz:.0f} fps"]
+        if self.corrections.state != SourceState.NOT_CONFIGURED:
+            parts.append(self.corrections.brief())
+        if self.heartbeats:
+            parts.append(f"gnss-only/heartbeat outputs {self.heartbeats}")
+        parts += [f"dropped {self.n_dropped}", f"p99 {self.latency_p99_ms:.2f} ms", faults]
+        return " | ".join(parts)

@@ -48,6 +48,7 @@ from rtkdr.io.readers.nmea import (
 from rtkdr.io.readers.ubx import ESF_MEAS, NAV_MESSAGES, NAV_TIMEGPS, UbxState, ubx_checksum
 
 SYNC = b"\xb5\x62"
+NAV_PVT = (0x01, 0x07)
 UBX_HEADER_LEN = 6
 UBX_CHECKSUM_LEN = 2
 MAX_LINE_BYTES = 4096  # a "line" longer than this without a newline is junk (binary noise, wrong baud rate)
@@ -77,6 +78,7 @@ class GnssStreamParser:
         self._nmea = NmeaAssembler(name, report, context)
         self._ubx = UbxState(name, report, context)
         self._last_fix_t = -math.inf
+        self.geoid_sep_m = math.nan  # the receiver's latest geoid separation (GGA sep, NAV-PVT height - hMSL)
         # NMEA epoch signature
         self._nmea_sig: frozenset[str] | None = None
         self._nmea_types: set[str] = set()
@@ -199,6 +201,11 @@ class GnssStreamParser:
 
     def _nmea_sentence(self, stype: str, addr: str, msg: Any, ln: int, out: list) -> None:
         asm = self._nmea
+        if stype == "GGA":
+            try:
+                self.geoid_sep_m = float(msg.sep)
+            except (TypeError, ValueError, AttributeError):
+                pass  # empty separation field: keep the last known
         tod = _tod_key(msg) if stype != "VTG" else None
         closed = self._nmea_closed_tod
         if closed is not None and (tod == closed or (tod is None and asm.epoch is None)):
@@ -234,6 +241,11 @@ class GnssStreamParser:
             return
         if key not in NAV_MESSAGES:
             return
+        if key == NAV_PVT and len(raw) >= UBX_HEADER_LEN + 40:
+            pl = raw[UBX_HEADER_LEN:]
+            height_mm = int.from_bytes(pl[32:36], "little", signed=True)
+            hmsl_mm = int.from_bytes(pl[36:40], "little", signed=True)
+            self.geoid_sep_m = (height_mm - hmsl_mm) * 1e-3
         if key != NAV_TIMEGPS and self._ubx_closed_itow is not None and len(raw) >= UBX_HEADER_LEN + 4:
             itow = int.from_bytes(raw[UBX_HEADER_LEN:UBX_HEADER_LEN + 4], "little")
             if itow == self._ubx_closed_itow:
