@@ -94,8 +94,10 @@ class CellSelectionError(ValueError):
     """A ``--cell`` pattern that matches no cell of the matrix."""
 
 
-def select_cells(patterns: list[str] | None, matrix: tuple[Cell, ...] = MATRIX) -> tuple[Cell, ...]:
-    """Cells whose name matches any of ``patterns`` (exact or shell glob: ``'deep-urban/*'``); all if none."""
+def select_cells(patterns: list[str] | None, matrix: tuple[Cell, ...] | None = None) -> tuple[Cell, ...]:
+    """Cells of ``matrix`` (default :data:`MATRIX`) whose name matches any of ``patterns`` (exact or shell glob:
+    ``'deep-urban/*'``); all if none."""
+    matrix = MATRIX if matrix is None else matrix
     if not patterns:
         return matrix
     unmatched = [p for p in patterns if not any(fnmatch.fnmatchcase(c.name, p) for c in matrix)]
@@ -275,12 +277,17 @@ def collect(cells: tuple[Cell, ...], records: list[RunRecord]) -> list[CellResul
     return out
 
 
-def run_matrix(cells: tuple[Cell, ...] = MATRIX, seeds: tuple[int, ...] = SEEDS, jobs: int = 1,
+def run_matrix(cells: tuple[Cell, ...] | None = None, seeds: tuple[int, ...] = SEEDS, jobs: int = 1,
                params_overrides: dict | None = None, progress: Callable[[RunRecord], None] | None = None,
-               runner: Callable[[Cell, int, dict | None], RunRecord] = run_one) -> list[CellResult]:
-    """Every cell x seed, in ``jobs`` processes (1: in this process); ``progress`` is called after each run."""
+               runner: Callable[[Cell, int, dict | None], RunRecord] | None = None) -> list[CellResult]:
+    """Every cell (default :data:`MATRIX`) x seed, in ``jobs`` processes (1: in this process).
+
+    ``progress`` is called after each run; ``runner`` (default :func:`run_one`) must be picklable for jobs > 1.
+    """
     from rtkdr.core import Params
 
+    cells = MATRIX if cells is None else cells
+    runner = run_one if runner is None else runner
     Params().with_overrides(params_overrides or {})  # a bad --set key fails now, not in 75 workers
     tasks = [(cell, seed) for cell in cells for seed in seeds]
     records: list[RunRecord] = []

@@ -1,0 +1,308 @@
+"""The robustness benchmark (issue 11, point 9): criteria on hand-made arrays with known answers, the scoring of a
+hand-made run, worst-seed selection, the table, JSON and exit codes (injected results through typer's CliRunner),
+and one real cell end to end (complete and finite; whether the estimator passes is the benchmark's verdict, not a test's).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from rtkdr.bench import criteria as C
+from rtkdr.bench import robustness as R
+from rtkdr.bench.criteria import Criterion, Score, score
+from rtkdr.bench.robustness_report import format_table, format_value, to_json
+from rtkdr.eval.metrics import DriftStats
+
+ROOT = Path(__file__).resolve().parents[1]
+NAN = math.nan
+
+
+# --------------------------------------------------------------------------- criteria, known answers
+def test_score_directions_nan_and_not_applicable():
+    assert score(Criterion.COVERAGE, 0.995, 0.99).passed
+    assert not score(Criterion.COVERAGE, 0.98, 0.99).passed
+    assert score(Criterion.SIGMA, 0.95, 0.95).passed  # the limit itself passes
+    assert score(Criterion.STEPS, 0.3, 0.3).passed
+    assert not score(Criterion.STEPS, 0.31, 0.3).passed
+    assert not score(Criterion.INIT, NAN, 30.0).passed
+    assert not score(Criterion.INIT, math.inf, 30.0).passed
+    na = score(Criterion.DRIFT, NAN, 1.0, applicable=False)
+    assert na.passed and not na.applicable and format_value(na) == "-"
+
+
+def test_margin_compares_seeds_on_one_scale():
+    assert C.margin(score(Criterion.STEPS, 0.15, 0.3)) == pytest.approx(0.5)
+    assert C.margin(score(Criterion.COVERAGE, 0.5, 0.99)) == pytest.approx(1.98)
+    assert C.margin(score(Criterion.INIT, NAN, 30.0)) == math.inf
+    assert C.margin(score(Criterion.DRIFT, NAN, 1.0, applicable=False)) == 0.0
+
+
+def test_first_usable_motion_and_init_delay():
+    ref_t = np.arange(0.0, 20.0, 0.1)
+    speed = np.where(ref_t >= 5.05, 3.0, 0.0)
+    fixes = np.arange(0.0, 20.0, 2.0)  # 0, 2, 4, 6, ...
+    t_usable = C.first_usable_motion_s(ref_t, speed, fixes)
+    assert t_usable == pytest.approx(6.0)
+    assert math.isnan(C.first_usable_motion_s(ref_t, np.zeros_like(ref_t), fixes))  # never moves
+    assert math.isnan(C.first_usable_motion_s(ref_t, speed, np.array([])))  # no usable fix
+    track_t = np.arange(0.0, 60.0, 0.5)
+    assert C.init_delay_s(track_t, track_t >= 17.0, t_usable) == pytest.approx(11.0)
+    assert C.init_delay_s(track_t, track_t >= 1.0, t_usable) == 0.0  # initialised at standstill already
+    assert C.init_delay_s(track_t, np.zeros(len(track_t), bool), t_usable) == math.inf
+    assert math.isnan(C.init_delay_s(track_t, track_t >= 1.0, NAN))
+
+
+def test_coverage_from_counts_only_later_epochs():
+    t = np.arange(10.0)
+    err = np.array([NAN, NAN, NAN, 1, 1, 1, 1, NAN, 1, 1])
+    assert C.coverage_from(t, err, 5.0) == pytest.approx(4 / 5)
+    assert C.coverage_from(t, err, 0.0) == pytest.approx(6 / 10)
+    assert math.isnan(C.coverage_from(t, err, 10.5))
+
+
+def test_lateral_means_on_common_epochs_and_ratio():
+    fused = np.array([1.0, -1.0, NAN, 3.0, 0.5])
+    gnss = np.array([2.0, 2.0, 5.0, NAN, -1.0])
+    f, g = C.lateral_means_m(fused, gnss)  # epochs 0, 1, 4
+    assert (f, g) == (pytest.approx(2.5 / 3), pytest.approx(5.0 / 3))
+    assert C.lateral_ratio(f, g) == pytest.approx(0.5)
+    assert math.isnan(C.lateral_means_m(np.array([NAN]), np.array([1.0]))[0])
+    assert math.isnan(C.lateral_ratio(NAN, 1.0))
+    assert C.lateral_ratio(0.0, 0.0) == 0.0 and C.lateral_ratio(0.1, 0.0) == math.inf
+
+
+def test_recent_gnss_window_and_divergence():
+    t = np.array([5.0, 10.0, 25.0, 40.0, 40.5, 70.0, 100.0])
+    fixes = np.array([10.0, 60.0])
+    assert C.recent_gnss(t, fixes, 30.0).tolist() == [False, True, True, True, False, True, False]
+    assert not C.recent_gnss(t, np.array([]), 30.0).any()
+    assert C.divergence_limit_m(2.0) == 10.0
+    assert C.divergence_limit_m(5.0) == pytest.approx(15.0)
+    assert C.divergence_limit_m(NAN) == 10.0
+    err = np.array([1.0, 50.0, NAN, 7.0])
+    assert C.max_error_where(err, np.array([True, False, True, True])) == 7.0
+    assert math.isnan(C.max_error_where(err, np.array([False, False, True, False])))
+
+
+def test_drift_growth_and_entry_error():
+    t = np.arange(0.0, 10.0)
+    err = np.array([NAN, NAN, NAN, 1.0, 1.5, 2.0, 3.0, 0.5, 0.5, 0.5])
+    assert C.entry_error_m(t, err, 2.0) == 1.0  # first finite at or after the start
+    assert C.entry_error_m(t, err, 6.0) == 3.0
+    assert math.isnan(C.entry_error_m(t, err, 10.0))
+    assert C.drift_growth_pct(3.0, 1.0, 100.0) == pytest.approx(2.0)
+    assert C.drift_growth_pct(0.8, 1.0, 100.0) == 0.0  # better than on entry: no growth
+    assert C.drift_growth_pct(NAN, NAN, 100.0) == math.inf  # no position in the segment
+    assert math.isnan(C.drift_growth_pct(1.0, 0.5, 0.0))
+
+
+def test_gnss_return_times():
+    one_hz = np.r_[np.arange(0.0, 11.0), np.arange(20.0, 31.0)]
+    assert C.gnss_return_times_s(one_hz).tolist() == [20.0]
+    assert len(C.gnss_return_times_s(np.arange(0.0, 100.0, 2.0))) == 0  # 0.5 Hz: its own interval is no outage
+    half_hz = np.r_[np.arange(0.0, 20.0, 2.0), np.arange(26.0, 40.0, 2.0)]  # 8 s pause > 2.5 x 2 s
+    assert C.gnss_return_times_s(half_hz).tolist() == [26.0]
+    assert len(C.gnss_return_times_s(np.array([0.0, 10.0]))) == 0
+
+
+def test_recovery_ratio_window_floor_and_missing():
+    t = np.arange(0.0, 60.0, 0.5)
+    gnss = np.where(t < 20, NAN, 1.0)  # GNSS back at 20 s, 1 m error
+    fused = np.where(t < 35, 5.0, 1.5)  # still 5 m off until 35 s
+    assert C.recovery_ratio(t, fused, gnss, 20.0) == pytest.approx(5.0)  # window 30..40 s holds the 5 m
+    assert C.recovery_ratio(t, np.full(len(t), 1.5), gnss, 20.0) == pytest.approx(1.5)
+    rtk = np.where(t < 20, NAN, 0.01)  # centimetre RTK: judged against the 0.1 m floor
+    assert C.recovery_ratio(t, np.full(len(t), 0.15), rtk, 20.0) == pytest.approx(1.5)
+    assert C.recovery_ratio(t, np.where(t < 32, NAN, 1.0), gnss, 20.0) == math.inf  # no position in the window
+    assert math.isnan(C.recovery_ratio(t, fused, np.full(len(t), NAN), 20.0))  # GNSS gone again: nothing to judge
+
+
+# --------------------------------------------------------------------------- one hand-made run
+def _series(**changes) -> R.RunSeries:
+    """200 s along a straight road: still for 10 s, then 10 m/s; 1 Hz fixes with a 20 s outage at 100-120 s.
+
+    GNSS-only: 2 m lateral error; fused: 1 m lateral error, horizontal 1 m growing to 2.5 m through the outage.
+    """
+    t = np.round(np.arange(0.0, 200.0, 0.1), 6)
+    speed = np.where(t >= 10.05, 10.0, 0.0)
+    fix_t = np.r_[np.arange(0.0, 100.0), np.arange(120.0, 200.0)]
+    gnss = np.where((t > 99.5) & (t < 120.0), NAN, 2.0)
+    fused = np.where((t >= 100) & (t <= 120), 1.0 + 1.5 * (t - 100) / 20, 1.0)
+    drift = DriftStats(label="outage", t_start_s=100.0, t_end_s=120.0, length_m=200.0, max_error_m=2.5,
+                       end_error_m=2.5, drift_pct=1.25, coverage=1.0)
+    base = dict(t_s=t, ref_speed_mps=speed, fused_lat_m=np.full(len(t), 1.0), fused_h_m=fused, gnss_lat_m=gnss,
+                gnss_h_m=gnss, track_t_s=t, track_initialised=t >= 15.0, fix_t_s=fix_t, gnss_h_p95_m=2.0,
+                drift=(drift,), max_step_excess_m=0.05, within_3sigma=0.97)
+    base.update(changes)
+    return R.RunSeries(**base)
+
+
+def test_score_series_known_run():
+    scores, fig = R.score_series(_series(), lateral_ratio_max=0.7)
+    by = {s.criterion: s for s in scores}
+    assert [s.criterion for s in scores] == list(Criterion)
+    assert all(s.passed for s in scores), [s for s in scores if not s.passed]
+    assert by[Criterion.INIT].value == pytest.approx(4.0)  # first moving fix at 11 s, initialised at 15 s
+    assert by[Criterion.COVERAGE].value == 1.0
+    assert by[Criterion.LATERAL].value == pytest.approx(0.5)  # on the epochs GNSS covers: 1 m vs 2 m
+    assert by[Criterion.DIVERGENCE].value == pytest.approx(2.5) and by[Criterion.DIVERGENCE].limit == 10.0
+    assert by[Criterion.DRIFT].value == pytest.approx(0.75)  # (2.5 - 1.0) m over 200 m
+    assert by[Criterion.RECOVERY].value == pytest.approx(0.5)  # 1 m vs GNSS-only 2 m, 130-140 s
+    assert fig["n_gnss_returns"] == 1 and fig["gnss_lat_mean_m"] == pytest.approx(2.0)
+
+
+def test_score_series_catches_each_failure():
+    s = _series()
+    t = s.t_s
+    bad = s.fused_h_m.copy()
+    bad[(t > 150) & (t < 151)] = 50.0  # a divergence with GNSS present
+    bad[(t > 60) & (t < 70)] = NAN  # a dropout: coverage 1 - 99/1900
+    bad[(t >= 130) & (t <= 135)] = 9.0  # not back 10 s after the outage
+    scores, _ = R.score_series(_series(fused_h_m=bad, fused_lat_m=np.full(len(t), 1.8), track_initialised=t >= 50.0,
+                                       max_step_excess_m=1.2, within_3sigma=0.5), lateral_ratio_max=0.7)
+    by = {x.criterion: x for x in scores}
+    assert by[Criterion.COVERAGE].value == pytest.approx(1 - 99 / 1590) and not by[Criterion.COVERAGE].passed
+    assert by[Criterion.INIT].value == pytest.approx(39.0) and not by[Criterion.INIT].passed
+    assert by[Criterion.LATERAL].value == pytest.approx(0.9) and not by[Criterion.LATERAL].passed
+    assert by[Criterion.DIVERGENCE].value == 50.0 and not by[Criterion.DIVERGENCE].passed
+    assert by[Criterion.RECOVERY].value == pytest.approx(4.5) and not by[Criterion.RECOVERY].passed
+    assert not by[Criterion.STEPS].passed and not by[Criterion.SIGMA].passed
+    assert by[Criterion.DRIFT].passed  # the outage itself is unchanged
+
+
+def test_no_tunnel_and_no_outage_are_not_applicable():
+    t = np.round(np.arange(0.0, 200.0, 0.1), 6)
+    scores, _ = R.score_series(_series(fix_t_s=np.arange(0.0, 200.0), gnss_lat_m=np.full(len(t), 2.0),
+                                       gnss_h_m=np.full(len(t), 2.0), drift=()), lateral_ratio_max=1.0)
+    by = {x.criterion: x for x in scores}
+    assert not by[Criterion.DRIFT].applicable and not by[Criterion.RECOVERY].applicable
+    assert all(x.passed for x in scores)
+
+
+# --------------------------------------------------------------------------- aggregation, table, JSON, exit codes
+FAKE = (R.Cell("parking", "rtk-10hz", "can-50hz"), R.Cell("hills", "dgps-1hz", "can-5hz-noimu", (("gnss.rate_hz", 0.5),)))
+
+
+def _record(cell: R.Cell, seed: int, bad: frozenset = frozenset()) -> R.RunRecord:
+    good = {c: 1.0 for c in Criterion}
+    scores = tuple(score(c, (0.5 if c in bad else 1.0) if C.HIGHER_IS_BETTER.get(c, False) else (3.0 if c in bad else 0.1 * (seed + 1)),
+                         good[c] * (0.9 if C.HIGHER_IS_BETTER.get(c, False) else 1.0)) for c in Criterion)
+    return R.RunRecord(cell.name, seed, scores)
+
+
+def fake_runner_factory(failing: dict):
+    def runner(cell, seed, overrides):
+        return _record(cell, seed, failing.get((cell.name, seed), frozenset()))
+    return runner
+
+
+def test_cell_names_and_limits():
+    assert FAKE[1].name == "hills/dgps-1hz@0.5Hz/can-5hz-noimu"
+    assert FAKE[1].lateral_ratio_max == 0.7 and FAKE[0].lateral_ratio_max == 1.0
+    names = [c.name for c in R.MATRIX]
+    assert len(names) == len(set(names)) >= 20
+    assert R.select_cells(["hills/*"], FAKE) == (FAKE[1],)
+    with pytest.raises(R.CellSelectionError, match="no cell matches nope"):
+        R.select_cells(["nope"], FAKE)
+
+
+def test_worst_seed_and_cell_verdict():
+    runner = fake_runner_factory({(FAKE[0].name, 1): frozenset({Criterion.LATERAL})})
+    results = R.run_matrix(FAKE, (0, 1, 2), runner=runner)
+    assert [r.cell for r in results] == list(FAKE)
+    first, second = results
+    assert not first.passed and second.passed and not R.all_passed(results)
+    worst = dict((s.criterion, (seed, s)) for seed, s in first.worst)
+    assert worst[Criterion.LATERAL][0] == 1 and not worst[Criterion.LATERAL][1].passed
+    assert worst[Criterion.STEPS][0] == 2  # 0.3 is the largest of 0.1, 0.2, 0.3
+    table = format_table(results, wall_s=12.0)
+    assert "parking/rtk-10hz/can-50hz" in table and "3.00 FAIL" in table
+    assert "1/2 cells PASS (6 runs, 12 s)" in table and "lateral 1" in table and "-> FAIL" in table
+    doc = json.loads(json.dumps(to_json(results)))
+    assert doc["passed"] is False and doc["n_cells_passed"] == 1
+    assert doc["cells"][0]["runs"][1]["passed"] is False
+
+
+def test_error_record_fails_every_criterion():
+    rec = R.RunRecord("x", 0, R.failed_scores("RuntimeError: boom"), error="RuntimeError: boom")
+    assert not rec.passed and len(rec.scores) == len(Criterion)
+    res = R.collect((R.Cell("x"),), [])  # no runs at all is no pass
+    assert not res[0].passed
+
+
+@pytest.fixture
+def fake_matrix(monkeypatch):
+    failing: dict = {}
+    monkeypatch.setattr(R, "MATRIX", FAKE)
+    monkeypatch.setattr(R, "run_one", fake_runner_factory(failing))
+    return failing
+
+
+def _cli(*args):
+    from rtkdr.cli.main import app
+
+    return CliRunner().invoke(app, ["bench", "robustness", *args])
+
+
+def test_cli_exit_codes_and_json(fake_matrix, tmp_path):
+    ok = _cli("--seed", "0", "--json", str(tmp_path / "r.json"))
+    assert ok.exit_code == 0, ok.output
+    assert "2/2 cells PASS" in ok.output
+    doc = json.loads((tmp_path / "r.json").read_text())
+    assert doc["passed"] is True and [c["cell"] for c in doc["cells"]] == [c.name for c in FAKE]
+    fake_matrix[(FAKE[1].name, 0)] = frozenset({Criterion.SIGMA})
+    bad = _cli("--seed", "0", "--cell", "hills/*")
+    assert bad.exit_code == 1 and "0/1 cells PASS" in bad.output and "50.0 FAIL" in bad.output
+    assert _cli("--cell", "no-such-cell").exit_code == 2
+    listed = _cli("--list")
+    assert listed.exit_code == 0 and listed.output.split() == [c.name for c in FAKE]
+
+
+def test_cli_accuracy_exits_1_on_a_fail(monkeypatch):
+    from rtkdr.bench import accuracy as A
+    from rtkdr.cli.main import app
+
+    def suite(passed):
+        return [A.ScenarioSummary("parking", 1, {}, {}, {}, [A.Check("x", 1.0, "<= 2", True), A.Check("y", 3.0, "<= 2", passed)])]
+
+    monkeypatch.setattr(A, "format_table", lambda s: "table")
+    for passed, code in ((True, 0), (False, 1)):
+        monkeypatch.setattr(A, "run_suite", lambda *a, passed=passed, **k: suite(passed))
+        res = CliRunner().invoke(app, ["bench", "accuracy", "--scenario", "parking", "--seed", "0"])
+        assert res.exit_code == code, res.output
+    assert not A.all_passed([]) and A.all_passed(suite(True)) and not A.all_passed(suite(False))
+
+
+def test_script_rejects_an_unknown_cell():
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "robustness.py"), "--cell", "no-such-cell"],
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and "no cell matches no-such-cell" in res.stderr
+
+
+# --------------------------------------------------------------------------- one real cell, end to end
+REAL = R.Cell("parking", "dgps-1hz", "can-5hz-noimu")
+
+
+def test_real_cell_complete_finite_and_same_in_two_processes():
+    results = R.run_matrix((REAL,), (0, 1), jobs=2)
+    runs = results[0].runs
+    assert [r.seed for r in runs] == [0, 1]
+    for rec in runs:
+        assert rec.error == "", rec.error
+        assert [s.criterion for s in rec.scores] == list(Criterion)
+        for s in rec.scores:
+            assert isinstance(s, Score) and math.isfinite(s.limit)
+            if s.applicable:
+                assert not math.isnan(s.value), s
+        assert all(math.isfinite(v) for v in (rec.fused_lat_mean_m, rec.gnss_lat_mean_m, rec.fused_h_max_m, rec.gnss_h_p95_m))
+        assert rec.gnss_lat_mean_m > 0.3  # a metre-level receiver really was simulated
+    in_process = R.run_one(REAL, 0)
+    assert repr(in_process.scores) == repr(runs[0].scores)  # deterministic whichever process ran it (repr: nan == nan)
