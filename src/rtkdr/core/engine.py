@@ -81,6 +81,7 @@ MAX_DRIFT_BASES = 512  # bounds the drift baseline buffer whatever the GNSS rate
 PERIODS_FOR_TIMEOUT = 2.5  # a stream is stale after this many of its own periods (or its configured time-out, if longer)
 PERIODS_FOR_JUMP = 4.0  # a fixed-rate stream silent this many periods (or monitor.time_jump_s) has a gap
 LIMITS_REFRESH_GAPS = 16  # a stream's period-derived limits are refreshed every this many samples
+CLOCK_PAIR_STD_S = 0.05  # 1-sigma of one clock-offset regression estimate, before its pairs' overlap is counted
 EKF_FIX_CLASS = {4: "fixed", 5: "float"}  # others: "other" (single, DGNSS, ...)
 WARM_START_STEPS = 4  # a carried-over calibration restarts with this many minimum steps
 STREAMS = ("gnss", "speed sample", "yaw rate", "imu")  # stream names in rejection reasons and time guards
@@ -690,21 +691,44 @@ class Engine:
             odo = self._history.at(t_fix)
             if odo is None or g.fix not in self._pos_fixes:
                 continue
-            while bases and t_fix - bases[0][0] > 2.0 * cfg.clock_window_s:
+            while bases and g.t_s - bases[0][0] > 2.0 * cfg.clock_window_s:
                 bases.popleft()
             base = None
             for item in bases:
-                if t_fix - item[0] >= cfg.clock_window_s:
+                if g.t_s - item[0] >= cfg.clock_window_s:
                     base = item
-            bases.append((t_fix, g.east_m, g.north_m, odo))
+            bases.append((g.t_s, g.east_m, g.north_m, odo))
             if base is None:
                 continue
-            dt = t_fix - base[0]
-            b = base[3]
+            # both ends of the chord at the latency in use now (it may have changed since the base was stored)
+            b = self._history.at(base[0] - lat)
+            if b is None:
+                continue
+            dt = g.t_s - base[0]
             v_wheel = math.hypot(odo.east_m - b.east_m, odo.north_m - b.north_m) / dt
             v_gnss = math.hypot(g.east_m - base[1], g.north_m - base[2]) / dt
             if v_wheel >= cfg.alt_min_speed_mps and abs(v_wheel - v_gnss) <= cfg.clock_max_residual_mps:
-                self._clockmon.add(0.5 * (t_fix + base[0]), v_wheel, v_gnss, self._lim)
+                self._clockmon.add(0.5 * (g.t_s + base[0]) - lat, v_wheel, v_gnss, self._lim)
+                self._ekf_latency_update()
+
+    def _ekf_latency_update(self) -> None:
+        """The clock-offset regression (speeds while accelerating) as a measurement of the filter's latency state.
+
+        Issue 11: positions alone cannot tell a late clock from a position offset at a steady speed; the speed
+        comparison can. The regression remembers ~clock_tau_s of pairs, so each of its (overlapping) estimates
+        is given the variance of one pair in that many; its pairs are re-expressed after each change
+        (``ClockOffsetMonitor.shift``), so it always reports the residual.
+        """
+        P, resid = self._P, self._clockmon.offset_s
+        if P is None or not self.params.latency.enabled or not math.isfinite(resid):
+            return
+        cfg = self._lim.cfg
+        r = (CLOCK_PAIR_STD_S ** 2) * cfg.clock_tau_s / cfg.clock_window_s
+        h = [0.0] * ekf.N_STATES
+        h[ekf.LATENCY] = 1.0
+        dx = [0.0] * ekf.N_STATES
+        ekf.scalar_update(P, h, r, resid, dx)
+        self._inject(dx)
 
     def _fault_flags(self, t: float) -> str:
         """StepOutput.faults: the event flags still held plus the conditions that last."""
@@ -1257,8 +1281,9 @@ class Engine:
         de, dn = self._odo_since(ep.odo, self._yaw)
         innov_e = ep.east_m - (self._e + self._corr_e - de)
         innov_n = ep.north_m - (self._n + self._corr_n - dn)
-        c, s = math.cos(self._yaw), math.sin(self._yaw)
-        he, hn = ekf.position_h(dn, -de, self._speed * c, self._speed * s)
+        # the latency column stays 0: at a steady speed a late clock and a position offset look the same in
+        # positions, and letting them trade makes the clock regression below chase its own tail
+        he, hn = ekf.position_h(dn, -de, 0.0, 0.0)
         d2 = ekf.mahalanobis2(P, he, hn, r, innov_e, innov_n)
         self._nis = d2
         if self._refused_since == math.inf:
@@ -1297,10 +1322,13 @@ class Engine:
         self._corr_e += dx[ekf.E]
         self._corr_n += dx[ekf.N]
         self._yaw += dx[ekf.YAW]
+        latency_before = self._latency.value
         for ctrl, d in ((self._drift, dx[ekf.OFFSET]), (self._scale, dx[ekf.SCALE]), (self._latency, dx[ekf.LATENCY])):
             lo, hi = ctrl.center - ctrl.limit, ctrl.center + ctrl.limit
             v = ctrl.value + d
             ctrl.value = lo if v < lo else hi if v > hi else v
+        if self._latency.value != latency_before:  # the clock regression reports the residual of what is in use
+            self._clockmon.shift(self._latency.value - latency_before)
 
     def _reanchor(self, innov_e: float, innov_n: float) -> None:
         """GNSS self-consistent but far from DR for reanchor_s: the position covariance opens by the innovation,

@@ -350,6 +350,14 @@ class ClockOffsetMonitor:
                 self.offset_s = (self.s_vv * self.s_ay - self.s_va * self.s_vy) / det
         self.last_v, self.last_t = v_wheel_mps, t_mid_s
 
+    def shift(self, delta_s: float) -> None:
+        """The latency in use grew by delta_s: re-express the stored pairs against it, so offset_s stays the
+        residual (y = v_wheel - v_gnss loses a x delta_s; the regression's solution drops by exactly delta_s)."""
+        self.s_ay -= delta_s * self.s_aa
+        self.s_vy -= delta_s * self.s_va
+        if math.isfinite(self.offset_s):
+            self.offset_s -= delta_s
+
 
 class EventFlags:
     """Flags raised by single events (a spike, a dropped sample): shown for flag_hold_s after the last one."""
