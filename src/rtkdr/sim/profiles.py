@@ -86,13 +86,13 @@ GNSS_PROFILES: dict[str, GnssProfile] = {
             "dgps-1hz",
             "Receiver without RTK corrections (SBAS/DGPS, e.g. a u-blox M8/M9 or a phone-grade chip), logging NMEA GGA + GST "
             "at 1 Hz: fix 2 in open sky, single in canyons; errors 1-6 m, biased sideways for tens of seconds "
-            "(Gauss-Markov across the road, tau 40 s) plus 2-6 m reflections in canyons; GST std 2-6 m, too small in canyons.",
+            "(Gauss-Markov across the road, tau 40 s) plus 2-6 m reflections in canyons; GST std 2-6 m, fair in open sky and too small in canyons.",
             (
                 ("gnss.rate_hz", 1.0), ("gnss.solution", "dgps"),
                 ("gnss.dgps_std_m", 0.9), ("gnss.dgps_tau_s", 60.0), ("gnss.single_std_m", 1.8), ("gnss.single_tau_s", 45.0),
                 ("gnss.urban_error_factor", 1.8),
                 ("gnss.side_bias_open_m", 1.2), ("gnss.side_bias_urban_m", 3.0), ("gnss.side_bias_tau_s", 40.0),
-                ("gnss.report_std_factor", 2.2), ("gnss.urban_report_std_factor", 1.3), ("gnss.report_jitter", 0.25),
+                ("gnss.report_std_factor", 2.2), ("gnss.report_jitter", 0.25),
                 # code-phase reflections: a few metres, not the RTK presets' 8-16 m wrong-integer jumps
                 ("gnss.multipath_rate_per_min", 3.0), ("gnss.multipath_min_s", 8.0), ("gnss.multipath_max_s", 25.0),
                 ("gnss.multipath_peak_min_m", 2.0), ("gnss.multipath_peak_max_m", 6.0), ("gnss.multipath_fooled_prob", 0.7),
