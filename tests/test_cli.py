@@ -21,7 +21,7 @@ def test_run_then_eval(tmp_path, comma_drive_path):
     png = tmp_path / "lat.png"
     res = runner.invoke(app, ["eval", str(track), str(comma_drive_path), "--json", str(out_json), "--plot", str(png)])
     assert res.exit_code == 0, res.output
-    assert "RTK only" in res.output and "RTK+DR" in res.output and "lateral RMS" in res.output
+    assert "GNSS only (single point)" in res.output and "RTK+DR" in res.output and "lateral RMS" in res.output
     m = json.loads(out_json.read_text())
     assert 0.1 < m["fused"]["lateral"]["rms_m"] < 0.45
     assert png.read_bytes()[:4] == b"\x89PNG"

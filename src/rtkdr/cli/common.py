@@ -14,12 +14,13 @@ from rich.table import Table as RichTable
 
 from rtkdr.core.config import ConfigError, Params, parse_override
 from rtkdr.io.errors import DriveFormatError, ReadReport
+from rtkdr.io.outputs import OutputPathError
 from rtkdr.io.projection import ProjectionError
 
 console = Console()
 err_console = Console(stderr=True)
 
-USER_ERRORS: tuple[type[Exception], ...] = (DriveFormatError, ConfigError, ProjectionError, FileNotFoundError)
+USER_ERRORS: tuple[type[Exception], ...] = (DriveFormatError, ConfigError, ProjectionError, FileNotFoundError, OutputPathError)
 
 ParamsOption = typer.Option(None, "--params", "-p", help="TOML parameter file (see `rtkdr params --toml`)")
 SetOption = typer.Option(None, "--set", "-s", help="override one parameter: key=value, e.g. validation.max_error_m=0.8")

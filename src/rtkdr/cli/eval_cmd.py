@@ -1,4 +1,4 @@
-"""``rtkdr eval track.csv DRIVE``: errors against the reference, RTK-only beside RTK+DR."""
+"""``rtkdr eval track.csv DRIVE``: errors against the reference, the GNSS-only baseline beside RTK+DR on the same epochs."""
 
 from __future__ import annotations
 
@@ -8,16 +8,21 @@ import typer
 from rich.markup import escape
 from rich.table import Table as RichTable
 
-from rtkdr.cli.common import console, user_errors
+from rtkdr.cli.common import console, err_console, user_errors
 
 
 def print_evaluation(ev) -> None:
-    from rtkdr.eval.report import metric_rows
+    from rtkdr.eval.report import header, metric_rows, table_caption
 
-    table = RichTable(title=f"{ev.drive}: {ev.fused.n_reference} reference epochs", title_justify="left")
-    table.add_column("metric")
-    table.add_column("RTK only", justify="right")
-    table.add_column("RTK+DR", justify="right")
+    for note in ev.notes:
+        style = "yellow" if "do not overlap" in note or "unfaulted" in note or "empty" in note else "dim"
+        (err_console if style == "yellow" else console).print(f"[{style}]{'warning' if style == 'yellow' else 'note'}:[/] {escape(note)}", soft_wrap=True)
+    table = RichTable(title=f"{escape(ev.drive)}: {ev.fused.n_reference} reference epochs", title_justify="left",
+                      caption=escape(table_caption(ev)), caption_justify="left")
+    names = header(ev)
+    table.add_column(escape(names[0]))
+    table.add_column(escape(names[1]), justify="right")
+    table.add_column(escape(names[2]), justify="right")
     for row in metric_rows(ev):
         table.add_row(*(escape(c) for c in row))
     console.print(table)
@@ -31,20 +36,30 @@ def register(app: typer.Typer) -> None:
         drive: Path = typer.Argument(..., help="drive folder with reference.csv"),
         json_out: Path = typer.Option(None, "--json", help="write the metrics as JSON"),
         plot: Path = typer.Option(None, "--plot", help="write a PNG of lateral error against distance"),
+        unfaulted_baseline: bool = typer.Option(
+            False, "--unfaulted-baseline",
+            help="for a track run with --fault: compare with the drive's GNSS as recorded (default: the baseline gets the same faults)",
+        ),
     ) -> None:
-        """Evaluate a track: lateral/longitudinal/horizontal errors, coverage, per segment, drift."""
+        """Evaluate a track: lateral/longitudinal/horizontal errors, coverage, per segment, drift, steps and gaps."""
         from rtkdr.eval import evaluate_drive, rtk_only_track
+        from rtkdr.eval.drive_eval import faulted_baseline_drive
         from rtkdr.eval.report import plot_lateral, write_json
         from rtkdr.io.drive import load_drive
+        from rtkdr.io.outputs import output_file
         from rtkdr.io.track import read_track_csv
 
+        for path, what in ((json_out, "metrics JSON"), (plot, "plot PNG")):
+            if path is not None:
+                output_file(path, what)  # before the work: the table is not printed and then lost
         d = load_drive(drive)
         t = read_track_csv(track)
-        ev = evaluate_drive(t, d)
+        ev = evaluate_drive(t, d, apply_track_faults=not unfaulted_baseline)
         print_evaluation(ev)
         if json_out:
             write_json(ev, json_out)
-            console.print(f"[green]wrote[/] {json_out}")
+            console.print(f"[green]wrote[/] {json_out}", soft_wrap=True)
         if plot:
-            plot_lateral(t, d, rtk_only_track(d), plot)
-            console.print(f"[green]wrote[/] {plot}")
+            scored = faulted_baseline_drive(d, ev.baseline_faults) if ev.baseline_faults else d
+            plot_lateral(t, scored, rtk_only_track(scored), plot, baseline_label=ev.baseline_name)
+            console.print(f"[green]wrote[/] {plot}", soft_wrap=True)

@@ -1,34 +1,55 @@
-"""``rtkdr run DRIVE -o track.csv``: the fused track of a drive."""
+"""``rtkdr run DRIVE -o track.csv``: the fused track of a drive, and a summary of what it rests on."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 
 from rtkdr.cli.common import ParamsOption, SetOption, console, load_params, print_reports, progress_bar, user_errors
+
+
+def print_run_summary(result, drive) -> None:
+    """Mode shares, the dr-while-GNSS warning and the wheel-speed plausibility check (issue 11 point 7)."""
+    from rtkdr.eval.plausibility import drive_speed_check
+    from rtkdr.replay.summary import mode_shares
+
+    shares = mode_shares(result.track)
+    console.print(shares.line(), soft_wrap=True)
+    if shares.warning:
+        console.print(f"[yellow]warning:[/] {escape(shares.warning)}", soft_wrap=True)
+    check = drive_speed_check(drive, result.track)
+    if check.message:
+        console.print(f"[yellow]warning:[/] {check.name}: {escape(check.message)}", soft_wrap=True)
+    elif math.isfinite(check.factor):
+        console.print(f"{check.name}: factor {check.factor:.3f} over {check.n_chords} chords (plausible)", soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:
     @app.command()
     @user_errors
     def run(
-        drive: Path = typer.Argument(..., help="drive folder (DRIVE_FORMAT.md)"),
+        drive: Path = typer.Argument(..., help="drive folder (docs/drive_format.md)"),
         output: Path = typer.Option(Path("track.csv"), "--output", "-o", help="fused track CSV to write"),
         params: Path = ParamsOption,
         set_: list[str] = SetOption,
         calib: Path = typer.Option(None, "--calib", help="start from a calibration saved by a previous run"),
         save_calib: Path = typer.Option(None, "--save-calib", help="write the calibration learned on this drive"),
-        faults: list[str] = typer.Option([], "--fault", help="inject a fault first: NAME[@t0:t1][,key=value] (docs/faults.md)"),
+        faults: list[str] = typer.Option([], "--fault", help="inject a fault first: NAME\\[@t0:t1]\\[,key=value] (docs/faults.md)"),
     ) -> None:
         """Run the RTK-DR estimator over a drive and write the fused track (with diagnostics)."""
+        from rtkdr.io.calib import load_calibration, save_calibration
         from rtkdr.io.drive import load_drive
+        from rtkdr.io.outputs import output_file
         from rtkdr.io.track import write_track_csv
         from rtkdr.replay import params_for_drive, run_drive
 
-        from rtkdr.io.calib import load_calibration, save_calibration
-
+        output_file(output, "track CSV")  # before any work: a directory or a file in the way is one clear line
+        if save_calib is not None:
+            output_file(save_calib, "calibration file")
         base, overrides = load_params(params, set_)
         start = load_calibration(calib) if calib is not None else None
         d = load_drive(drive)
@@ -44,16 +65,18 @@ def register(app: typer.Typer) -> None:
         with progress_bar() as bar:
             task = bar.add_task(f"running {d.name}", total=1.0)
             result = run_drive(d, p, calibration=start, progress=lambda f: bar.update(task, completed=f))
-        write_track_csv(result.track, output)
+        track = dataclasses.replace(result.track, injected_faults=tuple(faults)) if faults else result.track
+        write_track_csv(track, output)
         rate = result.n_samples / result.wall_s if result.wall_s > 0 else float("inf")
-        console.print(f"[green]wrote[/] {output}: {len(result.track)} rows from {result.n_samples} samples in {result.wall_s:.2f} s ({rate:,.0f} samples/s)")
+        console.print(f"[green]wrote[/] {output}: {len(result.track)} rows from {result.n_samples} samples in {result.wall_s:.2f} s ({rate:,.0f} samples/s)", soft_wrap=True)
         for note in result.notes:
-            console.print(f"[yellow]note:[/] {note}")
+            console.print(f"[yellow]note:[/] {escape(note)}", soft_wrap=True)
+        print_run_summary(result, d)
         cal = result.calibration_end
         console.print(
             f"calibration: yaw-rate offset {math.degrees(cal.yaw_offset_rps):+.3f} deg/s, "
             f"mount pitch {math.degrees(cal.mount_pitch_rad):+.2f} deg, wheel scale {cal.wheel_scale:.4f}, "
-            f"GNSS latency {cal.gnss_latency_s:+.3f} s" + (f" (started from {calib})" if calib else "")
+            f"GNSS latency {cal.gnss_latency_s:+.3f} s" + (f" (started from {calib})" if calib else ""), soft_wrap=True,
         )
         if save_calib is not None:
             save_calibration(cal, save_calib, vehicle=str(d.config.get("vehicle", {}).get("model", "")), drive=d.name)

@@ -5,12 +5,13 @@ from rtkdr.eval.metrics import (
     ErrorSeries,
     ErrorStats,
     Evaluation,
+    GapStats,
     SegmentMetrics,
     TrackMetrics,
     error_series,
     evaluate_track,
 )
-from rtkdr.eval.drive_eval import EvalError, evaluate_drive, evaluation_plane, rtk_only_track
+from rtkdr.eval.drive_eval import EvalError, baseline_name, evaluate_drive, evaluation_plane, rtk_only_track, time_overlap_note
 
 __all__ = [
     "DriftStats",
@@ -25,4 +26,7 @@ __all__ = [
     "evaluate_track",
     "evaluation_plane",
     "rtk_only_track",
+    "baseline_name",
+    "time_overlap_note",
+    "GapStats",
 ]

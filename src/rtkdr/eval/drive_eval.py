@@ -1,18 +1,35 @@
-"""Evaluate a track on a drive: the fused track beside the RTK-only baseline."""
+"""Evaluate a track on a drive: the fused track beside the GNSS-only baseline, on the same epochs."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 from rtkdr.core.types import Fix
-from rtkdr.eval.metrics import Evaluation, evaluate_track
+from rtkdr.eval.metrics import Evaluation, error_series, evaluate_track
 from rtkdr.io.drive import Drive
 from rtkdr.io.projection import Plane
 from rtkdr.io.track import Track
 
+RTK_FIXES = (Fix.RTK_FIXED, Fix.RTK_FLOAT)
+FUSED_NAME = "RTK+DR"
+
 
 class EvalError(ValueError):
     pass
+
+
+def baseline_name(drive: Drive) -> str:
+    """What the drive's own fixes are: "RTK only" only when it has RTK fixed/float fixes.
+
+    Otherwise "GNSS only (single point)", "GNSS only (DGNSS)" or "GNSS only (single point + DGNSS)".
+    """
+    fixes = {g.fix for g in drive.gnss if g.fix != Fix.NONE}
+    if fixes & set(RTK_FIXES):
+        return "RTK only"
+    kinds = [label for code, label in ((Fix.SINGLE, "single point"), (Fix.DGNSS, "DGNSS")) if code in fixes]
+    return f"GNSS only ({' + '.join(kinds)})" if kinds else "GNSS only"
 
 
 def rtk_only_track(drive: Drive) -> Track:
@@ -32,13 +49,78 @@ def evaluation_plane(drive: Drive) -> Plane:
     return Plane.for_drive("tm", np.asarray(ref.lat_deg), np.asarray(ref.lon_deg))
 
 
-def evaluate_drive(track: Track, drive: Drive) -> Evaluation:
-    """Metrics of ``track`` and of the RTK-only baseline against the drive's reference."""
+def time_overlap_note(track: Track, drive: Drive) -> str | None:
+    """A warning when the track's time span and the drive's do not overlap (a track from another drive), else None."""
+    t = np.asarray(track.t_s, float)
+    t = t[np.isfinite(t)]
+    if len(t) == 0:
+        return "the track has no rows"
+    ref = drive.reference
+    spans = [drive.t_range_s] if any((drive.gnss, drive.wheels, drive.yaw_rate, drive.imu)) else []
+    if ref is not None and len(ref.t_s):
+        spans.append((float(ref.t_s[0]), float(ref.t_s[-1])))
+    if not spans:
+        return None
+    d0, d1 = min(a for a, _ in spans), max(b for _, b in spans)
+    if t.max() < d0 or t.min() > d1:
+        return (f"the track ({t.min():.3f} .. {t.max():.3f} s) and the drive {drive.name} ({d0:.3f} .. {d1:.3f} s) "
+                "do not overlap in time: is the track from another drive?")
+    return None
+
+
+def faulted_baseline_drive(drive: Drive, faults: tuple[str, ...]) -> Drive:
+    """The drive with the same --fault specs the track was run with (same seed: the same faulted fixes)."""
+    from rtkdr.faults import apply_faults, parse_fault
+
+    t0, t1 = drive.t_range_s
+    try:
+        return apply_faults(drive, [parse_fault(f, t1 - t0) for f in faults])
+    except ValueError as exc:
+        raise EvalError(f"the track was run with --fault {' '.join(faults)}, which cannot be applied to {drive.name}: {exc}") from exc
+
+
+def evaluate_drive(track: Track, drive: Drive, apply_track_faults: bool = True) -> Evaluation:
+    """Metrics of ``track`` and of the GNSS-only baseline against the drive's reference.
+
+    When the track records the --fault specs it was run with
+    (``track.injected_faults``) and ``apply_track_faults``, the baseline is the
+    drive's GNSS with the same faults, and the fault segments are scored too.
+    """
+    from rtkdr.replay import params_for_drive
+
+    notes: list[str] = []
+    overlap = time_overlap_note(track, drive)
+    if overlap:
+        notes.append(overlap)
+    faults: tuple[str, ...] = ()
+    if track.injected_faults:
+        if apply_track_faults:
+            drive = faulted_baseline_drive(drive, track.injected_faults)
+            faults = track.injected_faults
+            notes.append(f"baseline scored with the track's faults: {', '.join(faults)}")
+        else:
+            notes.append(f"the track was run with --fault {', '.join(track.injected_faults)}; the baseline is the unfaulted GNSS")
     plane = evaluation_plane(drive)
     ref = drive.reference
     assert ref is not None
+    params = params_for_drive(drive)
+    baseline = rtk_only_track(drive)
+    name = baseline_name(drive)
+    fused_gap, base_gap = params.vehicle.max_gap_s, params.gnss.max_epoch_gap_s
+    common = np.isfinite(error_series(track, ref, plane).horizontal_m) & np.isfinite(error_series(baseline, ref, plane).horizontal_m)
+    if not common.any():
+        notes.append("no reference epoch where both the track and the baseline have a position: the same-epoch comparison is empty")
     return Evaluation(
         drive=drive.name,
-        fused=evaluate_track("RTK+DR", track, ref, drive.segments, plane),
-        rtk_only=evaluate_track("RTK only", rtk_only_track(drive), ref, drive.segments, plane),
+        fused=evaluate_track(FUSED_NAME, track, ref, drive.segments, plane, fused_gap),
+        rtk_only=evaluate_track(name, baseline, ref, drive.segments, plane, base_gap),
+        fused_common=evaluate_track(FUSED_NAME, track, ref, drive.segments, plane, fused_gap, epochs=common),
+        baseline_common=evaluate_track(name, baseline, ref, drive.segments, plane, base_gap, epochs=common),
+        n_common=int(common.sum()),
+        baseline_faults=faults,
+        notes=tuple(notes),
     )
+
+
+def common_share(ev: Evaluation) -> float:
+    return ev.n_common / ev.fused.n_reference if ev.fused.n_reference else math.nan

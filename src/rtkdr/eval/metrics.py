@@ -19,7 +19,7 @@ from rtkdr.io.projection import Plane
 from rtkdr.io.track import Track
 
 MAX_GAP_S = 1.0  # track samples further apart than this are not interpolated across
-DRIFT_LABELS = ("tunnel", "outage")
+DRIFT_LABELS = ("tunnel", "outage", "fault:gnss-off")  # segments without GNSS: error growth vs distance
 SIGMA_FACTORS = (1.0, 3.0)
 PERCENTILES = (68.0, 95.0)
 
@@ -60,12 +60,24 @@ class DriftStats:
 
 
 @dataclass(frozen=True)
+class GapStats:
+    """Times without a position between consecutive track positions longer than the stream's gap limit."""
+
+    gap_limit_s: float
+    n_gaps: int
+    max_gap_s: float  # longest gap [s] (nan: none)
+    max_gap_driven_m: float  # distance the reference drove during the longest gap (nan: no reference)
+    total_gap_s: float
+
+
+@dataclass(frozen=True)
 class SegmentMetrics:
     label: str
     n_epochs: int
     coverage: float
     lateral: ErrorStats
     horizontal: ErrorStats
+    length_m: float = math.nan  # reference distance driven in the label's segments
 
 
 @dataclass(frozen=True)
@@ -80,19 +92,37 @@ class TrackMetrics:
     horizontal: ErrorStats
     within_1sigma: float  # share of covered epochs with horizontal error <= 1 x h_std_m (nan: no std)
     within_3sigma: float
-    max_step_m: float  # largest jump between consecutive track positions
-    max_step_excess_m: float  # largest jump minus the distance the reference drove in that time
+    max_step_m: float  # largest jump between consecutive track positions no further apart than the gap limit
+    max_step_excess_m: float  # largest such jump minus the distance the reference drove in that time
     segments: dict[str, SegmentMetrics] = field(default_factory=dict)
     drift: list[DriftStats] = field(default_factory=list)
+    gaps: "GapStats | None" = None  # consecutive positions further apart in time than the gap limit
+    epochs: str = "own"  # "own": every epoch the track covers; "common": only where every compared track has a position
 
 
 @dataclass(frozen=True)
 class Evaluation:
-    """The fused track beside the RTK-only baseline (the drive's own fixes)."""
+    """The fused track beside the GNSS-only baseline (the drive's own fixes).
+
+    ``fused`` / ``rtk_only`` are scored on every epoch each covers;
+    ``fused_common`` / ``baseline_common`` only on the epochs where both have a
+    position (``n_common``), which is the fair comparison the tables show.
+    ``rtk_only.name`` says what the baseline is ("RTK only" or "GNSS only
+    (single point)"); ``baseline_faults`` the --fault specs applied to it.
+    """
 
     drive: str
     fused: TrackMetrics
     rtk_only: TrackMetrics
+    fused_common: TrackMetrics | None = None
+    baseline_common: TrackMetrics | None = None
+    n_common: int = 0
+    baseline_faults: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
+
+    @property
+    def baseline_name(self) -> str:
+        return self.rtk_only.name
 
 
 @dataclass(frozen=True)
@@ -160,24 +190,62 @@ def _within(err: np.ndarray, std: np.ndarray, k: float) -> float:
     return float(np.mean(err[ok] <= k * std[ok])) if ok.any() else math.nan
 
 
-def _steps(track: Track, plane: Plane, reference: Reference | None) -> tuple[float, float]:
+def _steps(track: Track, plane: Plane, reference: Reference | None, gap_limit_s: float) -> tuple[float, float, GapStats]:
+    """Largest step and step-minus-driven [m] between consecutive positions at most ``gap_limit_s`` apart, and the gaps.
+
+    Consecutive means consecutive rows that have a position; rows without one
+    are skipped, so a dropout shows as a gap, not as a step.
+    """
     e, n = plane.to_grid(track.lat_deg, track.lon_deg)
     ok = np.isfinite(e) & np.isfinite(n)
-    pair = ok[1:] & ok[:-1]
+    e, n, t = e[ok], n[ok], np.asarray(track.t_s, float)[ok]
+    have_ref = reference is not None and len(reference.t_s) >= 2
+    rdist = reference_grid(reference, plane)[3] if have_ref else None
+
+    def driven(t0, t1):
+        if rdist is None:
+            return np.full(len(t0), math.nan)
+        return np.abs(np.interp(t1, reference.t_s, rdist) - np.interp(t0, reference.t_s, rdist))
+
+    dt = np.diff(t)
+    is_gap = dt > gap_limit_s
+    gd = dt[is_gap]
+    if len(gd):
+        k = int(np.argmax(gd))
+        t0g, t1g = t[:-1][is_gap], t[1:][is_gap]
+        gaps = GapStats(gap_limit_s, int(len(gd)), float(gd[k]), float(driven(t0g[k:k + 1], t1g[k:k + 1])[0]), float(gd.sum()))
+    else:
+        gaps = GapStats(gap_limit_s, 0, math.nan, math.nan, 0.0)
+    pair = ~is_gap
     if not pair.any():
-        return math.nan, math.nan
+        return math.nan, math.nan, gaps
     step = np.hypot(np.diff(e), np.diff(n))[pair]
-    if reference is None or len(reference.t_s) < 2:
-        return float(step.max()), math.nan
-    re, rn, _, rdist = reference_grid(reference, plane)
-    t0, t1 = track.t_s[:-1][pair], track.t_s[1:][pair]
-    driven = np.abs(np.interp(t1, reference.t_s, rdist) - np.interp(t0, reference.t_s, rdist))
-    return float(step.max()), float((step - driven).max())
+    excess = step - driven(t[:-1][pair], t[1:][pair])
+    return float(step.max()), (float(np.nanmax(excess)) if np.isfinite(excess).any() else math.nan), gaps
 
 
-def evaluate_track(name: str, track: Track, reference: Reference, segments: list[Segment], plane: Plane) -> TrackMetrics:
+def evaluate_track(
+    name: str,
+    track: Track,
+    reference: Reference,
+    segments: list[Segment],
+    plane: Plane,
+    gap_limit_s: float = MAX_GAP_S,
+    epochs: np.ndarray | None = None,
+) -> TrackMetrics:
+    """Metrics of ``track`` at the reference epochs.
+
+    gap_limit_s: the track's stream gap limit [s]: positions further apart are a gap, not a step.
+    epochs: boolean mask of shape (n_reference,): error statistics only on these
+    epochs (e.g. where every compared track has a position); coverage, gaps,
+    steps and drift stay the track's own.
+    """
     s = error_series(track, reference, plane)
     covered = np.isfinite(s.horizontal_m)
+    own = s
+    if epochs is not None:
+        keep = np.asarray(epochs, bool)
+        s = ErrorSeries(s.t_s, s.distance_m, *(np.where(keep, a, math.nan) for a in (s.lateral_m, s.longitudinal_m, s.horizontal_m, s.h_std_m)))
     seg_metrics: dict[str, SegmentMetrics] = {}
     for label in sorted({seg.label for seg in segments}):
         mask = np.zeros(len(s.t_s), bool)
@@ -185,8 +253,13 @@ def evaluate_track(name: str, track: Track, reference: Reference, segments: list
             if seg.label == label:
                 mask |= (s.t_s >= seg.t_start_s) & (s.t_s <= seg.t_end_s)
         if mask.any():
+            length = sum(
+                float(np.ptp(own.distance_m[m])) for seg in segments if seg.label == label
+                for m in [(own.t_s >= seg.t_start_s) & (own.t_s <= seg.t_end_s)] if m.any()
+            )
             seg_metrics[label] = SegmentMetrics(
-                label, int(mask.sum()), float(covered[mask].mean()), ErrorStats.of(s.lateral_m[mask]), ErrorStats.of(s.horizontal_m[mask])
+                label, int(mask.sum()), float(covered[mask].mean()), ErrorStats.of(s.lateral_m[mask]), ErrorStats.of(s.horizontal_m[mask]),
+                length_m=length,
             )
     drift = []
     for seg in segments:
@@ -195,14 +268,14 @@ def evaluate_track(name: str, track: Track, reference: Reference, segments: list
         mask = (s.t_s >= seg.t_start_s) & (s.t_s <= seg.t_end_s)
         if not mask.any():
             continue
-        length = float(s.distance_m[mask].max() - s.distance_m[mask].min())
-        err = s.horizontal_m[mask]
+        length = float(own.distance_m[mask].max() - own.distance_m[mask].min())
+        err = own.horizontal_m[mask]
         fin = err[np.isfinite(err)]
         max_err = float(fin.max()) if len(fin) else math.nan
         end_err = float(err[-1]) if len(err) else math.nan
         drift.append(DriftStats(seg.label, seg.t_start_s, seg.t_end_s, length, max_err, end_err,
                                 100.0 * max_err / length if length > 0 else math.nan, float(np.isfinite(err).mean())))
-    max_step, excess = _steps(track, plane, reference)
+    max_step, excess, gaps = _steps(track, plane, reference, gap_limit_s)
     return TrackMetrics(
         name=name,
         n_reference=len(s.t_s),
@@ -216,4 +289,6 @@ def evaluate_track(name: str, track: Track, reference: Reference, segments: list
         max_step_excess_m=excess,
         segments=seg_metrics,
         drift=drift,
+        gaps=gaps,
+        epochs="own" if epochs is None else "common",
     )

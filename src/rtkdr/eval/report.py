@@ -42,18 +42,81 @@ def fmt(value: float, pattern: str) -> str:
     return "-" if value is None or not math.isfinite(value) else pattern.format(value)
 
 
+def _no_position(share_covered: float) -> str:
+    return fmt(100.0 * (1.0 - share_covered), "{:.1f}")
+
+
+def _mean_max(stats) -> str:
+    return f"{fmt(stats.mean_m, '{:.3f}')} / {fmt(stats.max_m, '{:.3f}')}"
+
+
+def _gaps(m: TrackMetrics) -> str:
+    g = m.gaps
+    if g is None or g.n_gaps == 0:
+        return "none"
+    return f"{g.n_gaps} / {g.max_gap_s:.1f} s / {fmt(g.max_gap_driven_m, '{:.0f}')} m"
+
+
+def header(ev: Evaluation) -> tuple[str, str, str]:
+    """The table's column names: the baseline is named after its fixes."""
+    base = ev.baseline_name + (" (same faults)" if ev.baseline_faults else "")
+    return ("metric", base, "RTK+DR")
+
+
 def metric_rows(ev: Evaluation) -> list[tuple[str, str, str]]:
-    """(metric, RTK only, RTK+DR) rows, the paper's side-by-side table."""
-    rows = [(label, fmt(metric_value(ev.rtk_only, p) * f, pat), fmt(metric_value(ev.fused, p) * f, pat)) for label, p, f, pat in METRIC_ROWS]
+    """(metric, baseline, RTK+DR) rows, the paper's side-by-side table, scored fairly.
+
+    Error statistics are on the same epochs for both columns (where both have a
+    position); the share of reference epochs without a position is in its own
+    row and beside every per-segment figure; steps are only between positions
+    no further apart than each stream's gap limit, gaps are listed apart.
+    """
+    base_c = ev.baseline_common or ev.rtk_only
+    fused_c = ev.fused_common or ev.fused
+    rows = [
+        ("no position [% of reference epochs]", _no_position(ev.rtk_only.coverage), _no_position(ev.fused.coverage)),
+        ("epochs scored (both have a position)", str(ev.n_common), str(ev.n_common)),
+    ]
+    for label, p, f, pat in METRIC_ROWS:
+        if p in ("coverage", "max_step_m", "max_step_excess_m"):
+            continue
+        rows.append((label, fmt(metric_value(base_c, p) * f, pat), fmt(metric_value(fused_c, p) * f, pat)))
+    rows.append(("largest step [m] (positions within the gap limit)", fmt(ev.rtk_only.max_step_m, "{:.3f}"), fmt(ev.fused.max_step_m, "{:.3f}")))
+    rows.append(("largest step - driven [m]", fmt(ev.rtk_only.max_step_excess_m, "{:.3f}"), fmt(ev.fused.max_step_excess_m, "{:.3f}")))
+    rows.append(("gaps: count / longest / driven", _gaps(ev.rtk_only), _gaps(ev.fused)))
     for label in ev.fused.segments:
-        a, b = ev.rtk_only.segments.get(label), ev.fused.segments[label]
-        rows.append((f"[{label}] lateral mean / max [m]",
-                     f"{fmt(a.lateral.mean_m, '{:.3f}')} / {fmt(a.lateral.max_m, '{:.3f}')}" if a else "-",
-                     f"{fmt(b.lateral.mean_m, '{:.3f}')} / {fmt(b.lateral.max_m, '{:.3f}')}"))
+        own_b, own_f = ev.rtk_only.segments.get(label), ev.fused.segments[label]
+        com_b, com_f = base_c.segments.get(label), fused_c.segments.get(label)
+        name = f"[{label}] lateral mean / max [m]"
+        if own_b is None or own_b.coverage == 0:
+            # nothing to compare on the same epochs: say what the baseline does, show the fused track's own figures
+            rows.append((name, f"no position for {own_f.length_m:.0f} m", _mean_max(own_f.lateral)))
+            continue
+        b = _mean_max(com_b.lateral)
+        if own_b.coverage < 1.0:
+            b += f" ({_no_position(own_b.coverage)} % no position)"
+        f_cell = _mean_max(com_f.lateral) if com_f else "-"
+        if own_f.coverage < 1.0:
+            f_cell += f" ({_no_position(own_f.coverage)} % no position)"
+        rows.append((name, b, f_cell))
     for d in ev.fused.drift:
-        rows.append((f"[{d.label} {d.length_m:.0f} m] max error [m] / drift [%]", "no position",
-                     f"{fmt(d.max_error_m, '{:.2f}')} / {fmt(d.drift_pct, '{:.2f}')}"))
+        bd = next((x for x in ev.rtk_only.drift if x.label == d.label and x.t_start_s == d.t_start_s), None)
+        if bd is None or bd.coverage == 0:
+            b = f"no position for {d.length_m:.0f} m"
+        else:
+            b = f"{fmt(bd.max_error_m, '{:.2f}')} / {fmt(bd.drift_pct, '{:.2f}')} ({_no_position(bd.coverage)} % no position)"
+        rows.append((f"[{d.label} {d.length_m:.0f} m] max error [m] / drift [%]", b, f"{fmt(d.max_error_m, '{:.2f}')} / {fmt(d.drift_pct, '{:.2f}')}"))
     return rows
+
+
+def table_caption(ev: Evaluation) -> str:
+    """One line under the table: on which epochs it is scored, what the baseline is."""
+    share = 100.0 * ev.n_common / ev.fused.n_reference if ev.fused.n_reference else math.nan
+    text = (f"{ev.fused.n_reference} reference epochs; errors on the {ev.n_common} ({fmt(share, '{:.0f}')} %) where both have a position. "
+            f"{ev.baseline_name} = the drive's own fixes; RTK+DR = the fused track.")
+    if ev.baseline_faults:
+        text += f" The baseline has the track's faults: {', '.join(ev.baseline_faults)}."
+    return text
 
 
 def evaluation_json(ev: Evaluation) -> dict:
@@ -66,21 +129,29 @@ def evaluation_json(ev: Evaluation) -> dict:
             return [clean(v) for v in x]
         return x
 
-    return clean(dataclasses.asdict(ev))
+    out = clean(dataclasses.asdict(ev))
+    out["baseline_name"] = ev.baseline_name
+    return out
 
 
 def write_json(ev: Evaluation, path: str | Path) -> None:
-    Path(path).write_text(json.dumps(evaluation_json(ev), indent=2) + "\n")
+    from rtkdr.io.outputs import output_file
+
+    output_file(path, "metrics JSON").write_text(json.dumps(evaluation_json(ev), indent=2) + "\n")
 
 
-def plot_lateral(track: Track, drive: Drive, baseline: Track, path: str | Path, title: str | None = None) -> None:
-    """PNG: lateral error against cumulative distance, RTK only and RTK+DR, segments shaded."""
+def plot_lateral(track: Track, drive: Drive, baseline: Track, path: str | Path, title: str | None = None,
+                 baseline_label: str | None = None) -> None:
+    """PNG: lateral error against cumulative distance, the GNSS-only baseline and RTK+DR, segments shaded."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from rtkdr.eval.drive_eval import evaluation_plane
+    from rtkdr.eval.drive_eval import baseline_name, evaluation_plane
+    from rtkdr.io.outputs import output_file
+
+    output_file(path, "plot PNG")
 
     plane = evaluation_plane(drive)
     ref = drive.reference
@@ -92,7 +163,7 @@ def plot_lateral(track: Track, drive: Drive, baseline: Track, path: str | Path, 
             m = (fused.t_s >= seg.t_start_s) & (fused.t_s <= seg.t_end_s)
             if m.any():
                 ax.axvspan(fused.distance_m[m].min(), fused.distance_m[m].max(), color={"tunnel": "0.85", "outage": "0.9"}.get(seg.label, "#fde2c8"), zorder=0)
-    ax.plot(base.distance_m, base.lateral_m, ".", ms=2.5, color="tab:red", label="RTK only")
+    ax.plot(base.distance_m, base.lateral_m, ".", ms=2.5, color="tab:red", label=baseline_label or baseline_name(drive))
     ax.plot(fused.distance_m, fused.lateral_m, "-", lw=1.2, color="tab:blue", label="RTK+DR")
     ax.set_xlabel("cumulative distance [m]")
     ax.set_ylabel("lateral error [m] (+ left)")

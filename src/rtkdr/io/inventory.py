@@ -283,10 +283,11 @@ def _source_read(r: ReadReport) -> SourceRead:
 def _notes(drive: Drive, folder: Path) -> list[str]:
     """What a run of this drive will assume or cannot do (wording as the run's own notes where they exist)."""
     notes: list[str] = []
-    if not drive.gnss:
-        notes.append("no GNSS source (gnss.csv or a receiver log): `rtkdr run` cannot run this drive")
-    if not drive.wheels:
-        notes.append("no speed source (wheels.csv or a CAN log with a [can] map): `rtkdr run` cannot run this drive")
+    from rtkdr.io.missing import missing_stream_message
+
+    for stream in ("gnss", "wheels"):
+        if not getattr(drive, stream):
+            notes.append(missing_stream_message(drive, stream).removeprefix(f"{drive.folder}: ") + ": `rtkdr run` cannot run this drive")
     gyro_z = any(math.isfinite(s.gyro_z_rps) for s in drive.imu[:GYRO_Z_PROBE])
     if not drive.yaw_rate:
         if gyro_z:

@@ -1,4 +1,4 @@
-"""The fused track (DRIVE_FORMAT.md "The fused track"): columns, CSV writer and reader.
+"""The fused track (docs/drive_format.md "The fused track"): columns, CSV writer and reader.
 
 In memory a :class:`Track` holds one numpy array per column, SI inside except
 the geodetic ``lat_deg``/``lon_deg`` and the compass ``heading_deg``, which
@@ -44,6 +44,8 @@ CSV_ORDER: tuple[str, ...] = (
     "gnss_reject_reason", "heading_std_deg", "correction_m", "standstill", "reverse", "faults",
 )
 REQUIRED = ("t_s", "lat_deg", "lon_deg")
+INJECTED_FAULTS_PREFIX = "# injected faults: "  # header comment: the --fault specs, joined by FAULT_SEPARATOR
+FAULT_SEPARATOR = " | "
 FLOAT_FORMAT = {"lat_deg": "%.9f", "lon_deg": "%.9f", "t_s": "%.6f", "wheel_scale": "%.6f", "yaw_offset_dps": "%.5f"}
 DEFAULT_FLOAT_FORMAT = "%.4f"
 
@@ -74,6 +76,8 @@ class Track:
     standstill: np.ndarray
     reverse: np.ndarray
     faults: np.ndarray  # active fault flags per row, joined by ";" ("" none; docs/faults.md)
+    # the --fault specs the drive was run with (rtkdr run --fault), so eval can fault its baseline the same way
+    injected_faults: tuple[str, ...] = ()
 
     def __len__(self) -> int:
         return len(self.t_s)
@@ -112,6 +116,8 @@ def write_track_csv(track: Track, path: str | Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", encoding="utf-8", newline="") as f:
         f.write("# rtkdr fused track; heading_deg true compass [0, 360); h_std_m 1-sigma horizontal; mode: init|gnss|blend|dr\n")
+        if track.injected_faults:
+            f.write(INJECTED_FAULTS_PREFIX + FAULT_SEPARATOR.join(track.injected_faults) + "\n")
         f.write(",".join(CSV_ORDER) + "\n")
         for row in zip(*cols):
             f.write(",".join(row) + "\n")
@@ -135,4 +141,15 @@ def read_track_csv(path: str | Path, report: ReadReport | None = None) -> Track:
         values[name] = (np.nan_to_num(tab[name]) > 0.5) if name in tab.columns else np.zeros(n, bool)
     for name in TEXT_COLUMNS:
         values[name] = np.asarray(tab.text_columns.get(name, [""] * n), dtype=object)
-    return Track(**values)
+    return Track(**values, injected_faults=read_injected_faults(path))
+
+
+def read_injected_faults(path: Path) -> tuple[str, ...]:
+    """The --fault specs from the track's header comments (empty: none recorded)."""
+    with path.open(encoding="utf-8", errors="replace") as f:
+        for line in f:
+            if not line.startswith("#"):
+                break
+            if line.startswith(INJECTED_FAULTS_PREFIX):
+                return tuple(s.strip() for s in line[len(INJECTED_FAULTS_PREFIX):].split(FAULT_SEPARATOR.strip()) if s.strip())
+    return ()

@@ -109,10 +109,10 @@ def run_drive(
     output for it (None for non-speed samples), e.g. to record a trace.
     """
     params = params or params_for_drive(drive)
-    if not drive.gnss:
-        raise RunError(f"{drive.folder}: no GNSS source (gnss.csv or a receiver log)")
-    if not drive.wheels:
-        raise RunError(f"{drive.folder}: no speed source (wheels.csv or a CAN log with a [can] map)")
+    if not drive.gnss or not drive.wheels:
+        from rtkdr.io.missing import missing_stream_message
+
+        raise RunError(missing_stream_message(drive, "gnss" if not drive.gnss else "wheels"))
     plane = plane_for(drive, params)
     notes: list[str] = []
     engine = Engine(params, calibration)
