@@ -74,13 +74,16 @@ def register(app: typer.Typer) -> None:
     @user_errors
     def live(
         gnss: str = typer.Option(None, "--gnss", help="receiver: serial:///dev/ttyACM0?baud=115200 | tcp://HOST:PORT | file://log.nmea (NMEA/UBX; &proto=nmea|ubx)"),
-        can_url: str = typer.Option(None, "--can", help="vehicle bus: socketcan:can0 | virtual:NAME | INTERFACE:CHANNEL (python-can) | file://can.log"),
+        can_url: str = typer.Option(None, "--can", help="vehicle bus: socketcan:can0?bitrate=500000 | virtual:NAME | INTERFACE:CHANNEL?OPTION=VALUE (python-can Bus keywords) | file://can.log"),
         dbc: Path = typer.Option(None, "--dbc", help="vehicle DBC (overrides the [can] dbc of --drive-config)"),
         drive_config: Path = typer.Option(None, "--drive-config", help="drive.toml with the [can] map (which DBC signal is which input)"),
         calib: Path = typer.Option(None, "--calib", help="start from this calibration (rtkdr.io.calib JSON)"),
         save_calib: Path = typer.Option(None, "--save-calib", help="write the calibration learned in this session on exit"),
+        ntrip: str = typer.Option(None, "--ntrip", help="RTK corrections: ntrip://USER:PASS@CASTER:2101/MOUNT (RTCM3 written to the --gnss port; ?gga=S, ?version=1|2)"),
+        gga_every_s: float = typer.Option(10.0, "--gga-every-s", help="send the position to the caster every S seconds (VRS); 0 = never"),
+        corrections_max_age_s: float = typer.Option(10.0, "--corrections-max-age-s", help="corrections older than this are reported stale"),
         nmea_out: str = typer.Option(None, "--nmea-out", help="serve NMEA GGA/RMC/GST on tcp://HOST:PORT"),
-        can_out: str = typer.Option(None, "--can-out", help="send RTKDR_* frames (rtkdr_output.dbc) on INTERFACE:CHANNEL"),
+        can_out: str = typer.Option(None, "--can-out", help="send RTKDR_* frames (rtkdr_output.dbc) on INTERFACE:CHANNEL?OPTION=VALUE (retried until the bus is up)"),
         record: Path = typer.Option(None, "--record", help="record the session as a drive folder (rtkdr run DIR replays it)"),
         origin: str = typer.Option(None, "--origin", help="LAT,LON centre of the plane (default: the first fix)"),
         speed: float = typer.Option(1.0, "--speed", help="file:// sources: 1 = real time, N = N x faster, 0 = as fast as possible"),
@@ -98,6 +101,7 @@ def register(app: typer.Typer) -> None:
         from rtkdr.io.errors import DriveFormatError
         from rtkdr.io.readers.canmap import parse_can_map
         from rtkdr.live import LiveConfig, LiveLoop
+        from rtkdr.live.ntrip import NtripUrlError
         from rtkdr.live.sources import SourceState, SourceUrlError
 
         if gnss is None and can_url is None:
@@ -126,11 +130,12 @@ def register(app: typer.Typer) -> None:
             gnss_url=gnss, can_url=can_url, can_map=can_map, params=p, calibration=cal, calib_file=calib,
             origin_deg=_origin(origin), can_out=can_out, nmea_out=nmea_out, record_dir=record, speed=speed,
             silence_timeout_s=silence_s, flood_fps=flood_fps, nmea_every=nmea_every, vehicle=vehicle or None,
+            ntrip_url=ntrip, gga_every_s=gga_every_s, corrections_max_age_s=corrections_max_age_s,
         )
         try:
             loop = LiveLoop(cfg)
             loop.start()
-        except (SourceUrlError, ValueError, OSError) as exc:
+        except (SourceUrlError, NtripUrlError, ValueError, OSError) as exc:
             raise DriveFormatError("rtkdr live", str(exc)) from exc
         if loop.nmea is not None:
             console.print(f"NMEA on tcp://{loop.nmea.address[0]}:{loop.nmea.port}")

@@ -120,6 +120,11 @@ class LiveConfig:
     corrections_max_age_s: float = 10.0  # older corrections are reported stale
 
 
+def _gga_only(o: OutputFix) -> bytes:
+    """The GGA of an output (what a VRS caster wants: where the car is)."""
+    return nmea_sentences(o).split(b"\r\n", 1)[0] + b"\r\n"
+
+
 class InputQueue:
     """Bounded FIFO shared by the sources; drops the oldest CAN frame first when full (counted)."""
 
@@ -227,6 +232,16 @@ class LiveLoop:
             if self.decoder is None:
                 raise ValueError("a CAN source needs the [can] map (--drive-config drive.toml with a [can] table)")
             self.can_source = CanSource(cfg.can_url, self._put_can, self.clock, timing, self.decoder.ids, ctx, pacer)
+        if cfg.ntrip_url:
+            from rtkdr.live.ntrip import NtripClient
+
+            if self.gnss_source is None or self.gnss_source.spec.kind == "file":
+                raise ValueError("--ntrip needs a receiver to write the corrections to: --gnss serial://... or tcp://...")
+            self.corrections = NtripClient(
+                cfg.ntrip_url, self.gnss_source.write, self.clock, cfg.gga_every_s, _gga_only,
+                reconnect_min_s=max(cfg.reconnect_min_s, 0.05), reconnect_max_s=max(cfg.reconnect_max_s, 1.0),
+                silence_s=cfg.corrections_max_age_s,
+            )
         if (self.gnss_source is not None and self.can_source is not None
                 and self.gnss_source.spec.kind == "file" and self.can_source.spec.kind == "file"):
             # two logs replayed together: deliver in one time order, so the session reproduces rtkdr run
@@ -259,7 +274,7 @@ class LiveLoop:
             self._make_plane(*cfg.origin_deg)
         self._started = True
         self._thread.start()
-        for s in (self.gnss_source, self.can_source):
+        for s in (self.gnss_source, self.can_source, self.corrections):
             if s is not None:
                 s.start()
         return self
@@ -269,10 +284,10 @@ class LiveLoop:
         if self._stopped:
             return self.status()
         self._stopped = True
-        for s in (self.gnss_source, self.can_source):
+        for s in (self.corrections, self.gnss_source, self.can_source):
             if s is not None:
                 s.stop()
-        for s in (self.gnss_source, self.can_source):
+        for s in (self.corrections, self.gnss_source, self.can_source):
             if s is not None and s.is_alive():
                 s.join(timeout_s)
         self._stop.set()

@@ -379,6 +379,12 @@ class _SerialTransport(_Transport):
         except self._errors as exc:  # unplugged: "device reports readiness to read but returned no data", EIO
             raise OSError(str(exc)) from exc
 
+    def write(self, data: bytes) -> None:
+        try:
+            self.port.write(data)
+        except self._errors as exc:
+            raise OSError(str(exc)) from exc
+
     def close(self) -> None:
         try:
             self.port.close()
@@ -401,6 +407,9 @@ class _TcpTransport(_Transport):
             raise EOFError("connection closed by the peer")
         return data
 
+    def write(self, data: bytes) -> None:
+        self.sock.sendall(data)
+
     def close(self) -> None:
         self.sock.close()
 
@@ -413,6 +422,9 @@ class GnssSource(_Source):
         super().__init__("gnss", url, clock, timing)
         self.degradable = True
         self._current: GnssStreamParser | None = None
+        self._tr: _Transport | None = None  # the open transport (RTCM corrections are written to it)
+        self._wlock = threading.Lock()
+        self.bytes_written = 0
         self.spec = parse_gnss_url(url)
         self.sink = sink
         self.context = context
@@ -426,6 +438,19 @@ class GnssSource(_Source):
         # one parser per connection: a reconnect starts a new byte stream (half a sentence is never joined)
         self._current = GnssStreamParser(self.report.source, self.report, self.context, self.spec.protocol)
         return self._current
+
+    def write(self, data: bytes) -> bool:
+        """Write to the receiver (RTCM corrections); False if it is not connected now or the write failed."""
+        with self._wlock:
+            tr = self._tr
+            if tr is None:
+                return False
+            try:
+                tr.write(data)  # type: ignore[attr-defined]
+            except OSError:
+                return False  # the reader thread sees the fault too and reconnects
+            self.bytes_written += len(data)
+            return True
 
     @property
     def geoid_sep_m(self) -> float:
@@ -476,11 +501,15 @@ class GnssSource(_Source):
             self._connected()
             attempt = 0
             parser = self._parser()
+            with self._wlock:
+                self._tr = tr
             try:
                 self._pump(tr, parser)
             except (OSError, EOFError) as exc:
                 self._lost(exc)
             finally:
+                with self._wlock:
+                    self._tr = None
                 tr.close()
                 self._deliver(parser.finish(), time.perf_counter())
 
