@@ -116,8 +116,11 @@ class RunSeries:
     each is past initialisation (mode not ``init``); ``fix_t_s``: times of
     the usable fixes (fix != none); ``gnss_h_p95_m``: the baseline's
     horizontal p95; ``drift``: the evaluator's tunnel/outage segments of the
-    fused track; ``max_step_excess_m`` and ``within_3sigma``: the
-    evaluator's figures for the fused track.
+    fused track; ``within_3sigma``: the evaluator's figure for the fused
+    track; ``max_step_excess_m``: the evaluator's largest step beyond the
+    distance driven from initialisation on (while initialising the engine
+    passes the receiver's fixes through, and their jitter is the receiver's),
+    ``max_step_excess_all_m`` the same over the whole track.
     """
 
     t_s: np.ndarray
@@ -133,6 +136,7 @@ class RunSeries:
     drift: tuple[DriftStats, ...]
     max_step_excess_m: float
     within_3sigma: float
+    max_step_excess_all_m: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -198,7 +202,8 @@ def score_series(s: RunSeries, lateral_ratio_max: float) -> tuple[tuple[Score, .
                       if worst_drift else "")),
         score(Criterion.RECOVERY, worst_rec[1] if worst_rec else math.nan, C.RECOVERY_FACTOR, applicable=worst_rec is not None,
               detail=f"GNSS back at {worst_rec[0] - t0:.0f} s" if worst_rec else ""),
-        score(Criterion.STEPS, s.max_step_excess_m, C.STEP_EXCESS_MAX_M),
+        score(Criterion.STEPS, s.max_step_excess_m, C.STEP_EXCESS_MAX_M,
+              detail=f"{s.max_step_excess_all_m:.2f} m including the fixes passed through while initialising"),
         score(Criterion.SIGMA, s.within_3sigma, C.WITHIN_3SIGMA_MIN),
     )
     figures = {"fused_lat_mean_m": fused_mean, "gnss_lat_mean_m": gnss_mean, "fused_h_max_m": h_max,
@@ -216,20 +221,28 @@ def series_of_run(drive, track) -> tuple[RunSeries, object]:
     from rtkdr.core.types import Fix
     from rtkdr.eval import evaluate_drive
     from rtkdr.eval.drive_eval import evaluation_plane, rtk_only_track
-    from rtkdr.eval.metrics import error_series
+    from rtkdr.eval.metrics import error_series, evaluate_track
+    from rtkdr.io.track import Track
 
     ev = evaluate_drive(track, drive)
     plane = evaluation_plane(drive)
     ref = drive.reference
     fused = error_series(track, ref, plane)
     gnss = error_series(rtk_only_track(drive), ref, plane)
+    initialised = np.asarray(track.mode != INIT_MODE, bool)
+    step_excess = ev.fused.max_step_excess_m
+    if initialised.any():
+        k = int(np.argmax(initialised))
+        after_init = Track.minimal(track.t_s[k:], track.lat_deg[k:], track.lon_deg[k:], h_std_m=track.h_std_m[k:],
+                                   mode=track.mode[k:])
+        step_excess = evaluate_track("after init", after_init, ref, [], plane).max_step_excess_m
     series = RunSeries(
         t_s=np.asarray(ref.t_s, float), ref_speed_mps=np.asarray(ref.speed_mps, float),
         fused_lat_m=fused.lateral_m, fused_h_m=fused.horizontal_m, gnss_lat_m=gnss.lateral_m, gnss_h_m=gnss.horizontal_m,
-        track_t_s=np.asarray(track.t_s, float), track_initialised=np.asarray(track.mode != INIT_MODE, bool),
+        track_t_s=np.asarray(track.t_s, float), track_initialised=initialised,
         fix_t_s=np.array([g.t_s for g in drive.gnss if g.fix != Fix.NONE], float),
         gnss_h_p95_m=ev.rtk_only.horizontal.p95_m, drift=tuple(ev.fused.drift),
-        max_step_excess_m=ev.fused.max_step_excess_m, within_3sigma=ev.fused.within_3sigma,
+        max_step_excess_m=step_excess, within_3sigma=ev.fused.within_3sigma, max_step_excess_all_m=ev.fused.max_step_excess_m,
     )
     return series, ev
 

@@ -25,7 +25,7 @@ COLUMNS: dict[Criterion, tuple[str, str]] = {
 }
 LEGEND = (
     f"cover %: positions from {C.INIT_WITHIN_S:g} s after the first moving usable fix on, >= {100 * C.COVERAGE_MIN:g}; "
-    f"init s: first position after it, <= {C.INIT_WITHIN_S:g}; "
+    f"init s: from that fix to the first row past initialisation, <= {C.INIT_WITHIN_S:g}; "
     f"lat/GNSS: lateral mean / GNSS-only lateral mean on the epochs GNSS covers, <= {C.LATERAL_RATIO_MAX:g} "
     f"({C.LATERAL_RATIO_MAX_METRE_GNSS:g} for dgps-1hz, single-5hz);\n"
     f"max m/lim: horizontal max with a fix in the last {C.RECENT_GNSS_S:g} s / max({C.DIVERGENCE_FLOOR_M:g}, "
@@ -33,7 +33,7 @@ LEGEND = (
     f">= {C.DRIFT_MIN_LENGTH_M:g} m, <= {C.DRIFT_PCT_MAX:g} % of length;\n"
     f"recov x: max error {C.RECOVERY_DELAY_S:g}-{C.RECOVERY_DELAY_S + C.RECOVERY_WINDOW_S:g} s after GNSS returns / "
     f"max({C.RECOVERY_FLOOR_M:g} m, GNSS-only median there), <= {C.RECOVERY_FACTOR:g}; "
-    f"step m: largest step beyond the distance driven, <= {C.STEP_EXCESS_MAX_M:g}; "
+    f"step m: largest step beyond the distance driven, from initialisation on, <= {C.STEP_EXCESS_MAX_M:g}; "
     f"3sig %: within 3 x h_std, >= {100 * C.WITHIN_3SIGMA_MIN:g}.\n"
     "Each column: the worst seed; '-': nothing to judge (no tunnel, GNSS never lost)."
 )
