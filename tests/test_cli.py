@@ -44,7 +44,7 @@ def test_bad_drive_is_a_friendly_error(tmp_path):
 def test_params_lists_units_and_round_trips_as_toml(tmp_path):
     res = runner.invoke(app, ["params"])
     assert res.exit_code == 0
-    assert "validation.max_error_m" in res.output and "deg/s" in res.output
+    assert "[validation]" in res.output and "\nmax_error_m = 0.5  # [m] in " in res.output and "deg/s" in res.output
     res = runner.invoke(app, ["params", "--toml", "--set", "drift.window_s=3"])
     assert res.exit_code == 0
     p = tmp_path / "p.toml"

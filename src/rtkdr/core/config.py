@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rtkdr.core.ranges import check_all, range_error
+
 
 def _p(default: Any, doc: str) -> Any:
     """A config field with its documentation (read by ``Params.describe``)."""
@@ -335,6 +337,12 @@ class Params:
     monitor: MonitorConfig = field(default_factory=MonitorConfig)
     projection: ProjectionConfig = field(default_factory=ProjectionConfig)
 
+    def __post_init__(self) -> None:
+        # every value inside its documented range (core/ranges.py), however the Params was built
+        problems = check_all(self.rows())
+        if problems:
+            raise ConfigError("; ".join(problems))
+
     # ---- building -------------------------------------------------------
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "parameters") -> "Params":
@@ -365,7 +373,11 @@ class Params:
                 raise ConfigError(
                     f"{source}: unknown parameter '{key}' (keys of [{section}]: {', '.join(fields)})"
                 )
-            sections[section] = dataclasses.replace(current, **{name: _coerce(key, value, getattr(current, name), source)})
+            coerced = _coerce(key, value, getattr(current, name), source)
+            problem = range_error(key, coerced)
+            if problem:
+                raise ConfigError(f"{source}: {problem} (rtkdr params lists every range)")
+            sections[section] = dataclasses.replace(current, **{name: coerced})
         return Params(**sections)
 
     # ---- showing --------------------------------------------------------
