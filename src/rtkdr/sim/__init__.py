@@ -4,7 +4,11 @@ API::
 
     from rtkdr.sim import simulate, write_drive, list_scenarios
     sim = simulate("urban-canyon", seed=3, overrides={"gnss.rate_hz": 10})
+    sim = simulate("deep-urban", seed=0, gnss_profile="dgps-1hz", vehicle_profile="can-5hz-noimu")
     write_drive(sim, "drives/urban3")
+
+Receivers and cars are named profiles (:mod:`~rtkdr.sim.profiles`:
+``GNSS_PROFILES``, ``VEHICLE_PROFILES``); the defaults are the original model.
 
 Pipeline: :mod:`~rtkdr.sim.scenarios` (preset routes) -> :mod:`~rtkdr.sim.road`
 (geometry) -> :mod:`~rtkdr.sim.profile` (jerk-limited speed) ->
@@ -17,6 +21,8 @@ See docs/simulator.md.
 
 from rtkdr.sim.drive import SimDrive, list_scenarios, simulate
 from rtkdr.sim.params import NOISELESS, ParamError, SimParams, parse_value
+from rtkdr.sim.profiles import GNSS_PROFILES, VEHICLE_PROFILES
 from rtkdr.sim.writer import write_drive
 
-__all__ = ["NOISELESS", "ParamError", "SimDrive", "SimParams", "list_scenarios", "parse_value", "simulate", "write_drive"]
+__all__ = ["GNSS_PROFILES", "NOISELESS", "VEHICLE_PROFILES", "ParamError", "SimDrive", "SimParams", "list_scenarios",
+           "parse_value", "simulate", "write_drive"]
