@@ -1,4 +1,4 @@
-"""Read a drive folder (DRIVE_FORMAT.md) into typed sample streams.
+"""Read a drive folder (docs/drive_format.md) into typed sample streams.
 
 ``load_drive(folder)`` reads the CSV tables that are present; where a stream
 has no CSV table, raw device logs in the folder (NMEA, UBX, RTKLIB .pos, CAN
@@ -93,9 +93,15 @@ def read_drive_toml(folder: Path) -> dict[str, Any]:
     if not path.exists():
         return {}
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
+        config = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise DriveFormatError(path, f"not valid TOML: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise DriveFormatError(path, f"not a text file (UTF-8): {exc}") from exc
+    from rtkdr.io.drive_toml import validate_drive_toml
+
+    validate_drive_toml(config, path)
+    return config
 
 
 def _opt(table, name: str, n: int) -> np.ndarray:
