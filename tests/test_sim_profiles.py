@@ -215,7 +215,8 @@ def test_lying_multipath_claims_fixed_with_small_std_in_every_burst():
 
 
 @pytest.mark.parametrize("profile,rate_hz,has_std", [("dgps-1hz@0.5hz", 0.5, True), ("rtk-10hz@2hz+nostd", 2.0, False),
-                                                     ("single-5hz@1hz+nostd", 1.0, False), ("rtk-10hz@10hz", 10.0, True)])
+                                                     ("single-5hz@1hz+nostd", 1.0, False), ("rtk-10hz@10hz", 10.0, True),
+                                                     ("nmea-1hz", 1.0, False), ("nmea-1hz@2hz", 2.0, False)])
 def test_rate_and_nostd_modifiers(tmp_path, profile, rate_hz, has_std):
     folder = write_drive(simulate("parking", seed=4, gnss_profile=profile), tmp_path / "d")
     drive = load_drive(folder)
@@ -226,6 +227,7 @@ def test_rate_and_nostd_modifiers(tmp_path, profile, rate_hz, has_std):
     toml = tomllib.loads((folder / "drive.toml").read_text())
     assert toml["gnss"] == {"has_std": has_std, "rate_hz": rate_hz}
     assert toml["sim"]["gnss_profile"] == profile
+    assert gnss_profile(profile).has_std is has_std
 
 
 def test_set_overrides_profile():
@@ -382,3 +384,14 @@ def test_new_presets_load_and_run(tmp_path, scenario, gnss, vehicle):
     assert res.exit_code == 0, res.output
     rows = out.read_text().splitlines()
     assert len(rows) > 1000
+
+
+def test_urban_report_std_factor_scales_only_urban_std():
+    base = _sim("deep-urban", 1, "dgps-1hz")
+    low = simulate("deep-urban", seed=1, gnss_profile="dgps-1hz", overrides={"gnss.urban_report_std_factor": 0.5})
+    g0, g1 = base.tables["gnss.csv"].columns, low.tables["gnss.csv"].columns
+    np.testing.assert_array_equal(g0["t_s"], g1["t_s"])
+    np.testing.assert_array_equal(g0["lat_deg"], g1["lat_deg"])  # the errors are the same, only the claim changes
+    urban = _gnss_errors(base)["urban"]
+    np.testing.assert_allclose(g1["h_std_m"][urban], 0.5 * g0["h_std_m"][urban], rtol=1e-12)
+    np.testing.assert_array_equal(g1["h_std_m"][~urban], g0["h_std_m"][~urban])

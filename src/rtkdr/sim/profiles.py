@@ -61,6 +61,17 @@ class VehicleProfile:
 DEFAULT_GNSS_PROFILE = "rtk-10hz"
 DEFAULT_VEHICLE_PROFILE = "can-50hz"
 
+_DGPS_1HZ: tuple[tuple[str, object], ...] = (
+    ("gnss.rate_hz", 1.0), ("gnss.solution", "dgps"),
+    ("gnss.dgps_std_m", 0.9), ("gnss.dgps_tau_s", 60.0), ("gnss.single_std_m", 1.8), ("gnss.single_tau_s", 45.0),
+    ("gnss.urban_error_factor", 1.8),
+    ("gnss.side_bias_open_m", 1.2), ("gnss.side_bias_urban_m", 3.0), ("gnss.side_bias_tau_s", 40.0),
+    ("gnss.report_std_factor", 2.2), ("gnss.report_jitter", 0.25),
+    # code-phase reflections: a few metres, not the RTK presets' 8-16 m wrong-integer jumps
+    ("gnss.multipath_rate_per_min", 3.0), ("gnss.multipath_min_s", 8.0), ("gnss.multipath_max_s", 25.0),
+    ("gnss.multipath_peak_min_m", 2.0), ("gnss.multipath_peak_max_m", 6.0), ("gnss.multipath_fooled_prob", 0.7),
+)
+
 GNSS_PROFILES: dict[str, GnssProfile] = {
     p.name: p
     for p in (
@@ -74,7 +85,7 @@ GNSS_PROFILES: dict[str, GnssProfile] = {
         GnssProfile(
             "rtk-5hz-float",
             "RTK receiver on a weak correction link (NTRIP over a patchy cellular link, single-band antenna): RTK float "
-            "most of the time (~75 % in open sky, fixed only in short spells), reported std 0.2-1 m, 5 Hz.",
+            "most of the time (~70 % in open sky, fixed only in spells between), reported std 0.2-1 m, 5 Hz.",
             (
                 ("gnss.rate_hz", 5.0),
                 ("gnss.open_float_rate_per_min", 4.0), ("gnss.open_float_min_s", 20.0), ("gnss.open_float_max_s", 70.0),
@@ -87,16 +98,13 @@ GNSS_PROFILES: dict[str, GnssProfile] = {
             "Receiver without RTK corrections (SBAS/DGPS, e.g. a u-blox M8/M9 or a phone-grade chip), logging NMEA GGA + GST "
             "at 1 Hz: fix 2 in open sky, single in canyons; errors 1-6 m, biased sideways for tens of seconds "
             "(Gauss-Markov across the road, tau 40 s) plus 2-6 m reflections in canyons; GST std 2-6 m, fair in open sky and too small in canyons.",
-            (
-                ("gnss.rate_hz", 1.0), ("gnss.solution", "dgps"),
-                ("gnss.dgps_std_m", 0.9), ("gnss.dgps_tau_s", 60.0), ("gnss.single_std_m", 1.8), ("gnss.single_tau_s", 45.0),
-                ("gnss.urban_error_factor", 1.8),
-                ("gnss.side_bias_open_m", 1.2), ("gnss.side_bias_urban_m", 3.0), ("gnss.side_bias_tau_s", 40.0),
-                ("gnss.report_std_factor", 2.2), ("gnss.report_jitter", 0.25),
-                # code-phase reflections: a few metres, not the RTK presets' 8-16 m wrong-integer jumps
-                ("gnss.multipath_rate_per_min", 3.0), ("gnss.multipath_min_s", 8.0), ("gnss.multipath_max_s", 25.0),
-                ("gnss.multipath_peak_min_m", 2.0), ("gnss.multipath_peak_max_m", 6.0), ("gnss.multipath_fooled_prob", 0.7),
-            ),
+            _DGPS_1HZ,
+        ),
+        GnssProfile(
+            "nmea-1hz",
+            "Plain NMEA GGA/RMC receiver with no GST sentence (telematics boxes, dash cams, many USB pucks): the dgps-1hz "
+            "receiver, but gnss.csv has no std columns at all, only fix, num_sv and hdop.",
+            (*_DGPS_1HZ, ("gnss.has_std", False)),
         ),
         GnssProfile(
             "single-5hz",
