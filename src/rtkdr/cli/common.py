@@ -76,3 +76,28 @@ def print_reports(reports: list[ReadReport], engine_rejections: dict[str, int] |
         for reason, n in sorted(engine_rejections.items(), key=lambda kv: -kv[1]):
             table.add_row(reason, str(n))
         console.print(table)
+
+
+def markup_safe(text: str | None) -> str | None:
+    """Help text as rich shows it literally: ``[deg]``, ``NAME[@t0:t1]`` kept (idempotent: an escaped ``\\[`` stays one)."""
+    if text is None:
+        return None
+    return escape(text.replace("\\[", "["))
+
+
+def escape_all_help(app: typer.Typer) -> None:
+    """Make every command's and option's help text markup-safe: rich would eat ``[...]`` as a style tag.
+
+    Run once in main.py after every subcommand has registered, so no module has to remember.
+    """
+    import inspect
+
+    for cmd in app.registered_commands:
+        callback = cmd.callback
+        if callback is None:
+            continue
+        cmd.help = markup_safe(cmd.help if cmd.help is not None else inspect.getdoc(callback))
+        for param in inspect.signature(callback).parameters.values():
+            info = param.default
+            if isinstance(info, (typer.models.OptionInfo, typer.models.ArgumentInfo)) and info.help:
+                info.help = markup_safe(info.help)

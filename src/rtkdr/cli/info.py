@@ -117,7 +117,7 @@ def register(app: typer.Typer) -> None:
     @app.command()
     @user_errors
     def info(
-        drive: Path = typer.Argument(..., help="drive folder (DRIVE_FORMAT.md: CSV tables and/or raw logs)"),
+        drive: Path = typer.Argument(..., help="drive folder (docs/drive_format.md: CSV tables and/or raw logs)"),
         json_out: Path = typer.Option(None, "--json", help="also write the inventory as JSON to this file"),
     ) -> None:
         """Show what a drive folder holds: streams, rates, gaps, GNSS fix quality, rejected records."""

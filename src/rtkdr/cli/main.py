@@ -7,6 +7,8 @@ import sys
 
 import typer
 
+from rtkdr.cli.common import escape_all_help
+
 app = typer.Typer(
     name="rtkdr",
     help="Lane-level vehicle position from low-cost RTK GNSS + CAN wheel/yaw-rate + IMU.",
@@ -14,6 +16,21 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
+
+def _print_version(value: bool) -> None:
+    if value:
+        from rtkdr import __version__
+
+        typer.echo(f"rtkdr {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_print_version, is_eager=True, help="print the version and exit"),
+) -> None:
+    pass
+
 
 # One module per subcommand; each defines register(app).
 COMMANDS: tuple[str, ...] = (
@@ -36,6 +53,7 @@ COMMANDS: tuple[str, ...] = (
 
 for _name in COMMANDS:
     importlib.import_module(_name).register(app)
+escape_all_help(app)  # rich would eat "[deg]", "NAME[@t0:t1]", "[can]" in help texts
 
 
 def main() -> None:

@@ -21,7 +21,7 @@ def register(app: typer.Typer) -> None:
     @app.command()
     @user_errors
     def replay(
-        drive: Path = typer.Argument(..., help="drive folder (DRIVE_FORMAT.md)"),
+        drive: Path = typer.Argument(..., help="drive folder (docs/drive_format.md)"),
         trace: Path = typer.Option(..., "--trace", "-t", help="trace file to write: .parquet (default) or .csv"),
         output: Path = typer.Option(None, "--output", "-o", help="also write the fused track CSV"),
         params: Path = ParamsOption,

@@ -38,7 +38,7 @@ def register(app: typer.Typer) -> None:
         set_: list[str] = SetOption,
         calib: Path = typer.Option(None, "--calib", help="start from a calibration saved by a previous run"),
         save_calib: Path = typer.Option(None, "--save-calib", help="write the calibration learned on this drive"),
-        faults: list[str] = typer.Option([], "--fault", help="inject a fault first: NAME\\[@t0:t1]\\[,key=value] (docs/faults.md)"),
+        faults: list[str] = typer.Option([], "--fault", help="inject a fault first: NAME[@t0:t1][,key=value] (docs/faults.md)"),
     ) -> None:
         """Run the RTK-DR estimator over a drive and write the fused track (with diagnostics)."""
         from rtkdr.io.calib import load_calibration, save_calibration

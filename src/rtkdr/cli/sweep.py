@@ -57,7 +57,7 @@ def register(app: typer.Typer) -> None:
     @user_errors
     def sweep(
         drives: list[Path] = typer.Argument(..., help="drive folders (each with reference.csv)"),
-        grid: list[str] = typer.Option(None, "--grid", "-g", help="one swept parameter: key=\\[v1,v2,...] (TOML values); repeat for more"),
+        grid: list[str] = typer.Option(None, "--grid", "-g", help="one swept parameter: key=[v1,v2,...] (TOML values); repeat for more"),
         random_n: int = typer.Option(None, "--random", help="run N seeded random combinations of the grids instead of all"),
         seed: int = typer.Option(0, "--seed", help="seed of --random"),
         objective: str = typer.Option("lat_rms_m", "--objective", help="metric column to optimise, averaged over the drives"),

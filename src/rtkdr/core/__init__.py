@@ -1,6 +1,6 @@
 """The streaming RTK-DR estimator: numpy-only, no I/O, one sample at a time.
 
-Paper sections (../shared/spec/ALGORITHM.md) and where they live:
+Paper sections (docs/algorithm.md) and where they live:
 
 - 3.1 slope and 2D displacement   :mod:`rtkdr.core.slope`
 - 3.2 real-time and interval DR   :mod:`rtkdr.core.dr`

@@ -16,7 +16,7 @@ NAN = math.nan
 
 
 class Fix(IntEnum):
-    """GNSS fix quality, as the NMEA GGA quality code (DRIVE_FORMAT.md ``fix``)."""
+    """GNSS fix quality, as the NMEA GGA quality code (docs/drive_format.md ``fix``)."""
 
     NONE = 0
     SINGLE = 1

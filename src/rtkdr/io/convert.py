@@ -1,4 +1,4 @@
-"""Write any drive (CSV tables or raw logs) as a normalised drive folder (DRIVE_FORMAT.md).
+"""Write any drive (CSV tables or raw logs) as a normalised drive folder (docs/drive_format.md).
 
 ``convert_drive(folder, out, fmt)`` reads the drive as a run does
 (:func:`load_drive`) and writes its streams as the format's tables:

@@ -1,4 +1,4 @@
-"""Strict reader for the drive folder's CSV tables (DRIVE_FORMAT.md).
+"""Strict reader for the drive folder's CSV tables (docs/drive_format.md).
 
 ``read_table`` returns named float columns. Fatal problems raise
 :class:`DriveFormatError` with file, line and column: a missing required

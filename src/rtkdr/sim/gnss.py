@@ -47,7 +47,7 @@ from rtkdr.sim.profile import Motion
 from rtkdr.sim.sensors import Table, sample_times
 from rtkdr.sim.trajectory import Leg, leg_time_span, time_at_s, truth_at
 
-# NMEA GGA quality codes (DRIVE_FORMAT.md)
+# NMEA GGA quality codes (docs/drive_format.md)
 FIX_SINGLE = 1
 FIX_DGPS = 2
 FIX_RTK_FIXED = 4

@@ -1,4 +1,4 @@
-"""Write a :class:`~rtkdr.sim.drive.SimDrive` as a drive folder (DRIVE_FORMAT.md).
+"""Write a :class:`~rtkdr.sim.drive.SimDrive` as a drive folder (docs/drive_format.md).
 
 Files: the CSV tables, drive.toml, truth_sensors.json, lanes.geojson. Output
 is byte-for-byte deterministic: fixed column order and number formats, a

@@ -1,6 +1,6 @@
 """The drive.toml ``[can]`` map: which DBC signal is which rtkdr input, and its unit.
 
-Format (DRIVE_FORMAT.md)::
+Format (docs/drive_format.md)::
 
     [can]
     log = "can.log"              # optional: the log file (else every CAN log in the folder)

@@ -47,7 +47,7 @@ class ReaderContext:
         """Build the context from a parsed drive.toml (``[gnss]`` and ``[can]`` tables).
 
         Recognised: ``[gnss] date`` (TOML date or "YYYY-MM-DD"), ``[gnss] leap_seconds``,
-        ``[gnss] pos_time_system``; ``[can]`` as in DRIVE_FORMAT.md. ``date`` overrides
+        ``[gnss] pos_time_system``; ``[can]`` as in docs/drive_format.md. ``date`` overrides
         the drive.toml date.
         """
         gnss = drive_toml.get("gnss", {}) or {}
