@@ -154,6 +154,7 @@ class LatencyConfig:
 
     enabled: bool = _p(True, "estimate the residual GNSS latency (ekf: a filter state; paper: the binary controller below while accelerating, biased on some simulated drives)")
     min_accel_mps2: float = _p(0.5, "acceleration below which the speeds carry no latency information")
+    deadband_s: float = _p(0.015, "ekf: a clock-regression residual below this is not learned from (its bias is a few ms; 15 ms is 0.4 m at 100 km/h)")
     speed_window_s: float = _p(0.1, "half-window of the wheel speed compared with the GNSS speed at an epoch")
     step_init_s: float = _p(0.005, "first controller step")
     step_min_s: float = _p(0.0005, "smallest step")
@@ -206,7 +207,8 @@ class EkfConfig:
     corr_time_other_s: float = _p(10.0, "... of DGNSS and single fixes (canyons bias them to one side for tens of seconds)")
     adapt_epochs: int = _p(30, "fixes over which the observed innovation spread adapts the fix weights (R inflation)")
     max_inflation: float = _p(25.0, "largest inflation of a fix's variance from its observed spread")
-    reanchor_s: float = _p(20.0, "GNSS self-consistent (3.3 trusted) but gated this long in a row: DR is judged wrong, the covariance opens")
+    reanchor_s: float = _p(45.0, "GNSS self-consistent (3.3 trusted) but gated this long in a row: DR is judged wrong, the covariance opens")
+    reset_s: float = _p(120.0, "usable fixes refused this long for any reason: heading and offset variances back to their cold priors")
 
 
 @dataclass(frozen=True)

@@ -163,3 +163,10 @@ def grow_std(p: list[list[float]], i: int, d_sigma: float) -> None:
     var = p[i][i]
     sigma = math.sqrt(var) if var > 0.0 else 0.0
     p[i][i] = (sigma + d_sigma) ** 2
+
+
+def floor_position(p: list[list[float]], var_m2: float) -> None:
+    """Raise each position variance to at least var_m2 (adding to a diagonal keeps P positive definite)."""
+    for i in (E, N):
+        if p[i][i] < var_m2:
+            p[i][i] = var_m2

@@ -208,6 +208,7 @@ class Engine:
         self._applied_t = {"fixed": -math.inf, "float": -math.inf, "other": -math.inf}
         self._ekf_gated_since = math.inf  # first of an unbroken run of gated, validation-trusted fixes
         self._refused_since = math.inf  # first of an unbroken run of usable fixes not applied (any reason)
+        self._latency_t = -math.inf  # last latency measurement from the clock regression
         self._still_total_s = 0.0  # time spent at standstill so far (the offset observed at rest)
         self._nis = NAN  # squared Mahalanobis distance of the last fix (diagnostics)
         self._still_offset_var = deg(kp.standstill_offset_std_dps) ** 2
@@ -720,9 +721,14 @@ class Engine:
         (``ClockOffsetMonitor.shift``), so it always reports the residual.
         """
         P, resid = self._P, self._clockmon.offset_s
-        if P is None or not self.params.latency.enabled or not math.isfinite(resid):
-            return
         cfg = self._lim.cfg
+        if P is None or not self.params.latency.enabled or not math.isfinite(resid) or self._t - self._latency_t < cfg.clock_window_s:
+            return
+        self._latency_t = self._t  # once per window: the regression's estimates overlap by clock_tau_s / clock_window_s
+        band = self.params.latency.deadband_s
+        if abs(resid) <= band:
+            return  # the regression's own bias (a few ms on simulated drives): a late clock is learned, not its noise
+        resid -= math.copysign(band, resid)
         r = (CLOCK_PAIR_STD_S ** 2) * cfg.clock_tau_s / cfg.clock_window_s
         h = [0.0] * ekf.N_STATES
         h[ekf.LATENCY] = 1.0
@@ -1261,8 +1267,8 @@ class Engine:
         Ways back (issue 11: no state in which good GNSS is refused for ever): a fix that 3.3 trusts but the
         gate refuses for ``reanchor_s`` in a row means DR is wrong (GNSS agrees with DR's shape, not with its
         position): the position covariance opens by the innovation and the heading restarts from the GPS
-        heading. Fixes refused for twice that long for any reason reset the filter's confidence (offset
-        back to its prior), so the thresholds of 3.3 widen too.
+        heading. Fixes refused for ``reset_s`` for any reason reset the filter's confidence in its
+        calibration (offset and heading back to their priors), so the thresholds of 3.3 widen too.
         """
         kp = self.params.ekf
         if ep.fix not in self._pos_fixes:
@@ -1288,9 +1294,15 @@ class Engine:
         self._nis = d2
         if self._refused_since == math.inf:
             self._refused_since = t
+        if self._trusted:
+            # the spread of the fixes 3.3 trusts against what the filter expects (chi-square 2 dof: mean 2), clipped
+            # so one outlier moves it little: a receiver that under-reports its std gets its fixes weighted down
+            nis = d2 if d2 < 2.0 * kp.gate_chi2 else 2.0 * kp.gate_chi2
+            infl = self._inflation[cls] * (1.0 + (0.5 * nis - 1.0) / kp.adapt_epochs)
+            self._inflation[cls] = min(max(infl, 1.0), kp.max_inflation)
         if not self._trusted or d2 > kp.gate_chi2:
-            if t - self._refused_since >= 2.0 * kp.reanchor_s:
-                self._reset_confidence(innov_e, innov_n)
+            if t - self._refused_since >= kp.reset_s:
+                self._reset_confidence()
             if not self._trusted:
                 self._ekf_gated_since = math.inf
                 self._reject(Reason.NOT_TRUSTED)
@@ -1305,10 +1317,11 @@ class Engine:
         dx = [0.0] * ekf.N_STATES
         ekf.scalar_update(P, he, r, innov_e, dx)
         ekf.scalar_update(P, hn, r, innov_n, dx)
+        # a receiver's error is correlated over tens of seconds: averaging its fixes does not take the fused
+        # position below one fix's error (DRMS = its std), whatever the white-noise algebra says
+        floor = 0.5 * ep.std_m * ep.std_m * self._inflation[cls]
+        ekf.floor_position(P, floor)
         self._inject(dx)
-        if d2 < kp.gate_chi2:  # the spread of the fixes the filter takes, against what it expected (2 for chi-square 2)
-            infl = self._inflation[cls] * (1.0 + (0.5 * d2 - 1.0) / kp.adapt_epochs)
-            self._inflation[cls] = min(max(infl, 1.0), kp.max_inflation)
         self._applied_t[cls] = t
         corr_m = math.hypot(self._corr_e, self._corr_n)
         fp = self.params.fusion
@@ -1343,12 +1356,12 @@ class Engine:
             ekf.set_variance(P, ekf.YAW, h.gps_yaw_std ** 2 + (off_std * (self._t - h.t_s)) ** 2)
         self.rejections["way back: GNSS self-consistent but far from DR, re-anchored"] += 1
 
-    def _reset_confidence(self, innov_e: float, innov_n: float) -> None:
-        """Fixes refused for 2 x reanchor_s: the filter trusts itself less (position by the innovation, heading,
-        offset back to its cold prior) so validation and gate can let GNSS in again."""
+    def _reset_confidence(self) -> None:
+        """Fixes refused for ekf.reset_s: the filter trusts its calibration less (heading and offset back to their
+        cold priors), so 3.3's thresholds widen and the position covariance grows with the distance driven until
+        the gate lets GNSS in (longer than any multipath episode; the position itself is not opened)."""
         P = self._P
         kp = self.params.ekf
-        ekf.inflate_position(P, innov_e * innov_e + innov_n * innov_n)
         ekf.set_variance(P, ekf.OFFSET, max(P[ekf.OFFSET][ekf.OFFSET], math.radians(kp.initial_offset_std_dps) ** 2))
         ekf.set_variance(P, ekf.YAW, max(P[ekf.YAW][ekf.YAW], math.radians(self.params.error.initial_heading_std_deg) ** 2))
         self._refused_since = self._t
