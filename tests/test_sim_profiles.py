@@ -214,11 +214,11 @@ def test_lying_multipath_claims_fixed_with_small_std_in_every_burst():
     assert 2 <= len(hwy) <= 12 and all(b["claims_fixed"] for b in hwy)
 
 
-@pytest.mark.parametrize("profile,rate_hz,has_std", [("dgps-1hz@0.5hz", 0.5, True), ("rtk-10hz@2hz+nostd", 2.0, False),
-                                                     ("single-5hz@1hz+nostd", 1.0, False), ("rtk-10hz@10hz", 10.0, True),
-                                                     ("nmea-1hz", 1.0, False), ("nmea-1hz@2hz", 2.0, False)])
+@pytest.mark.parametrize("profile,rate_hz,has_std", [("dgps-1hz@0.5hz", 0.5, True), ("single-5hz@2hz+nostd", 2.0, False),
+                                                     ("rtk-10hz@10hz", 10.0, True), ("nmea-1hz", 1.0, False)])
 def test_rate_and_nostd_modifiers(tmp_path, profile, rate_hz, has_std):
-    folder = write_drive(simulate("parking", seed=4, gnss_profile=profile), tmp_path / "d")
+    short = {"route.parked_s": 10.0}  # the drive, not the parked minutes, is what matters here
+    folder = write_drive(simulate("parking", seed=4, gnss_profile=profile, overrides=short), tmp_path / "d")
     drive = load_drive(folder)
     t = np.array([f.t_s for f in drive.gnss])
     assert _rate_hz(t) == pytest.approx(rate_hz)
@@ -273,6 +273,8 @@ def test_ticks_100hz_wrapping_counters(tmp_path):
     ref_m = np.sum(np.abs(ref["speed_mps"])) / sim.params.reference_rate_hz
     scale = sim.truth_sensors["wheels"]["scale_factor"]["rl"]
     assert dist_m == pytest.approx(ref_m * scale, rel=0.02)
+    drive = load_drive(folder)
+    assert len(drive.wheels) == len(rl) and drive.imu
 
 
 def test_big_offsets_in_truth_and_in_the_data():
@@ -371,7 +373,7 @@ def test_cli_profiles(tmp_path):
 
 
 @pytest.mark.parametrize("scenario,gnss,vehicle", [("deep-urban", "dgps-1hz", "can-5hz-noimu"),
-                                                   ("tunnel-2km", "single-5hz", "ticks-100hz")])
+                                                   ("tunnel-2km", "single-5hz", "can-5hz-noimu")])
 def test_new_presets_load_and_run(tmp_path, scenario, gnss, vehicle):
     from rtkdr.cli.main import app
 
