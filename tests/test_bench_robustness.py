@@ -306,3 +306,31 @@ def test_real_cell_complete_finite_and_same_in_two_processes():
         assert rec.gnss_lat_mean_m > 0.3  # a metre-level receiver really was simulated
     in_process = R.run_one(REAL, 0)
     assert repr(in_process.scores) == repr(runs[0].scores)  # deterministic whichever process ran it (repr: nan == nan)
+
+
+def test_series_of_run_on_a_perfect_track(tmp_path):
+    """The evaluator wiring with known answers: the reference itself as the track, initialised at 20 s, with a
+    2 m jump at 3-4 s while initialising (counted in the whole-track steps, not in the judged ones)."""
+    from rtkdr.io.drive import load_drive
+    from rtkdr.io.track import Track
+    from rtkdr.sim import simulate, write_drive
+
+    drive = load_drive(write_drive(simulate("parking", seed=0, gnss_profile="dgps-1hz", vehicle_profile="can-5hz-noimu"),
+                                   tmp_path / "d"))
+    ref = drive.reference
+    rel = ref.t_s - ref.t_s[0]
+    lat = np.where((rel >= 3.0) & (rel < 4.0), ref.lat_deg + 2.0 / 111_320.0, ref.lat_deg)
+    track = Track.minimal(ref.t_s, lat, ref.lon_deg, h_std_m=np.full(len(rel), 0.1),
+                          mode=np.where(rel < 20.0, "init", "gnss"))
+    series, ev = R.series_of_run(drive, track)
+    scores, fig = R.score_series(series, REAL.lateral_ratio_max)
+    by = {s.criterion: s for s in scores}
+    t_usable = C.first_usable_motion_s(series.t_s, series.ref_speed_mps, series.fix_t_s) - ref.t_s[0]
+    assert 5.0 < t_usable < 10.0  # 5 s lead-in at rest, then the first 1 Hz fix on the move
+    assert by[Criterion.INIT].value == pytest.approx(20.0 - t_usable, abs=1e-6)
+    assert by[Criterion.COVERAGE].value == 1.0
+    assert by[Criterion.LATERAL].value < 0.01 and fig["gnss_lat_mean_m"] > 0.3  # only the 1 s jump is off
+    assert by[Criterion.DIVERGENCE].value == pytest.approx(2.0, abs=0.05)  # the jump: GNSS was there
+    assert by[Criterion.STEPS].value < 0.01 and series.max_step_excess_all_m == pytest.approx(2.0, abs=0.1)
+    assert by[Criterion.SIGMA].value > 0.99
+    assert all(s.passed for s in scores), [s for s in scores if not s.passed]

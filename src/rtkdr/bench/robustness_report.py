@@ -41,6 +41,10 @@ COL_W = 14
 NAME_W = 40
 
 
+def _width(c: Criterion) -> int:
+    return COL_W + 4 if c == Criterion.DIVERGENCE else COL_W  # "1155.3/42 FAIL" needs the room
+
+
 def format_value(s: Score) -> str:
     """The score's value as the table shows it (``-`` when not applicable)."""
     if not s.applicable:
@@ -58,10 +62,10 @@ def format_value(s: Score) -> str:
 
 def format_table(results: list[CellResult], wall_s: float | None = None) -> str:
     """One row per cell (worst seed per criterion, value and PASS/FAIL), failure details, a summary line."""
-    head = f"{'cell':<{NAME_W}}" + "".join(f"{COLUMNS[c][0]:>{COL_W}}" for c in Criterion) + "  cell"
+    head = f"{'cell':<{NAME_W}}" + "".join(f"{COLUMNS[c][0]:>{_width(c)}}" for c in Criterion) + "  cell"
     lines = [head, "-" * len(head)]
     for r in results:
-        cols = "".join(f"{format_value(s) + (' PASS' if s.passed else ' FAIL'):>{COL_W}}" for _, s in r.worst)
+        cols = "".join(f"{format_value(s) + (' PASS' if s.passed else ' FAIL'):>{_width(s.criterion)}}" for _, s in r.worst)
         lines.append(f"{r.cell.name:<{NAME_W}}{cols}  {'PASS' if r.passed else 'FAIL'}")
     lines += ["", LEGEND]
     details = []
