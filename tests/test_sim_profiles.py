@@ -54,7 +54,7 @@ GOLDEN_LEGACY_META = {
 }
 NEW_GNSS_PARAMS = ("solution", "dgps_std_m", "dgps_tau_s", "urban_error_factor", "side_bias_open_m", "side_bias_urban_m",
                    "side_bias_tau_s", "report_std_factor", "urban_report_std_factor", "std_from_hdop_m",
-                   "multipath_open_rate_per_min")
+                   "multipath_open_rate_per_min", "sats_tau_s")
 FIX_SINGLE, FIX_DGPS, FIX_FIXED, FIX_FLOAT = 1, 2, 4, 5
 
 
@@ -194,6 +194,7 @@ def test_single_5hz_canyon_errors_and_hdop_std_that_underreports():
     assert p10 >= 3.0 and 5.0 <= p50 <= 50.0 and 20.0 <= p95 <= 60.0, (p10, p50, p95)
     assert np.median(err["h"][~urban]) <= 8.0
     np.testing.assert_allclose(g["h_std_m"], g["hdop"] * 2.0, rtol=0, atol=1e-9)
+    assert np.mean(np.diff(g["num_sv"]) != 0) < 0.25  # changes over seconds (a per-epoch draw changes ~80 % of epochs)
     assert np.median(err["h"][urban] / g["h_std_m"][urban]) >= 3.0  # under-reports in the canyon
 
 

@@ -253,6 +253,9 @@ def simulate_gnss(p: SimParams, seed: int, legs: list[Leg], motion: Motion, grid
     course = grid.compass_deg(travel_yaw, lat, lon)
     speed = np.abs(np.abs(tr.speed_mps) * np.cos(tr.pitch_rad) + rng.standard_normal(n) * g.speed_noise_mps)
     sats = np.where(urban, SATS_URBAN, SATS_OPEN) + np.round(rng.standard_normal(n) * SATS_SPREAD)
+    if g.sats_tau_s > 0:  # satellites rise, set and get blocked over tens of seconds, not epoch by epoch
+        spread = gauss_markov(rng_for(seed, "gnss-sats"), n, dt, SATS_SPREAD, g.sats_tau_s)
+        sats = np.where(urban, SATS_URBAN, SATS_OPEN) + np.round(spread)
     sats = np.clip(sats - np.where(state == FIX_SINGLE, 3, 0), 5, 40).astype(int)
 
     cols = {

@@ -136,6 +136,7 @@ class GnssParams:
     report_std_factor: float = 1.0  # reported std = nominal std of the reported type * this (* jitter)
     urban_report_std_factor: float = 1.0  # and * this in urban zones (< urban_error_factor: it under-reports)
     std_from_hdop_m: float = 0.0  # > 0: reported h_std_m = hdop * this (receivers without GST), no jitter
+    sats_tau_s: float = 0.0  # > 0: num_sv (and so hdop) varies as a Gauss-Markov process of this time constant; 0 = per epoch
     speed_noise_mps: float = 0.05  # Doppler speed noise
     # fix-type Markov chain in urban zones: mean dwell per state
     urban_fixed_dwell_s: float = 25.0

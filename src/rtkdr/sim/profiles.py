@@ -66,7 +66,7 @@ _DGPS_1HZ: tuple[tuple[str, object], ...] = (
     ("gnss.dgps_std_m", 0.9), ("gnss.dgps_tau_s", 60.0), ("gnss.single_std_m", 1.8), ("gnss.single_tau_s", 45.0),
     ("gnss.urban_error_factor", 1.8),
     ("gnss.side_bias_open_m", 1.2), ("gnss.side_bias_urban_m", 3.0), ("gnss.side_bias_tau_s", 40.0),
-    ("gnss.report_std_factor", 2.2), ("gnss.report_jitter", 0.25),
+    ("gnss.report_std_factor", 2.2), ("gnss.report_jitter", 0.25), ("gnss.sats_tau_s", 30.0),
     # code-phase reflections: a few metres, not the RTK presets' 8-16 m wrong-integer jumps
     ("gnss.multipath_rate_per_min", 3.0), ("gnss.multipath_min_s", 8.0), ("gnss.multipath_max_s", 25.0),
     ("gnss.multipath_peak_min_m", 2.0), ("gnss.multipath_peak_max_m", 6.0), ("gnss.multipath_fooled_prob", 0.7),
@@ -117,7 +117,7 @@ GNSS_PROFILES: dict[str, GnssProfile] = {
                 ("gnss.side_bias_open_m", 2.0), ("gnss.side_bias_urban_m", 10.0), ("gnss.side_bias_tau_s", 30.0),
                 ("gnss.multipath_rate_per_min", 2.0), ("gnss.multipath_peak_min_m", 10.0),
                 ("gnss.multipath_peak_max_m", 35.0), ("gnss.multipath_fooled_prob", 1.0),
-                ("gnss.std_from_hdop_m", 2.0),
+                ("gnss.std_from_hdop_m", 2.0), ("gnss.sats_tau_s", 30.0),
             ),
         ),
         GnssProfile(
