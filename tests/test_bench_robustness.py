@@ -188,14 +188,14 @@ def test_no_tunnel_and_no_outage_are_not_applicable():
 
 
 # --------------------------------------------------------------------------- aggregation, table, JSON, exit codes
-FAKE = (R.Cell("parking", "rtk-10hz", "can-50hz"), R.Cell("hills", "dgps-1hz", "can-5hz-noimu", (("gnss.rate_hz", 0.5),)))
+FAKE = (R.make_cell("parking", "rtk-10hz", "can-50hz"), R.make_cell("hills", "dgps-1hz", "can-5hz-noimu", rate_hz=0.5))
 
 
 def _record(cell: R.Cell, seed: int, bad: frozenset = frozenset()) -> R.RunRecord:
     good = {c: 1.0 for c in Criterion}
     scores = tuple(score(c, (0.5 if c in bad else 1.0) if C.HIGHER_IS_BETTER.get(c, False) else (3.0 if c in bad else 0.1 * (seed + 1)),
                          good[c] * (0.9 if C.HIGHER_IS_BETTER.get(c, False) else 1.0)) for c in Criterion)
-    return R.RunRecord(cell.name, seed, scores)
+    return R.RunRecord(cell=cell.name, seed=seed, scores=scores)
 
 
 def fake_runner_factory(failing: dict):
@@ -232,9 +232,9 @@ def test_worst_seed_and_cell_verdict():
 
 
 def test_error_record_fails_every_criterion():
-    rec = R.RunRecord("x", 0, R.failed_scores("RuntimeError: boom"), error="RuntimeError: boom")
+    rec = R.RunRecord(cell="x", seed=0, scores=R.failed_scores("RuntimeError: boom"), error="RuntimeError: boom")
     assert not rec.passed and len(rec.scores) == len(Criterion)
-    res = R.collect((R.Cell("x"),), [])  # no runs at all is no pass
+    res = R.collect((R.make_cell("x"),), [])  # no runs at all is no pass
     assert not res[0].passed
 
 
@@ -288,7 +288,7 @@ def test_script_rejects_an_unknown_cell():
 
 
 # --------------------------------------------------------------------------- one real cell, end to end
-REAL = R.Cell("parking", "dgps-1hz", "can-5hz-noimu")
+REAL = R.make_cell("parking", "dgps-1hz", "can-5hz-noimu")
 
 
 def test_real_cell_complete_finite_and_same_in_two_processes():

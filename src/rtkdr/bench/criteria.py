@@ -78,10 +78,10 @@ HIGHER_IS_BETTER = {Criterion.COVERAGE: True, Criterion.SIGMA: True}
 def score(criterion: Criterion, value: float, limit: float, applicable: bool = True, detail: str = "") -> Score:
     """``value`` against ``limit``: ``>=`` for coverage and 3-sigma share, ``<=`` for the rest; nan fails."""
     if not applicable:
-        return Score(criterion, math.nan, limit, True, False, detail)
+        return Score(criterion=criterion, value=math.nan, limit=limit, passed=True, applicable=False, detail=detail)
     higher = HIGHER_IS_BETTER.get(criterion, False)
     ok = not math.isnan(value) and (value >= limit if higher else value <= limit)
-    return Score(criterion, float(value), float(limit), bool(ok), True, detail)
+    return Score(criterion=criterion, value=float(value), limit=float(limit), passed=bool(ok), applicable=True, detail=detail)
 
 
 def margin(s: Score) -> float:

@@ -53,40 +53,42 @@ class Cell:
         return C.LATERAL_RATIO_MAX_METRE_GNSS if self.gnss_profile in METRE_GNSS_PROFILES else C.LATERAL_RATIO_MAX
 
 
-def _rate(hz: float) -> tuple[tuple[str, float], ...]:
-    return (("gnss.rate_hz", hz),)
+def make_cell(scenario: str, gnss: str = "rtk-10hz", vehicle: str = "can-50hz", rate_hz: float | None = None) -> Cell:
+    """A :class:`Cell`; ``rate_hz`` overrides the GNSS profile's rate (``gnss.rate_hz``)."""
+    overrides = (("gnss.rate_hz", float(rate_hz)),) if rate_hz is not None else ()
+    return Cell(scenario=scenario, gnss_profile=gnss, vehicle_profile=vehicle, overrides=overrides)
 
 
 MATRIX: tuple[Cell, ...] = (
     # open road: the paper's world, then the receivers most cars have
-    Cell("open-highway"),
-    Cell("open-highway", "dgps-1hz", "can-5hz-noimu"),
-    Cell("open-highway", "dgps-1hz", "can-50hz", _rate(0.5)),
-    Cell("open-highway", "single-5hz", "can-50hz"),
-    Cell("open-highway", "rtk-5hz-float", "ticks-100hz"),
-    Cell("open-highway", "rtk-10hz", "big-offsets"),
+    make_cell("open-highway"),
+    make_cell("open-highway", "dgps-1hz", "can-5hz-noimu"),
+    make_cell("open-highway", "dgps-1hz", "can-50hz", rate_hz=0.5),
+    make_cell("open-highway", "single-5hz", "can-50hz"),
+    make_cell("open-highway", "rtk-5hz-float", "ticks-100hz"),
+    make_cell("open-highway", "rtk-10hz", "big-offsets"),
     # city
-    Cell("urban-canyon"),
-    Cell("urban-canyon", "single-5hz", "can-5hz-noimu"),
-    Cell("urban-canyon", "dgps-1hz", "can-50hz"),
-    Cell("urban-canyon", "dgps-1hz", "ticks-100hz", _rate(2.0)),
-    Cell("urban-canyon", "lying-multipath", "can-50hz"),
-    Cell("deep-urban", "lying-multipath", "can-50hz"),
-    Cell("deep-urban", "single-5hz", "can-5hz-noimu"),
-    Cell("deep-urban", "dgps-1hz", "can-50hz"),
-    Cell("deep-urban", "rtk-5hz-float", "big-offsets"),
+    make_cell("urban-canyon"),
+    make_cell("urban-canyon", "single-5hz", "can-5hz-noimu"),
+    make_cell("urban-canyon", "dgps-1hz", "can-50hz"),
+    make_cell("urban-canyon", "dgps-1hz", "ticks-100hz", rate_hz=2.0),
+    make_cell("urban-canyon", "lying-multipath", "can-50hz"),
+    make_cell("deep-urban", "lying-multipath", "can-50hz"),
+    make_cell("deep-urban", "single-5hz", "can-5hz-noimu"),
+    make_cell("deep-urban", "dgps-1hz", "can-50hz"),
+    make_cell("deep-urban", "rtk-5hz-float", "big-offsets"),
     # tunnels
-    Cell("tunnel-1km"),
-    Cell("tunnel-1km", "dgps-1hz", "can-5hz-noimu"),
-    Cell("tunnel-2km", "rtk-5hz-float", "can-50hz"),
-    Cell("tunnel-2km", "dgps-1hz", "can-5hz-noimu"),
-    Cell("tunnel-2km", "single-5hz", "ticks-100hz"),
+    make_cell("tunnel-1km"),
+    make_cell("tunnel-1km", "dgps-1hz", "can-5hz-noimu"),
+    make_cell("tunnel-2km", "rtk-5hz-float", "can-50hz"),
+    make_cell("tunnel-2km", "dgps-1hz", "can-5hz-noimu"),
+    make_cell("tunnel-2km", "single-5hz", "ticks-100hz"),
     # grades, large sensor errors, low speed
-    Cell("hills", "rtk-10hz", "big-offsets"),
-    Cell("hills", "dgps-1hz", "big-offsets"),
-    Cell("hills", "rtk-5hz-float", "can-5hz-noimu"),
-    Cell("parking", "rtk-10hz", "ticks-100hz"),
-    Cell("parking", "dgps-1hz", "can-5hz-noimu"),
+    make_cell("hills", "rtk-10hz", "big-offsets"),
+    make_cell("hills", "dgps-1hz", "big-offsets"),
+    make_cell("hills", "rtk-5hz-float", "can-5hz-noimu"),
+    make_cell("parking", "rtk-10hz", "ticks-100hz"),
+    make_cell("parking", "dgps-1hz", "can-5hz-noimu"),
 )
 
 
@@ -213,7 +215,8 @@ def score_series(s: RunSeries, lateral_ratio_max: float) -> tuple[tuple[Score, .
 
 def failed_scores(message: str) -> tuple[Score, ...]:
     """Every criterion failed with ``message`` (a run that raised: nothing was measured)."""
-    return tuple(Score(c, math.nan, math.nan, False, True, message) for c in Criterion)
+    return tuple(Score(criterion=c, value=math.nan, limit=math.nan, passed=False, applicable=True, detail=message)
+                 for c in Criterion)
 
 
 def series_of_run(drive, track) -> tuple[RunSeries, object]:
@@ -263,10 +266,10 @@ def run_one(cell: Cell, seed: int, params_overrides: dict | None = None) -> RunR
             result = run_drive(drive, params_for_drive(drive, None, params_overrides))
             series, _ = series_of_run(drive, result.track)
     except Exception as exc:  # recorded and shown as FAIL with its message: one broken cell must not hide the rest
-        return RunRecord(cell.name, seed, failed_scores(f"{type(exc).__name__}: {exc}"), wall_s=time.perf_counter() - t0,
-                         error=f"{type(exc).__name__}: {exc}")
+        message = f"{type(exc).__name__}: {exc}"
+        return RunRecord(cell=cell.name, seed=seed, scores=failed_scores(message), wall_s=time.perf_counter() - t0, error=message)
     scores, fig = score_series(series, cell.lateral_ratio_max)
-    return RunRecord(cell.name, seed, scores, wall_s=time.perf_counter() - t0, **fig)
+    return RunRecord(cell=cell.name, seed=seed, scores=scores, wall_s=time.perf_counter() - t0, **fig)
 
 
 def worst_per_criterion(runs: tuple[RunRecord, ...]) -> tuple[tuple[int, Score], ...]:
@@ -286,7 +289,7 @@ def collect(cells: tuple[Cell, ...], records: list[RunRecord]) -> list[CellResul
     out = []
     for cell in cells:
         runs = tuple(sorted((r for r in records if r.cell == cell.name), key=lambda r: r.seed))
-        out.append(CellResult(cell, runs, worst_per_criterion(runs)))
+        out.append(CellResult(cell=cell, runs=runs, worst=worst_per_criterion(runs)))
     return out
 
 
