@@ -60,4 +60,11 @@ def test_demo_writes_its_report(tmp_path):
     assert res.exit_code == 0, res.output
     for name in ("track.csv", "track_outage.csv", "track_metrics.json", "track_lateral.png", "summary.md"):
         assert (out / name).exists(), name
-    assert "outage" in (out / "summary.md").read_text()
+    summary = (out / "summary.md").read_text()
+    # issue 14: both runs, the outage one first, and the drift plot; the baseline named after its fixes
+    assert summary.index("30 s GNSS outage") < summary.index("## as recorded") and "drift.png" in summary
+    assert "RTK only" not in summary and "GNSS only (single point)" in summary and "no position for 5" in summary
+    page = (out / "report.html").read_text()
+    assert page.index('id="drift-png"') < page.index('id="run-0"') < page.index('id="run-1"')
+    assert "RTK+DR (30 s GNSS outage mid-drive)" in page and "RTK+DR (as recorded)" in page
+    assert (out / "drift.png").stat().st_size > 10000

@@ -22,7 +22,7 @@ from rtkdr.viewer.tracks import default_tracks, run_track  # noqa: E402
 
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
         "--disable-sync", "--no-first-run"]
-TRACKS = ("reference", "RTK only", "RTK+DR", "outage run")
+TRACKS = ("reference", "GNSS only (single point)", "RTK+DR", "outage run")
 
 MARKERS_JS = """() => {
   const plan = document.getElementById('plan');

@@ -47,7 +47,7 @@ def test_view_two_tracks(tracks, tmp_path):
     html = out.read_text()
     assert not EXTERNAL_SRC.search(html)
     names = plan_names(html)
-    for n in ("reference", "RTK only", "track", "track_outage"):
+    for n in ("reference", "GNSS only (single point)", "track", "track_outage"):
         assert f"cursor:{n}" in names
     assert "GNSS trusted (track)" in names  # the CSV has gnss_trusted
 
@@ -100,7 +100,7 @@ def test_report_with_simulated_lanes(tmp_path):
     res = runner.invoke(app, ["report", str(folder), "-o", str(out)])  # finds DRIVE/lanes.geojson itself
     assert res.exit_code == 0, res.output
     html = out.read_text()
-    m = re.search(r'id="lane-match-rate">RTK only: ([\d.]+) %.*?RTK\+DR: ([\d.]+) %', html)
+    m = re.search(r'id="lane-match-rate">(?:RTK only|GNSS only [^:]*): ([\d.]+) %.*?RTK\+DR: ([\d.]+) %', html)
     assert m, "no lane-match line"
     assert float(m.group(2)) > 90.0  # RTK+DR keeps its lane through the tunnel ...
     assert float(m.group(2)) > float(m.group(1))  # ... where RTK alone has no position

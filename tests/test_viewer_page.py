@@ -65,12 +65,12 @@ def test_page_structure_and_offline(drive, runs):
     assert "Plotly.newPlot" in html and len(html) > 3_000_000  # plotly.js is inlined
     figs = figures(html)
     names = [t.get("name") for t in figs["plan"]["data"]]
-    for name in ("reference", "RTK only", "RTK+DR", "outage run"):
+    for name in ("reference", "GNSS only (single point)", "RTK+DR", "outage run"):
         assert name in names and f"cursor:{name}" in names
     assert any(n and n.startswith("GNSS fix 1") for n in names)
     assert "GNSS trusted (RTK+DR)" in names and "GNSS not trusted (RTK+DR)" in names
     assert figs["plan"]["layout"]["yaxis"]["scaleanchor"] == "x"
-    assert [t["name"] for t in figs["lateral"]["data"]] == ["RTK only", "RTK+DR", "outage run"]
+    assert [t["name"] for t in figs["lateral"]["data"]] == ["GNSS only (single point)", "RTK+DR", "outage run"]
     internal_names = {t["name"] for t in figs["internals"]["data"]}
     assert {"RTK+DR: mode", "RTK+DR: slope [deg]", "RTK+DR: DR error estimate h_std [m]", "outage run: mode"} <= internal_names
     assert view.trace_counts == {k: len(v["data"]) for k, v in figs.items()}
@@ -100,7 +100,7 @@ def test_lane_panel_and_match(drive, runs):
     view = build_view(drive, default_tracks(drive, [run_track(runs[0].track)]), lanes)
     assert "lanes" in view.trace_counts and '<div id="lanes"' in view.body_html and 'id="lane-match"' in view.body_html
     rates = {m.track_name: m for m in view.lane_matches}
-    assert set(rates) == {"RTK only", "RTK+DR"}
+    assert set(rates) == {"GNSS only (single point)", "RTK+DR"}
     # the drive's lateral errors are ~0.3-0.5 m, well inside a 3.7 m lane
     assert rates["RTK+DR"].rate > 0.97 and set(rates["RTK+DR"].reference_lane) == {"i280/1"}
     names = [t["name"] for t in figures(view.body_html)["plan"]["data"]]
@@ -121,7 +121,7 @@ def test_report_page(drive, runs):
                    '<div id="plan"', 'src="data:image/png;base64,'):
         assert needle in page, needle
     assert "<iframe" not in page and not EXTERNAL_SRC.search(page)
-    assert page.count("<h2>Viewer</h2>") == 1 and "RTK only" in page and "lateral RMS [m]" in page
+    assert page.count("<h2>Viewer</h2>") == 1 and "GNSS only (single point)" in page and "lateral RMS [m]" in page
 
 
 def test_helpers():

@@ -62,5 +62,7 @@ def register(app: typer.Typer) -> None:
             table.add_row(*(escape(x) for x in row))
         console.print(table)
         if json_out:
-            Path(json_out).write_text(json.dumps(comparison_json(c), indent=2) + "\n")
+            from rtkdr.io.outputs import output_file
+
+            output_file(json_out, "comparison JSON").write_text(json.dumps(comparison_json(c), indent=2) + "\n")
             console.print(f"[green]wrote[/] {json_out}")

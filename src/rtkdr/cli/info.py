@@ -126,5 +126,7 @@ def register(app: typer.Typer) -> None:
         inv = inventory(drive)
         print_inventory(inv)
         if json_out is not None:
-            json_out.write_text(json.dumps(inv.to_json(), indent=2) + "\n", encoding="utf-8")
+            from rtkdr.io.outputs import output_file
+
+            output_file(json_out, "inventory JSON").write_text(json.dumps(inv.to_json(), indent=2) + "\n", encoding="utf-8")
             console.print(f"[green]wrote[/] {escape(str(json_out))}")

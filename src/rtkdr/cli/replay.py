@@ -34,6 +34,11 @@ def register(app: typer.Typer) -> None:
         from rtkdr.replay.trace import trace_drive, write_trace
 
         require_pyarrow("--trace")
+        from rtkdr.io.outputs import output_file
+
+        output_file(trace, "trace file")  # checked before the work
+        if output is not None:
+            output_file(output, "track CSV")
         base, overrides = load_params(params, set_)
         d = load_drive(drive)
         p = params_for_drive(d, base, overrides)

@@ -22,7 +22,7 @@ def register(app: typer.Typer) -> None:
         params_file: Path = ParamsOption,
         sets: list[str] = SetOption,
     ) -> None:
-        """Write a one-file HTML report: drive, RTK-only vs RTK+DR metrics, skipped records, lateral plot, lane match, viewer."""
+        """Write a one-file HTML report: drive, GNSS-only vs RTK+DR metrics, skipped records, lateral plot, lane match, viewer."""
         from rtkdr.cli.common import load_params
         from rtkdr.io.drive import load_drive
         from rtkdr.io.errors import ReadReport
@@ -30,6 +30,9 @@ def register(app: typer.Typer) -> None:
         from rtkdr.viewer.report import write_report
         from rtkdr.viewer.tracks import track_from_csv
 
+        from rtkdr.io.outputs import output_file
+
+        output_file(out, "report HTML")  # checked before the work
         d = load_drive(drive)
         lane_map = resolve_lane_map(lanes, drive, origin)
         run = None

@@ -53,12 +53,18 @@ def register(app: typer.Typer) -> None:
         max_points: int = typer.Option(20_000, "--max-points", min=100, help="decimate drawn traces to at most this many points"),
     ) -> None:
         """Write a standalone 2D viewer: plan with lanes, time cursor, lateral error, internal variables."""
-        from rtkdr.cli.common import print_reports
+        from rich.markup import escape
+
+        from rtkdr.cli.common import err_console, print_reports
+        from rtkdr.eval import time_overlap_note
         from rtkdr.io.drive import load_drive
         from rtkdr.io.errors import ReadReport
         from rtkdr.viewer.html import MAX_TRACKS, build_view, lane_match_text, write_view
         from rtkdr.viewer.tracks import default_tracks, track_from_csv
 
+        from rtkdr.io.outputs import output_file
+
+        output_file(out, "viewer HTML")  # checked before the work
         d = load_drive(drive)
         base = default_tracks(d)
         if len(base) + len(tracks) > MAX_TRACKS:
@@ -70,6 +76,9 @@ def register(app: typer.Typer) -> None:
             rep = ReadReport(path.name)
             reports.append(rep)
             runs.append(track_from_csv(path, name, "fused" if k == 0 else "other", rep))
+            overlap = time_overlap_note(runs[-1].track, d)
+            if overlap:
+                err_console.print(f"[yellow]warning:[/] {path}: {escape(overlap)}", soft_wrap=True)
         lane_map = resolve_lane_map(lanes, drive, origin)
         v = build_view(d, base + runs, lane_map, max_points)
         write_view(out, d, v)

@@ -7,6 +7,8 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
+
 from rtkdr.eval.metrics import Evaluation, TrackMetrics, error_series
 from rtkdr.io.drive import Drive
 from rtkdr.io.track import Track
@@ -170,6 +172,57 @@ def plot_lateral(track: Track, drive: Drive, baseline: Track, path: str | Path, 
     ax.set_title(title or f"{drive.name}: lateral error")
     ax.grid(alpha=0.3)
     ax.legend(loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def plot_outage_drift(runs: list[tuple[str, Track]], drive: Drive, path: str | Path, title: str | None = None) -> None:
+    """PNG: horizontal error against distance of every run and of the GNSS-only baseline, outages shaded.
+
+    ``runs``: (label, track) pairs scored against ``drive`` (the drive with the
+    outage, whose fixes are the baseline). The dead-reckoning drift through the
+    outage shows as the RTK+DR error growing where the baseline has no points;
+    the first run's largest error inside each outage is annotated.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from rtkdr.eval.drive_eval import baseline_name, evaluation_plane, rtk_only_track
+    from rtkdr.eval.metrics import DRIFT_LABELS
+    from rtkdr.io.outputs import output_file
+
+    output_file(path, "plot PNG")
+    plane = evaluation_plane(drive)
+    ref = drive.reference
+    base = error_series(rtk_only_track(drive), ref, plane)
+    fig, ax = plt.subplots(figsize=(10, 4.2), dpi=110)
+    spans = []
+    for seg in drive.segments:
+        m = (base.t_s >= seg.t_start_s) & (base.t_s <= seg.t_end_s)
+        if seg.label in DRIFT_LABELS and m.any():
+            spans.append((base.distance_m[m].min(), base.distance_m[m].max(), m))
+            ax.axvspan(spans[-1][0], spans[-1][1], color="0.9", zorder=0)
+    ax.plot(base.distance_m, base.horizontal_m, ".", ms=2.5, color="tab:red", label=f"{baseline_name(drive)} (no position in the outage)")
+    colours = ("tab:blue", "tab:green", "tab:purple", "tab:orange")
+    for k, ((label, track), colour) in enumerate(zip(runs, colours)):
+        s = error_series(track, ref, plane)
+        ax.plot(s.distance_m, s.horizontal_m, "-", lw=1.3, color=colour, label=label)
+        for lo, hi, m in spans if k == 0 else ():  # the first run is the one with the outage
+            err = np.where(m, s.horizontal_m, np.nan)
+            if np.isfinite(err).any():
+                k = int(np.nanargmax(err))
+                ax.annotate(f"{err[k]:.1f} m after {s.distance_m[k] - lo:.0f} m of DR", (s.distance_m[k], err[k]),
+                            textcoords="offset points", xytext=(8, 6), fontsize=8, color=colour)
+    for lo, hi, _ in spans:
+        ax.text(0.5 * (lo + hi), ax.get_ylim()[1] * 0.95, f"GNSS outage {hi - lo:.0f} m", ha="center", va="top", fontsize=8, color="0.35")
+    ax.set_xlabel("cumulative distance [m]")
+    ax.set_ylabel("horizontal error [m]")
+    ax.set_title(title or f"{drive.name}: dead-reckoning drift through the outage")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

@@ -1,8 +1,8 @@
 """The HTML report of one drive: one standalone, offline file.
 
-Sections: the drive (description, sources, streams, segments); metrics (RTK
-only beside RTK+DR, from :func:`rtkdr.eval.report.metric_rows`, and per
-segment); what was read and skipped (the drive's ReadReports, the
+Sections: the drive (description, sources, streams, segments); metrics (the
+GNSS-only baseline beside RTK+DR on the same epochs, from
+:func:`rtkdr.eval.report.metric_rows`, and per segment); what was read and skipped (the drive's ReadReports, the
 estimator's rejections); the lateral-error PNG (embedded as a data URI); the
 lane match with a lane map; and the viewer (:mod:`rtkdr.viewer.html`) in the
 same page.
@@ -20,7 +20,7 @@ from pathlib import Path
 from rtkdr import __version__
 from rtkdr.eval import evaluate_drive, rtk_only_track
 from rtkdr.eval.metrics import SegmentMetrics
-from rtkdr.eval.report import fmt, metric_rows, plot_lateral
+from rtkdr.eval.report import fmt, header, metric_rows, plot_lateral, plot_outage_drift, table_caption
 from rtkdr.io.drive import Drive
 from rtkdr.io.track import Track
 from rtkdr.replay import RunResult, run_drive
@@ -37,6 +37,7 @@ table.grid th, table.grid td { border: 1px solid #ccc; padding: 3px 8px; }
 table.grid td.num { text-align: right; font-family: ui-monospace, monospace; }
 table.grid th { background: #f4f4f4; text-align: left; }
 .dim { color: #777; }
+.warning { color: #a60; }
 """
 
 
@@ -70,10 +71,10 @@ sources: {esc(", ".join(drive.sources) or "none")}</p>
 </section>"""
 
 
-def _segment_rows(rtk: dict[str, SegmentMetrics], fused: dict[str, SegmentMetrics]) -> list[list[str]]:
+def _segment_rows(rtk: dict[str, SegmentMetrics], fused: dict[str, SegmentMetrics], baseline: str = "RTK only") -> list[list[str]]:
     rows = []
     for label in sorted(set(rtk) | set(fused)):
-        for name, m in (("RTK only", rtk.get(label)), ("RTK+DR", fused.get(label))):
+        for name, m in ((baseline, rtk.get(label)), ("RTK+DR", fused.get(label))):
             if m is None:
                 rows.append([label, name, "-", "-", "-", "-", "-", "-"])
                 continue
@@ -117,6 +118,55 @@ def lateral_png_data_uri(track: Track, drive: Drive) -> str:
         return "data:image/png;base64," + base64.b64encode(png.read_bytes()).decode("ascii")
 
 
+def drift_png_data_uri(runs: list[tuple[str, Track]], drive: Drive) -> str:
+    """:func:`rtkdr.eval.report.plot_outage_drift` as a base64 data URI."""
+    with tempfile.TemporaryDirectory(prefix="rtkdr-report-") as tmp:
+        png = Path(tmp) / "drift.png"
+        plot_outage_drift(runs, drive, png)
+        return "data:image/png;base64," + base64.b64encode(png.read_bytes()).decode("ascii")
+
+
+def _notes_html(ev) -> str:
+    return "".join(f'<p class="warning"><b>warning:</b> {esc(n)}</p>' for n in ev.notes if "overlap" in n or "unfaulted" in n)
+
+
+def _metrics_block(label: str, drive: Drive, track: Track, block_id: str) -> str:
+    ev = evaluate_drive(track, drive)
+    return f"""<section id="{block_id}"><h2>{esc(label)}</h2>
+{_notes_html(ev)}<p>{esc(table_caption(ev))}</p>
+{_table(list(header(ev)), [list(r) for r in metric_rows(ev)], table_id=block_id + "-metrics")}
+</section>"""
+
+
+def comparison_report_html(runs: list[tuple[str, Drive, RunResult]], lane_map: LaneMap | None = None, max_points: int = MAX_POINTS) -> str:
+    """One page for several runs of the same drive (``make demo``: the outage run first, then as recorded).
+
+    Each run gets its metrics table (its own drive: the outage run is scored
+    against the drive with the outage); one plot shows the horizontal error of
+    every run and of the first run's GNSS-only baseline with the outage
+    shaded, so the dead-reckoning drift is visible at a glance; the viewer
+    shows every run on the first run's drive.
+    """
+    first_label, first_drive, first_run = runs[0]
+    blocks = "\n".join(_metrics_block(label, d, r.track, f"run-{k}") for k, (label, d, r) in enumerate(runs))
+    drift = drift_png_data_uri([(f"RTK+DR ({label})", r.track) for label, _, r in runs], first_drive)
+    tracks = [run_track(r.track, f"RTK+DR ({label})", "fused" if k == 0 else "other") for k, (label, _, r) in enumerate(runs)]
+    view = build_view(first_drive, default_tracks(first_drive, tracks), lane_map, max_points)
+    body = f"""<style>{REPORT_CSS}</style>
+<h1>rtkdr report: {esc(first_drive.name)}</h1>
+<p class="dim">rtkdr {esc(__version__)} &middot; runs: {esc(", ".join(label for label, _, _ in runs))}</p>
+{_drive_section(first_drive)}
+<section id="drift"><h2>Dead-reckoning drift through the outage</h2>
+<img id="drift-png" alt="horizontal error against distance, every run, outage shaded" style="max-width: 100%;" src="{drift}">
+</section>
+{blocks}
+{_reads_section(first_drive, first_run)}
+<section id="viewer"><h2>Viewer</h2>
+{view.body_html}
+</section>"""
+    return page_html(f"rtkdr report: {first_drive.name}", body)
+
+
 def report_html(
     drive: Drive,
     track: Track | None = None,
@@ -136,8 +186,8 @@ def report_html(
     fused = track_view if track_view is not None else run_track(track)
     ev = evaluate_drive(track, drive)
     view = build_view(drive, default_tracks(drive, [fused]), lane_map, max_points)
-    metrics = _table(["metric", "RTK only", "RTK+DR"], [list(r) for r in metric_rows(ev)], table_id="metrics")
-    seg_rows = _segment_rows(ev.rtk_only.segments, ev.fused.segments)
+    metrics = _table(list(header(ev)), [list(r) for r in metric_rows(ev)], table_id="metrics")
+    seg_rows = _segment_rows(ev.rtk_only.segments, ev.fused.segments, ev.baseline_name)
     segments = (_table(["segment", "track", "epochs", "coverage [%]", "lateral mean [m]", "lateral RMS [m]", "lateral max [m]",
                         "horizontal RMS [m]"], seg_rows, numeric_from=2, table_id="segment-metrics") if seg_rows else "<p>no segments</p>")
     lanes = ""
@@ -152,7 +202,7 @@ def report_html(
 {"(run by this report)" if run is not None else "(given)"}</p>
 {_drive_section(drive)}
 <section id="metrics-section"><h2>Metrics against the reference</h2>
-<p>{ev.fused.n_reference} reference epochs. RTK only = the drive's own GNSS fixes; RTK+DR = the fused track.</p>
+{_notes_html(ev)}<p>{esc(table_caption(ev))}</p>
 {metrics}
 <h3>Per segment</h3>
 {segments}
@@ -182,7 +232,8 @@ def write_report(
         own = drive_lane_map(drive.folder)
         lane_map = load_lane_map(own) if own is not None else None
     page, _ = report_html(drive, track, lane_map, run, track_view)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    from rtkdr.io.outputs import output_file
+
+    path = output_file(path, "report HTML")
     path.write_text(page, encoding="utf-8")
     return path

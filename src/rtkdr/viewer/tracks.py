@@ -1,4 +1,4 @@
-"""The tracks a viewer shows: reference, RTK only, the fused track, another run.
+"""The tracks a viewer shows: reference, the GNSS-only baseline, the fused track, another run.
 
 A track CSV without the estimator's diagnostics reads back with zeros/nan in
 those columns (:func:`rtkdr.io.track.read_track_csv`), so whether the file
@@ -65,13 +65,13 @@ def run_track(track: Track, name: str = "RTK+DR", role: str = "fused") -> ViewTr
 
 
 def default_tracks(drive: Drive, runs: list[ViewTrack] | tuple[ViewTrack, ...] = ()) -> list[ViewTrack]:
-    """The reference and RTK only (the drive's own GNSS) when the drive has them, then ``runs``."""
-    from rtkdr.eval import rtk_only_track
+    """The reference and the GNSS-only baseline (the drive's own fixes, named after them) when the drive has them, then ``runs``."""
+    from rtkdr.eval import baseline_name, rtk_only_track
 
     out: list[ViewTrack] = []
     ref = reference_track(drive)
     if ref is not None:
         out.append(ViewTrack("reference", ref, "reference"))
     if drive.gnss:
-        out.append(ViewTrack("RTK only", rtk_only_track(drive), "rtk"))
+        out.append(ViewTrack(baseline_name(drive), rtk_only_track(drive), "rtk"))
     return out + list(runs)
