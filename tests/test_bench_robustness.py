@@ -90,6 +90,8 @@ def test_recent_gnss_window_and_divergence():
     err = np.array([1.0, 50.0, NAN, 7.0])
     assert C.max_error_where(err, np.array([True, False, True, True])) == 7.0
     assert math.isnan(C.max_error_where(err, np.array([False, False, True, False])))
+    assert C.time_of_max_s(t[:4], err, np.array([True, False, True, True])) == 40.0  # the 7 m; the 50 m is masked out
+    assert math.isnan(C.time_of_max_s(t[:4], err, np.zeros(4, bool)))
 
 
 def test_drift_growth_and_entry_error():

@@ -161,6 +161,12 @@ def max_error_where(err_m: np.ndarray, mask: np.ndarray) -> float:
     return float(e.max()) if len(e) else math.nan
 
 
+def time_of_max_s(t_s: np.ndarray, err_m: np.ndarray, mask: np.ndarray) -> float:
+    """Time [s] of the largest finite error where ``mask`` (the first if tied); nan if there is none."""
+    ok = mask & np.isfinite(err_m)
+    return float(t_s[ok][np.argmax(err_m[ok])]) if ok.any() else math.nan
+
+
 def entry_error_m(t_s: np.ndarray, err_m: np.ndarray, t_start_s: float) -> float:
     """Horizontal error [m] at a segment's start: the first finite one at or after ``t_start_s`` (nan: none)."""
     after = (t_s >= t_start_s) & np.isfinite(err_m)

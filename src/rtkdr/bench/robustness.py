@@ -198,7 +198,8 @@ def score_series(s: RunSeries, lateral_ratio_max: float) -> tuple[tuple[Score, .
         score(Criterion.INIT, delay, C.INIT_WITHIN_S),
         score(Criterion.LATERAL, C.lateral_ratio(fused_mean, gnss_mean), lateral_ratio_max,
               detail=f"fused {fused_mean:.3f} m vs GNSS-only {gnss_mean:.3f} m"),
-        score(Criterion.DIVERGENCE, h_max, limit, detail=f"limit max({C.DIVERGENCE_FLOOR_M:g}, 3 x p95 {s.gnss_h_p95_m:.2f}) m"),
+        score(Criterion.DIVERGENCE, h_max, limit, detail=f"at {C.time_of_max_s(s.t_s, s.fused_h_m, recent) - t0:.0f} s; "
+              f"limit max({C.DIVERGENCE_FLOOR_M:g}, 3 x p95 {s.gnss_h_p95_m:.2f}) m"),
         score(Criterion.DRIFT, worst_drift[1] if worst_drift else math.nan, C.DRIFT_PCT_MAX, applicable=worst_drift is not None,
               detail=(f"{worst_drift[0].label} at {worst_drift[0].t_start_s - t0:.0f} s, {worst_drift[0].length_m:.0f} m"
                       if worst_drift else "")),
