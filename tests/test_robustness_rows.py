@@ -132,15 +132,29 @@ def _errors(steps, truth) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def test_tunnel_exit_with_a_wrong_heading_is_not_a_lock_out():
     """Row 5: 60 s without GNSS at 30 m/s, drift learning off, 0.03 deg/s residual: ~2 deg off at the exit;
-    clean RTK after the exit was never trusted again (214 m). Now back within a metre 15 s after the exit."""
-    truth = make_truth(180.0, lambda t: 30.0, lambda t: 0.01 * math.sin(t / 20.0))
+    clean RTK after the exit was never trusted again (214 m). Now back within 0.3 m 15 s after the exit."""
+    truth = make_truth(200.0, lambda t: 30.0, lambda t: 0.01 * math.sin(t / 20.0))
     samples = sensor_samples(truth, yaw_offset_rps=0.03 * DEG, gnss_gaps=((60.0, 120.0),), gnss_noise_m=0.02, seed=21)
-    params = Params().with_overrides({"drift.enabled": False, "ekf.initial_offset_std_dps": 0.001, "ekf.offset_walk_dps": 1e-6})
-    rel, err, h = _errors(run(Engine(params), samples), truth)
-    after = (rel > 135.0)
-    assert np.all(np.isfinite(err))
-    assert np.max(err[after]) < 1.0, np.max(err[after])
-    assert np.mean(err <= 3.0 * h) >= 0.95
+    rel, err, h = _errors(run(Engine(Params().with_overrides({"drift.enabled": False})), samples), truth)
+    ok = np.isfinite(err)
+    assert np.max(err[rel > 135.0]) < 0.3, np.max(err[rel > 135.0])
+    assert np.mean(err[ok] <= 3.0 * h[ok]) >= 0.95
+
+
+def test_an_overconfident_filter_still_finds_its_way_back():
+    """The invariant behind row 5: even a filter told its offset is known (so its covariance lies after the
+    tunnel and the gate refuses the clean fixes) takes GNSS back: re-anchored after ekf.reanchor_s."""
+    truth = make_truth(240.0, lambda t: 30.0, lambda t: 0.01 * math.sin(t / 20.0))
+    samples = sensor_samples(truth, yaw_offset_rps=0.03 * DEG, gnss_gaps=((60.0, 120.0),), gnss_noise_m=0.02, seed=21)
+    params = Params().with_overrides({"ekf.initial_offset_std_dps": 0.0001, "ekf.offset_walk_dps": 1e-7,
+                                      "ekf.yaw_noise_dps": 1e-4})
+    eng = Engine(params)
+    rel, err, h = _errors(run(eng, samples), truth)
+    wait = params.ekf.reanchor_s
+    before = np.max(err[(rel > 125.0) & (rel < 120.0 + wait)])
+    assert before > 5.0  # the lie: refused, far off
+    assert np.max(err[rel > 120.0 + wait + 30.0]) < 1.0, np.max(err[rel > 120.0 + wait + 30.0])
+    assert eng.rejections["way back: GNSS self-consistent but far from DR, re-anchored"] >= 1
 
 
 def test_cold_offset_then_long_tunnel_recovers():

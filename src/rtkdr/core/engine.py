@@ -183,6 +183,7 @@ class Engine:
         self._max_epoch_gap_s = p.gnss.max_epoch_gap_s
         self._gap_limit = {name: p.monitor.time_jump_s for name in STREAMS}  # a fixed-rate stream's gap [s]
         self._converged_m = p.fusion.converged_m
+        self._max_corr_step_m = p.fusion.max_correction_step_m
         self._whp_tau_s = p.slope.whp_acc_tau_s
         self._still_speed_mps = p.standstill.speed_mps
         self._still_min_s = p.standstill.min_duration_s
@@ -812,7 +813,7 @@ class Engine:
             self._e, self._n, self._yaw = dr_step(self._e, self._n, self._yaw, dist_2d, dyaw)
             d_east, d_north = self._e - e0, self._n - n0
             if self._corr_e or self._corr_n:  # 3.5.2: converge linearly
-                de, dn = correction_step(self._corr_e, self._corr_n, self._corr_speed, dt)
+                de, dn = correction_step(self._corr_e, self._corr_n, self._corr_speed, dt, self._max_corr_step_m)
                 self._e += de
                 self._n += dn
                 self._corr_e -= de

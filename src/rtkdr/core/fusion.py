@@ -33,10 +33,15 @@ def correction_speed_mps(correction_m: float, blend_time_s: float, min_mps: floa
     return min_mps if v < min_mps else max_mps if v > max_mps else v
 
 
-def correction_step(corr_east_m: float, corr_north_m: float, speed_mps: float, dt_s: float) -> tuple[float, float]:
-    """The part of the remaining correction applied in one step of ``dt_s``: (d_east_m, d_north_m)."""
+def correction_step(corr_east_m: float, corr_north_m: float, speed_mps: float, dt_s: float,
+                    max_step_m: float = math.inf) -> tuple[float, float]:
+    """The part of the remaining correction applied in one step of ``dt_s``: (d_east_m, d_north_m).
+
+    At most ``max_step_m`` per step, whatever the speed-sensor rate (5 Hz CAN: 0.2 s steps)."""
     remaining = math.hypot(corr_east_m, corr_north_m)
     step = speed_mps * dt_s
+    if step > max_step_m:
+        step = max_step_m
     if remaining <= step or remaining == 0.0:
         return corr_east_m, corr_north_m
     k = step / remaining
