@@ -138,21 +138,24 @@ def test_live_replay_matches_run_drive(tmp_path, comma):
 
     # --- NMEA outputs, parsed with pynmeagps
     epochs = parse_nmea_epochs(nmea_bytes)
-    assert len(epochs) == len(track)
+    # no NMEA before the first fused position (sentences without a fix make gpsd learn a wrong cycle)
+    sel = np.array([m != Mode.INIT for m in track.mode])
+    assert sel[0] == False and sel.sum() > 4000  # noqa: E712
+    assert len(epochs) == int(sel.sum())
     nlat = np.array([e["lat"] for e in epochs])
     nlon = np.array([e["lon"] for e in epochs])
-    assert np.array_equal(np.isfinite(nlat), valid)
+    assert np.all(np.isfinite(nlat))
     tol = 0.5e-7 / 60.0 + 1e-10 + 1e-12
-    assert np.max(np.abs(nlat[valid] - track.lat_deg[valid])) <= tol
-    assert np.max(np.abs(nlon[valid] - track.lon_deg[valid])) <= tol
+    assert np.max(np.abs(nlat - track.lat_deg[sel])) <= tol
+    assert np.max(np.abs(nlon - track.lon_deg[sel])) <= tol
     ntod = np.array([e["tod"] for e in epochs])
-    assert np.max(np.abs(ntod - (track.t_s % 86400.0))) <= 0.0005 + 1e-6
-    for e, mode in zip(epochs, track.mode):
-        expect = {Mode.GNSS: 1, Mode.BLEND: 1, Mode.DR: 6, Mode.INIT: 0}[mode]  # gnss.csv fixes are quality 1
+    assert np.max(np.abs(ntod - (track.t_s[sel] % 86400.0))) <= 0.0005 + 1e-6
+    for e, mode in zip(epochs, track.mode[sel]):
+        expect = {Mode.GNSS: 1, Mode.BLEND: 1, Mode.DR: 6}[mode]  # gnss.csv fixes are quality 1
         assert e["quality"] == expect
-        assert e["rmc_status"] == ("V" if mode == Mode.INIT else "A")
-    gst_h = np.array([e["h_std"] for e in epochs])[valid]
-    assert np.max(np.abs(gst_h - track.h_std_m[valid])) <= 0.0015
+        assert e["rmc_status"] == "A"
+    gst_h = np.array([e["h_std"] for e in epochs])
+    assert np.max(np.abs(gst_h - track.h_std_m[sel])) <= 0.0015
 
     # --- the record replays to the same track, row for row
     rec = tmp_path / "rec"

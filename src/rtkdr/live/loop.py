@@ -454,8 +454,10 @@ class LiveLoop:
         self._last_out_wall = self.clock.monotonic()
         if self.can_out is not None:
             self.can_out.send(o)
-        if self.nmea is not None and nmea:
-            self.nmea.broadcast(nmea_sentences(o))
+        if self.nmea is not None and nmea and math.isfinite(o.lat_deg) and o.mode != Mode.INIT:
+            # nothing before the first fused (or gnss-only) position: sentences without a fix make gpsd learn a
+            # wrong NMEA cycle (it then reports two TPVs per step for the whole session, one of them without a fix)
+            self.nmea.broadcast(nmea_sentences(o, types=self.nmea.types))
         if self.corrections is not None and math.isfinite(o.lat_deg) and o.mode != Mode.INIT:
             self.corrections.position(o)  # GGA for a VRS caster (sent every gga_every_s)
         for sink in self.extra_outputs:

@@ -282,8 +282,11 @@ def gga_quality(o: OutputFix) -> int:
     return int(Fix.NONE)
 
 
-def nmea_sentences(o: OutputFix, talker: str = "GN") -> bytes:
-    """GGA + RMC + GST of one step."""
+NMEA_TYPES = ("GGA", "RMC", "GST")
+
+
+def nmea_sentences(o: OutputFix, talker: str = "GN", types: tuple[str, ...] = NMEA_TYPES) -> bytes:
+    """GGA + RMC + GST of one step (``types``: which of them, in this order)."""
     hms, dmy = _hhmmss(o.t_s)
     valid = math.isfinite(o.lat_deg) and math.isfinite(o.lon_deg)
     q = gga_quality(o) if valid else 0
@@ -303,7 +306,8 @@ def nmea_sentences(o: OutputFix, talker: str = "GN") -> bytes:
     h = o.h_std_m if valid else math.nan
     axis = h / math.sqrt(2.0) if math.isfinite(h) else math.nan
     gst = f"{talker}GST,{hms},{_num(h, '.3f')},{_num(axis, '.3f')},{_num(axis, '.3f')},0.0,{_num(axis, '.4f')},{_num(axis, '.4f')},"
-    return _sentence(gga) + _sentence(rmc) + _sentence(gst)
+    body = {"GGA": gga, "RMC": rmc, "GST": gst}
+    return b"".join(_sentence(body[t]) for t in types)
 
 
 @dataclass
@@ -324,7 +328,17 @@ class NmeaServer:
     def __init__(self, url: str):
         if not url.startswith("tcp://"):
             raise ValueError(f"--nmea-out {url!r}: expected tcp://HOST:PORT")
-        host, _, port = url[len("tcp://"):].rpartition(":")
+        from urllib.parse import parse_qs
+
+        rest, _, query = url[len("tcp://"):].partition("?")
+        opts = {k: v[-1] for k, v in parse_qs(query, keep_blank_values=True).items()}
+        if set(opts) - {"sentences"}:
+            raise ValueError(f"--nmea-out {url!r}: unknown option(s) {sorted(set(opts) - {'sentences'})} (known: sentences)")
+        types = tuple(t.strip().upper() for t in opts.get("sentences", ",".join(NMEA_TYPES)).split(",") if t.strip())
+        if not types or set(types) - set(NMEA_TYPES):
+            raise ValueError(f"--nmea-out {url!r}: sentences must be a list of {', '.join(NMEA_TYPES)}")
+        self.types = types
+        host, _, port = rest.rpartition(":")
         if not host or not port.isdigit():
             raise ValueError(f"--nmea-out {url!r}: expected tcp://HOST:PORT")
         self.sock = socket.create_server((host, int(port)), reuse_port=False)
