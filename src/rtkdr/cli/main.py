@@ -49,6 +49,7 @@ COMMANDS: tuple[str, ...] = (
     "rtkdr.cli.convert",
     "rtkdr.cli.export",
     "rtkdr.cli.live",
+    "rtkdr.cli.receiver",
 )
 
 for _name in COMMANDS:

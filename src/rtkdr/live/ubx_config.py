@@ -1,0 +1,150 @@
+"""u-blox receiver set-up for ``rtkdr live``: CFG-VALSET (pyubx2), each one checked for its UBX-ACK.
+
+``rtkdr receiver configure --port serial:///dev/ttyACM0 --rate 10`` (see
+:func:`plan` for what is set) writes the items as one CFG-VALSET per group
+and waits for ``UBX-ACK-ACK`` of ``CFG-VALSET``; a ``UBX-ACK-NAK`` (the
+receiver refused: an unknown key on an older firmware, a rate it cannot do)
+or no answer within ``timeout_s`` is a :class:`ReceiverConfigError` that says
+which group and keys. NMEA and other UBX traffic interleaved with the answer
+are skipped. Works on u-blox generation 9+ (F9P, F9R, M9N: the
+configuration interface with keys); an M8 needs the legacy CFG-MSG/CFG-RATE.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+ACK_CLASS, ACK_ACK, ACK_NAK = 0x05, 0x01, 0x00
+CFG_CLASS, CFG_VALSET = 0x06, 0x8A
+INTERFACES = ("usb", "uart1", "uart2", "i2c", "spi")
+LAYERS = {"ram": 1, "bbr": 2, "flash": 4}
+MAX_RATE_HZ = 25.0
+
+
+class ReceiverConfigError(RuntimeError):
+    """The receiver refused a setting (NAK), did not answer, or the port cannot be used."""
+
+
+@dataclass(frozen=True)
+class ConfigGroup:
+    """One CFG-VALSET: a name for messages and the (key, value) items."""
+
+    name: str
+    items: tuple[tuple[str, int], ...]
+
+
+@dataclass(frozen=True)
+class ConfigResult:
+    acked: tuple[str, ...]  # group names the receiver acknowledged
+    items: int  # keys set
+    skipped_bytes: int = 0  # NMEA/other traffic read past while waiting for the answers
+    log: tuple[str, ...] = field(default_factory=tuple)
+
+
+def plan(rate_hz: float, interface: str = "usb", ubx: bool = False, esf_meas_off: bool = False,
+         high_precision_nmea: bool = True) -> list[ConfigGroup]:
+    """The CFG-VALSET groups for rtkdr: measurement rate, GGA/RMC/GST on, high-precision NMEA, optional UBX.
+
+    rate_hz: navigation rate (1..25 Hz; CFG-RATE-MEAS = 1000/rate ms, nav rate 1).
+    ubx: also NAV-PVT + NAV-HPPOSLLH (rtkdr reads both; HPPOSLLH gives mm positions).
+    esf_meas_off: stop UBX-ESF-MEAS (F9R: the wheel ticks/IMU echo is not needed when CAN gives them).
+    """
+    if interface not in INTERFACES:
+        raise ReceiverConfigError(f"--interface {interface!r}: one of {', '.join(INTERFACES)}")
+    if not (0 < rate_hz <= MAX_RATE_HZ):
+        raise ReceiverConfigError(f"--rate {rate_hz}: between 0 and {MAX_RATE_HZ:g} Hz")
+    meas_ms = round(1000.0 / rate_hz)
+    port = interface.upper()
+    groups = [ConfigGroup("rate", (("CFG_RATE_MEAS", meas_ms), ("CFG_RATE_NAV", 1)))]
+    nmea = [(f"CFG_MSGOUT_NMEA_ID_{m}_{port}", 1) for m in ("GGA", "RMC", "GST")]
+    if high_precision_nmea:
+        nmea.append(("CFG_NMEA_HIGHPREC", 1))  # 7 decimals of minutes (0.2 mm) instead of 5 (2 cm)
+    groups.append(ConfigGroup("nmea", tuple(nmea)))
+    if ubx:
+        groups.append(ConfigGroup("ubx", ((f"CFG_MSGOUT_UBX_NAV_PVT_{port}", 1), (f"CFG_MSGOUT_UBX_NAV_HPPOSLLH_{port}", 1))))
+    if esf_meas_off:
+        groups.append(ConfigGroup("esf-meas-off", ((f"CFG_MSGOUT_UBX_ESF_MEAS_{port}", 0),)))
+    return groups
+
+
+def valset_bytes(group: ConfigGroup, layers: int) -> bytes:
+    from pyubx2 import UBXMessage
+
+    return UBXMessage.config_set(layers, 0, list(group.items)).serialize()
+
+
+def _read_answer(port, timeout_s: float) -> tuple[str, int]:
+    """Read until an ACK/NAK of CFG-VALSET: ('ack' | 'nak' | 'timeout', bytes skipped)."""
+    from rtkdr.io.readers.ubx import ubx_checksum
+
+    buf = bytearray()
+    skipped = 0
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        chunk = port.read(max(1, min(port.in_waiting, 4096)))
+        if chunk:
+            buf += chunk
+        while True:
+            i = buf.find(b"\xb5\x62")
+            if i < 0:
+                skipped += max(0, len(buf) - 1)
+                del buf[:-1]
+                break
+            if i:
+                skipped += i
+                del buf[:i]
+            if len(buf) < 6:
+                break
+            n = buf[4] | (buf[5] << 8)
+            if len(buf) < 8 + n:
+                break
+            frame = bytes(buf[:8 + n])
+            if ubx_checksum(frame[2:-2]) != frame[-2:]:
+                skipped += 1
+                del buf[:1]  # a false sync inside NMEA text
+                continue
+            del buf[:8 + n]
+            if frame[2] == ACK_CLASS and n >= 2 and frame[6] == CFG_CLASS and frame[7] == CFG_VALSET:
+                if frame[3] == ACK_ACK:
+                    return "ack", skipped
+                if frame[3] == ACK_NAK:
+                    return "nak", skipped
+            skipped += len(frame)
+    return "timeout", skipped
+
+
+def configure(port_url: str, groups: list[ConfigGroup], layers: int = LAYERS["ram"], baud: int = 115200,
+              timeout_s: float = 2.0) -> ConfigResult:
+    """Send each group as a CFG-VALSET on ``port_url`` (pyserial URL or device path) and check its ACK."""
+    import serial
+
+    path = port_url[len("serial://"):] if port_url.startswith("serial://") else port_url
+    try:
+        port = serial.serial_for_url(path, baudrate=baud, timeout=0.05)
+    except (serial.SerialException, OSError, ValueError) as exc:
+        raise ReceiverConfigError(f"cannot open {path}: {exc}") from None
+    acked: list[str] = []
+    log: list[str] = []
+    skipped = 0
+    try:
+        port.reset_input_buffer()
+        for g in groups:
+            port.write(valset_bytes(g, layers))
+            port.flush()
+            answer, n = _read_answer(port, timeout_s)
+            skipped += n
+            keys = ", ".join(f"{k}={v}" for k, v in g.items)
+            if answer == "nak":
+                raise ReceiverConfigError(f"the receiver refused (UBX-ACK-NAK) the {g.name} settings: {keys}"
+                                          f" (not a u-blox generation 9+ receiver, or a value it does not support)")
+            if answer == "timeout":
+                raise ReceiverConfigError(f"no UBX-ACK for the {g.name} settings within {timeout_s:g} s on {path}"
+                                          f" (wrong port or baud rate, or not a u-blox receiver): {keys}")
+            acked.append(g.name)
+            log.append(f"{g.name}: {keys} -> ACK")
+    except (serial.SerialException, OSError) as exc:
+        raise ReceiverConfigError(f"{path}: {exc}") from None
+    finally:
+        port.close()
+    return ConfigResult(tuple(acked), sum(len(g.items) for g in groups), skipped, tuple(log))
