@@ -34,7 +34,7 @@ def test_compare_cli_names_both_sets_and_their_numbers(tmp_path):
     text = res.output
     assert "parameters that differ" in text
     assert "validation.max_error_m" in text and "0.8" in text and "0.1" in text
-    assert "A (loose.toml)" in text and "B (tight.toml)" in text and "RTK only" in text
+    assert "A (loose.toml)" in text and "B (tight.toml)" in text and "GNSS only (single point)" in text
     assert "lateral RMS [m]" in text
 
     # the printed numbers are the evaluations of the two runs

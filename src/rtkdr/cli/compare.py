@@ -27,7 +27,7 @@ def register(app: typer.Typer) -> None:
         set_b: list[str] = typer.Option(None, "--set-b", help="override one parameter of B: key=value"),
         json_out: str = typer.Option(None, "--json", help="also write the comparison as JSON to this file ('-': print it instead of the tables)"),
     ) -> None:
-        """Run two parameter sets on the same drive; print RTK only, A and B side by side."""
+        """Run two parameter sets on the same drive; print the GNSS-only baseline, A and B side by side."""
         from rtkdr.io.drive import load_drive
         from rtkdr.replay import params_for_drive
         from rtkdr.sweep.compare import compare_on_drive, comparison_json, comparison_rows
@@ -56,7 +56,7 @@ def register(app: typer.Typer) -> None:
             console.print("[yellow]A and B have the same parameters[/]")
         table = RichTable(title=f"{c.drive}: {c.evaluation_a.fused.n_reference} reference epochs", title_justify="left")
         table.add_column("metric")
-        for col in ("RTK only", name_a, name_b, "B - A"):
+        for col in (escape(c.evaluation_a.baseline_name), name_a, name_b, "B - A"):
             table.add_column(col, justify="right")
         for row in comparison_rows(c):
             table.add_row(*(escape(x) for x in row))
