@@ -94,7 +94,7 @@ class ValidationConfig:
     max_heading_std_deg: float = _p(10.0, "a GPS heading whose std (sqrt(2) x std / fitted span) exceeds this is not used")
     max_fit_s: float = _p(10.0, "longest time a heading fit reaches back to get the baseline its std needs")
     max_fit_points: int = _p(25, "most fixes in one heading fit")
-    replay_fused_heading: bool = _p(False, "also replay from the fused heading and keep the worse error (paper fusion only; locks GNSS out after a wrong heading)")
+    replay_fused_heading: bool = _p(False, "ekf: also replay from the fused heading and keep the worse error, as the paper fusion always does (catches ramps; a wrong heading can lock GNSS out)")
     ring_epochs: int = _p(64, "GNSS epochs kept in the interval-DR ring buffer")
 
 
@@ -154,6 +154,7 @@ class LatencyConfig:
 
     enabled: bool = _p(True, "estimate the residual GNSS latency (ekf: a filter state; paper: the binary controller below while accelerating, biased on some simulated drives)")
     min_accel_mps2: float = _p(0.5, "acceleration below which the speeds carry no latency information")
+    paper_controller: bool = _p(False, "paper fusion: run the binary latency controller below (biased on some simulated drives: off by default)")
     deadband_s: float = _p(0.015, "ekf: a clock-regression residual below this is not learned from (its bias is a few ms; 15 ms is 0.4 m at 100 km/h)")
     speed_window_s: float = _p(0.1, "half-window of the wheel speed compared with the GNSS speed at an epoch")
     step_init_s: float = _p(0.005, "first controller step")

@@ -1000,7 +1000,7 @@ class Engine:
             increments.reverse()  # oldest first; base.inc (into the base) is not replayed
             if base.usable_heading:
                 yaws = [base.gps_yaw]
-                if self._P is None and vp.replay_fused_heading and math.isfinite(base.dr_yaw):
+                if (not self._ekf_on or vp.replay_fused_heading) and math.isfinite(base.dr_yaw):
                     # paper fusion, optional: the fused heading too, keeping the worse (catches a ramp that tilts
                     # the GPS heading with it, but a wrong fused heading then refuses good GNSS for good)
                     yaws.append(base.dr_yaw)
@@ -1012,8 +1012,10 @@ class Engine:
             # (their std, and the base heading's std over the replayed distance); RTK fixed keeps the paper's gate
             yaw_std = base.gps_yaw_std if base.usable_heading and math.isfinite(base.gps_yaw_std) else 0.0
             off_std, scale_std = self._dr_calibration_std()
-            thr = (vp.max_error_m + vp.error_per_m * dist + vp.std_factor * math.hypot(ep.std_m, base.std_m)
-                   + dist * (math.tan(min(yaw_std, 1.0)) + scale_std + 0.5 * off_std * (ep.t_s - base.t_s)))
+            thr = vp.max_error_m + vp.error_per_m * dist
+            if self._ekf_on:
+                thr += vp.std_factor * math.hypot(ep.std_m, base.std_m) + dist * (
+                    math.tan(min(yaw_std, 1.0)) + scale_std + 0.5 * off_std * (ep.t_s - base.t_s))
         self._val_error = err
         self._errors.append(err)
         self._thresholds.append(thr)
@@ -1130,7 +1132,7 @@ class Engine:
         acceleration and braking.
         """
         lp = self.params.latency
-        if not lp.enabled:
+        if not (lp.enabled and lp.paper_controller):
             return
         if self.params.scale.enabled and not self._scale.settled(self.params.scale.settled_flips):
             return  # a wheel-scale error reads as latency while accelerating: wait until the scale has settled
@@ -1301,12 +1303,24 @@ class Engine:
             nis = d2 if d2 < 2.0 * kp.gate_chi2 else 2.0 * kp.gate_chi2
             infl = self._inflation[cls] * (1.0 + (0.5 * nis - 1.0) / kp.adapt_epochs)
             self._inflation[cls] = min(max(infl, 1.0), kp.max_inflation)
-        if not self._trusted or d2 > kp.gate_chi2:
+        latch = False
+        if self._latched and self._trusted:
+            # after a validation failure (a jump or ramp away from DR) the receiver's std is not believed: a large
+            # correction waits until GNSS has stayed self-consistent longer than a multipath plateau lasts (3.5.2's
+            # latch, kept for the filter: a plateau agrees with itself, not with DR)
+            fp = self.params.fusion
+            innov = math.hypot(innov_e, innov_n)
+            small = fp.latch_sigma * math.hypot(ekf.position_std_m(P), ep.std_m) + fp.latch_small_m
+            latch = innov > small and t - self._trusted_since < fp.latch_confirm_s
+        if not self._trusted or latch or d2 > kp.gate_chi2:
             if t - self._refused_since >= kp.reset_s:
                 self._reset_confidence()
             if not self._trusted:
                 self._ekf_gated_since = math.inf
                 self._reject(Reason.NOT_TRUSTED)
+                return
+            if latch:
+                self._reject(Reason.LATCH)
                 return
             if self._ekf_gated_since == math.inf:
                 self._ekf_gated_since = t
@@ -1315,6 +1329,7 @@ class Engine:
                 return
             self._reanchor(innov_e, innov_n)
         self._ekf_gated_since = self._refused_since = math.inf
+        self._latched = False
         dx = [0.0] * ekf.N_STATES
         ekf.scalar_update(P, he, r, innov_e, dx)
         ekf.scalar_update(P, hn, r, innov_n, dx)

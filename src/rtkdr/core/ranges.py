@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from typing import Any
 
 RANGES: dict[str, str] = {
+    "latency.paper_controller": "true | false",
     "vehicle.speed_source": "rear | front | all",
     "vehicle.ticks_per_rev": "[0, 10000]",
     "vehicle.wheel_circumference_m": "[0, 10]",
