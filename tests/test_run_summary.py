@@ -109,3 +109,14 @@ def test_run_names_the_empty_or_binary_gnss_log(comma_drive_path, tmp_path):
     assert r.exit_code == 2 and "gnss.nmea (4000 bytes) gave no record" in out and "not a readable log" in out
     r = CliRunner().invoke(app, ["info", str(dst)])
     assert "gnss.nmea (4000 bytes) gave no record" in r.output.replace("\n", "")
+
+
+def test_the_report_carries_the_run_summary(comma_drive):
+    from rtkdr.replay import run_drive
+    from rtkdr.viewer.report import report_html
+
+    run = run_drive(comma_drive)
+    page, _ = report_html(comma_drive, run=run)
+    shares = mode_shares(run.track)
+    assert f'<p id="run-summary">{shares.line()}</p>' in page
+    assert "wheel speed vs GNSS speed: factor" in page and "(plausible)" in page

@@ -104,10 +104,27 @@ def _reads_section(drive: Drive, run: RunResult | None) -> str:
         rej = [[reason, str(n)] for reason, n in sorted(run.engine_rejections.items(), key=lambda kv: -kv[1])]
         out.append("<h3>Estimator: samples ignored / GNSS fixes not applied</h3>")
         out.append(_table(["reason", "count"], rej, table_id="engine-rejections") if rej else "<p>none</p>")
+        out.append(_run_summary_html(drive, run))
         out.append(f'<p class="dim">{run.n_samples} samples in {run.wall_s:.2f} s; plane {esc(run.plane.description)}; '
                    + esc("; ".join(run.notes)) + "</p>")
     out.append("</section>")
     return "\n".join(out)
+
+
+def _run_summary_html(drive: Drive, run: RunResult) -> str:
+    """What ``rtkdr run`` prints after a run: row shares by mode, the dr-while-GNSS warning, the wheel-speed check."""
+    from rtkdr.eval.plausibility import drive_speed_check
+    from rtkdr.replay.summary import mode_shares
+
+    shares = mode_shares(run.track)
+    check = drive_speed_check(drive, run.track)
+    parts = [f'<p id="run-summary">{esc(shares.line())}</p>']
+    for text in (shares.warning, check.message and f"{check.name}: {check.message}"):
+        if text:
+            parts.append(f'<p class="warning"><b>warning:</b> {esc(text)}</p>')
+    if check.message is None and math.isfinite(check.factor):
+        parts.append(f'<p class="dim">{esc(check.name)}: factor {check.factor:.3f} over {check.n_chords} chords (plausible)</p>')
+    return "\n".join(parts)
 
 
 def lateral_png_data_uri(track: Track, drive: Drive) -> str:
