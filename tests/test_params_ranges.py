@@ -63,6 +63,6 @@ def test_params_one_line_per_key_grouped_by_section_and_loadable():
     assert len(keyed) == len(rows)  # one line per key, whatever the width
     for (key, value, unit, doc), line in zip(rows, keyed):
         name = key.split(".", 1)[1]
-        assert line.startswith(f"{name} = ") and RANGES[key] in line and doc in line
+        assert line.startswith(f"{name} = ") and RANGES.get(key, "(no range)") in line and doc in line
     # the listing itself is a TOML parameter file
     assert Params.from_dict(tomllib.loads(r.output)) == Params()
