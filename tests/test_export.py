@@ -96,6 +96,8 @@ def test_kml_lines_coloured_by_mode(track, tmp_path):
     ns = {"k": "http://www.opengis.net/kml/2.2"}
     root = ET.parse(tmp_path / "t.kml").getroot()
     styles = {s.get("id"): s.find("k:LineStyle/k:color", ns).text for s in root.iterfind(".//k:Style", ns)}
+    for st in root.iterfind(".//k:Style", ns):
+        assert [c.tag.split("}")[1] for c in st] == ["IconStyle", "LineStyle"]  # the schema's order
     assert len({styles["mode-gnss"], styles["mode-dr"], styles["mode-blend"], styles["mode-init"]}) == 4
     lines = root.findall(".//k:Folder/k:Placemark[k:LineString]", ns)
     used = {pm.find("k:styleUrl", ns).text for pm in lines}

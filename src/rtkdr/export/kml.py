@@ -59,12 +59,12 @@ def write_kml(track: Track, path: Path, options: ExportOptions) -> int:
     _el(doc, "description", "colour by mode: " + "; ".join(f"{m}: {d}" for m, (_, d) in MODE_STYLES.items()))
     for mode, (colour, _) in {**MODE_STYLES, "other": OTHER_STYLE}.items():
         style = _el(doc, "Style", id=f"mode-{mode}")
+        icon = _el(style, "IconStyle")  # the KML 2.2 schema orders IconStyle before LineStyle
+        _el(icon, "color", colour)
+        _el(icon, "scale", "0.4")
         line = _el(style, "LineStyle")
         _el(line, "color", colour)
         _el(line, "width", "4")
-        icon = _el(style, "IconStyle")
-        _el(icon, "color", colour)
-        _el(icon, "scale", "0.4")
     ok = has_position(track)
     idx = np.flatnonzero(ok)
     lat, lon, mode = track.lat_deg[idx], track.lon_deg[idx], track.mode[idx]
