@@ -25,6 +25,7 @@ from rtkdr.replay.run import run_drive
 
 DEG = math.pi / 180.0
 COMMA = Path(__file__).parent / "data" / "comma2k19-rav4-highway"
+EKF = Params().with_overrides({"fusion.method": "ekf"})  # the fusion these rows need (docs/algorithm.md 3.5)
 
 
 # ---------------------------------------------------------------- the bundled drive, rewritten
@@ -57,8 +58,8 @@ def _variant(tmp_path: Path, name: str, edit) -> Path:
 
 def _score(folder: Path, overrides: dict | None = None) -> dict[str, float]:
     drive = load_drive(folder)
-    params = Params().with_overrides(overrides) if overrides else None
-    result = run_drive(drive, params) if params else run_drive(drive)
+    params = Params().with_overrides({"fusion.method": "ekf", **(overrides or {})})
+    result = run_drive(drive, params)
     err = error_series(result.track, drive.reference, evaluation_plane(drive))
     ok = np.isfinite(err.horizontal_m)
     modes = list(result.track.mode)
@@ -135,7 +136,7 @@ def test_tunnel_exit_with_a_wrong_heading_is_not_a_lock_out():
     clean RTK after the exit was never trusted again (214 m). Now back within 0.3 m 15 s after the exit."""
     truth = make_truth(200.0, lambda t: 30.0, lambda t: 0.01 * math.sin(t / 20.0))
     samples = sensor_samples(truth, yaw_offset_rps=0.03 * DEG, gnss_gaps=((60.0, 120.0),), gnss_noise_m=0.02, seed=21)
-    rel, err, h = _errors(run(Engine(Params().with_overrides({"drift.enabled": False})), samples), truth)
+    rel, err, h = _errors(run(Engine(EKF.with_overrides({"drift.enabled": False})), samples), truth)
     ok = np.isfinite(err)
     assert np.max(err[rel > 135.0]) < 0.3, np.max(err[rel > 135.0])
     assert np.mean(err[ok] <= 3.0 * h[ok]) >= 0.95
@@ -146,7 +147,7 @@ def test_an_overconfident_filter_still_finds_its_way_back():
     tunnel and the gate refuses the clean fixes) takes GNSS back: re-anchored after ekf.reanchor_s."""
     truth = make_truth(240.0, lambda t: 30.0, lambda t: 0.01 * math.sin(t / 20.0))
     samples = sensor_samples(truth, yaw_offset_rps=0.03 * DEG, gnss_gaps=((60.0, 120.0),), gnss_noise_m=0.02, seed=21)
-    params = Params().with_overrides({"ekf.initial_offset_std_dps": 0.0001, "ekf.offset_walk_dps": 1e-7,
+    params = EKF.with_overrides({"ekf.initial_offset_std_dps": 0.0001, "ekf.offset_walk_dps": 1e-7,
                                       "ekf.yaw_noise_dps": 1e-4})
     eng = Engine(params)
     rel, err, h = _errors(run(eng, samples), truth)
@@ -163,7 +164,7 @@ def test_cold_offset_then_long_tunnel_recovers():
     truth = make_truth(240.0, lambda t: 15.0, lambda t: 0.02 * math.sin(t / 15.0))
     samples = sensor_samples(truth, yaw_offset_rps=0.1 * DEG, yaw_noise_rps=0.02 * DEG, gnss_gaps=((120.0, 180.0),),
                              gnss_noise_m=0.02, seed=22)
-    rel, err, h = _errors(run(Engine(Params()), samples), truth)
+    rel, err, h = _errors(run(Engine(EKF), samples), truth)
     assert np.max(err[(rel > 120.0) & (rel < 180.0)]) < 0.01 * 15.0 * 60.0  # tunnel drift <= 1 % of distance
     assert np.max(err[rel > 195.0]) < 0.5
     assert np.mean(err[np.isfinite(err)] <= 3.0 * h[np.isfinite(err)]) >= 0.95
@@ -173,7 +174,7 @@ def test_1hz_gnss_with_an_offset_keeps_trust():
     """Row 8: 1 Hz GNSS, 0.3 deg/s offset: trust lost at 8 s and never back, median error 715 m."""
     truth = make_truth(300.0, lambda t: 20.0, lambda t: 0.03 * math.sin(t / 25.0))
     samples = sensor_samples(truth, yaw_offset_rps=0.3 * DEG, gnss_rate_hz=1.0, gnss_noise_m=0.02, seed=23)
-    eng = Engine(Params())
+    eng = Engine(EKF)
     steps = run(eng, samples)
     rel, err, h = _errors(steps, truth)
     ok = np.isfinite(err)
@@ -186,7 +187,7 @@ def test_half_hz_gnss_initialises():
     """Row 9: 0.5 Hz GNSS never initialised (max_epoch_gap_s 1.5 s)."""
     truth = make_truth(200.0, lambda t: 15.0, lambda t: 0.02 * math.sin(t / 25.0))
     samples = sensor_samples(truth, gnss_rate_hz=0.5, gnss_noise_m=0.3, gnss_std_m=0.3, gnss_fix=Fix.RTK_FLOAT, seed=24)
-    rel, err, h = _errors(run(Engine(Params()), samples), truth)
+    rel, err, h = _errors(run(Engine(EKF), samples), truth)
     ok = np.isfinite(err)
     assert rel[ok][0] < 30.0  # initialised within 30 s of moving
     assert np.median(err[ok]) < 1.0
@@ -198,7 +199,7 @@ def test_large_cold_offsets_are_learned(offset_dps):
     """Row 10: a cold start with 0.7 or 1.0 deg/s was never learned (permanent dr-only); up to 1.5 now."""
     truth = make_truth(300.0, lambda t: 15.0, lambda t: 0.03 * math.sin(t / 20.0))
     samples = sensor_samples(truth, yaw_offset_rps=offset_dps * DEG, yaw_noise_rps=0.02 * DEG, gnss_noise_m=0.02, seed=25)
-    eng = Engine(Params())
+    eng = Engine(EKF)
     steps = run(eng, samples)
     rel, err, h = _errors(steps, truth)
     ok = np.isfinite(err)

@@ -167,7 +167,7 @@ class LatencyConfig:
 class FusionConfig:
     """3.5.1 heading blending and 3.5.2 position blending."""
 
-    method: str = _p("ekf", "fusion of DR and GNSS: ekf (fixes weighted by their std against DR's covariance; default) | paper (3.5 blend)")
+    method: str = _p("paper", "fusion of DR and GNSS: paper (3.5 blend; default) | ekf (fixes weighted by their std against DR's covariance: holds on metre-level, 1 Hz and std-reporting receivers, see docs/algorithm.md)")
     heading_time_const_s: float = _p(10.0, "time since the last heading update that gives full GPS weight")
     heading_dist_const_m: float = _p(300.0, "distance since the last heading update that gives full GPS weight")
     heading_min_ratio: float = _p(0.02, "blend ratio floor per accepted GPS heading")
@@ -176,7 +176,7 @@ class FusionConfig:
     heading_consistent_epochs: int = _p(2, "consecutive consistent GPS headings before blending")
     blend_time_s: float = _p(0.5, "a position correction converges linearly in about this time")
     min_correction_mps: float = _p(0.05, "slowest convergence speed")
-    max_correction_mps: float = _p(10.0, "fastest convergence speed (a 100 m re-anchor closes in 10 s)")
+    max_correction_mps: float = _p(2.0, "fastest convergence speed: bounds every output step")
     max_correction_step_m: float = _p(0.2, "largest correction applied in one output step, at any sensor rate (no jumps)")
     converged_m: float = _p(0.05, "remaining correction below which the mode is gnss, not blend")
     gate_sigma: float = _p(4.0, "innovation gate: |GNSS - output| <= gate_sigma * sqrt(std^2 + h_std^2) + margin")
@@ -210,6 +210,7 @@ class EkfConfig:
     adapt_epochs: int = _p(30, "fixes over which the observed innovation spread adapts the fix weights (R inflation)")
     max_inflation: float = _p(25.0, "largest inflation of a fix's variance from its observed spread")
     reanchor_s: float = _p(45.0, "GNSS self-consistent (3.3 trusted) but gated this long in a row: DR is judged wrong, the covariance opens")
+    max_correction_mps: float = _p(10.0, "fastest convergence of a correction (a 100 m re-anchor closes in 10 s; fusion.max_correction_step_m bounds each step)")
     reset_s: float = _p(120.0, "usable fixes refused this long for any reason: heading and offset variances back to their cold priors")
 
 

@@ -935,6 +935,8 @@ class Engine:
         The heading's std (sqrt(2) std / span) is kept with it for validation and initialisation.
         """
         vp = self.params.validation
+        if not self._ekf_on:
+            return self._fit_heading_paper()
         epochs = self._epochs
         n_all = len(epochs)
         if n_all < 3:
@@ -971,13 +973,37 @@ class Engine:
         mid.usable_heading = True
         return mid
 
+    def _fit_heading_paper(self) -> _Epoch | None:
+        """3.3.1 as the paper fusion has it: the last ``fit_points`` fixes, a reported std gating the heading noise."""
+        vp = self.params.validation
+        n = vp.fit_points
+        epochs = self._epochs
+        if len(epochs) < n:
+            return None
+        window = [epochs[i] for i in range(len(epochs) - n, len(epochs))]
+        max_gap = self._max_epoch_gap_s
+        if any(b.t_s - a.t_s > max_gap for a, b in zip(window, window[1:])):
+            return None
+        if any(e.fix not in self._hdg_fixes for e in window):
+            return None
+        fit = fit_heading([e.t_s for e in window], [e.east_m for e in window], [e.north_m for e in window])
+        mid = window[n // 2]
+        if not (fit.speed_mps >= vp.min_speed_mps and fit.span_m >= vp.min_baseline_m and math.isfinite(fit.course_rad)):
+            return None
+        if mid.reported_std and math.sqrt(2.0) * mid.std_m / fit.span_m > self._max_heading_noise:
+            return None
+        mid.gps_yaw = wrap_pi(fit.course_rad + (math.pi if mid.reverse else 0.0))
+        mid.gps_speed = fit.speed_mps
+        mid.usable_heading = True
+        return mid
+
     def _validate(self, ep: _Epoch) -> None:
         """3.3 steps 3-5: replay interval DR from an older epoch's GPS pose; error; trust."""
         vp = self.params.validation
         base = None
         increments: list[Increment] = []
         # the newest GPS headings lag half a fit window (up to max_fit_s / 2 at low rates or with metre-level fixes)
-        max_age = max(3.0 * vp.lookback_s, vp.max_fit_s)
+        max_age = max(3.0 * vp.lookback_s, vp.max_fit_s) if self._ekf_on else 3.0 * vp.lookback_s
         for old in reversed(self._epochs):
             if old is ep:
                 increments.append(old.inc)
@@ -1341,7 +1367,7 @@ class Engine:
         self._applied_t[cls] = t
         corr_m = math.hypot(self._corr_e, self._corr_n)
         fp = self.params.fusion
-        self._corr_speed = correction_speed_mps(corr_m, fp.blend_time_s, fp.min_correction_mps, fp.max_correction_mps)
+        self._corr_speed = correction_speed_mps(corr_m, fp.blend_time_s, fp.min_correction_mps, kp.max_correction_mps)
         self._t_applied = t
         self._reason = ""
 

@@ -22,6 +22,10 @@ from dataclasses import dataclass
 from typing import Any
 
 RANGES: dict[str, str] = {
+    "fusion.max_correction_step_m": "(0, 1000]",
+    "latency.deadband_s": "[0, 1]",
+    "ekf.reset_s": "(0, 86400]",
+    "ekf.max_correction_mps": "(0, 1000]",
     "latency.paper_controller": "true | false",
     "vehicle.speed_source": "rear | front | all",
     "vehicle.ticks_per_rev": "[0, 10000]",
