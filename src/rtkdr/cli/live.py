@@ -82,6 +82,7 @@ def register(app: typer.Typer) -> None:
         ntrip: str = typer.Option(None, "--ntrip", help="RTK corrections: ntrip://USER:PASS@CASTER:2101/MOUNT (RTCM3 written to the --gnss port; ?gga=S, ?version=1|2)"),
         gga_every_s: float = typer.Option(10.0, "--gga-every-s", help="send the position to the caster every S seconds (VRS); 0 = never"),
         corrections_max_age_s: float = typer.Option(10.0, "--corrections-max-age-s", help="corrections older than this are reported stale"),
+        foxglove: str = typer.Option(None, "--foxglove", help="live map: serve the pose, fixes and status on ws://127.0.0.1:8765 (Foxglove WebSocket)"),
         nmea_out: str = typer.Option(None, "--nmea-out", help="serve NMEA GGA/RMC/GST on tcp://HOST:PORT"),
         can_out: str = typer.Option(None, "--can-out", help="send RTKDR_* frames (rtkdr_output.dbc) on INTERFACE:CHANNEL?OPTION=VALUE (retried until the bus is up)"),
         record: Path = typer.Option(None, "--record", help="record the session as a drive folder (rtkdr run DIR replays it)"),
@@ -130,7 +131,7 @@ def register(app: typer.Typer) -> None:
             gnss_url=gnss, can_url=can_url, can_map=can_map, params=p, calibration=cal, calib_file=calib,
             origin_deg=_origin(origin), can_out=can_out, nmea_out=nmea_out, record_dir=record, speed=speed,
             silence_timeout_s=silence_s, flood_fps=flood_fps, nmea_every=nmea_every, vehicle=vehicle or None,
-            ntrip_url=ntrip, gga_every_s=gga_every_s, corrections_max_age_s=corrections_max_age_s,
+            ntrip_url=ntrip, foxglove_url=foxglove, gga_every_s=gga_every_s, corrections_max_age_s=corrections_max_age_s,
         )
         try:
             loop = LiveLoop(cfg)
@@ -139,6 +140,9 @@ def register(app: typer.Typer) -> None:
             raise DriveFormatError("rtkdr live", str(exc)) from exc
         if loop.nmea is not None:
             console.print(f"NMEA on tcp://{loop.nmea.address[0]}:{loop.nmea.port}")
+        for sink in loop.extra_outputs:
+            if sink.name == "foxglove":
+                console.print(f"Foxglove WebSocket on ws://{sink.host}:{sink.port}")
 
         stop = threading.Event()
         # Ctrl-C, and SIGTERM (what systemd and docker send): stop cleanly, flush the record, save the calibration

@@ -116,6 +116,7 @@ class LiveConfig:
     heartbeat_s: float = 0.1  # no step for this long (loop clock): publish a heartbeat at this period; 0 = off
     gnss_only_max_age_s: float = 2.0  # a heartbeat carries the last fix as position while it is this young
     ntrip_url: str | None = None  # ntrip://user:pass@caster:2101/MOUNT (rtkdr.live.ntrip)
+    foxglove_url: str | None = None  # ws://127.0.0.1:8765: the live map (rtkdr.live.foxglove_out)
     gga_every_s: float = 10.0  # GGA upload to the caster (VRS); 0 = never
     corrections_max_age_s: float = 10.0  # older corrections are reported stale
 
@@ -265,6 +266,10 @@ class LiveLoop:
                 self.can_out = CanOutput(cfg.can_out)
             if cfg.nmea_out:
                 self.nmea = NmeaServer(cfg.nmea_out)
+            if cfg.foxglove_url:
+                from rtkdr.live.foxglove_out import FoxgloveOutput
+
+                self.extra_outputs.append(FoxgloveOutput(cfg.foxglove_url))
             if cfg.record_dir is not None:
                 self.recorder = Recorder(cfg.record_dir, cfg.params, cfg.calib_file, vehicle=cfg.vehicle)
         except BaseException:
@@ -389,6 +394,9 @@ class LiveLoop:
             self.late_fixes += 1  # the normal case (a receiver is 20-100 ms late): the engine places it in time
         self._last_fix = g
         self._last_fix_wall = self.clock.monotonic()
+        for sink in self.extra_outputs:
+            if hasattr(sink, "gnss"):
+                sink.gnss(g)
         self.engine.add_gnss(GnssPosition(g.t_s, float(e[0]), float(n[0]), g.height_m, g.fix, g.h_std_m))
         if self.recorder is not None:
             self.recorder.gnss(g)
