@@ -184,3 +184,17 @@ def test_kml_is_valid_against_the_ogc_kml_2_2_schema(track, tmp_path):
     bad = re.sub(r"(<IconStyle>.*?</IconStyle>)(\s*)(<LineStyle>.*?</LineStyle>)", r"\3\2\1", text, count=1, flags=re.S)
     assert bad != text
     assert not schema.validate(etree.fromstring(bad.encode("utf-8")).getroottree())
+
+
+def test_gpx_is_valid_against_the_gpx_1_1_schema(track, tmp_path):
+    from pathlib import Path
+
+    etree = pytest.importorskip("lxml.etree")
+    schema = etree.XMLSchema(etree.parse(str(Path(__file__).parent / "fixtures" / "schemas" / "gpx-1.1.xsd")))
+    export_track(track, tmp_path / "t.gpx")
+    doc = etree.parse(str(tmp_path / "t.gpx"))
+    assert schema.validate(doc), schema.error_log
+    # the validator is real: a point without its latitude is refused
+    pt = doc.getroot().find(".//{http://www.topografix.com/GPX/1/1}trkpt")
+    del pt.attrib["lat"]
+    assert not schema.validate(doc)
