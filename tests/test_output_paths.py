@@ -42,15 +42,17 @@ def test_output_file_and_folder(tmp_path):
         ["export", "{track}", "-o", "{dir}/x.gpx/"],
         ["run", "{drive}", "-o", "{dir}", "--save-calib", "{dir}/car.json"],
         ["run", "{drive}", "-o", "{dir}/t.csv", "--save-calib", "{dir}"],
+        ["sweep", "{drive}", "--grid", "validation.max_error_m=[0.3,0.5]", "--out", "{dir}/x.gpx/f"],
     ],
     ids=lambda a: " ".join(a[:1] + [x for x in a if x.startswith("-")]),
 )
 def test_a_directory_as_output_is_one_clear_line(args, comma_drive_path, track_csv, tmp_path):
     (tmp_path / "x.gpx").mkdir()
+    (tmp_path / "x.gpx" / "f").write_text("a file where the sweep wants its folder")
     argv = [a.format(drive=comma_drive_path, track=track_csv, dir=tmp_path) for a in args]
     r = CliRunner().invoke(app, argv)
     assert r.exit_code == 2, r.output
-    assert "is a directory" in r.output and "Traceback" not in r.output
+    assert ("is a directory" in r.output or "is a file; the sweep output folder must be a folder" in r.output) and "Traceback" not in r.output
 
 
 @pytest.mark.parametrize(

@@ -78,6 +78,9 @@ def register(app: typer.Typer) -> None:
         from rtkdr.sweep import EngineError, SweepInterrupted, execute_sweep, plan_sweep
 
         require_pyarrow("sweep")
+        from rtkdr.io.outputs import output_folder
+
+        output_folder(out, "sweep output folder")  # a file in the way is one clear line, before any job runs
         engine = engine_from_options(workers, dask_local, scheduler)
         missing = [str(d) for d in drives if not d.exists()]
         if missing:
