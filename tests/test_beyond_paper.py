@@ -74,7 +74,7 @@ def test_latency_configured_and_estimated():
     assert np.median(late) > 1.0  # 0.15 s at ~15 m/s: the output trails by ~2 m
     configured = err_m(run(Engine(Params().with_overrides({"gnss.latency_s": 0.15})), samples), truth, truth.t_s[0] + 100)
     assert np.median(configured) < 0.05
-    eng = Engine(Params().with_overrides({"latency.enabled": True}))
+    eng = Engine(Params().with_overrides({"latency.enabled": True, "latency.paper_controller": True}))
     estimated = err_m(run(eng, samples), truth, truth.t_s[0] + 200)
     assert eng.calibration().gnss_latency_s == pytest.approx(0.15, abs=0.02)
     assert np.median(estimated) < 0.3
