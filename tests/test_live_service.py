@@ -105,3 +105,13 @@ def test_kill_9_leaves_a_record_that_replays(tmp_path):
     # the inputs were flushed with the outputs: the replay covers every live row (and may run a few past it)
     assert replay[: len(rows)] == rows
     assert len(replay) - len(rows) < 200
+
+
+def test_record_folder_name_takes_strftime_codes(tmp_path):
+    """A service restarts with the same command line: --record drives/%Y%m%d-%H%M%S gives each start its own folder."""
+    r = subprocess.run(RTKDR + ["live", "--gnss", "serial:///dev/rtkdr-no-such-receiver", "--duration-s", "1", "-q",
+                                "--record", str(tmp_path / "drive-%Y")], capture_output=True, timeout=60)
+    assert r.returncode == 0, r.stderr.decode()
+    made = [p.name for p in tmp_path.iterdir()]
+    assert made == [f"drive-{time.gmtime().tm_year}"] or made == [f"drive-{time.localtime().tm_year}"], made
+    assert (tmp_path / made[0] / "drive.toml").exists() and (tmp_path / made[0] / "README.md").exists()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import signal
 import threading
+import time
 import tomllib
 from pathlib import Path
 
@@ -85,7 +86,7 @@ def register(app: typer.Typer) -> None:
         foxglove: str = typer.Option(None, "--foxglove", help="live map: serve the pose, fixes and status on ws://127.0.0.1:8765 (Foxglove WebSocket)"),
         nmea_out: str = typer.Option(None, "--nmea-out", help="serve NMEA GGA/RMC/GST on tcp://HOST:PORT"),
         can_out: str = typer.Option(None, "--can-out", help="send RTKDR_* frames (rtkdr_output.dbc) on INTERFACE:CHANNEL?OPTION=VALUE (retried until the bus is up)"),
-        record: Path = typer.Option(None, "--record", help="record the session as a drive folder (rtkdr run DIR replays it)"),
+        record: Path = typer.Option(None, "--record", help="record the session as a drive folder (rtkdr run DIR replays it); strftime codes allowed: drives/%Y%m%d-%H%M%S"),
         origin: str = typer.Option(None, "--origin", help="LAT,LON centre of the plane (default: the first fix)"),
         speed: float = typer.Option(1.0, "--speed", help="file:// sources: 1 = real time, N = N x faster, 0 = as fast as possible"),
         silence_s: float = typer.Option(0.5, "--silence-s", help="a source quiet this long is reported silent"),
@@ -107,6 +108,8 @@ def register(app: typer.Typer) -> None:
 
         if gnss is None and can_url is None:
             raise typer.BadParameter("give at least --gnss or --can")
+        if record is not None and "%" in str(record):
+            record = Path(time.strftime(str(record)))  # one folder per start (a service restarts with the same command)
         base, overrides = load_params(params, set_)
         can_map = None
         table: dict = {}
