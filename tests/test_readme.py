@@ -113,14 +113,14 @@ def test_the_set_example_has_a_visible_effect(comma_drive, comma_drive_path, tmp
     from rtkdr.eval import evaluate_drive
     from rtkdr.io.track import read_track_csv
 
-    assert "--set fusion.method=paper" in README
+    assert "--set gnss.lever_arm_x_m=1.5" in README
     r0 = CliRunner().invoke(app, ["run", str(comma_drive_path), "-o", str(tmp_path / "a.csv")])
-    r1 = CliRunner().invoke(app, ["run", str(comma_drive_path), "-o", str(tmp_path / "b.csv"), "--set", "fusion.method=paper"])
+    r1 = CliRunner().invoke(app, ["run", str(comma_drive_path), "-o", str(tmp_path / "b.csv"), "--set", "gnss.lever_arm_x_m=1.5"])
     assert r0.exit_code == r1.exit_code == 0
-    cal = [next(ln for ln in r.output.splitlines() if ln.startswith("calibration:")) for r in (r0, r1)]
-    assert cal[0] != cal[1]
     e0, e1 = (evaluate_drive(read_track_csv(tmp_path / f), comma_drive) for f in ("a.csv", "b.csv"))
-    assert abs(e0.fused.lateral.rms_m - e1.fused.lateral.rms_m) > 1e-3
+    # what the README says: the track moves back along the road by about the lever arm
+    assert e1.fused.longitudinal.rms_m > e0.fused.longitudinal.rms_m + 0.8
+    assert abs(e1.fused.lateral.rms_m - e0.fused.lateral.rms_m) < 0.1
 
 
 def test_parse_only_catches_a_wrong_option():
