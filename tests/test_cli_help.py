@@ -31,9 +31,9 @@ def _source_help(info) -> str:
 
 @pytest.mark.parametrize("name, cmd", _commands(), ids=[n for n, _ in _commands()])
 def test_every_option_help_renders_as_written(name, cmd, monkeypatch):
-    import typer.rich_utils
+    from typer import rich_utils
 
-    monkeypatch.setattr(typer.rich_utils, "MAX_WIDTH", None)
+    monkeypatch.setattr(rich_utils, "MAX_WIDTH", None)
     r = CliRunner().invoke(app, [name, "--help"], env={"COLUMNS": "3000", "TERMINAL_WIDTH": "3000"})
     assert r.exit_code == 0, r.output
     out = _flat(r.output)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from rtkdr.export import EXPORTERS, ExportError, ExportOptions, export_track
-from rtkdr.io.track import read_track_csv, write_track_csv
+from rtkdr.io.track import write_track_csv
 
 
 @pytest.fixture(scope="module")
