@@ -36,6 +36,9 @@ def test_score_directions_nan_and_not_applicable():
     assert not score(Criterion.INIT, math.inf, 30.0).passed
     na = score(Criterion.DRIFT, NAN, 1.0, applicable=False)
     assert na.passed and not na.applicable and format_value(na) == "-"
+    assert format_value(score(Criterion.LATERAL, 318252.0, 1.0)) == "3.18e+05"  # a diverged run stays in its column
+    assert format_value(score(Criterion.DIVERGENCE, 12.34, 15.0)) == "12.3/15"
+    assert format_value(score(Criterion.SIGMA, 0.953, 0.95)) == "95.3"
 
 
 def test_margin_compares_seeds_on_one_scale():

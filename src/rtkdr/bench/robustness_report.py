@@ -53,6 +53,8 @@ def format_value(s: Score) -> str:
     if math.isnan(s.value) or math.isinf(s.value):
         v = "nan" if math.isnan(s.value) else "inf"
         return f"{v}/{s.limit:.0f}" if fmt == "div" and math.isfinite(s.limit) else v
+    if abs(s.value) >= 1e4:  # a diverged run: keep the column narrow
+        return f"{s.value:.2e}" if fmt != "div" else f"{s.value:.2e}/{s.limit:.0f}"
     if fmt == "pct":
         return f"{100 * s.value:.1f}"
     if fmt == "div":
@@ -65,7 +67,7 @@ def format_table(results: list[CellResult], wall_s: float | None = None) -> str:
     head = f"{'cell':<{NAME_W}}" + "".join(f"{COLUMNS[c][0]:>{_width(c)}}" for c in Criterion) + "  cell"
     lines = [head, "-" * len(head)]
     for r in results:
-        cols = "".join(f"{format_value(s) + (' PASS' if s.passed else ' FAIL'):>{_width(s.criterion)}}" for _, s in r.worst)
+        cols = "".join(" " + f"{format_value(s) + (' PASS' if s.passed else ' FAIL'):>{_width(s.criterion) - 1}}" for _, s in r.worst)
         lines.append(f"{r.cell.name:<{NAME_W}}{cols}  {'PASS' if r.passed else 'FAIL'}")
     lines += ["", LEGEND]
     details = []
