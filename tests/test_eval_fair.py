@@ -39,7 +39,7 @@ def test_both_scored_on_the_same_epochs(outage):
     assert ev.n_common <= ev.rtk_only.lateral.n
     assert ev.fused_common.lateral.n < ev.fused.lateral.n  # the outage epochs are not in the common statistics
     rows = {r[0]: r for r in metric_rows(ev)}
-    no_pos = rows["no position [% of reference epochs]"]
+    no_pos = rows["no position [% of epochs]"]
     assert float(no_pos[1]) == pytest.approx(100 * (1 - ev.rtk_only.coverage), abs=0.06)
     assert float(rows["lateral mean [m]"][2]) == pytest.approx(ev.fused_common.lateral.mean_m, abs=5e-4)
     assert header(ev) == ("metric", "GNSS only (single point)", "RTK+DR")

@@ -76,16 +76,16 @@ def metric_rows(ev: Evaluation) -> list[tuple[str, str, str]]:
     base_c = ev.baseline_common or ev.rtk_only
     fused_c = ev.fused_common or ev.fused
     rows = [
-        ("no position [% of reference epochs]", _no_position(ev.rtk_only.coverage), _no_position(ev.fused.coverage)),
-        ("epochs scored (both have a position)", str(ev.n_common), str(ev.n_common)),
+        ("no position [% of epochs]", _no_position(ev.rtk_only.coverage), _no_position(ev.fused.coverage)),
+        ("epochs scored (same for both)", str(ev.n_common), str(ev.n_common)),
     ]
     for label, p, f, pat in METRIC_ROWS:
         if p in ("coverage", "max_step_m", "max_step_excess_m"):
             continue
         rows.append((label, fmt(metric_value(base_c, p) * f, pat), fmt(metric_value(fused_c, p) * f, pat)))
-    rows.append(("largest step [m] (positions within the gap limit)", fmt(ev.rtk_only.max_step_m, "{:.3f}"), fmt(ev.fused.max_step_m, "{:.3f}")))
+    rows.append(("largest step [m]", fmt(ev.rtk_only.max_step_m, "{:.3f}"), fmt(ev.fused.max_step_m, "{:.3f}")))
     rows.append(("largest step - driven [m]", fmt(ev.rtk_only.max_step_excess_m, "{:.3f}"), fmt(ev.fused.max_step_excess_m, "{:.3f}")))
-    rows.append(("gaps: count / longest / driven", _gaps(ev.rtk_only), _gaps(ev.fused)))
+    rows.append(("gaps: n / longest / driven", _gaps(ev.rtk_only), _gaps(ev.fused)))
     for label in ev.fused.segments:
         own_b, own_f = ev.rtk_only.segments.get(label), ev.fused.segments[label]
         com_b, com_f = base_c.segments.get(label), fused_c.segments.get(label)
@@ -116,6 +116,10 @@ def table_caption(ev: Evaluation) -> str:
     share = 100.0 * ev.n_common / ev.fused.n_reference if ev.fused.n_reference else math.nan
     text = (f"{ev.fused.n_reference} reference epochs; errors on the {ev.n_common} ({fmt(share, '{:.0f}')} %) where both have a position. "
             f"{ev.baseline_name} = the drive's own fixes; RTK+DR = the fused track.")
+    gaps = [m.gaps.gap_limit_s for m in (ev.rtk_only, ev.fused) if m.gaps is not None]
+    if len(gaps) == 2:
+        text += (f" Steps are between positions at most {gaps[0]:g} s ({ev.baseline_name}) / {gaps[1]:g} s (RTK+DR) apart;"
+                 " longer breaks are gaps.")
     if ev.baseline_faults:
         text += f" The baseline has the track's faults: {', '.join(ev.baseline_faults)}."
     return text
