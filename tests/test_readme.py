@@ -110,17 +110,23 @@ def test_shell_blocks_work_as_written(tmp_path, monkeypatch):
 
 
 def test_the_set_example_has_a_visible_effect(comma_drive, comma_drive_path, tmp_path):
-    from rtkdr.eval import evaluate_drive
     from rtkdr.io.track import read_track_csv
 
     assert "--set gnss.lever_arm_x_m=1.5" in README
     r0 = CliRunner().invoke(app, ["run", str(comma_drive_path), "-o", str(tmp_path / "a.csv")])
     r1 = CliRunner().invoke(app, ["run", str(comma_drive_path), "-o", str(tmp_path / "b.csv"), "--set", "gnss.lever_arm_x_m=1.5"])
     assert r0.exit_code == r1.exit_code == 0
-    e0, e1 = (evaluate_drive(read_track_csv(tmp_path / f), comma_drive) for f in ("a.csv", "b.csv"))
-    # what the README says: the track moves back along the road by about the lever arm
-    assert e1.fused.longitudinal.rms_m > e0.fused.longitudinal.rms_m + 0.8
-    assert abs(e1.fused.lateral.rms_m - e0.fused.lateral.rms_m) < 0.1
+    import numpy as np
+
+    from rtkdr.eval import evaluation_plane
+    from rtkdr.eval.metrics import error_series
+
+    plane = evaluation_plane(comma_drive)
+    s0, s1 = (error_series(read_track_csv(tmp_path / f), comma_drive.reference, plane) for f in ("a.csv", "b.csv"))
+    # what the README says: the track moves back along the road by about the lever arm (signed along-track error)
+    shift = np.nanmedian(s1.longitudinal_m - s0.longitudinal_m)
+    assert -1.9 < shift < -1.1
+    assert abs(np.nanmedian(s1.lateral_m - s0.lateral_m)) < 0.2
 
 
 def test_parse_only_catches_a_wrong_option():

@@ -102,13 +102,13 @@ def test_run_names_the_empty_or_binary_gnss_log(comma_drive_path, tmp_path):
     (dst / "gnss.nmea").write_bytes(b"")
     r = CliRunner().invoke(app, ["run", str(dst), "-o", str(tmp_path / "t.csv")])
     assert r.exit_code == 2 and "Traceback" not in r.output
-    assert "gnss.nmea is empty (0 bytes)" in r.output.replace("\n", "")
+    assert "gnss.nmea is empty (0 bytes)" in " ".join(r.output.split())
     (dst / "gnss.nmea").write_bytes(np.random.default_rng(3).integers(0, 256, 4000, dtype=np.uint8).tobytes())
     r = CliRunner().invoke(app, ["run", str(dst), "-o", str(tmp_path / "t.csv")])
-    out = r.output.replace("\n", "")
+    out = " ".join(r.output.split())
     assert r.exit_code == 2 and "gnss.nmea (4000 bytes) gave no record" in out and "not a readable log" in out
     r = CliRunner().invoke(app, ["info", str(dst)])
-    assert "gnss.nmea (4000 bytes) gave no record" in r.output.replace("\n", "")
+    assert "gnss.nmea (4000 bytes) gave no record" in " ".join(r.output.split())
 
 
 def test_the_report_carries_the_run_summary(comma_drive):

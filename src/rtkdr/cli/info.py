@@ -108,9 +108,9 @@ def print_inventory(inv) -> None:
 
     for r in inv.reads:
         for note in r.notes:
-            console.print(f"[dim]read note:[/] {escape(note)}")
+            console.print(f"[dim]read note:[/] {escape(note)}", soft_wrap=True)
     for note in inv.notes:
-        console.print(f"[yellow]note:[/] {escape(note)}")
+        console.print(f"[yellow]note:[/] {escape(note)}", soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:
