@@ -167,7 +167,7 @@ class LatencyConfig:
 class FusionConfig:
     """3.5.1 heading blending and 3.5.2 position blending."""
 
-    method: str = _p("paper", "fusion of DR and GNSS: paper (3.5 blend; default) | ekf (fixes weighted by their std against DR's covariance: holds on metre-level, 1 Hz and std-reporting receivers, see docs/algorithm.md)")
+    method: str = _p("ekf", "fusion of DR and GNSS: ekf (fixes weighted by their std against DR's covariance; default: holds on metre-level, 1 Hz and std-reporting receivers) | paper (the 3.5 blend)")
     heading_time_const_s: float = _p(10.0, "time since the last heading update that gives full GPS weight")
     heading_dist_const_m: float = _p(300.0, "distance since the last heading update that gives full GPS weight")
     heading_min_ratio: float = _p(0.02, "blend ratio floor per accepted GPS heading")

@@ -126,7 +126,7 @@ GNSS_BENIGN_REASONS = frozenset(("", Reason.FIX_TYPE, Reason.STD, Reason.TOO_OLD
 class _Epoch:
     """One GNSS epoch in the interval-DR ring buffer (3.2, 3.3)."""
 
-    __slots__ = ("t_s", "east_m", "north_m", "up_m", "fix", "std_m", "odo", "reverse", "inc", "gps_yaw", "gps_speed", "usable_heading", "dr_yaw", "standing", "reported_std", "gps_yaw_std")
+    __slots__ = ("t_s", "east_m", "north_m", "up_m", "fix", "std_m", "odo", "reverse", "inc", "gps_yaw", "gps_speed", "usable_heading", "dr_yaw", "standing", "reported_std", "gps_yaw_std", "fit_span_s")
 
     def __init__(self, t_s, east_m, north_m, up_m, fix, std_m, odo: OdoPose, reverse: bool):
         self.t_s = t_s
@@ -141,6 +141,7 @@ class _Epoch:
         self.gps_yaw = NAN  # vehicle grid yaw from the 5-point fit centred here
         self.gps_speed = NAN  # fitted horizontal speed [m/s]
         self.gps_yaw_std = NAN  # 1-sigma of gps_yaw from the fixes' std and the fitted span [rad]
+        self.fit_span_s = NAN  # time spanned by the fit that gave gps_yaw [s]
         self.dr_yaw = NAN  # fused heading at this epoch (validation only)
         self.standing = False  # the car was standing still at this epoch
         self.reported_std = False  # std_m came from the receiver (not a per-fix default)
@@ -210,6 +211,7 @@ class Engine:
         self._ekf_gated_since = math.inf  # first of an unbroken run of gated, validation-trusted fixes
         self._refused_since = math.inf  # first of an unbroken run of usable fixes not applied (any reason)
         self._latency_t = -math.inf  # last latency measurement from the clock regression
+        self._hdg_prev: _Epoch | None = None  # the last GPS heading the filter compared (non-overlapping fits)
         self._still_total_s = 0.0  # time spent at standstill so far (the offset observed at rest)
         self._nis = NAN  # squared Mahalanobis distance of the last fix (diagnostics)
         self._still_offset_var = deg(kp.standstill_offset_std_dps) ** 2
@@ -711,7 +713,8 @@ class Engine:
             v_gnss = math.hypot(g.east_m - base[1], g.north_m - base[2]) / dt
             if v_wheel >= cfg.alt_min_speed_mps and abs(v_wheel - v_gnss) <= cfg.clock_max_residual_mps:
                 self._clockmon.add(0.5 * (g.t_s + base[0]) - lat, v_wheel, v_gnss, self._lim)
-                self._ekf_latency_update()
+                if self._trusted:  # a multipath ramp reads as a speed error: learn the latency from trusted GNSS only
+                    self._ekf_latency_update()
 
     def _ekf_latency_update(self) -> None:
         """The clock-offset regression (speeds while accelerating) as a measurement of the filter's latency state.
@@ -908,9 +911,10 @@ class Engine:
                 self._learn_mount(ep)
             else:
                 self._mount_base = None
+            self._ekf_update(ep)
             if heading_epoch is not None:
                 self._last_heading_epoch = heading_epoch
-            self._ekf_update(ep)
+                self._ekf_heading_update(heading_epoch)
             return
         if self._trusted:
             if heading_epoch is not None:
@@ -967,6 +971,7 @@ class Engine:
         if yaw_std > self._max_heading_std:
             return None
         mid.gps_yaw_std = yaw_std
+        mid.fit_span_s = window[-1].t_s - window[0].t_s
         # the course is the direction of travel; the vehicle's nose points the other way in reverse
         mid.gps_yaw = wrap_pi(fit.course_rad + (math.pi if mid.reverse else 0.0))
         mid.gps_speed = fit.speed_mps
@@ -1370,6 +1375,49 @@ class Engine:
         self._corr_speed = correction_speed_mps(corr_m, fp.blend_time_s, fp.min_correction_mps, kp.max_correction_mps)
         self._t_applied = t
         self._reason = ""
+
+    def _ekf_heading_update(self, h: _Epoch) -> None:
+        """3.5.1 with the filter: a stable GPS heading as a measurement of the heading at its epoch.
+
+        Only fits that share no fix with the previous one are compared (overlapping fits agree with each
+        other whatever the truth); the heading is consistent when it matches the previous one carried forward
+        by DR within fusion.heading_consistency_deg for fusion.heading_consistent_epochs in a row. Its variance is
+        the observed spread of those residuals (it sees the receiver's correlated error the way the fit does,
+        unlike the std-based sqrt(2) std / span), floored at error.min_heading_std_deg. The heading at the epoch
+        is the heading now minus the odometry's turn since, which the offset enters over the elapsed time.
+        """
+        prev = self._hdg_prev
+        if prev is not None and h.t_s - prev.t_s < h.fit_span_s:
+            return  # shares fixes with the previous one
+        self._hdg_prev = h
+        fp = self.params.fusion
+        if prev is None or h.t_s - prev.t_s > 2.0 * max(h.fit_span_s, self._max_epoch_gap_s):
+            self._consistent = 0
+            return
+        resid = wrap_pi(h.gps_yaw - (prev.gps_yaw + (h.odo.yaw_rad - prev.odo.yaw_rad)))
+        if abs(resid) >= self._hdg_consistency:
+            self._consistent = 0
+            return
+        self._consistent += 1
+        self._heading_resid.append(resid)
+        if not (self._trusted and self._consistent >= fp.heading_consistent_epochs and h.fix in self._hdg_fixes
+                and not self._standstill):
+            return
+        # two fits' errors in each residual: one heading's variance is half their mean square
+        spread2 = 0.5 * sum(r * r for r in self._heading_resid) / len(self._heading_resid)
+        r = max(spread2, self._min_heading_std ** 2)
+        P = self._P
+        since = self._t - h.t_s
+        hy = [0.0] * ekf.N_STATES
+        hy[ekf.YAW] = 1.0
+        hy[ekf.OFFSET] = since  # yaw at the epoch = yaw now - sum(raw - offset) dt since
+        innov = wrap_pi(h.gps_yaw - (self._yaw - (self._odo_yaw - h.odo.yaw_rad)))
+        phh = sum(hy[i] * sum(P[i][k] * hy[k] for k in range(ekf.N_STATES)) for i in range(ekf.N_STATES))
+        if innov * innov > self.params.ekf.gate_chi2 * 0.5 * (phh + r):  # 1 dof: half the 2-dof gate
+            return
+        dx = [0.0] * ekf.N_STATES
+        ekf.scalar_update(P, hy, r, innov, dx)
+        self._inject(dx)
 
     def _inject(self, dx: list[float]) -> None:
         """Error state into the nominal state: the pose (position as a correction to converge to), the
