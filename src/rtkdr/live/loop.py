@@ -126,6 +126,35 @@ def _gga_only(o: OutputFix) -> bytes:
     return nmea_sentences(o).split(b"\r\n", 1)[0] + b"\r\n"
 
 
+def _output_errors(can_out: CanOutput | None, extra: list[Any]) -> dict[str, str]:
+    """Output name -> why it is not sending now (for the status and the CLI's one-time messages)."""
+    out = {}
+    if can_out is not None and not can_out.is_open:
+        out["can-out"] = can_out.last_error
+    for sink in extra:
+        err = getattr(sink, "error", "")
+        if err:
+            out[sink.name] = err
+    return out
+
+
+def _output_faults(can_out: CanOutput | None, corrections: Any, max_age_s: float) -> list[str]:
+    """Fault tags of the outputs and the corrections (``can-out-down``, ``rtcm-stale``, ...)."""
+    faults = []
+    if can_out is not None:
+        if not can_out.is_open:
+            faults.append("can-out-down")
+        elif can_out.errors:
+            faults.append("can-out-errors")
+    if corrections is not None:
+        st = corrections.state
+        if st in UNHEALTHY:
+            faults.append(f"rtcm-{st.value}")
+        elif not corrections.age_s() <= max_age_s:
+            faults.append("rtcm-stale")
+    return faults
+
+
 class InputQueue:
     """Bounded FIFO shared by the sources; drops the oldest CAN frame first when full (counted)."""
 
@@ -495,7 +524,7 @@ class LiveLoop:
         for name, st in (("gnss", g), ("can", c)):
             if st.state in UNHEALTHY:
                 faults.append(f"{name}-{st.state.value}")
-        faults += self._output_faults()
+        faults += _output_faults(self.can_out, self.corrections, self.cfg.corrections_max_age_s)
         if self.recorder is not None:
             self.recorder.flush_if_due()
         with self._lock:
@@ -530,7 +559,7 @@ class LiveLoop:
         for name, st in (("gnss", g), ("can", c)):
             if st.state in UNHEALTHY:
                 faults.append(f"{name}-{st.state.value}")
-        faults += self._output_faults()
+        faults += _output_faults(self.can_out, self.corrections, self.cfg.corrections_max_age_s)
         with self._lock:
             lat = sorted(self._latency_s)
         p50 = lat[len(lat) // 2] * 1e3 if lat else math.nan
@@ -548,34 +577,8 @@ class LiveLoop:
             nmea_clients=self.nmea.n_clients if self.nmea is not None else 0,
             latency_p50_ms=p50, latency_p99_ms=p99, error=error, heartbeats=self.heartbeats, late_fixes=self.late_fixes,
             corrections=self.corrections.snapshot() if self.corrections is not None else CorrectionStatus(),
-            output_errors=self._output_errors(),
+            output_errors=_output_errors(self.can_out, self.extra_outputs),
         )
-
-    def _output_errors(self) -> dict[str, str]:
-        out = {}
-        if self.can_out is not None and not self.can_out.is_open:
-            out["can-out"] = self.can_out.last_error
-        for sink in self.extra_outputs:
-            err = getattr(sink, "error", "")
-            if err:
-                out[sink.name] = err
-        return out
-
-    def _output_faults(self) -> list[str]:
-        faults = []
-        if self.can_out is not None:
-            if not self.can_out.is_open:
-                faults.append("can-out-down")
-            elif self.can_out.errors:
-                faults.append("can-out-errors")
-        c = self.corrections
-        if c is not None:
-            st = c.state
-            if st in UNHEALTHY:
-                faults.append(f"rtcm-{st.value}")
-            elif not c.age_s() <= self.cfg.corrections_max_age_s:
-                faults.append("rtcm-stale")
-        return faults
 
     def wait_until(self, predicate: Callable[["LiveLoop"], bool], timeout_s: float) -> bool:
         """Block until ``predicate(loop)`` holds (re-checked after every processed item and health check)."""
