@@ -730,9 +730,12 @@ class Engine:
             return
         self._latency_t = self._t  # once per window: the regression's estimates overlap by clock_tau_s / clock_window_s
         band = self.params.latency.deadband_s
-        if abs(resid) <= band:
-            return  # the regression's own bias (a few ms on simulated drives): a late clock is learned, not its noise
-        resid -= math.copysign(band, resid)
+        if abs(self._latency.value + resid) <= band:
+            # a total latency this small is the regression's own bias (a few ms on simulated drives, more with an
+            # unlearned mount angle): held at zero, so a late clock is learned and its noise is not
+            resid = -self._latency.value
+            if resid == 0.0:
+                return
         r = (CLOCK_PAIR_STD_S ** 2) * cfg.clock_tau_s / cfg.clock_window_s
         h = [0.0] * ekf.N_STATES
         h[ekf.LATENCY] = 1.0
