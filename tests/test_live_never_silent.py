@@ -83,7 +83,8 @@ def test_garbage_on_the_receiver_line_is_degraded_then_recovers(tmp_path, fixes)
             for _ in range(5):
                 rx.write(bad + b"\r\n")
             rx.write(b"\x00\xff\x13garbage at the wrong baud rate\r\n")
-            _wait(loop, lambda lp: lp.status().gnss.state == SourceState.DEGRADED, "degraded")
+            _wait(loop, lambda lp: lp.status().gnss.state == SourceState.DEGRADED
+                  and lp.status().gnss.rejected.get("bad checksum", 0) == 5 and lp.status().gnss.rejected.get("non-NMEA line"), "degraded")
             st = loop.status()
             assert "gnss-degraded" in st.faults
             assert st.gnss.rejected["bad checksum"] == 5

@@ -25,7 +25,8 @@ samples in ``run_drive``'s order, hence the same track.
 
 Queue. Bounded (``queue_max``): when full, the oldest CAN frame is dropped
 first (a newer one carries the same signals), a GNSS fix only if there is no
-frame to drop; every drop is counted. CAN frames of ids the ``[can]`` map
+frame to drop; every drop is counted. A ``file://`` source waits for room
+instead (a log replayed faster than the estimator loses nothing). CAN frames of ids the ``[can]`` map
 does not use are dropped before the queue, in the CAN thread (counted as
 ``ignored``), so a flood of them never evicts a frame rtkdr needs.
 
@@ -170,7 +171,15 @@ class InputQueue:
             if len(self._q) >= self.maxlen:
                 self._evict()
             self._q.append(item)
-            self._cond.notify()
+            self._cond.notify_all()
+
+    def put_wait(self, item: tuple, stop: threading.Event) -> None:
+        """Wait while full instead of dropping (a file source: nothing is lost, the file just waits)."""
+        with self._cond:
+            while len(self._q) >= self.maxlen and not stop.is_set():
+                self._cond.wait(QUEUE_POLL_S)
+            self._q.append(item)
+            self._cond.notify_all()
 
     def _evict(self) -> None:
         for i, it in enumerate(self._q):
@@ -188,7 +197,10 @@ class InputQueue:
         with self._cond:
             if not self._q:
                 self._cond.wait(timeout)
-            return self._q.popleft() if self._q else None
+            item = self._q.popleft() if self._q else None
+            if item is not None and len(self._q) == self.maxlen - 1:
+                self._cond.notify_all()  # a file source may be waiting for room
+            return item
 
     def __len__(self) -> int:
         return len(self._q)
@@ -360,10 +372,20 @@ class LiveLoop:
 
     # ------------------------------------------------------------------ producers (source threads)
     def _put_gnss(self, rec: Any, t_rx: float) -> None:
-        self.queue.put(("gnss" if isinstance(rec, GnssFix) else "sample", t_rx, rec))
+        item = ("gnss" if isinstance(rec, GnssFix) else "sample", t_rx, rec)
+        src = self.gnss_source
+        if src is not None and src.spec.kind == "file":
+            self.queue.put_wait(item, src.stop_event)  # a log waits for the estimator; a live stream cannot
+        else:
+            self.queue.put(item)
 
     def _put_can(self, item: Any, t_rx: float) -> None:
-        self.queue.put(("frame" if isinstance(item, CanFrame) else "sample", t_rx, item))
+        entry = ("frame" if isinstance(item, CanFrame) else "sample", t_rx, item)
+        src = self.can_source
+        if src is not None and src.spec.kind == "file":
+            self.queue.put_wait(entry, src.stop_event)
+        else:
+            self.queue.put(entry)
 
     # ------------------------------------------------------------------ estimator thread
     def _run(self) -> None:
@@ -525,8 +547,6 @@ class LiveLoop:
             if st.state in UNHEALTHY:
                 faults.append(f"{name}-{st.state.value}")
         faults += _output_faults(self.can_out, self.corrections, self.cfg.corrections_max_age_s)
-        if self.recorder is not None:
-            self.recorder.flush_if_due()
         with self._lock:
             self._gnss_state, self._can_state = g.state, c.state
             self._faults = tuple(faults)

@@ -145,11 +145,13 @@ class CanOutput:
         self.last_error = ""
         self._retry_at = 0.0
         self._retry_wait = CAN_OUT_RETRY_MIN_S
+        self._closed = False
         self._try_open()
 
     @property
     def is_open(self) -> bool:
-        return self.bus is not None
+        """False while the bus is down (not up yet, lost); True again after close() (a stop is not a fault)."""
+        return self.bus is not None or self._closed
 
     def _try_open(self) -> None:
         from rtkdr.live.sources import open_bus
@@ -214,7 +216,7 @@ class CanOutput:
         msgs = self.frames(o)
         self.counter = (self.counter + 1) % 16
         if self.bus is None:
-            if time.monotonic() >= self._retry_at:
+            if not self._closed and time.monotonic() >= self._retry_at:
                 self._try_open()
             if self.bus is None:
                 self.not_sent += len(msgs)
@@ -229,6 +231,7 @@ class CanOutput:
                 self.last_error = str(exc)[:200]
 
     def close(self) -> None:
+        self._closed = True
         if self.bus is not None:
             self.bus.shutdown()
             self.bus = None

@@ -7,9 +7,11 @@ last ``FLUSH_EVERY_S``):
 * ``drive.toml``, ``params.toml`` and ``README.md`` are written at start;
   ``drive.toml`` is rewritten (atomically, by rename) when the plane is known;
 * table rows are collected in memory and written as whole lines with one
-  ``write`` per table, then ``fsync``-ed, at least every ``FLUSH_EVERY_S``
-  (the loop calls :meth:`Recorder.flush_if_due`): a kill never leaves half a
-  row, so the folder always replays with ``rtkdr run``.
+  ``write`` per table, then ``fsync``-ed, every ``FLUSH_EVERY_S`` by the
+  recorder's own flusher thread (an fsync can take milliseconds: never in
+  the estimator thread); the rows of all tables are taken in one snapshot,
+  so a step's inputs are on disk with its track row. A kill never leaves
+  half a row, so the folder always replays with ``rtkdr run``.
 
 The files:
 
@@ -40,7 +42,7 @@ from __future__ import annotations
 import math
 import os
 import shutil
-import time
+import threading
 from pathlib import Path
 from typing import IO, Any
 
@@ -105,19 +107,19 @@ class _Table:
         self.pending: list[str] = [comment + "\n" + header + "\n"]
         self.rows = 0
 
-    def flush(self, sync: bool) -> None:
-        if self.pending:
-            data = "".join(self.pending).encode("utf-8")
-            self.pending = []
+    def take(self) -> bytes:
+        """The pending rows as bytes (the caller holds the recorder's lock)."""
+        data = "".join(self.pending).encode("utf-8")
+        self.pending = []
+        return data
+
+    def write(self, data: bytes, sync: bool) -> None:
+        if data:
             view = memoryview(data)
             while view:  # one write for a regular file; the loop only guards against a short write
                 view = view[os.write(self.fd, view):]
             if sync:
                 os.fsync(self.fd)
-
-    def close(self) -> None:
-        self.flush(sync=True)
-        os.close(self.fd)
 
 
 def _write_atomic(path: Path, text: str) -> None:
@@ -150,7 +152,9 @@ class Recorder:
         self.rows: dict[str, int] = {}
         self.inexact_angles = 0
         self.flushes = 0
-        self._last_flush = time.monotonic()
+        self._lock = threading.Lock()  # pending rows: appended by the estimator thread, taken by the flusher
+        self._io_lock = threading.Lock()  # one flush at a time (flusher thread, close)
+        self._stop = threading.Event()
         self.refused: dict[str, int] = {}  # inputs that cannot go in the folder's format (counted, reported)
         _write_atomic(self.folder / "params.toml", params_toml(params))
         self.calib_copy: Path | None = None
@@ -162,6 +166,12 @@ class Recorder:
         self._open("track.csv", ",".join(CSV_ORDER),
                    "# rtkdr live: fused track as output; heading_deg true compass [0, 360); h_std_m 1-sigma horizontal")
         self.flush(sync=True)
+        self._flusher = threading.Thread(target=self._flush_loop, name="rtkdr-live-record-flush", daemon=False)
+        self._flusher.start()
+
+    def _flush_loop(self) -> None:
+        while not self._stop.wait(FLUSH_EVERY_S):
+            self.flush()
 
     def _write_drive_toml(self) -> None:
         lines = [f"name = {_toml_value(self.name)}", 'description = "recorded by rtkdr live"']
@@ -194,13 +204,16 @@ class Recorder:
 
     def _open(self, name: str, header: str, comment: str) -> _Table:
         t = _Table(self.folder / name, header, comment)
-        self._tables[name] = t
+        with self._lock:
+            self._tables[name] = t
         self.rows[name] = 0
         return t
 
     def _write(self, name: str, header: str, comment: str, row: list[str]) -> None:
         t = self._tables.get(name) or self._open(name, header, comment)
-        t.pending.append(",".join(row) + "\n")
+        line = ",".join(row) + "\n"
+        with self._lock:
+            t.pending.append(line)
         self.rows[name] += 1
 
     def _deg(self, x: float) -> str:
@@ -261,25 +274,28 @@ class Recorder:
                 row.append("1" if getattr(out, name) else "0")
             else:
                 row.append(str(getattr(out, name)))
-        self._tables["track.csv"].pending.append(",".join(row) + "\n")
+        line = ",".join(row) + "\n"
+        with self._lock:
+            self._tables["track.csv"].pending.append(line)
         self.rows["track.csv"] += 1
 
     # ------------------------------------------------------------------ end
     def flush(self, sync: bool = True) -> None:
-        """Append the pending rows of every table (whole lines), fsync if ``sync``."""
-        for t in self._tables.values():
-            t.flush(sync)
-        self.flushes += 1
-        self._last_flush = time.monotonic()
-
-    def flush_if_due(self) -> None:
-        """Flush when ``FLUSH_EVERY_S`` has passed since the last flush (called often by the loop)."""
-        if time.monotonic() - self._last_flush >= FLUSH_EVERY_S:
-            self.flush()
+        """Append the pending rows of every table (whole lines, one snapshot of all tables), fsync if ``sync``."""
+        with self._io_lock:
+            with self._lock:
+                chunks = [(t, t.take()) for t in self._tables.values()]
+            for t, data in chunks:
+                t.write(data, sync)
+            self.flushes += 1
 
     def close(self, notes: list[str]) -> None:
-        """Flush and close the tables; finish the README (rows, notes)."""
+        """Stop the flusher, flush and close the tables; finish the README (rows, notes)."""
+        self._stop.set()
+        if self._flusher.is_alive():
+            self._flusher.join()
+        self.flush()
         for t in self._tables.values():
-            t.close()
+            os.close(t.fd)
         self._tables = {}
         self._write_readme(notes)
