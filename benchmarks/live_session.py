@@ -276,9 +276,12 @@ def replay_check(rec: Path) -> dict:
     from rtkdr.io.track import read_track_csv
     from rtkdr.replay import params_for_drive, run_drive
 
+    from rtkdr.io.calib import load_calibration
+
     live = read_track_csv(rec / "track.csv")
     drive = load_drive(rec)
-    track = run_drive(drive, params_for_drive(drive)).track
+    calib = rec / "calib_start.json"  # the README's replay command: the start calibration of the session
+    track = run_drive(drive, params_for_drive(drive), calibration=load_calibration(calib) if calib.exists() else None).track
     n = min(len(live), len(track))
     de = np.asarray(track.east_m[:n]) - np.asarray(live.east_m[:n])
     dn = np.asarray(track.north_m[:n]) - np.asarray(live.north_m[:n])
