@@ -19,7 +19,10 @@ from rtkdr.sim import simulate, write_drive
 
 # comma2k19: its GNSS runs 0.17 s early against CAN (the monitor's clock-offset estimate; 2.07 m -> 0.94 m rms
 # with it); compensated here so that the clean run carries no clock-offset flag and a fault's flag is its own
-COMMA_OVERRIDES = {"gnss.latency_s": -0.17}
+# The bounds below were measured with the paper's fusion (3.5 blend) and are kept for it here; the default ekf
+# fusion has its own measured bounds in tests/test_faults_ekf.py.
+PAPER = {"fusion.method": "paper"}
+COMMA_OVERRIDES = {"gnss.latency_s": -0.17, **PAPER}
 COMMA_WINDOW = (25.0, 35.0)  # s from the start: the braking (27-33 s) is inside
 SIM_WINDOW = (40.0, 50.0)  # parking preset: the 30 km/h street
 SIM_OVERRIDES = {"route.parked_s": 5.0}  # 3.6 min instead of 6
@@ -58,7 +61,7 @@ def comma(comma_drive):
 def sim(tmp_path_factory):
     folder = write_drive(simulate("parking", seed=0, overrides=SIM_OVERRIDES), tmp_path_factory.mktemp("sim") / "parking")
     d = load_drive(folder)
-    return d, run_drive(d)
+    return d, run_drive(d, params_for_drive(d, overrides=PAPER))
 
 
 def _check(drive, clean, fault, flag, min_share, max_damage, max_recovery, overrides=None, recovery_flag=True):
@@ -90,7 +93,7 @@ def test_fault_on_sim(sim, name, params, flag, share, dmg_comma, dmg_sim, rec):
     d, clean = sim
     # on the simulated drive validation rejects GNSS now and then without a fault (multipath-free but the gate
     # latches): the gnss-rejected flag is not a recovery criterion there, the damage is
-    _check(d, clean, Fault(name, *SIM_WINDOW, params), flag, share, dmg_sim, rec, recovery_flag=flag != "gnss-rejected")
+    _check(d, clean, Fault(name, *SIM_WINDOW, params), flag, share, dmg_sim, rec, PAPER, recovery_flag=flag != "gnss-rejected")
 
 
 JUMP_EXTRA_M = 0.3  # a rejected jump moves the output by less than this beyond what losing GNSS for as long does
@@ -99,7 +102,7 @@ JUMP_EXTRA_M = 0.3  # a rejected jump moves the output by less than this beyond 
 @pytest.mark.parametrize("jump_m,bearing_deg", [(15.0, 90.0), (30.0, 0.0), (50.0, 225.0)])
 def test_gnss_jump_is_not_followed(comma, sim, jump_m, bearing_deg):
     """A jump claiming RTK fixed / 2 cm: the output moves no more than with the GNSS simply off (+0.3 m)."""
-    for (d, clean), win, ov in ((comma, COMMA_WINDOW, COMMA_OVERRIDES), (sim, SIM_WINDOW, None)):
+    for (d, clean), win, ov in ((comma, COMMA_WINDOW, COMMA_OVERRIDES), (sim, SIM_WINDOW, PAPER)):
         off = measure(d, Fault("gnss-off", *win), None, clean=clean, overrides=ov)
         m = measure(d, Fault("gnss-jump", *win, {"jump_m": jump_m, "bearing_deg": bearing_deg}), "gnss-rejected", clean=clean, overrides=ov)
         assert m.max_damage_m < off.max_damage_m + JUMP_EXTRA_M
@@ -107,7 +110,7 @@ def test_gnss_jump_is_not_followed(comma, sim, jump_m, bearing_deg):
 
 def test_gnss_frozen_is_an_outage(comma, sim):
     """Frozen fixes are dropped: the output is what it is without GNSS (+0.3 m)."""
-    for (d, clean), win, ov in ((comma, COMMA_WINDOW, COMMA_OVERRIDES), (sim, SIM_WINDOW, None)):
+    for (d, clean), win, ov in ((comma, COMMA_WINDOW, COMMA_OVERRIDES), (sim, SIM_WINDOW, PAPER)):
         off = measure(d, Fault("gnss-off", *win), None, clean=clean, overrides=ov)
         m = measure(d, Fault("gnss-frozen", *win), "gnss-frozen", clean=clean, overrides=ov)
         assert m.max_damage_m < off.max_damage_m + JUMP_EXTRA_M
@@ -116,7 +119,7 @@ def test_gnss_frozen_is_an_outage(comma, sim):
 
 def test_gnss_missing_error_estimate_grows(comma, sim):
     """While GNSS is off or frozen the error estimate only grows (after the 1 s timeout)."""
-    for (d, clean), win, ov in ((comma, COMMA_WINDOW, COMMA_OVERRIDES), (sim, SIM_WINDOW, None)):
+    for (d, clean), win, ov in ((comma, COMMA_WINDOW, COMMA_OVERRIDES), (sim, SIM_WINDOW, PAPER)):
         for name in ("gnss-off", "gnss-frozen"):
             m = measure(d, Fault(name, *win), None, clean=clean, overrides=ov)
             tr = m.result.track
@@ -135,7 +138,7 @@ def test_wheels_stream_stops(comma, sim):
     assert flag_mask(tr, "wheels-stale")[after].all()
     assert m.max_damage_m < 1.5  # 35 s on the GNSS chord speed: 0.95 m
     d, clean = sim
-    m = measure(d, Fault("stream-stops", 40.0, 40.0, {"stream": "wheels"}), "wheels-stale", clean=clean)
+    m = measure(d, Fault("stream-stops", 40.0, 40.0, {"stream": "wheels"}), "wheels-stale", clean=clean, overrides=PAPER)
     # the parking drive stops and reverses after 40 s: the chord speed has no sign, standstill is not seen (24 m)
     assert m.max_damage_m < 30.0 and m.rows_in_window > 0
 
@@ -143,7 +146,7 @@ def test_wheels_stream_stops(comma, sim):
 @pytest.mark.parametrize("stream,flag,bound_comma,bound_sim", [("yaw_rate", "yaw-stale", 0.3, 12.0), ("imu", "imu-stale", 0.05, 0.05),
                                                                ("gnss", "gnss-stale", 20.0, 50.0)])
 def test_stream_stops(comma, sim, stream, flag, bound_comma, bound_sim):
-    for (d, clean), t0, ov, bound in ((comma, 25.0, COMMA_OVERRIDES, bound_comma), (sim, 40.0, None, bound_sim)):
+    for (d, clean), t0, ov, bound in ((comma, 25.0, COMMA_OVERRIDES, bound_comma), (sim, 40.0, PAPER, bound_sim)):
         m = measure(d, Fault("stream-stops", t0, t0, {"stream": stream}), flag, clean=clean, overrides=ov)
         tr = m.result.track
         after = tr.t_s > m.t_start_s + 1.5
@@ -156,7 +159,7 @@ def test_stream_stops(comma, sim, stream, flag, bound_comma, bound_sim):
 def test_wheel_time_jump(comma, sim):
     """The wheel clock jumps 2 s forwards and back: bridged, flagged at both edges, recovered after."""
     # the jumped samples describe the car 2 s earlier: undetectable between the edges (comma brakes there: 6.6 m)
-    for (d, clean), win, ov, bound in ((comma, COMMA_WINDOW, COMMA_OVERRIDES, 10.0), (sim, SIM_WINDOW, None, 12.0)):
+    for (d, clean), win, ov, bound in ((comma, COMMA_WINDOW, COMMA_OVERRIDES, 10.0), (sim, SIM_WINDOW, PAPER, 12.0)):
         m = measure(d, Fault("time-jump", *win), "time-jump", clean=clean, overrides=ov)
         tr = m.result.track
         fl = flag_mask(tr, "time-jump")

@@ -206,7 +206,7 @@ class EkfConfig:
     gate_chi2: float = _p(16.0, "innovation gate: squared Mahalanobis distance of a fix (2 dof; 16 = 1 in 3000 for a white error)")
     corr_time_fixed_s: float = _p(0.0, "error correlation time of RTK fixed fixes: a fix counts as independent after this long")
     corr_time_float_s: float = _p(5.0, "... of RTK float fixes")
-    corr_time_other_s: float = _p(10.0, "... of DGNSS and single fixes (canyons bias them to one side for tens of seconds)")
+    corr_time_other_s: float = _p(5.0, "... of DGNSS and single fixes (canyons bias them to one side for tens of seconds)")
     adapt_epochs: int = _p(30, "fixes over which the observed innovation spread adapts the fix weights (R inflation)")
     max_inflation: float = _p(25.0, "largest inflation of a fix's variance from its observed spread")
     reanchor_s: float = _p(45.0, "GNSS self-consistent (3.3 trusted) but gated this long in a row: DR is judged wrong, the covariance opens")

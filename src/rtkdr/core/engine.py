@@ -737,6 +737,7 @@ class Engine:
             if resid == 0.0:
                 return
         r = (CLOCK_PAIR_STD_S ** 2) * cfg.clock_tau_s / cfg.clock_window_s
+
         h = [0.0] * ekf.N_STATES
         h[ekf.LATENCY] = 1.0
         dx = [0.0] * ekf.N_STATES
