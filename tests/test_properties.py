@@ -4,7 +4,7 @@ Random order of sensor types, random values (nan, inf, huge), random time steps 
 negative included). Every StepOutput must be finite or explicitly invalid (mode init, nan
 position), h_std positive wherever there is a position, yaw in [-pi, pi), the track heading in
 [0, 360), and no output step longer than the distance driven plus the blending limit
-(fusion.max_correction_mps x dt) once the engine has initialised (before, the position is the last
+(the fusion's correction speed x dt, capped per step for the filter) once the engine has initialised (before, the position is the last
 fix carried along its course and moves with every fix).
 """
 
@@ -78,7 +78,15 @@ def _check_step(prev, o, params):
         assert step_dt > 0.0
         driven = 0.5 * (abs(prev.speed_mps) + abs(o.speed_mps)) * step_dt * max(prev.wheel_scale, o.wheel_scale)
         step = math.hypot(o.east_m - prev.east_m, o.north_m - prev.north_m)
-        assert step <= driven + params.fusion.max_correction_mps * step_dt + 1e-6, (prev, o)
+        assert step <= driven + _blend_limit_m(params, step_dt) + 1e-6, (prev, o)
+
+
+def _blend_limit_m(params, step_dt: float) -> float:
+    """How far the blending may move the output in one step [m]: the active fusion's speed cap x dt, and with the
+    filter at most fusion.max_correction_step_m whatever the rate."""
+    if params.fusion.method == "ekf":
+        return min(params.ekf.max_correction_mps * step_dt, params.fusion.max_correction_step_m)
+    return params.fusion.max_correction_mps * step_dt
 
 
 @settings(max_examples=MAX_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -202,8 +202,9 @@ class Engine:
         kp = p.ekf
         self._q_pos = kp.pos_noise_m2_per_m
         self._q_yaw = deg(kp.yaw_noise_dps) ** 2
-        self._q_offset = deg(kp.offset_walk_dps) ** 2
-        self._q_scale = kp.scale_walk_frac ** 2
+        # drift.enabled / scale.enabled / latency.enabled = false freeze the state (no variance: never learned)
+        self._q_offset = deg(kp.offset_walk_dps) ** 2 if p.drift.enabled else 0.0
+        self._q_scale = kp.scale_walk_frac ** 2 if p.scale.enabled else 0.0
         self._q_latency = kp.latency_walk_s ** 2 if p.latency.enabled else 0.0
         self._corr_time = {"fixed": kp.corr_time_fixed_s, "float": kp.corr_time_float_s, "other": kp.corr_time_other_s}
         self._inflation = {"fixed": 1.0, "float": 1.0, "other": 1.0}  # observed spread / claimed, per fix class
@@ -849,7 +850,8 @@ class Engine:
         """
         P = self._P
         turning = yaw_fresh and not self._standstill
-        if self._standstill and self._still_s >= self._still_offset_tau_s and P[ekf.OFFSET][ekf.OFFSET] > self._still_offset_var:
+        if (self._drift_on and self._standstill and self._still_s >= self._still_offset_tau_s
+                and P[ekf.OFFSET][ekf.OFFSET] > self._still_offset_var):
             ekf.set_variance(P, ekf.OFFSET, self._still_offset_var)
         ekf.predict(P, d_east, d_north, dt if turning else 0.0, self._q_pos * abs(dist_2d), self._q_yaw * dt if turning else 0.0,
                     self._q_offset * dt, self._q_scale * dt, self._q_latency * dt)
@@ -1116,7 +1118,9 @@ class Engine:
         offset_std = deg(kp.calibrated_offset_std_dps if learned else kp.initial_offset_std_dps)
         if self._still_total_s >= self._still_offset_tau_s:
             offset_std = min(offset_std, deg(kp.standstill_offset_std_dps))  # watched at rest before moving off
-        scale_std = kp.calibrated_scale_std_frac if learned else kp.initial_scale_std_frac
+        if not self.params.drift.enabled:
+            offset_std = self._heading_drift_rps  # not learned: the configured residual, kept as a considered error
+        scale_std = (kp.calibrated_scale_std_frac if learned else kp.initial_scale_std_frac) if self.params.scale.enabled else 0.0
         latency_std = (kp.calibrated_latency_std_s if learned else kp.initial_latency_std_s) if self.params.latency.enabled else 0.0
         since_s = max(self._t - heading_epoch.t_s, 0.0)
         yaw_std = math.hypot(heading_epoch.gps_yaw_std if math.isfinite(heading_epoch.gps_yaw_std) else self._heading_std,
@@ -1425,7 +1429,13 @@ class Engine:
 
     def _inject(self, dx: list[float]) -> None:
         """Error state into the nominal state: the pose (position as a correction to converge to), the
-        calibrations (offset, scale, latency), each kept within its configured limit."""
+        calibrations (offset, scale, latency), each kept within its configured limit.
+
+        With drift.enabled = false the offset is a considered, not an estimated, state: its residual
+        (error.heading_drift_dps) keeps growing the heading error, but it is never corrected or reduced."""
+        if not self._drift_on:
+            dx[ekf.OFFSET] = 0.0
+            ekf.set_variance(self._P, ekf.OFFSET, self._heading_drift_rps ** 2)
         self._corr_e += dx[ekf.E]
         self._corr_n += dx[ekf.N]
         self._yaw += dx[ekf.YAW]
@@ -1456,7 +1466,8 @@ class Engine:
         the gate lets GNSS in (longer than any multipath episode; the position itself is not opened)."""
         P = self._P
         kp = self.params.ekf
-        ekf.set_variance(P, ekf.OFFSET, max(P[ekf.OFFSET][ekf.OFFSET], math.radians(kp.initial_offset_std_dps) ** 2))
+        if self._drift_on:
+            ekf.set_variance(P, ekf.OFFSET, max(P[ekf.OFFSET][ekf.OFFSET], math.radians(kp.initial_offset_std_dps) ** 2))
         ekf.set_variance(P, ekf.YAW, max(P[ekf.YAW][ekf.YAW], math.radians(self.params.error.initial_heading_std_deg) ** 2))
         self._refused_since = self._t
         self.rejections["way back: fixes refused too long, filter confidence reset"] += 1
