@@ -67,17 +67,22 @@ def test_reverse_does_not_turn_the_heading(flag):
 
 
 def test_latency_configured_and_estimated():
-    """Fixes stamped 0.15 s late, speed going up and down: configured, the error vanishes; estimated, it is found."""
+    """Fixes stamped 0.15 s late, speed going up and down: not estimated, the output trails; configured, the error
+    vanishes; estimated (the default filter, and the paper fusion's binary controller), it is found."""
     truth = make_truth(300.0, lambda t: 15.0 + 5.0 * math.sin(t / 8.0), lambda t: 0.0)
     samples = sensor_samples(truth, gnss_latency_s=0.15, seed=14)
-    late = err_m(run(Engine(Params()), samples), truth, truth.t_s[0] + 100)
+    late = err_m(run(Engine(Params().with_overrides({"latency.enabled": False})), samples), truth, truth.t_s[0] + 100)
     assert np.median(late) > 1.0  # 0.15 s at ~15 m/s: the output trails by ~2 m
-    configured = err_m(run(Engine(Params().with_overrides({"gnss.latency_s": 0.15})), samples), truth, truth.t_s[0] + 100)
+    configured = err_m(run(Engine(Params().with_overrides({"gnss.latency_s": 0.15, "latency.enabled": False})), samples),
+                       truth, truth.t_s[0] + 100)
     assert np.median(configured) < 0.05
-    eng = Engine(Params().with_overrides({"latency.enabled": True, "latency.paper_controller": True}))
-    estimated = err_m(run(eng, samples), truth, truth.t_s[0] + 200)
-    assert eng.calibration().gnss_latency_s == pytest.approx(0.15, abs=0.02)
-    assert np.median(estimated) < 0.3
+    for overrides in ({}, {"fusion.method": "paper", "latency.paper_controller": True}):
+        eng = Engine(Params().with_overrides(overrides))
+        estimated = err_m(run(eng, samples), truth, truth.t_s[0] + 200)
+        # known bias of the filter's clock regression here (docs/algorithm.md): the slope filter's response to the
+        # acceleration reads as 0.03 s of latency (without the IMU it is exact): it settles 0.03 s high, 0.4 m at 15 m/s
+        assert eng.calibration().gnss_latency_s == pytest.approx(0.15, abs=0.02 if overrides else 0.035), overrides
+        assert np.median(estimated) < (0.3 if overrides else 0.5), overrides
 
 
 def test_lever_arm_applied_before_blending():
@@ -89,24 +94,30 @@ def test_lever_arm_applied_before_blending():
     assert np.median(with_arm) < 0.03
 
 
-def test_calibration_persists_and_second_drive_starts_calibrated(tmp_path):
+@pytest.mark.parametrize("fusion,gnss_s,ratio", [("paper", 20.0, 0.3), ("ekf", 10.0, 0.6)])
+def test_calibration_persists_and_second_drive_starts_calibrated(tmp_path, fusion, gnss_s, ratio):
+    """Drive one learns a 0.4 deg/s offset and a 2 % scale; saved and loaded, drive two (GNSS for gnss_s, then an
+    outage to 60 s) drifts far less than starting cold. The filter learns so much in 10 s cold (0.31 m at the end
+    of the 50 s outage, the paper fusion 60 m) that its warm start gains less: 0.15 m."""
+    params = Params().with_overrides({"fusion.method": fusion})
     offset = 0.4 * DEG
     truth1 = make_truth(300.0, lambda t: 15.0, lambda t: 0.03 * math.sin(t / 20.0))
-    eng1 = Engine(Params())
+    eng1 = Engine(params)
     run(eng1, sensor_samples(truth1, yaw_offset_rps=offset, wheel_scale=1.02, yaw_noise_rps=0.03 * DEG, gnss_noise_m=0.01, seed=16))
     path = tmp_path / "calib.json"
     save_calibration(eng1.calibration(), path, vehicle="test car", drive="one")
     loaded = load_calibration(path)
     assert loaded.learned
     assert loaded.yaw_offset_rps == pytest.approx(eng1.calibration().yaw_offset_rps, abs=1e-12)
-    # drive two: 20 s of GNSS, then a 40 s outage; calibrated it drifts far less than starting cold
     truth2 = make_truth(60.0, lambda t: 15.0, lambda t: 0.0)
-    s2 = sensor_samples(truth2, yaw_offset_rps=offset, wheel_scale=1.02, gnss_gaps=((20.0, 60.0),), seed=17)
-    cold = err_m(run(Engine(Params()), s2), truth2).max()
-    warm_engine = Engine(Params(), loaded)
+    s2 = sensor_samples(truth2, yaw_offset_rps=offset, wheel_scale=1.02, gnss_gaps=((gnss_s, 60.0),), seed=17)
+    cold = err_m(run(Engine(params), s2), truth2).max()
+    warm_engine = Engine(params, loaded)
     warm = err_m(run(warm_engine, s2), truth2).max()
-    assert warm < 0.3 * cold and warm < 3.0
-    assert abs(warm_engine.calibration().yaw_offset_rps - offset) < 0.03 * DEG  # fine steps kept it
+    assert warm < ratio * cold and warm < 3.0
+    assert abs(warm_engine.calibration().yaw_offset_rps - offset) < 0.03 * DEG  # fine steps / a small prior kept it
+    if fusion == "ekf":
+        assert cold < 1.0
 
 
 @pytest.mark.parametrize(
@@ -147,13 +158,19 @@ def test_rejected_gnss_says_why():
     truth = make_truth(40.0, lambda t: 15.0, lambda t: 0.0)
     samples = sensor_samples(truth, seed=19)
     samples = [s._replace(fix=1, h_std_m=3.0) if isinstance(s, GnssPosition) and s.t_s > truth.t_s[0] + 30 else s for s in samples]
-    # isolate the std rule: keep the noisy receiver's headings (their own noise check would otherwise stop trust)
-    eng = Engine(Params().with_overrides({"validation.max_heading_noise_deg": 90.0}))
+    # the paper fusion's 3.5.2 std rule; isolate it: keep the noisy receiver's headings (their own noise check would
+    # otherwise stop trust)
+    eng = Engine(Params().with_overrides({"fusion.method": "paper", "validation.max_heading_noise_deg": 90.0}))
     steps = run(eng, samples)
     assert steps[-1].gnss_reject_reason == "receiver std above DR error"
     assert eng.rejections["receiver std above DR error"] > 50
     assert Calibration().learned is False
     # with the noise check on, such a receiver gives no headings and trust lapses: said so too
-    eng2 = Engine(Params())
+    eng2 = Engine(Params().with_overrides({"fusion.method": "paper"}))
     steps2 = run(eng2, samples)
     assert steps2[-1].gnss_reject_reason == "validation: interval DR disagrees"
+    # the filter weights such fixes instead of refusing them: applied ("" reason), the output stays on the road
+    eng3 = Engine(Params())
+    steps3 = run(eng3, samples)
+    assert steps3[-1].gnss_reject_reason == ""
+    assert err_m(steps3, truth, truth.t_s[0] + 30).max() < 0.5
