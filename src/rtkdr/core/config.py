@@ -209,6 +209,7 @@ class EkfConfig:
     corr_time_other_s: float = _p(5.0, "... of DGNSS and single fixes (canyons bias them to one side for tens of seconds)")
     adapt_epochs: int = _p(30, "fixes over which the observed innovation spread adapts the fix weights (R inflation)")
     max_inflation: float = _p(25.0, "largest inflation of a fix's variance from its observed spread")
+    heading_consistent_fits: int = _p(1, "GPS headings (non-overlapping fits) that must agree with the one before, carried by DR, before one is applied")
     reanchor_s: float = _p(45.0, "GNSS self-consistent (3.3 trusted) but gated this long in a row: DR is judged wrong, the covariance opens")
     max_correction_mps: float = _p(10.0, "fastest convergence of a correction (a 100 m re-anchor closes in 10 s; fusion.max_correction_step_m bounds each step)")
     reset_s: float = _p(120.0, "usable fixes refused this long for any reason: heading and offset variances back to their cold priors")

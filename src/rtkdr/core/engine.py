@@ -1408,7 +1408,7 @@ class Engine:
             return
         self._consistent += 1
         self._heading_resid.append(resid)
-        if not (self._trusted and self._consistent >= fp.heading_consistent_epochs and h.fix in self._hdg_fixes
+        if not (self._trusted and self._consistent >= self.params.ekf.heading_consistent_fits and h.fix in self._hdg_fixes
                 and not self._standstill):
             return
         # two fits' errors in each residual: one heading's variance is half their mean square

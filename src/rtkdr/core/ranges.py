@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from typing import Any
 
 RANGES: dict[str, str] = {
+    "ekf.heading_consistent_fits": "[1, 100]",
     "fusion.max_correction_step_m": "(0, 1000]",
     "latency.deadband_s": "[0, 1]",
     "ekf.reset_s": "(0, 86400]",
