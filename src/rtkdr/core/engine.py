@@ -81,6 +81,7 @@ MAX_DRIFT_BASES = 512  # bounds the drift baseline buffer whatever the GNSS rate
 PERIODS_FOR_TIMEOUT = 2.5  # a stream is stale after this many of its own periods (or its configured time-out, if longer)
 PERIODS_FOR_JUMP = 4.0  # a fixed-rate stream silent this many periods (or monitor.time_jump_s) has a gap
 LIMITS_REFRESH_GAPS = 16  # a stream's period-derived limits are refreshed every this many samples
+TICK_SPEED_WINDOW_S = 0.2  # wheel-tick speed (not distance) over this long: a tick is centimetres
 CLOCK_PAIR_STD_S = 0.05  # 1-sigma of one clock-offset regression estimate, before its pairs' overlap is counted
 EKF_FIX_CLASS = {4: "fixed", 5: "float"}  # others: "other" (single, DGNSS, ...)
 WARM_START_STEPS = 4  # a carried-over calibration restarts with this many minimum steps
@@ -240,6 +241,8 @@ class Engine:
         self._speed = 0.0
         self._reverse = False
         self._ticks: tuple[float, float, float, float] | None = None
+        self._tick_window: deque[tuple[float, float]] = deque()  # (t, cumulative signed tick distance) for the speed
+        self._tick_dist = 0.0
         self._yaw_raw = NAN
         self._yaw_t = -math.inf
         self._imu_t: float | None = None
@@ -526,11 +529,22 @@ class Engine:
         dist = abs(sum(chosen) / len(chosen)) * vp.wheel_circumference_m / vp.ticks_per_rev
         reverse = s.reverse or sum(chosen) < 0
         dt = t - self._t
-        speed = dist / dt if dt > 0 else 0.0
         if reverse:
-            dist, speed = -dist, -speed
-        if abs(speed) > self._lim.cfg.max_speed_mps:
+            dist = -dist
+        # one tick is centimetres: at 100 Hz the per-step speed jumps by metres per second, and its derivative
+        # (whpAcc, 3.1) would drive the slope filter. The speed is taken over the last TICK_SPEED_WINDOW_S instead;
+        # the distance stays exact, step by step.
+        window = self._tick_window
+        self._tick_dist += dist
+        window.append((t, self._tick_dist))
+        while len(window) > 2 and t - window[1][0] >= TICK_SPEED_WINDOW_S:
+            window.popleft()
+        t0, d0 = window[0]
+        speed = (self._tick_dist - d0) / (t - t0) if t > t0 else (dist / dt if dt > 0 else 0.0)
+        if abs(dist / dt if dt > 0 else 0.0) > self._lim.cfg.max_speed_mps:
             self._drop("wheel ticks: implausible speed", Flag.WHEEL_GLITCH)
+            window.pop()
+            self._tick_dist -= dist
             return None
         return self._step(t, speed, reverse, dist)
 
@@ -737,7 +751,11 @@ class Engine:
             resid = -self._latency.value
             if resid == 0.0:
                 return
-        r = (CLOCK_PAIR_STD_S ** 2) * cfg.clock_tau_s / cfg.clock_window_s
+        # the regression's own variance of its estimate (at least CLOCK_PAIR_STD_S), counted once per clock_tau_s:
+        # noisy fixes or coarse wheel ticks make it wide, and the latency is then barely moved
+        var = self._clockmon.offset_var_s2
+        var = var if math.isfinite(var) and var > CLOCK_PAIR_STD_S ** 2 else CLOCK_PAIR_STD_S ** 2
+        r = var * cfg.clock_tau_s / cfg.clock_window_s
 
         h = [0.0] * ekf.N_STATES
         h[ekf.LATENCY] = 1.0
