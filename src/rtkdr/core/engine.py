@@ -751,11 +751,7 @@ class Engine:
             resid = -self._latency.value
             if resid == 0.0:
                 return
-        # the regression's own variance of its estimate (at least CLOCK_PAIR_STD_S), counted once per clock_tau_s:
-        # noisy fixes or coarse wheel ticks make it wide, and the latency is then barely moved
-        var = self._clockmon.offset_var_s2
-        var = var if math.isfinite(var) and var > CLOCK_PAIR_STD_S ** 2 else CLOCK_PAIR_STD_S ** 2
-        r = var * cfg.clock_tau_s / cfg.clock_window_s
+        r = (CLOCK_PAIR_STD_S ** 2) * cfg.clock_tau_s / cfg.clock_window_s
 
         h = [0.0] * ekf.N_STATES
         h[ekf.LATENCY] = 1.0

@@ -318,14 +318,13 @@ class ClockOffsetMonitor:
     residual, the a term is the offset. Exponential forgetting keeps it current.
     """
 
-    __slots__ = ("s_vv", "s_va", "s_aa", "s_vy", "s_ay", "s_yy", "n_w", "last_v", "last_t", "offset_s", "offset_var_s2")
+    __slots__ = ("s_vv", "s_va", "s_aa", "s_vy", "s_ay", "n_w", "last_v", "last_t", "offset_s")
 
     def __init__(self) -> None:
-        self.s_vv = self.s_va = self.s_aa = self.s_vy = self.s_ay = self.s_yy = self.n_w = 0.0
+        self.s_vv = self.s_va = self.s_aa = self.s_vy = self.s_ay = self.n_w = 0.0
         self.last_v = NAN
         self.last_t = NAN
         self.offset_s = NAN
-        self.offset_var_s2 = NAN  # the offset's variance from the regression's own residuals [s^2]
 
     def add(self, t_mid_s: float, v_wheel_mps: float, v_gnss_mps: float, lim: Limits) -> None:
         cfg = lim.cfg
@@ -343,27 +342,17 @@ class ClockOffsetMonitor:
             self.s_aa = f * self.s_aa + a * a
             self.s_vy = f * self.s_vy + v * y
             self.s_ay = f * self.s_ay + a * y
-            self.s_yy = f * self.s_yy + y * y
             self.n_w = f * self.n_w + 1.0
             det = self.s_vv * self.s_aa - self.s_va * self.s_va
             # judged only with enough acceleration seen (rms over the window) and a well-posed 2x2 system
             if (self.n_w >= cfg.clock_min_pairs and self.s_aa >= cfg.clock_min_info_mps2 ** 2 * self.n_w
                     and det > 1e-9 * self.s_vv * self.s_aa):
                 self.offset_s = (self.s_vv * self.s_ay - self.s_va * self.s_vy) / det
-                self._offset_variance(det)
         self.last_v, self.last_t = v_wheel_mps, t_mid_s
-
-    def _offset_variance(self, det: float) -> None:
-        """Var(offset) = residual variance x s_vv / det (least squares with two regressors)."""
-        scale = (self.s_aa * self.s_vy - self.s_va * self.s_ay) / det
-        ssr = self.s_yy - scale * self.s_vy - self.offset_s * self.s_ay
-        dof = self.n_w - 2.0
-        self.offset_var_s2 = max(ssr, 0.0) / dof * self.s_vv / det if dof > 0 else math.inf
 
     def shift(self, delta_s: float) -> None:
         """The latency in use grew by delta_s: re-express the stored pairs against it, so offset_s stays the
         residual (y = v_wheel - v_gnss loses a x delta_s; the regression's solution drops by exactly delta_s)."""
-        self.s_yy += -2.0 * delta_s * self.s_ay + delta_s * delta_s * self.s_aa
         self.s_ay -= delta_s * self.s_aa
         self.s_vy -= delta_s * self.s_va
         if math.isfinite(self.offset_s):
