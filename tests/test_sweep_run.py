@@ -79,9 +79,10 @@ def test_best_toml_loads_and_holds_the_best_values(reference_run):
     means: dict[tuple, list[float]] = {}
     for r in table:
         means.setdefault((r["validation.max_error_m"], r["fusion.blend_time_s"]), []).append(r["lat_rms_m"])
-    best_key = min(means, key=lambda k: sum(means[k]) / len(means[k]))
+    mean = {k: sum(v) / len(v) for k, v in means.items()}
     best = Params.from_toml(out / "best.toml")
-    assert (best.validation.max_error_m, best.fusion.blend_time_s) == best_key
+    best_key = (best.validation.max_error_m, best.fusion.blend_time_s)
+    assert mean[best_key] == min(mean.values())  # the best (several can tie: a key that changes nothing on a drive)
     assert report.best is not None and dict(report.best.combination) == {"validation.max_error_m": best_key[0], "fusion.blend_time_s": best_key[1]}
     # everything not swept is the default
     assert best.with_overrides({"validation.max_error_m": Params().validation.max_error_m, "fusion.blend_time_s": Params().fusion.blend_time_s}) == Params()

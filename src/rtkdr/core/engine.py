@@ -82,6 +82,8 @@ PERIODS_FOR_TIMEOUT = 2.5  # a stream is stale after this many of its own period
 PERIODS_FOR_JUMP = 4.0  # a fixed-rate stream silent this many periods (or monitor.time_jump_s) has a gap
 LIMITS_REFRESH_GAPS = 16  # a stream's period-derived limits are refreshed every this many samples
 TICK_SPEED_WINDOW_S = 0.2  # wheel-tick speed (not distance) over this long: a tick is centimetres
+DISAGREEMENT_SHARE = 0.5  # h_std >= this x the recent disagreement of self-consistent fixes with the output
+DISAGREEMENT_TAU_S = 10.0  # ... which decays with this time constant once they agree again
 CLOCK_PAIR_STD_S = 0.05  # 1-sigma of one clock-offset regression estimate, before its pairs' overlap is counted
 EKF_FIX_CLASS = {4: "fixed", 5: "float"}  # others: "other" (single, DGNSS, ...)
 WARM_START_STEPS = 4  # a carried-over calibration restarts with this many minimum steps
@@ -213,6 +215,7 @@ class Engine:
         self._ekf_gated_since = math.inf  # first of an unbroken run of gated, validation-trusted fixes
         self._refused_since = math.inf  # first of an unbroken run of usable fixes not applied (any reason)
         self._latency_t = -math.inf  # last latency measurement from the clock regression
+        self._disagree_m, self._disagree_t = 0.0, 0.0  # recent GNSS-vs-output disagreement (a decaying peak) [m], [s]
         self._hdg_prev: _Epoch | None = None  # the last GPS heading the filter compared (non-overlapping fits)
         self._still_total_s = 0.0  # time spent at standstill so far (the offset observed at rest)
         self._nis = NAN  # squared Mahalanobis distance of the last fix (diagnostics)
@@ -1351,6 +1354,12 @@ class Engine:
         if self._refused_since == math.inf:
             self._refused_since = t
         if self._trusted:
+            # honesty (issue 11): a self-consistent fix that disagrees with the output by d means one of the two is off
+            # by about d; until they agree again the reported h_std is at least DISAGREEMENT_SHARE x d (a peak that
+            # decays over DISAGREEMENT_TAU_S), whichever the filter believes
+            innov_m = math.hypot(innov_e, innov_n)
+            decayed = self._disagree_m * math.exp(-(t - self._disagree_t) / DISAGREEMENT_TAU_S)
+            self._disagree_m, self._disagree_t = max(innov_m, decayed), t
             # the spread of the fixes 3.3 trusts against what the filter expects (chi-square 2 dof: mean 2), clipped
             # so one outlier moves it little: a receiver that under-reports its std gets its fixes weighted down
             nis = d2 if d2 < 2.0 * kp.gate_chi2 else 2.0 * kp.gate_chi2
@@ -1536,6 +1545,10 @@ class Engine:
             P = self._P
             if P is not None:
                 self._h_std = math.sqrt(P[0][0] + P[1][1])
+                if self._disagree_m > 0.0:
+                    own = DISAGREEMENT_SHARE * self._disagree_m * math.exp(-(t - self._disagree_t) / DISAGREEMENT_TAU_S)
+                    if own > self._h_std:
+                        self._h_std = own
                 self._heading_std = math.sqrt(P[2][2])
             h_std = math.hypot(self._h_std, corr)
             if t - self._t_applied > self._gnss_timeout_s:
