@@ -155,7 +155,7 @@ class LatencyConfig:
     enabled: bool = _p(True, "estimate the residual GNSS latency (ekf: a filter state; paper: the binary controller below while accelerating, biased on some simulated drives)")
     min_accel_mps2: float = _p(0.5, "acceleration below which the speeds carry no latency information")
     paper_controller: bool = _p(False, "paper fusion: run the binary latency controller below (biased on some simulated drives: off by default)")
-    deadband_s: float = _p(0.015, "ekf: a clock-regression residual below this is not learned from (its bias is a few ms; 15 ms is 0.4 m at 100 km/h)")
+    deadband_s: float = _p(0.04, "ekf: a total latency below this is held at zero (the clock regression reads up to ~0.03 s on clean simulated drives: float fixes, slope filter)")
     speed_window_s: float = _p(0.1, "half-window of the wheel speed compared with the GNSS speed at an epoch")
     step_init_s: float = _p(0.005, "first controller step")
     step_min_s: float = _p(0.0005, "smallest step")
