@@ -82,6 +82,7 @@ PERIODS_FOR_TIMEOUT = 2.5  # a stream is stale after this many of its own period
 PERIODS_FOR_JUMP = 4.0  # a fixed-rate stream silent this many periods (or monitor.time_jump_s) has a gap
 LIMITS_REFRESH_GAPS = 16  # a stream's period-derived limits are refreshed every this many samples
 TICK_SPEED_WINDOW_S = 0.2  # wheel-tick speed (not distance) over this long: a tick is centimetres
+BLEND_START_FACTOR = 4.0  # mode blend starts when the remaining correction exceeds this x fusion.converged_m
 DISAGREEMENT_SHARE = 0.5  # h_std >= this x the recent disagreement of self-consistent fixes with the output
 DISAGREEMENT_TAU_S = 10.0  # ... which decays with this time constant once they agree again
 CLOCK_PAIR_STD_S = 0.05  # 1-sigma of one clock-offset regression estimate, before its pairs' overlap is counted
@@ -215,6 +216,8 @@ class Engine:
         self._ekf_gated_since = math.inf  # first of an unbroken run of gated, validation-trusted fixes
         self._refused_since = math.inf  # first of an unbroken run of usable fixes not applied (any reason)
         self._latency_t = -math.inf  # last latency measurement from the clock regression
+        self._mount_fix_seen = False  # a fix good enough for the mount angle (mount.fixes) has been seen
+        self._blending = False  # the output is converging to a correction (mode blend), with hysteresis
         self._disagree_m, self._disagree_t = 0.0, 0.0  # recent GNSS-vs-output disagreement (a decaying peak) [m], [s]
         self._hdg_prev: _Epoch | None = None  # the last GPS heading the filter compared (non-overlapping fits)
         self._still_total_s = 0.0  # time spent at standstill so far (the offset observed at rest)
@@ -1214,6 +1217,7 @@ class Engine:
         if ep.fix not in self._mount_fixes or not math.isfinite(ep.up_m):
             self._mount_base = None
             return
+        self._mount_fix_seen = True
         base = self._mount_base
         if base is None:
             self._mount_base = ep
@@ -1268,14 +1272,21 @@ class Engine:
         self._t_heading = self._t
         self._dist_heading = self._dist
 
+    def _position_usable(self, ep: _Epoch) -> bool:
+        """3.5.2's first two conditions, for either fusion: a position fix type, and a moving car (at rest the
+        position is held). A refused fix is counted with its reason."""
+        if ep.fix not in self._pos_fixes:
+            self._reject(Reason.FIX_TYPE)
+            return False
+        if self._standstill:
+            self._reject(Reason.STANDSTILL)
+            return False
+        return True
+
     def _blend_position(self, ep: _Epoch) -> None:
         """3.5.2: apply a trusted fix as a correction that the output converges to linearly."""
         fp = self.params.fusion
-        if ep.fix not in self._pos_fixes:
-            self._reject(Reason.FIX_TYPE)
-            return
-        if self._standstill:
-            self._reject(Reason.STANDSTILL)
+        if not self._position_usable(ep):
             return
         if not self._trusted:
             # the gate's reset counts only an unbroken run of trusted fixes (a multipath plateau ends in a ramp)
@@ -1330,11 +1341,7 @@ class Engine:
         calibration (offset and heading back to their priors), so the thresholds of 3.3 widen too.
         """
         kp = self.params.ekf
-        if ep.fix not in self._pos_fixes:
-            self._reject(Reason.FIX_TYPE)
-            return
-        if self._standstill:
-            self._reject(Reason.STANDSTILL)
+        if not self._position_usable(ep):
             return
         P = self._P
         t = self._t
@@ -1500,6 +1507,19 @@ class Engine:
         """The learned sensor errors now."""
         return Calibration(self._drift.value, self._mount.value, self._scale.value, self._latency.value, learned=True)
 
+    def calibration_notes(self) -> list[str]:
+        """Why a calibration was not learned, in words for the run summary (empty when all were)."""
+        p, notes = self.params, []
+        if p.mount.enabled and self._mount.updates == 0:
+            if not self.imu_seen:
+                why = "no IMU samples"
+            elif not self._mount_fix_seen:
+                why = f"it needs heights from fix types {', '.join(map(str, p.mount.fixes))} (mount.fixes) and this drive had none"
+            else:
+                why = f"less than mount.window_m = {p.mount.window_m:g} m of trusted RTK heights"
+            notes.append(f"mount pitch not learned ({why}): the slope uses the calibration it started with")
+        return notes
+
     def calibration_settled(self) -> bool:
         if self._settled:  # flips only accumulate: once settled, always settled
             return True
@@ -1554,7 +1574,13 @@ class Engine:
             if t - self._t_applied > self._gnss_timeout_s:
                 mode, status = Mode.DR, Status.DR_ONLY
             else:
-                mode = Mode.BLEND if corr > self._converged_m else Mode.GNSS
+                # hysteresis: a blend starts above BLEND_START_FACTOR x converged_m and ends below converged_m (the
+                # filter's small correction at every fix made the mode flip several times a second)
+                if self._blending:
+                    self._blending = corr > self._converged_m
+                else:
+                    self._blending = corr > BLEND_START_FACTOR * self._converged_m
+                mode = Mode.BLEND if self._blending else Mode.GNSS
                 status = Status.FUSED if self.calibration_settled() else Status.CALIBRATING
         return StepOutput(
             t, e, n, yaw, self._speed, h_std, mode, status,

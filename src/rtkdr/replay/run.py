@@ -133,6 +133,7 @@ def run_drive(
     wall = time.perf_counter() - t0
     if progress is not None:
         progress(1.0)
+    notes.extend(engine.calibration_notes())
     return RunResult(
         drive_name=drive.name,
         track=track_from_steps(steps, plane),

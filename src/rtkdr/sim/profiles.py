@@ -24,8 +24,8 @@ from rtkdr.sim.params import KPH_PER_MPS, ParamError
 
 
 @dataclass(frozen=True)
-class GnssProfile:
-    """A GNSS receiver: ``description`` says what real receiver it imitates; ``sets`` what it changes."""
+class _Profile:
+    """A named set of simulator overrides: ``description`` says what real device it imitates; ``sets`` what it changes."""
 
     name: str
     description: str
@@ -34,6 +34,11 @@ class GnssProfile:
     @property
     def overrides(self) -> dict[str, object]:
         return dict(self.sets)
+
+
+@dataclass(frozen=True)
+class GnssProfile(_Profile):
+    """A GNSS receiver."""
 
     @property
     def has_std(self) -> bool:
@@ -42,16 +47,8 @@ class GnssProfile:
 
 
 @dataclass(frozen=True)
-class VehicleProfile:
-    """A car's sensor set: ``description`` says what real car/CAN set-up it imitates; ``sets`` what it changes."""
-
-    name: str
-    description: str
-    sets: tuple[tuple[str, object], ...]
-
-    @property
-    def overrides(self) -> dict[str, object]:
-        return dict(self.sets)
+class VehicleProfile(_Profile):
+    """A car's sensor set (CAN signals, wheel sensors, IMU)."""
 
     @property
     def has_imu(self) -> bool:
