@@ -98,6 +98,11 @@ def params_toml(params: Params) -> str:
     return "\n".join(lines) + "\n"
 
 
+ARRIVAL_FILE = "arrival.csv"
+ARRIVAL_COMMENT = "# rtkdr live: one row per recorded input, in the order the estimator saw them (rtkdr run replays in it)"
+ARRIVAL_STREAMS = {"gnss.csv": "gnss", "wheels.csv": "wheels", "yaw_rate.csv": "yaw_rate", "imu.csv": "imu"}
+
+
 class _Table:
     """One CSV table: rows pending in memory, appended as whole lines by ``flush``."""
 
@@ -212,8 +217,13 @@ class Recorder:
     def _write(self, name: str, header: str, comment: str, row: list[str]) -> None:
         t = self._tables.get(name) or self._open(name, header, comment)
         line = ",".join(row) + "\n"
+        arrival = self._tables.get(ARRIVAL_FILE) or self._open(ARRIVAL_FILE, "stream", ARRIVAL_COMMENT)
         with self._lock:
             t.pending.append(line)
+            if name in ARRIVAL_STREAMS:
+                # the order the estimator saw the inputs in: a fix that came after later wheel samples is replayed
+                # after them too (rtkdr run reads it), so the record replays row for row
+                arrival.pending.append(ARRIVAL_STREAMS[name] + "\n")
         self.rows[name] += 1
 
     def _deg(self, x: float) -> str:

@@ -12,6 +12,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from operator import attrgetter
+from pathlib import Path
 from typing import Any, Callable, Iterable
 
 import numpy as np
@@ -92,8 +93,43 @@ def merged_samples(drive: Drive, plane: Plane, notes: list[str]) -> Iterable:
         notes.append("no yaw-rate sensor: the IMU's gyro_z is used as the yaw rate")
     if not drive.imu:
         notes.append("no IMU: level road assumed (3.1 slope = 0, no mount-angle learning)")
-    streams = [s for s in (yaw, drive.imu, drive.wheels, gnss_positions(drive, plane)) if s]
+    gnss = gnss_positions(drive, plane)
+    order = arrival_order(drive, notes) if yaw is drive.yaw_rate else None
+    if order is not None:
+        return _in_arrival_order(order, {"gnss": gnss, "wheels": drive.wheels, "yaw_rate": yaw, "imu": drive.imu})
+    streams = [s for s in (yaw, drive.imu, drive.wheels, gnss) if s]
     return heapq.merge(*streams, key=attrgetter("t_s"))
+
+
+ARRIVAL_FILE = "arrival.csv"  # written by rtkdr live's recorder (docs/drive_format.md)
+
+
+def arrival_order(drive: Drive, notes: list[str]) -> list[str] | None:
+    """The stream of each input in the order a live session's estimator saw them (arrival.csv), or None.
+
+    Used only when every table was read without a skipped row: a skipped row would shift the order.
+    """
+    path = Path(drive.folder) / ARRIVAL_FILE
+    if not path.is_file():
+        return None
+    if any(sum(r.rejected.values()) for r in drive.reports):
+        notes.append(f"{path.name} ignored: a table had skipped rows, so the recorded order cannot be followed (time order used)")
+        return None
+    lines = [ln.strip() for ln in path.read_text(encoding="utf-8", errors="replace").splitlines() if ln.strip() and not ln.startswith("#")]
+    order = lines[1:] if lines and lines[0] == "stream" else lines
+    notes.append(f"inputs replayed in the order the live estimator saw them ({path.name}, {len(order)} rows)")
+    return order
+
+
+def _in_arrival_order(order: list[str], streams: dict[str, list]) -> Iterable:
+    """Samples in the recorded order; what the order does not reach (a record cut mid-flush) follows by time."""
+    its = {name: iter(v) for name, v in streams.items()}
+    for name in order:
+        it = its.get(name)
+        sample = next(it, None) if it is not None else None
+        if sample is not None:
+            yield sample
+    yield from heapq.merge(*(list(it) for it in its.values()), key=attrgetter("t_s"))
 
 
 def run_drive(
