@@ -270,6 +270,9 @@ def start_rtkdr(link: Path, drive_toml: Path, caster_port: int, nmea_port: int, 
     return subprocess.Popen(cmd, stdout=open(log, "w"), stderr=subprocess.STDOUT)
 
 
+CSV_RESOLUTION_M = 1.5e-4  # east_m / north_m are written with 4 decimals: a replay equal to that is identical
+
+
 def replay_check(rec: Path) -> dict:
     """Replay a record with rtkdr run's code: rows, identical rows, max horizontal difference."""
     from rtkdr.io.drive import load_drive
@@ -287,7 +290,7 @@ def replay_check(rec: Path) -> dict:
     dn = np.asarray(track.north_m[:n]) - np.asarray(live.north_m[:n])
     d = np.hypot(de, dn)
     ok = np.isfinite(d)
-    same = int(np.count_nonzero(d[ok] == 0.0)) + int(np.count_nonzero(~ok))
+    same = int(np.count_nonzero(d[ok] <= CSV_RESOLUTION_M)) + int(np.count_nonzero(~ok))  # the track CSV keeps 0.1 mm
     return {"live_rows": len(live), "replay_rows": len(track), "identical": same, "max_diff_m": float(np.max(d[ok])) if ok.any() else 0.0}
 
 
@@ -386,16 +389,16 @@ def inner(args: argparse.Namespace) -> int:
         ok_rc = (r["rc"] == 0) if clean else (r["rc"] == -signal.SIGKILL)
         row(f"record after {r['how']} (exit {r['rc']}) replays", f"{r['live_rows']} live rows, replay {r['replay_rows']}",
             "every live row", ok_rc and r["replay_rows"] >= r["live_rows"] > 0)
-        notes.append(f"  {r['how']}: {r['identical']} of {r['live_rows']} rows identical, max {r['max_diff_m'] * 100:.1f} cm apart")
+        row(f"record after {r['how']}: identical rows", f"{r['identical']} of {r['live_rows']}, max {r['max_diff_m'] * 100:.2f} cm apart",
+            "all (arrival.csv order, 0.1 mm CSV)", r["identical"] == r["live_rows"] > 0)
     w = max(len(r[0]) for r in rows)
     v = max(len(r[1]) for r in rows)
     print(f"\nrtkdr live bench session ({wall:.0f} s wall; pty receiver, local NTRIP caster, udp_multicast CAN in a netns)")
     print(f"{'check':<{w}}  {'measured':<{v}}  target  result")
     for name, value, target, res in rows:
         print(f"{name:<{w}}  {value:<{v}}  {target}  {res}")
-    print("live vs replay (not a target: a fix that arrives after a later wheel step is applied a few steps later live "
-          "than in the replay; identical replays need the engine to re-run those steps, docs/live.md):")
-    print("\n".join(notes))
+    if notes:
+        print("\n".join(notes))
     (work / "summary.json").write_text(json.dumps({"rows": rows, "replays": replays}, default=str, indent=1))
     print(f"(work dir kept: {work})")
     os.close(master)
