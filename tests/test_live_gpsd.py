@@ -90,7 +90,9 @@ def test_gpsd_one_tpv_per_step_with_msl_altitude(tmp_path):
         from datetime import datetime
 
         t = round(datetime.fromisoformat(t_iso.replace("Z", "+00:00")).timestamp(), 3)
-        assert n == steps_per_ms[t], (t_iso, n, steps_per_ms[t])  # one TPV per step, not one per sentence
+        # at most one TPV per step, not one per sentence (GGA + RMC gave two); gpsd may merge two outputs stamped
+        # in the same millisecond (a step and a heartbeat) into one epoch
+        assert 1 <= n <= steps_per_ms[t], (t_iso, n, steps_per_ms[t])
     assert all(r["mode"] == 3 for r in tpv)
     by_t = {round(t, 3): o for t, o in steps}
     checked = 0
