@@ -11,13 +11,15 @@ covariance of its errors and turns a GNSS position into a correction of each:
     4      wheel scale            1       (distance = raw x scale)
     5      GNSS latency           s       (a fix stamped t is valid at t - latency)
 
+The latency is measured by the clock-offset regression of speeds (engine ``_ekf_latency_update``), not
+by positions: at a steady speed a late clock and a position offset look the same in positions.
+
 Why beyond the paper (docs/algorithm.md, "Fusion"): the paper replaces the DR
 error by the receiver's std when a fix is applied and moves the output all the
 way to it. With metre-level fixes (DGPS, single point, 1 Hz) that passes the
 receiver's noise straight through and gives no way to learn a large yaw-rate
 offset fast; weighting each fix by the two errors, and letting the position
-innovation correct heading, offset, scale and latency through their
-correlations, is what the open estimators (KF-GINS, robot_localization) do.
+innovation correct heading, offset and scale through their correlations, is what the open estimators (KF-GINS, robot_localization) do.
 
 Everything here is plain Python on lists (the predict runs at every speed
 step, where numpy's call overhead costs more than the arithmetic), sparse in
@@ -70,8 +72,7 @@ def predict(p: list[list[float]], d_east_m: float, d_north_m: float, dt_s: float
         r[0] = r[0] + a * x2 + b * x4
         r[1] = r[1] + b * x2 + d_north_m * x4
         r[2] = x2 + c * x3
-    for i in range(N_STATES):
-        p[i] = rows[i] if i < 3 else list(rows[i])
+    p[0], p[1], p[2] = r0, r1, r2  # rows 3-5 were updated in place
     p[0][0] += q_pos_m2
     p[1][1] += q_pos_m2
     p[2][2] += q_yaw_rad2
@@ -90,16 +91,21 @@ def _symmetrise(p: list[list[float]]) -> None:
             p[j][i] = m
 
 
-def position_h(j_yaw_east: float, j_yaw_north: float, v_east_mps: float, v_north_mps: float) -> tuple[list[float], list[float]]:
+def position_h(j_yaw_east: float, j_yaw_north: float) -> tuple[list[float], list[float]]:
     """The two measurement rows of a GNSS position (antenna already moved to the reference point).
 
     The fix is compared at its time of validity: predicted = fused now - (odometry since then, rotated),
-    so the yaw error enters through the rotated displacement (j_yaw_*), the latency through the
-    velocity (a later time of validity moves the predicted fix along the velocity: -v).
+    so the yaw error enters through the rotated displacement (j_yaw_*). The latency column is 0 (see the
+    module docstring).
     """
-    he = [1.0, 0.0, j_yaw_east, 0.0, 0.0, -v_east_mps]
-    hn = [0.0, 1.0, j_yaw_north, 0.0, 0.0, -v_north_mps]
+    he = [1.0, 0.0, j_yaw_east, 0.0, 0.0, 0.0]
+    hn = [0.0, 1.0, j_yaw_north, 0.0, 0.0, 0.0]
     return he, hn
+
+
+def variance_along(p: list[list[float]], h: list[float]) -> float:
+    """h P h^T: the variance the state gives a scalar measurement with row h (its innovation variance less R)."""
+    return sum(h[i] * sum(p[i][k] * h[k] for k in range(N_STATES)) for i in range(N_STATES))
 
 
 def mahalanobis2(p: list[list[float]], he: list[float], hn: list[float], r_m2: float, innov_e: float, innov_n: float) -> float:

@@ -67,7 +67,7 @@ from rtkdr.core.types import (
     WheelTicks,
     YawRate,
 )
-from rtkdr.core.validation import fit_heading, interval_dr_error_m, trusted
+from rtkdr.core.validation import HeadingFit, fit_heading, interval_dr_error_m, trusted
 
 NAN = math.nan
 INF = math.inf
@@ -221,7 +221,6 @@ class Engine:
         self._disagree_m, self._disagree_t = 0.0, 0.0  # recent GNSS-vs-output disagreement (a decaying peak) [m], [s]
         self._hdg_prev: _Epoch | None = None  # the last GPS heading the filter compared (non-overlapping fits)
         self._still_total_s = 0.0  # time spent at standstill so far (the offset observed at rest)
-        self._nis = NAN  # squared Mahalanobis distance of the last fix (diagnostics)
         self._still_offset_var = deg(kp.standstill_offset_std_dps) ** 2
         # --- calibrations (3.4) ---
         self._drift = BinaryIController(
@@ -989,20 +988,16 @@ class Engine:
         if k < vp.fit_points:
             return None
         window = [epochs[i] for i in range(n_all - k, n_all)]
-        fit = fit_heading([e.t_s for e in window], [e.east_m for e in window], [e.north_m for e in window])
-        mid = window[k // 2]
-        if not (fit.speed_mps >= vp.min_speed_mps and fit.span_m >= vp.min_baseline_m and math.isfinite(fit.course_rad)):
+        fit = self._window_fit(window)
+        if fit is None:
             return None
         yaw_std = math.atan(math.sqrt(2.0) * std / fit.span_m)
         if yaw_std > self._max_heading_std:
             return None
+        mid = window[k // 2]
         mid.gps_yaw_std = yaw_std
         mid.fit_span_s = window[-1].t_s - window[0].t_s
-        # the course is the direction of travel; the vehicle's nose points the other way in reverse
-        mid.gps_yaw = wrap_pi(fit.course_rad + (math.pi if mid.reverse else 0.0))
-        mid.gps_speed = fit.speed_mps
-        mid.usable_heading = True
-        return mid
+        return self._mark_heading(mid, fit)
 
     def _fit_heading_paper(self) -> _Epoch | None:
         """3.3.1 as the paper fusion has it: the last ``fit_points`` fixes, a reported std gating the heading noise."""
@@ -1017,12 +1012,24 @@ class Engine:
             return None
         if any(e.fix not in self._hdg_fixes for e in window):
             return None
-        fit = fit_heading([e.t_s for e in window], [e.east_m for e in window], [e.north_m for e in window])
+        fit = self._window_fit(window)
         mid = window[n // 2]
+        if fit is None or (mid.reported_std and math.sqrt(2.0) * mid.std_m / fit.span_m > self._max_heading_noise):
+            return None
+        return self._mark_heading(mid, fit)
+
+    def _window_fit(self, window: list[_Epoch]) -> HeadingFit | None:
+        """3.3.1's quadratic fit through the window; None when the car is too slow or the span too short."""
+        vp = self.params.validation
+        fit = fit_heading([e.t_s for e in window], [e.east_m for e in window], [e.north_m for e in window])
         if not (fit.speed_mps >= vp.min_speed_mps and fit.span_m >= vp.min_baseline_m and math.isfinite(fit.course_rad)):
             return None
-        if mid.reported_std and math.sqrt(2.0) * mid.std_m / fit.span_m > self._max_heading_noise:
-            return None
+        return fit
+
+    @staticmethod
+    def _mark_heading(mid: _Epoch, fit: HeadingFit) -> _Epoch:
+        """Store the fit's heading at its middle epoch. The course is the direction of travel; the vehicle's
+        nose points the other way in reverse."""
         mid.gps_yaw = wrap_pi(fit.course_rad + (math.pi if mid.reverse else 0.0))
         mid.gps_speed = fit.speed_mps
         mid.usable_heading = True
@@ -1353,11 +1360,9 @@ class Engine:
         de, dn = self._odo_since(ep.odo, self._yaw)
         innov_e = ep.east_m - (self._e + self._corr_e - de)
         innov_n = ep.north_m - (self._n + self._corr_n - dn)
-        # the latency column stays 0: at a steady speed a late clock and a position offset look the same in
-        # positions, and letting them trade makes the clock regression below chase its own tail
-        he, hn = ekf.position_h(dn, -de, 0.0, 0.0)
+        # the latency is left to the clock regression (_ekf_latency_update): in positions it trades with an offset
+        he, hn = ekf.position_h(dn, -de)
         d2 = ekf.mahalanobis2(P, he, hn, r, innov_e, innov_n)
-        self._nis = d2
         if self._refused_since == math.inf:
             self._refused_since = t
         if self._trusted:
@@ -1373,11 +1378,11 @@ class Engine:
             infl = self._inflation[cls] * (1.0 + (0.5 * nis - 1.0) / kp.adapt_epochs)
             self._inflation[cls] = min(max(infl, 1.0), kp.max_inflation)
         latch = False
+        fp = self.params.fusion
         if self._latched and self._trusted:
             # after a validation failure (a jump or ramp away from DR) the receiver's std is not believed: a large
             # correction waits until GNSS has stayed self-consistent longer than a multipath plateau lasts (3.5.2's
             # latch, kept for the filter: a plateau agrees with itself, not with DR)
-            fp = self.params.fusion
             innov = math.hypot(innov_e, innov_n)
             small = fp.latch_sigma * math.hypot(ekf.position_std_m(P), ep.std_m) + fp.latch_small_m
             latch = innov > small and t - self._trusted_since < fp.latch_confirm_s
@@ -1409,7 +1414,6 @@ class Engine:
         self._inject(dx)
         self._applied_t[cls] = t
         corr_m = math.hypot(self._corr_e, self._corr_n)
-        fp = self.params.fusion
         self._corr_speed = correction_speed_mps(corr_m, fp.blend_time_s, fp.min_correction_mps, kp.max_correction_mps)
         self._t_applied = t
         self._reason = ""
@@ -1450,8 +1454,7 @@ class Engine:
         hy[ekf.YAW] = 1.0
         hy[ekf.OFFSET] = since  # yaw at the epoch = yaw now - sum(raw - offset) dt since
         innov = wrap_pi(h.gps_yaw - (self._yaw - (self._odo_yaw - h.odo.yaw_rad)))
-        phh = sum(hy[i] * sum(P[i][k] * hy[k] for k in range(ekf.N_STATES)) for i in range(ekf.N_STATES))
-        if innov * innov > self.params.ekf.gate_chi2 * 0.5 * (phh + r):  # 1 dof: half the 2-dof gate
+        if innov * innov > self.params.ekf.gate_chi2 * 0.5 * (ekf.variance_along(P, hy) + r):  # 1 dof: half the 2-dof gate
             return
         dx = [0.0] * ekf.N_STATES
         ekf.scalar_update(P, hy, r, innov, dx)

@@ -22,10 +22,7 @@ def output_file(path: str | Path, what: str = "output") -> Path:
     parent = path.parent
     if parent.exists() and not parent.is_dir():
         raise OutputPathError(f"{path}: {parent} is a file, not a folder, so the {what} cannot be written there")
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-    except (FileExistsError, NotADirectoryError) as exc:
-        raise OutputPathError(f"{path}: cannot create the folder for the {what}: {exc}") from exc
+    _make_folder(parent, f"{path}: cannot create the folder for the {what}")
     return path
 
 
@@ -34,11 +31,16 @@ def output_folder(path: str | Path, what: str = "output folder") -> Path:
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise OutputPathError(f"{path} is a file; the {what} must be a folder")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except (FileExistsError, NotADirectoryError) as exc:
-        raise OutputPathError(f"{path}: cannot create the {what}: {exc}") from exc
+    _make_folder(path, f"{path}: cannot create the {what}")
     return path
+
+
+def _make_folder(folder: Path, failure: str) -> None:
+    """mkdir -p, a failure (a file on the way) as an OutputPathError starting with ``failure``."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError) as exc:
+        raise OutputPathError(f"{failure}: {exc}") from exc
 
 
 def _example(what: str) -> str:
