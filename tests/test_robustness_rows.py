@@ -17,7 +17,7 @@ import pytest
 from synth import make_truth, run, sensor_samples
 
 from rtkdr.core import Engine, Params
-from rtkdr.core.types import Fix, Mode
+from rtkdr.core.types import Fix, GnssPosition, Mode
 from rtkdr.eval.drive_eval import evaluation_plane
 from rtkdr.eval.metrics import error_series
 from rtkdr.io.drive import load_drive
@@ -208,3 +208,19 @@ def test_large_cold_offsets_are_learned(offset_dps):
     late = rel > 120.0
     assert np.max(err[late]) < 0.3
     assert sum(s.mode == Mode.DR for s in steps) / len(steps) < 0.05
+
+
+def test_an_absurd_receiver_std_is_not_believed():
+    """Found by the property test: one fix claiming h_std = 1e154 m squared to 1e308 in the filter's variances and
+    h_std became inf. Such a std is no std: the fix type's default is used, and the fix is counted."""
+    truth = make_truth(60.0, lambda t: 10.0, lambda t: 0.0)
+    samples = sensor_samples(truth, gnss_noise_m=0.02, seed=26)
+    fixes = [i for i, s in enumerate(samples) if isinstance(s, GnssPosition)]
+    samples[fixes[100]] = samples[fixes[100]]._replace(h_std_m=1e154)
+    samples[fixes[200]] = samples[fixes[200]]._replace(h_std_m=-3.0)
+    eng = Engine(EKF)
+    rel, err, h = _errors(run(eng, samples), truth)
+    ok = np.isfinite(err)
+    assert np.all(np.isfinite(h[ok])) and np.max(h[ok]) < 3.0
+    assert eng.rejections["gnss: implausible std (the fix type's default used)"] == 2
+    assert np.max(err[ok & (rel > 20.0)]) < 0.1

@@ -452,9 +452,13 @@ class Engine:
             self._reject(Reason.NAN)
             self._events.raise_(Flag.NAN_INPUT, self._now())
             return
-        if not (math.isfinite(g.up_m) and math.isfinite(g.h_std_m)):
-            # an unusable height or std is unknown, not an error in the position
-            g = g._replace(up_m=g.up_m if math.isfinite(g.up_m) else NAN, h_std_m=g.h_std_m if math.isfinite(g.h_std_m) else NAN)
+        std_ok = 0.0 <= g.h_std_m <= lim_m  # False for nan too; a std beyond any plane's range is no std either
+        if not (math.isfinite(g.up_m) and std_ok):
+            # an unusable height or std is unknown, not an error in the position (the fix type's default std is used:
+            # an absurd std squared overflowed the filter's variances)
+            if not std_ok and math.isfinite(g.h_std_m):
+                self.rejections["gnss: implausible std (the fix type's default used)"] += 1
+            g = g._replace(up_m=g.up_m if math.isfinite(g.up_m) else NAN, h_std_m=g.h_std_m if std_ok else NAN)
         if g.t_s < self._clocks["gnss"].last_t:  # an older fix: only the epoch logic sees it (and counts it)
             self._pending.append(g)
             return
