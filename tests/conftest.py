@@ -1,7 +1,15 @@
+import os
 import sys
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# every random thing has a seed: hypothesis searches the same examples on every run (a property failure is then
+# reproducible, not a coin toss in CI); HYPOTHESIS_PROFILE=explore searches afresh
+settings.register_profile("deterministic", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
 
 sys.path.insert(0, str(Path(__file__).parent))  # for the synth helper
 
