@@ -14,8 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from rtkdr.core.types import Fix, GnssPosition, Imu, WheelSpeed, YawRate
+from rtkdr.core.units import STANDARD_GRAVITY_MPS2
 
-G_MPS2 = 9.80665
+G_MPS2 = STANDARD_GRAVITY_MPS2
 
 
 @dataclass(frozen=True)

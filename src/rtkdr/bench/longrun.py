@@ -28,8 +28,8 @@ from typing import Iterator
 from rtkdr.core import Engine, Params
 from rtkdr.core.angles import compass_deg_from_yaw
 from rtkdr.core.types import Fix, GnssPosition, Imu, Mode, WheelSpeed, YawRate
+from rtkdr.core.units import STANDARD_GRAVITY_MPS2
 
-G_MPS2 = 9.80665
 RATE_HZ = 50.0  # wheels, yaw rate, IMU
 GNSS_EVERY = 5  # 10 Hz GNSS
 SPEED_MPS = 20.0
@@ -58,7 +58,7 @@ def stream(hours: float, offset_e_m: float, offset_n_m: float) -> Iterator:
         t = T0_UNIX_S + k * dt  # each stamp computed from k: no accumulated rounding in the inputs
         w = yaw_rate_at(k * dt)
         yield YawRate(t, w)
-        yield Imu(t, 0.0, 0.0, G_MPS2, 0.0, 0.0, w)
+        yield Imu(t, 0.0, 0.0, STANDARD_GRAVITY_MPS2, 0.0, 0.0, w)
         if k % GNSS_EVERY == 0:  # before the wheel sample of its stamp: the step at t then has the truth at t
             yield GnssPosition(t, e + offset_e_m, n_ + offset_n_m, 0.0, Fix.RTK_FIXED, GNSS_STD_M)
         yield WheelSpeed(t, SPEED_MPS)

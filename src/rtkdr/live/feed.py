@@ -24,12 +24,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rtkdr.core.types import GnssFix
+from rtkdr.core.units import RAD_TO_DEG
 from rtkdr.io.readers.can import CanDecoder
 from rtkdr.io.readers.canmap import IMU_KEYS
 from rtkdr.live.loop import LiveLoop
 from rtkdr.live.outputs import MPS_TO_KNOT, _hhmmss, _sentence
 
-RAD2DEG = 180.0 / math.pi
 
 
 @dataclass(frozen=True)
@@ -74,7 +74,7 @@ def fix_sentences(g: GnssFix, talker: str = "GN") -> bytes:
     sv = f"{int(g.num_sv):02d}" if math.isfinite(g.num_sv) else ""
     gga = f"{talker}GGA,{hms},{pos},{int(g.fix)},{sv},{f(g.hdop, '.2f')},{f(g.height_m, '.3f')},M,0.000,M,,"
     mode = {1: "A", 2: "D", 4: "R", 5: "F", 6: "E"}.get(int(g.fix), "A")
-    rmc = f"{talker}RMC,{hms},A,{pos},{f(g.speed_mps * MPS_TO_KNOT, '.4f')},{f(g.course_rad * RAD2DEG, '.3f')},{dmy},,,{mode},V"
+    rmc = f"{talker}RMC,{hms},A,{pos},{f(g.speed_mps * MPS_TO_KNOT, '.4f')},{f(g.course_rad * RAD_TO_DEG, '.3f')},{dmy},,,{mode},V"
     sn, se = g.std_north_m, g.std_east_m
     if not (math.isfinite(sn) and math.isfinite(se)) and math.isfinite(g.h_std_m):
         sn = se = g.h_std_m / math.sqrt(2.0)

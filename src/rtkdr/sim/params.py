@@ -27,8 +27,10 @@ from typing import Any
 
 import numpy as np
 
+from rtkdr.core.units import MPS_TO_KMH
+
 NAN = math.nan
-KPH_PER_MPS = 3.6
+KPH_PER_MPS = MPS_TO_KMH  # rtkdr.core.units
 
 
 @dataclass(frozen=True)

@@ -29,10 +29,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rtkdr.core.units import STANDARD_GRAVITY_MPS2
 from rtkdr.sim.profile import Limits, Motion, MotionBuilder, move_phases
 from rtkdr.sim.road import Path
 
-GRAVITY_MPS2 = 9.80665  # standard gravity; the simulator's world has no latitude dependence
+GRAVITY_MPS2 = STANDARD_GRAVITY_MPS2  # the simulator's world has no latitude dependence
 TIME_BISECTION_STEPS = 60
 SIGMA_TOL_M = 1e-6
 BREAK_MERGE_M = 1e-6  # speed-limit breaks closer than this are one break  # zone-crossing times to ~1e-15 of the leg duration

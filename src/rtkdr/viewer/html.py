@@ -37,6 +37,7 @@ except ImportError as exc:  # an optional dependency: say which extra brings it
     raise ImportError(f"the viewer and the report need plotly: pip install 'rtkdr[viewer]' ({exc})") from exc
 
 from rtkdr.core.types import Fix
+from rtkdr.core.units import RAD_TO_DEG
 from rtkdr.eval.metrics import MAX_GAP_S, error_series, reference_grid
 from rtkdr.io.drive import Drive
 from rtkdr.io.projection import Plane
@@ -60,12 +61,11 @@ FIX_STYLE = {  # NMEA GGA quality code -> (label, colour)
     6: ("6 dead reckoning", "#8c564b"),
 }
 MODE_ORDER = ("init", "dr", "blend", "gnss")
-RAD2DEG = 180.0 / math.pi
 # (Track attribute, axis title, factor to the shown unit)
 INTERNALS: tuple[tuple[str, str, float], ...] = (
-    ("slope_rad", "slope [deg]", RAD2DEG),
-    ("yaw_offset_rps", "yaw-rate offset [deg/s]", RAD2DEG),
-    ("mount_pitch_rad", "mount pitch [deg]", RAD2DEG),
+    ("slope_rad", "slope [deg]", RAD_TO_DEG),
+    ("yaw_offset_rps", "yaw-rate offset [deg/s]", RAD_TO_DEG),
+    ("mount_pitch_rad", "mount pitch [deg]", RAD_TO_DEG),
     ("validation_error_m", "validation error [m]", 1.0),
     ("h_std_m", "DR error estimate h_std [m]", 1.0),
 )

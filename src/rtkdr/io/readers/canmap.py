@@ -16,20 +16,16 @@ ticks). ``unit`` may be omitted if the DBC signal's own unit is one we know.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from rtkdr.core.units import DEG_TO_RAD, KMH_TO_MPS, MPH_TO_MPS, STANDARD_GRAVITY_MPS2
 from rtkdr.io.errors import DriveFormatError
 
-KPH_TO_MPS = 1.0 / 3.6
-MPH_TO_MPS = 0.44704
-DEG_TO_RAD = math.pi / 180.0
-STANDARD_GRAVITY_MPS2 = 9.80665
 
 # unit category -> {spelling: factor to SI}
-SPEED_UNITS = {"kph": KPH_TO_MPS, "km/h": KPH_TO_MPS, "kmh": KPH_TO_MPS, "mps": 1.0, "m/s": 1.0, "mph": MPH_TO_MPS}
+SPEED_UNITS = {"kph": KMH_TO_MPS, "km/h": KMH_TO_MPS, "kmh": KMH_TO_MPS, "mps": 1.0, "m/s": 1.0, "mph": MPH_TO_MPS}
 RATE_UNITS = {"deg/s": DEG_TO_RAD, "dps": DEG_TO_RAD, "°/s": DEG_TO_RAD, "rad/s": 1.0, "rps": 1.0}
 ACC_UNITS = {"g": STANDARD_GRAVITY_MPS2, "m/s^2": 1.0, "m/s2": 1.0, "mps2": 1.0, "m/s²": 1.0}
 TICK_UNITS = {"ticks": 1.0, "tick": 1.0, "count": 1.0, "": 1.0}

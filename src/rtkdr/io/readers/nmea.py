@@ -34,13 +34,11 @@ import pynmeagps
 from pynmeagps import NMEAReader
 
 from rtkdr.core.types import Fix, GnssFix
+from rtkdr.core.units import DEG_TO_RAD, KMH_TO_MPS, KNOT_TO_MPS
 from rtkdr.io.errors import ReadReport
 from rtkdr.io.readers.context import ReaderContext
 from rtkdr.io.readers.timebase import day_start_s, nearest_day_time
 
-KNOT_TO_MPS = 1852.0 / 3600.0
-KPH_TO_MPS = 1.0 / 3.6
-DEG_TO_RAD = math.pi / 180.0
 MAX_PLAUSIBLE_SPEED_MPS = 300.0
 """Above this (1080 km/h) a car's speed over ground is a corrupt field, not a measurement."""
 MAX_PLAUSIBLE_STD_M = 1.0e5
@@ -252,7 +250,7 @@ class _NmeaAssembler:
 
     def _on_vtg(self, ep: _Epoch, msg: object, addr: str, line: int) -> None:
         sogk, sogn = _num(getattr(msg, "sogk", "")), _num(getattr(msg, "sogn", ""))
-        spd = sogk * KPH_TO_MPS if not math.isnan(sogk) else sogn * KNOT_TO_MPS
+        spd = sogk * KMH_TO_MPS if not math.isnan(sogk) else sogn * KNOT_TO_MPS
         if math.isnan(ep.speed) and not math.isnan(spd):
             ep.speed = self._range(spd, 0.0, MAX_PLAUSIBLE_SPEED_MPS, "speed", line)
         cog = _num(getattr(msg, "cogt", ""))

@@ -39,6 +39,7 @@ from pyubx2 import UBXReader
 from pyubx2.exceptions import UBXMessageError, UBXParseError, UBXTypeError
 
 from rtkdr.core.types import Fix, GnssFix, Imu, WheelSpeed, WheelTicks
+from rtkdr.core.units import DEG_TO_RAD, MM_TO_M, MS_TO_S, NS_TO_S
 from rtkdr.io.errors import ReadReport
 from rtkdr.io.readers.context import ReaderContext
 from rtkdr.io.readers.timebase import (
@@ -53,12 +54,8 @@ SYNC = b"\xb5\x62"
 HEADER_LEN = 6
 CHECKSUM_LEN = 2
 CHUNK_BYTES = 1 << 20
-MS_TO_S = 1e-3
-MM_TO_M = 1e-3
-NS_TO_S = 1e-9
 HALF_WEEK_MS = 302_400_000
 MIN_COURSE_SPEED_MPS = 0.3
-DEG_TO_RAD = math.pi / 180.0
 
 NAV_PVT = (0x01, 0x07)
 NAV_HPPOSLLH = (0x01, 0x14)
