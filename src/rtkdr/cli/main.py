@@ -50,6 +50,7 @@ COMMANDS: tuple[str, ...] = (
     "rtkdr.cli.export",
     "rtkdr.cli.live",
     "rtkdr.cli.receiver",
+    "rtkdr.cli.studio",
 )
 
 for _name in COMMANDS:

@@ -23,7 +23,8 @@ DATE = "date (YYYY-MM-DD)"
 
 TOP = ""  # the keys before any [section]
 SCHEMA: dict[str, dict[str, str]] = {
-    TOP: {"name": TEXT, "description": TEXT, "licence": TEXT, "license": TEXT, "source": TEXT, "time": TEXT, "notes": TEXT},
+    TOP: {"name": TEXT, "description": TEXT, "licence": TEXT, "license": TEXT, "source": TEXT, "time": TEXT, "notes": TEXT,
+          "video": TEXT, "video_offset_s": NUMBER},  # the drive's video (docs/drive_format.md "Video")
     "vehicle": {
         "model": TEXT, "wheelbase_m": NUMBER, "track_width_m": NUMBER, "ticks_per_rev": NUMBER, "wheel_circumference_m": NUMBER,
         "ticks_wrap": NUMBER, "wheel_latency_s": NUMBER, "yaw_rate_latency_s": NUMBER, "imu_latency_s": NUMBER, "notes": TEXT,

@@ -1,0 +1,83 @@
+"""The parameters panel's data: every key from the typed config (never a second list), checked as ``--set`` is.
+
+Edits arrive as text (what the user typed) and go through the same
+:func:`rtkdr.core.config.parse_override` and ``Params.with_overrides`` as
+``rtkdr run --set``, so an edit the CLI refuses is refused here with the
+same message naming the key.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from typing import Any
+
+from rtkdr.core.config import SECTIONS, ConfigError, Params, parse_override
+from rtkdr.core.ranges import RANGES
+
+
+def toml_text(value: Any) -> str:
+    """A value as the user would type it after ``--set key=`` (a TOML literal)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return value
+    if isinstance(value, (tuple, list)):
+        return "[" + ", ".join(toml_text(v) for v in value) + "]"
+    return repr(value)
+
+
+def params_listing(current: Params) -> list[dict[str, Any]]:
+    """Sections in config order, each with its keys: value (current and default), unit, valid range, doc."""
+    defaults = {k: v for k, v, _, _ in Params().rows()}
+    out: dict[str, dict[str, Any]] = {}
+    for key, value, unit, doc in current.rows():
+        section = key.split(".", 1)[0]
+        sec = out.setdefault(section, {"section": section, "doc": (type(getattr(current, section)).__doc__ or "").strip().splitlines()[0]
+                                       if type(getattr(current, section)).__doc__ else "", "keys": []})
+        sec["keys"].append({
+            "key": key, "value": toml_text(value), "default": toml_text(defaults[key]), "unit": unit,
+            "range": RANGES.get(key, ""), "doc": doc, "changed": value != defaults[key],
+        })
+    return [out[s] for s in SECTIONS if s in out]
+
+
+def parse_edits(edits: dict[str, str], source: str = "--set") -> dict[str, Any]:
+    """{key: typed text} -> overrides, each checked against its key, type and range (ConfigError names the key)."""
+    overrides: dict[str, Any] = {}
+    for key, text in edits.items():
+        k, value = parse_override(f"{key}={text}")
+        overrides[k] = value
+    Params().with_overrides(overrides, source=source)  # every key, type and range, as --set
+    return overrides
+
+
+def diff_from_defaults(params: Params) -> list[dict[str, str]]:
+    """The keys where ``params`` differs from the defaults."""
+    defaults = {k: v for k, v, _, _ in Params().rows()}
+    return [{"key": k, "default": toml_text(defaults[k]), "value": toml_text(v), "unit": u}
+            for k, v, u, _ in params.rows() if v != defaults[k]]
+
+
+def preset_toml(params: Params) -> str:
+    """The keys that differ from the defaults as a parameter TOML (loadable with ``--params`` or the studio's load)."""
+    import tomli_w
+
+    defaults = {k: v for k, v, _, _ in Params().rows()}
+    body: dict[str, dict[str, Any]] = {}
+    for k, v, _, _ in params.rows():
+        if v != defaults[k]:
+            section, name = k.split(".", 1)
+            body.setdefault(section, {})[name] = list(v) if isinstance(v, tuple) else v
+    head = "# rtkdr parameters: the keys that differ from the defaults (rtkdr params --toml lists all)\n"
+    return head + tomli_w.dumps(body)
+
+
+def overrides_from_toml(text: str, source: str = "preset") -> dict[str, Any]:
+    """A parameter TOML (any subset of keys) -> overrides, checked as ``--params`` is."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: not valid TOML: {exc}") from exc
+    params = Params.from_dict(data, source=source)
+    defaults = {k: v for k, v, _, _ in Params().rows()}
+    return {k: v for k, v, _, _ in params.rows() if v != defaults[k]}
