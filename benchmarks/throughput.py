@@ -28,6 +28,55 @@ TARGET_P99_MS = 0.2
 REPEATS = 3
 
 
+E2E_RATE_HZ = 50.0
+E2E_GNSS_HZ = 1.0
+LAT0_DEG, LON0_DEG = 37.16, 127.07
+EARTH_R_M = 6_378_137.0
+
+
+def write_bench_drive(folder, minutes: float = 26.0, seed: int = 0) -> int:
+    """Write a drive folder: wheels (one speed), yaw rate and IMU at 50 Hz, RTK GNSS at 1 Hz; returns the sample count.
+
+    A winding, hilly road at 15-30 m/s; a yaw-rate offset of 0.2 deg/s and a wheel scale of 1.012 to learn.
+    Written with numpy (the benchmark's own data, not rtkdr's writers).
+    """
+    from pathlib import Path
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    n = int(minutes * 60 * E2E_RATE_HZ)
+    dt = 1.0 / E2E_RATE_HZ
+    t = 1.7e9 + np.arange(n) * dt
+    tau = t - t[0]
+    ramp = np.clip(tau / 20.0, 0.0, 1.0)  # start at rest: the estimator initialises at standstill
+    v = ramp * (22.0 + 6.0 * np.sin(tau / 70.0))
+    w = ramp * 0.06 * np.sin(tau / 29.0)
+    slope = 0.03 * np.sin(tau / 53.0)
+    yaw = np.cumsum(w) * dt
+    d = v * dt * np.cos(slope)
+    east = np.cumsum(d * np.cos(yaw))
+    north = np.cumsum(d * np.sin(yaw))
+    up = 60.0 + np.cumsum(v * dt * np.sin(slope))
+    k = np.arange(0, n, int(E2E_RATE_HZ / E2E_GNSS_HZ))
+    lat = LAT0_DEG + np.degrees((north[k] + rng.normal(0, 0.015, k.size)) / EARTH_R_M)
+    lon = LON0_DEG + np.degrees((east[k] + rng.normal(0, 0.015, k.size)) / (EARTH_R_M * math.cos(math.radians(LAT0_DEG))))
+    gnss = np.column_stack([t[k], lat, lon, up[k] + rng.normal(0, 0.03, k.size), np.full(k.size, 4.0), np.full(k.size, 0.02)])
+    np.savetxt(folder / "gnss.csv", gnss, fmt=["%.6f", "%.10f", "%.10f", "%.4f", "%d", "%.4f"], delimiter=",",
+               header="t_s,lat_deg,lon_deg,height_m,fix,h_std_m", comments="")
+    speed = np.round(v * 1.012 * 3.6 / 0.01) * 0.01 / 3.6  # 0.01 km/h CAN resolution
+    np.savetxt(folder / "wheels.csv", np.column_stack([t, speed]), fmt=["%.6f", "%.6f"], delimiter=",", header="t_s,speed_mps", comments="")
+    yr_dps = np.round((np.degrees(w) + 0.2 + rng.normal(0, 0.03, n)) / 0.01) * 0.01
+    np.savetxt(folder / "yaw_rate.csv", np.column_stack([t, yr_dps]), fmt=["%.6f", "%.2f"], delimiter=",", header="t_s,yaw_rate_dps", comments="")
+    acc_x = G * np.sin(slope) + np.gradient(v, dt) + rng.normal(0, 0.05, n)
+    acc_z = G * np.cos(slope) + rng.normal(0, 0.05, n)
+    gyro_y = -np.degrees(np.gradient(slope, dt)) + rng.normal(0, 0.1, n)
+    np.savetxt(folder / "imu.csv", np.column_stack([t + dt / 2, acc_x, acc_z, gyro_y]), fmt=["%.6f", "%.5f", "%.5f", "%.5f"],
+               delimiter=",", header="t_s,acc_x_mps2,acc_z_mps2,gyro_y_dps", comments="")
+    (folder / "drive.toml").write_text('name = "throughput-26min"\ndescription = "benchmarks/throughput.py: 50 Hz CAN + IMU, 1 Hz RTK"\n', encoding="utf-8")
+    return 3 * n + k.size
+
+
 def synthetic_stream(minutes: float, seed: int = 0) -> list:
     """A time-ordered list of samples for ``minutes`` of driving (vectorised, then wrapped)."""
     rng = np.random.default_rng(seed)

@@ -18,7 +18,7 @@ import numpy as np
 
 from rtkdr.core.types import GnssFix, Imu, WheelSpeed, WheelSpeeds, WheelTicks, YawRate
 from rtkdr.io.errors import DriveFormatError, ReadReport
-from rtkdr.io.tables import read_table
+from rtkdr.io.tables import paused_gc, read_header, read_table
 
 DEG = math.pi / 180.0
 
@@ -118,20 +118,19 @@ def read_gnss_csv(path: Path, report: ReadReport) -> list[GnssFix]:
     cols = [tab["t_s"], lat, lon, _opt(tab, "height_m", n), fix, _opt(tab, "h_std_m", n), _opt(tab, "std_north_m", n),
             _opt(tab, "std_east_m", n), _opt(tab, "num_sv", n), _opt(tab, "hdop", n), _opt(tab, "speed_mps", n),
             _opt(tab, "course_deg", n) * DEG]
-    out = []
-    for i, row in enumerate(zip(*[c.tolist() for c in cols])):
-        if bad[i]:
-            report.reject(f"{path.name}: latitude/longitude out of range", f"line {tab.lines[i]}")
-            continue
-        out.append(GnssFix(*row))
+    for i in np.flatnonzero(bad).tolist():
+        report.reject(f"{path.name}: latitude/longitude out of range", f"line {tab.lines[i]}")
     report.records["gnss"] -= int(bad.sum())
-    return out
+    keep = ~bad
+    return list(map(GnssFix._make, zip(*[c[keep].tolist() for c in cols])))
 
 
 def read_wheels_csv(path: Path, report: ReadReport) -> list[WheelSpeed | WheelSpeeds | WheelTicks]:
     # find the form from the header first, then read strictly with that form's columns
-    header = read_table(path, ("t_s",), tuple(c for cols in WHEEL_FORMS.values() for c in cols) + ("reverse",), ReadReport(path.name), time_column=None)
-    forms = [name for name, cols in WHEEL_FORMS.items() if all(header.has(c) for c in cols)]
+    header, header_line = read_header(path)
+    if "t_s" not in header:
+        raise DriveFormatError(path, f"missing required column 't_s' (header: {', '.join(header)})", line=header_line, column="t_s")
+    forms = [name for name, cols in WHEEL_FORMS.items() if all(c in header for c in cols)]
     if not forms:
         raise DriveFormatError(path, "no wheel columns: need speed_mps, or fl/fr/rl/rr_mps, or fl/fr/rl/rr_ticks", line=1)
     form = "ticks" if "ticks" in forms else "four" if "four" in forms else "speed"
@@ -141,12 +140,12 @@ def read_wheels_csv(path: Path, report: ReadReport) -> list[WheelSpeed | WheelSp
     t = tab["t_s"].tolist()
     vals = [tab[c].tolist() for c in WHEEL_FORMS[form]]
     cls = {"speed": WheelSpeed, "four": WheelSpeeds, "ticks": WheelTicks}[form]
-    return [cls(ti, *v, r) for ti, *v, r in zip(t, *vals, rev)]
+    return list(map(cls._make, zip(t, *vals, rev)))
 
 
 def read_yaw_rate_csv(path: Path, report: ReadReport) -> list[YawRate]:
     tab = read_table(path, ("t_s", "yaw_rate_dps"), (), report, kind="yaw_rate")
-    return [YawRate(t, w * DEG) for t, w in zip(tab["t_s"].tolist(), tab["yaw_rate_dps"].tolist())]
+    return list(map(YawRate._make, zip(tab["t_s"].tolist(), (tab["yaw_rate_dps"] * DEG).tolist())))
 
 
 def read_imu_csv(path: Path, report: ReadReport) -> list[Imu]:
@@ -156,7 +155,7 @@ def read_imu_csv(path: Path, report: ReadReport) -> list[Imu]:
     if not present:
         raise DriveFormatError(path, f"no IMU columns (any of {', '.join(IMU_COLUMNS)})", line=1)
     cols = [_opt(tab, c, n) * (DEG if c.endswith("_dps") else 1.0) for c in IMU_COLUMNS]
-    return [Imu(*row) for row in zip(tab["t_s"].tolist(), *[c.tolist() for c in cols])]
+    return list(map(Imu._make, zip(tab["t_s"].tolist(), *[c.tolist() for c in cols])))
 
 
 def read_reference_csv(path: Path, report: ReadReport) -> Reference:
@@ -179,7 +178,11 @@ def read_segments_csv(path: Path, report: ReadReport) -> list[Segment]:
 
 def load_drive(folder: str | Path) -> Drive:
     """Read every table of a drive folder; raw logs fill the streams that have no CSV table."""
-    folder = Path(folder)
+    with paused_gc():
+        return _load_drive(Path(folder))
+
+
+def _load_drive(folder: Path) -> Drive:
     if not folder.is_dir():
         raise DriveFormatError(folder, "not a drive folder (no such directory)")
     config = read_drive_toml(folder)

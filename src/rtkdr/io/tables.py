@@ -6,12 +6,23 @@ column, a number that does not parse, time going backwards. Recoverable ones
 skip the row and are counted in the :class:`ReadReport`: an empty or NaN
 required field, a non-finite value, a duplicate row, a repeated time stamp.
 Optional fields may be empty (missing value = nan).
+
+Two paths, one behaviour: a clean file (one row per line, no comment, blank,
+quoted or non-ASCII line after the header, every required value finite, time
+strictly increasing) is parsed column by column with ``pyarrow.csv``; any file
+the fast path cannot vouch for -- and every file when pyarrow is not installed
+-- goes through the row-by-row reader, which finds the bad line exactly and
+raises or counts as described above. Both give bit-identical columns (both
+parse decimal text with correct rounding).
 """
 
 from __future__ import annotations
 
 import csv
+import gc
 import math
+import re
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,6 +31,23 @@ import numpy as np
 from rtkdr.io.errors import DriveFormatError, ReadReport
 
 TIME_COLUMN = "t_s"
+
+
+@contextmanager
+def paused_gc():
+    """Cyclic garbage collection off while millions of acyclic records are made (restored after).
+
+    Every 700 new tuples the collector walks the young ones, and the lists that keep them alive push
+    them into the older generations, which it walks again: a third of loading a drive, a tenth of a
+    replay. Records hold no cycles, so nothing is left uncollected for long.
+    """
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
 
 
 @dataclass(frozen=True)
@@ -59,6 +87,111 @@ def read_table(
     """
     path = Path(path)
     report = report if report is not None else ReadReport(path.name)
+    fast = _read_fast(path, required, optional, text, time_column)
+    if fast is not None:
+        table, unknown = fast
+        if unknown:
+            report.note(f"{path.name}: ignored columns {', '.join(unknown)}")
+        report.accept(kind, len(table))
+        return table
+    return _read_rows(path, required, optional, report, text, time_column, kind)
+
+
+def read_header(path: str | Path) -> tuple[list[str], int]:
+    """The stripped header row of a CSV table (comment and blank lines before it skipped) and its line."""
+    path = Path(path)
+    try:
+        handle = path.open(newline="", encoding="utf-8")
+    except OSError as exc:
+        raise DriveFormatError(path, f"cannot open: {exc.strerror}") from exc
+    with handle:
+        rows = csv.reader(handle)
+        try:
+            for line_no, row in enumerate(rows, start=1):
+                if not row or (row[0].lstrip().startswith("#")) or all(not c.strip() for c in row):
+                    continue
+                return [c.strip() for c in row], line_no
+        except csv.Error as exc:
+            raise DriveFormatError(path, f"CSV syntax: {exc}", line=rows.line_num) from exc
+        except UnicodeDecodeError as exc:
+            raise DriveFormatError(path, f"not UTF-8 text: {exc.reason}") from exc
+    raise DriveFormatError(path, "empty file: no header row")
+
+
+# A data line the fast path accepts starts with a number's first character; anything else (a comment,
+# a blank or whitespace line, a quote, a text first column) is left to the row reader.
+_ODD_LINE = re.compile(rb"\n[^0-9+\-.]")
+
+
+def _read_fast(path: Path, required, optional, text, time_column) -> tuple[Table, list[str]] | None:
+    """The columnar read of a clean file, or None when the row reader must decide (or pyarrow is absent)."""
+    try:
+        import pyarrow as pa
+        import pyarrow.csv as pacsv
+    except ImportError:
+        return None
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return None  # the row reader words the error
+    if not data.isascii() or b'"' in data or b"\x00" in data or data.count(b"\r") != data.count(b"\r\n"):
+        return None
+    # the prefix: comment and blank lines, then the header row (no quotes anywhere, so one row = one line)
+    pos, line_no, header = 0, 0, None
+    while pos < len(data):
+        end = data.find(b"\n", pos)
+        end = len(data) if end < 0 else end + 1
+        line_no += 1
+        cells = data[pos:end].decode("ascii").rstrip("\r\n").split(",")
+        pos = end
+        if not (cells[0].lstrip().startswith("#") or all(not c.strip() for c in cells)):
+            header = [c.strip() for c in cells]
+            break
+    if header is None or len(set(header)) != len(header) or any(name not in header for name in required):
+        return None
+    body = data[pos:]
+    if not body or _ODD_LINE.search(body) or body[:1] not in b"0123456789+-.":
+        return None
+    wanted = [c for c in (*required, *optional) if c in header]
+    texts = [t for t in text if t in header]
+    types = {c: pa.float64() for c in wanted}
+    types.update({c: pa.string() for c in texts})
+    try:
+        tab = pacsv.read_csv(
+            pa.py_buffer(body),
+            read_options=pacsv.ReadOptions(column_names=header, use_threads=False),
+            parse_options=pacsv.ParseOptions(newlines_in_values=False, ignore_empty_lines=False),
+            convert_options=pacsv.ConvertOptions(
+                column_types=types, include_columns=[*wanted, *texts], null_values=[""],
+                strings_can_be_null=False, quoted_strings_can_be_null=False,
+            ),
+        )
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+        return None
+    n = tab.num_rows
+    columns = {c: tab.column(c).to_numpy(zero_copy_only=False).astype(float, copy=False) for c in wanted}
+    if any(not np.isfinite(columns[c]).all() for c in required):
+        return None  # an empty or nan required field: the row reader counts it per line
+    if wanted and n > 1:
+        if time_column is not None:
+            t = columns[time_column]
+            if not np.isfinite(t).all() or not (np.diff(t) > 0.0).all():
+                return None  # a repeated stamp, a duplicate row or time going backwards: the row reader locates it
+        else:
+            same = np.ones(n - 1, dtype=bool)
+            for c in wanted:
+                v = columns[c]
+                same &= (v[1:] == v[:-1]) | (np.isnan(v[1:]) & np.isnan(v[:-1]))
+            if same.any():
+                return None  # maybe a duplicate row
+    text_columns = {c: [v.strip() for v in tab.column(c).to_pylist()] for c in texts}
+    lines = np.arange(line_no + 1, line_no + 1 + n, dtype=int)
+    unknown = [c for c in header if c not in wanted and c not in texts]
+    return Table(path, columns, lines, text_columns), unknown
+
+
+def _read_rows(path: Path, required, optional, report: ReadReport, text, time_column, kind: str) -> Table:
+    """The row-by-row reader: the reference behaviour, and the path that locates every problem."""
     try:
         handle = path.open(newline="", encoding="utf-8")
     except OSError as exc:

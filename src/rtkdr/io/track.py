@@ -8,6 +8,7 @@ the file also uses. The CSV adds the diagnostics in edge units (degrees).
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -99,28 +100,96 @@ class Track:
 
 
 def write_track_csv(track: Track, path: str | Path) -> None:
-    """Write the track as CSV: required columns first, then the diagnostics (degrees at the edge)."""
+    """Write the track as CSV: required columns first, then the diagnostics (degrees at the edge).
+
+    Column at a time: with pyarrow the numbers are formatted by :func:`format_fixed_arrow` and the
+    rows joined in Arrow; without it by Python's ``%``; the bytes are the same either way.
+    """
     path = Path(path)
     factors = {name: (attr, f) for name, attr, f in NUMERIC_COLUMNS}
-    cols: list[list[str]] = []
+    try:
+        import pyarrow as pa
+        import pyarrow.compute as pc
+    except ImportError:
+        pa = None
+    cols: list = []
     for name in CSV_ORDER:
         if name in factors:
             attr, f = factors[name]
             values = np.asarray(getattr(track, attr), dtype=float) * f
             fmt = FLOAT_FORMAT.get(name, DEFAULT_FLOAT_FORMAT)
-            cols.append(["" if not math.isfinite(v) else fmt % v for v in values.tolist()])
+            cols.append(format_fixed_arrow(values, fmt) if pa is not None else format_column(values, fmt))
         elif name in FLAG_COLUMNS:
-            cols.append(["1" if v else "0" for v in getattr(track, name).tolist()])
+            flags = np.where(np.asarray(getattr(track, name), dtype=bool), "1", "0")
+            cols.append(pa.array(flags, type=pa.string()) if pa is not None else flags.tolist())
         else:
-            cols.append([str(v) for v in getattr(track, name).tolist()])
+            text = list(map(str, getattr(track, name).tolist()))
+            cols.append(pa.array(text, type=pa.string()) if pa is not None else text)
+    if pa is not None:
+        rows = pc.binary_join_element_wise(*cols, ",").to_pylist() if len(track) else []
+    else:
+        rows = list(map(",".join, zip(*cols)))
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", encoding="utf-8", newline="") as f:
         f.write("# rtkdr fused track; heading_deg true compass [0, 360); h_std_m 1-sigma horizontal; mode: init|gnss|blend|dr\n")
         if track.injected_faults:
             f.write(INJECTED_FAULTS_PREFIX + FAULT_SEPARATOR.join(track.injected_faults) + "\n")
         f.write(",".join(CSV_ORDER) + "\n")
-        for row in zip(*cols):
-            f.write(",".join(row) + "\n")
+        if rows:
+            f.write("\n".join(rows) + "\n")
+
+
+def format_column(values: np.ndarray, fmt: str) -> list[str]:
+    """``fmt % v`` for every value of a float column, "" where it is not finite (the reference formatting)."""
+    out = list(map(fmt.__mod__, values.tolist()))
+    for i in np.flatnonzero(~np.isfinite(values)).tolist():
+        out[i] = ""
+    return out
+
+
+_FIXED_FORMAT = re.compile(r"%\.(\d)f")
+_MAX_SPLIT = 2.0**52  # integer parts up to here are exact in int64 arithmetic
+
+
+def format_fixed_arrow(values: np.ndarray, fmt: str):
+    """:func:`format_column` as a pyarrow string array, the same characters, without a Python call per value.
+
+    ``%.Nf`` only (other formats go through Python). The digits are exact: the integer part is split
+    off (exact in binary floating point), the fraction scaled by 10**N and rounded half to even; a
+    scaled fraction within two ulps of a rounding boundary (where the scaling's own rounding could
+    tip it) and an integer part beyond 2**52 are formatted by Python instead.
+    """
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    values = np.asarray(values, dtype=float)
+    m = _FIXED_FORMAT.fullmatch(fmt)
+    if m is None:
+        return pa.array(format_column(values, fmt), type=pa.string())
+    nd = int(m.group(1))
+    finite = np.isfinite(values)
+    a = np.abs(np.where(finite, values, 0.0))
+    huge = a >= _MAX_SPLIT
+    a = np.where(huge, 0.0, a)
+    ip = np.floor(a)
+    scaled = (a - ip) * 10.0**nd
+    rounded = np.rint(scaled)
+    python = finite & (huge | (np.abs(scaled - np.floor(scaled) - 0.5) <= 2.0 * np.spacing(scaled)))
+    carry = rounded >= 10.0**nd
+    whole = pc.cast(pa.array(ip.astype(np.int64) + carry), pa.string())
+    if nd:
+        frac = pc.utf8_lpad(pc.cast(pa.array(np.where(carry, 0.0, rounded).astype(np.int64)), pa.string()), nd, "0")
+        body = pc.binary_join_element_wise(whole, frac, ".")
+    else:
+        body = whole
+    body = pc.if_else(pa.array(np.signbit(values)), pc.binary_join_element_wise("-", body, ""), body)
+    body = pc.if_else(pa.array(finite), body, "")
+    if python.any():
+        out = body.to_pylist()
+        for i in np.flatnonzero(python).tolist():
+            out[i] = fmt % values[i]
+        body = pa.array(out, type=pa.string())
+    return body
 
 
 def read_track_csv(path: str | Path, report: ReadReport | None = None) -> Track:

@@ -11,7 +11,7 @@ import heapq
 import math
 import time
 from dataclasses import dataclass, field
-from operator import attrgetter
+from operator import attrgetter, itemgetter
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
@@ -22,6 +22,7 @@ from rtkdr.core.types import STEP_FIELDS, GnssPosition, StepOutput, YawRate
 from rtkdr.io.drive import Drive
 from rtkdr.io.errors import ReadReport
 from rtkdr.io.projection import Plane
+from rtkdr.io.tables import paused_gc
 from rtkdr.io.track import Track
 
 PROGRESS_EVERY = 20000  # samples between progress callbacks
@@ -98,7 +99,24 @@ def merged_samples(drive: Drive, plane: Plane, notes: list[str]) -> Iterable:
     if order is not None:
         return _in_arrival_order(order, {"gnss": gnss, "wheels": drive.wheels, "yaw_rate": yaw, "imu": drive.imu})
     streams = [s for s in (yaw, drive.imu, drive.wheels, gnss) if s]
-    return heapq.merge(*streams, key=attrgetter("t_s"))
+    return time_merge(streams)
+
+
+def time_merge(streams: list[list]) -> list:
+    """The samples of time-ordered streams in one time order; ties keep the stream order given.
+
+    Vectorised: a stable argsort of the concatenated times is exactly ``heapq.merge`` (which breaks
+    ties by the iterable's position) when every stream is non-decreasing; a stream that is not
+    (a raw log, an injected fault) goes through ``heapq.merge`` itself so the order stays the same.
+    """
+    times = [np.fromiter(map(itemgetter(0), s), dtype=float, count=len(s)) for s in streams]
+    if any((np.diff(t) < 0.0).any() or np.isnan(t).any() for t in times):
+        return list(heapq.merge(*streams, key=attrgetter("t_s")))
+    if len(streams) == 1:
+        return list(streams[0])
+    order = np.argsort(np.concatenate(times), kind="stable").tolist()
+    pool = [x for s in streams for x in s]
+    return [pool[i] for i in order]
 
 
 ARRIVAL_FILE = "arrival.csv"  # written by rtkdr live's recorder (docs/drive_format.md)
@@ -158,14 +176,15 @@ def run_drive(
     add = engine.add
     t0 = time.perf_counter()
     n = 0
-    for n, sample in enumerate(merged_samples(drive, plane, notes), start=1):
-        out = add(sample)
-        if out is not None:
-            steps.append(out)
-        if on_sample is not None:
-            on_sample(sample, out)
-        if progress is not None and n % PROGRESS_EVERY == 0:
-            progress(n / max(n_total, 1))
+    with paused_gc():  # one StepOutput per speed step is kept: the collector would walk them again and again
+        for n, sample in enumerate(merged_samples(drive, plane, notes), start=1):
+            out = add(sample)
+            if out is not None:
+                steps.append(out)
+            if on_sample is not None:
+                on_sample(sample, out)
+            if progress is not None and n % PROGRESS_EVERY == 0:
+                progress(n / max(n_total, 1))
     wall = time.perf_counter() - t0
     if progress is not None:
         progress(1.0)
