@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-RTCM_PREAMBLE = 0xD3
+from rtkdr.io.readers.framing import RTCM_PREAMBLE
 
 
 class _Bits:

@@ -10,9 +10,9 @@ seconds between GGA uploads, 0 = never, default ``LiveConfig.gga_every_s``;
   ``HTTP/1.x 200`` (v2, chunked transfer decoded). Any other answer (401,
   404, a source table for an unknown mount point) is an error said in the
   status, and retried;
-* frames the stream into RTCM3 messages (``D3``, 10-bit length, CRC-24Q
-  checked with pyrtcm's ``calc_crc24q``; the message number is read with
-  pyrtcm), counts them by type, and writes each whole, valid message to the
+* frames the stream into RTCM3 messages with the shared push framer
+  (:mod:`rtkdr.io.readers.framing`: ``D3``, 10-bit length, CRC-24Q; the
+  message number is read with pyrtcm), counts them by type, and writes each whole, valid message to the
   receiver through the GNSS source (serial or TCP; nothing else is written
   to the receiver, and a message is never split by a reconnect). Bytes that
   are not a valid message are counted and skipped (resynchronised on the
@@ -39,12 +39,10 @@ from dataclasses import dataclass
 from typing import Any, Callable
 from urllib.parse import parse_qs, unquote, urlsplit
 
+from rtkdr.io.readers.framing import BadFrame, Framer, RtcmFrame
 from rtkdr.live.clock import Clock
 from rtkdr.live.status import CorrectionStatus, SourceState
 
-RTCM_PREAMBLE = 0xD3
-RTCM_HEADER_LEN = 3
-RTCM_CRC_LEN = 3
 MAX_HEADER_BYTES = 16384  # an HTTP/ICY response header longer than this is not an NTRIP caster
 READ_TIMEOUT_S = 0.2
 CONNECT_TIMEOUT_S = 5.0
@@ -114,46 +112,26 @@ def request_bytes(u: NtripUrl) -> bytes:
     return ("\r\n".join(lines) + "\r\n\r\n").encode("ascii")
 
 
+_RTCM_REJECTS = {"rtcm3 header": "bad RTCM3 header (false preamble)", "rtcm3 crc": "bad RTCM3 CRC"}
+
+
 class RtcmFramer:
-    """Bytes in, whole CRC-checked RTCM3 messages out; junk counted in ``rejected``."""
+    """Bytes in, whole CRC-checked RTCM3 messages out; junk counted in ``rejected`` (the shared push framer)."""
 
     def __init__(self) -> None:
-        self._buf = bytearray()
+        self._framer = Framer(kinds=("rtcm3",))
         self.rejected: Counter = Counter()
 
     def feed(self, data: bytes) -> list[tuple[int, bytes]]:
         """(message number, frame bytes) of every complete valid message; the incomplete tail is kept."""
-        from pyrtcm import calc_crc24q
-
         out = []
-        buf = self._buf
-        buf += data
-        while buf:
-            start = buf.find(bytes([RTCM_PREAMBLE]))
-            if start < 0:
-                self.rejected["bytes outside RTCM3 messages"] += len(buf)
-                buf.clear()
-                break
-            if start > 0:
-                self.rejected["bytes outside RTCM3 messages"] += start
-                del buf[:start]
-            if len(buf) < RTCM_HEADER_LEN:
-                break
-            length = ((buf[1] & 0x03) << 8) | buf[2]
-            end = RTCM_HEADER_LEN + length + RTCM_CRC_LEN
-            if buf[1] & 0xFC or length < 2:
-                self.rejected["bad RTCM3 header (false preamble)"] += 1
-                del buf[:1]
-                continue
-            if len(buf) < end:
-                break
-            frame = bytes(buf[:end])
-            if calc_crc24q(frame) != 0:  # the CRC over header + payload + CRC is 0 for an intact message
-                self.rejected["bad RTCM3 CRC"] += 1
-                del buf[:1]
-                continue
-            del buf[:end]
-            out.append((message_number(frame), frame))
+        for frame in self._framer.feed(data):
+            if isinstance(frame, RtcmFrame):
+                out.append((message_number(frame.raw), frame.raw))
+            elif isinstance(frame, BadFrame):
+                self.rejected[_RTCM_REJECTS[frame.reason]] += 1
+            else:
+                self.rejected["bytes outside RTCM3 messages"] += len(frame.data)
         return out
 
 

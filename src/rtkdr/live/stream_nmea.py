@@ -1,9 +1,9 @@
 """Incremental NMEA / UBX parsing of a live byte stream (serial port, TCP, file).
 
 The log readers (:mod:`rtkdr.io.readers.nmea`, ``ubx``) read whole files; here
-bytes arrive in arbitrary chunks, so :class:`GnssStreamParser` frames them
-itself (NMEA lines, UBX ``B5 62`` frames, both may be interleaved as u-blox
-receivers do) and hands every sentence / frame to the *same* epoch assembly
+bytes arrive in arbitrary chunks, so :class:`GnssStreamParser` pushes them
+through the readers' framer (:mod:`rtkdr.io.readers.framing`: NMEA lines, UBX
+``B5 62`` frames, both may be interleaved as u-blox receivers do) and hands every sentence / frame to the *same* epoch assembly
 the readers use (``NmeaAssembler``, ``UbxState``): dates, heights, fix codes
 and GST/hAcc std come out exactly as ``rtkdr run`` would read a recording of
 the stream.
@@ -32,28 +32,32 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from pynmeagps import NMEAReader
-
 from rtkdr.core.types import GnssFix
 from rtkdr.io.errors import ReadReport
 from rtkdr.io.readers.context import ReaderContext
-from rtkdr.io.readers.nmea import (
-    PARSE_ERRORS,
-    SENTENCE_RE,
-    TRUNCATED_RE,
-    USED_TYPES,
-    NmeaAssembler,
-    nmea_checksum_ok,
+from rtkdr.io.readers.framing import (
+    UBX_CHECKSUM_LEN,
+    UBX_HEADER_LEN,
+    BadFrame,
+    Framer,
+    Garbage,
+    TextLine,
+    Truncated,
+    UbxFrame,
+    scan_nmea_line,
 )
-from rtkdr.io.readers.ubx import ESF_MEAS, NAV_MESSAGES, NAV_TIMEGPS, UbxState, ubx_checksum
+from rtkdr.io.readers.nmea import NmeaAssembler, parsed_sentences
+from rtkdr.io.readers.ubx import ESF_MEAS, NAV_MESSAGES, NAV_TIMEGPS, UbxState
 
-SYNC = b"\xb5\x62"
 NAV_PVT = (0x01, 0x07)
-UBX_HEADER_LEN = 6
-UBX_CHECKSUM_LEN = 2
 MAX_LINE_BYTES = 4096  # a "line" longer than this without a newline is junk (binary noise, wrong baud rate)
 MAX_UBX_PAYLOAD = 8192  # longer declared lengths are a false sync in junk
 PROTOCOLS = ("auto", "nmea", "ubx")
+_KINDS = {"auto": ("nmea", "ubx"), "nmea": ("nmea",), "ubx": ("ubx",)}
+_BAD_FRAME = {
+    "ubx length": "UBX sync with implausible length (junk)",
+    "ubx checksum": "bad UBX checksum (or a false sync in junk)",
+}
 
 
 def _tod_key(msg: Any) -> float | None:
@@ -73,7 +77,8 @@ class GnssStreamParser:
         self.name = name
         self.report = report
         self.protocol = protocol
-        self._buf = bytearray()
+        # text is cut into lines even for "ubx": each non-blank line between frames is counted
+        self._framer = Framer(_KINDS[protocol], lines=True, max_line_bytes=MAX_LINE_BYTES, max_ubx_payload=MAX_UBX_PAYLOAD)
         self._line_no = 0
         self._nmea = NmeaAssembler(name, report, context)
         self._ubx = UbxState(name, report, context)
@@ -94,45 +99,18 @@ class GnssStreamParser:
     def feed(self, data: bytes) -> list:
         """Parse what can be parsed of ``data`` (plus what was buffered); keep the incomplete tail."""
         out: list = []
-        buf = self._buf
-        buf += data
-        while buf:
-            if self.protocol != "nmea" and buf[:2] == SYNC:
-                if len(buf) < UBX_HEADER_LEN:
-                    break
-                length = buf[4] | (buf[5] << 8)
-                if length > MAX_UBX_PAYLOAD:
-                    self.report.reject("UBX sync with implausible length (junk)")
-                    del buf[:1]
-                    continue
-                end = UBX_HEADER_LEN + length + UBX_CHECKSUM_LEN
-                if len(buf) < end:
-                    break
-                raw = bytes(buf[:end])
-                if ubx_checksum(raw[2 : end - UBX_CHECKSUM_LEN]) != raw[end - UBX_CHECKSUM_LEN :]:
-                    self.report.reject("bad UBX checksum (or a false sync in junk)")
-                    del buf[:1]  # resynchronise one byte on
-                    continue
-                del buf[:end]
-                self._ubx_frame(raw, out)
-                continue
-            nl = buf.find(b"\n")
-            sync = buf.find(SYNC) if self.protocol != "nmea" else -1
-            if sync > 0 and (nl < 0 or sync < nl):
-                line = bytes(buf[:sync])  # text before a UBX frame: a line (or junk) on its own
-                del buf[:sync]
-            elif nl >= 0:
-                line = bytes(buf[: nl + 1])
-                del buf[: nl + 1]
-            else:
-                if len(buf) > MAX_LINE_BYTES:
-                    self.report.reject("junk: no line end in 4096 bytes")
-                    buf.clear()
-                break
-            if self.protocol != "ubx":
-                self._nmea_line(line, out)
-            elif line.strip():
-                self.report.reject("non-UBX bytes")
+        for frame in self._framer.feed(data):
+            if isinstance(frame, UbxFrame):
+                self._ubx_frame(frame.raw, out)
+            elif isinstance(frame, TextLine):
+                if self.protocol != "ubx":
+                    self._nmea_line(frame.data, out)
+                elif frame.data.strip():
+                    self.report.reject("non-UBX bytes")
+            elif isinstance(frame, BadFrame):
+                self.report.reject(_BAD_FRAME[frame.reason])
+            elif isinstance(frame, Garbage):
+                self.report.reject(f"junk: no line end in {MAX_LINE_BYTES} bytes")
         return out
 
     def idle(self) -> list:
@@ -154,10 +132,10 @@ class GnssStreamParser:
     def finish(self) -> list:
         """End of stream: what is buffered and still open."""
         out: list = []
-        if self._buf:
-            line, self._buf = bytes(self._buf), bytearray()
-            if self.protocol != "ubx":
-                self._nmea_line(line, out)
+        for frame in self._framer.finish():
+            # the unterminated tail (text, or a UBX frame cut off) is read as a last line
+            if isinstance(frame, (TextLine, Truncated)) and self.protocol != "ubx":
+                self._nmea_line(frame.data, out)
         out += self._fixes(self._nmea.finish())
         out += self._fixes(self._ubx.finish())
         return out
@@ -166,37 +144,7 @@ class GnssStreamParser:
     def _nmea_line(self, line: bytes, out: list) -> None:
         self._line_no += 1
         ln = self._line_no
-        matches = list(SENTENCE_RE.finditer(line))
-        if not matches:
-            if not line.strip():
-                return
-            if b"$" not in line:
-                self.report.reject("non-NMEA line", f"line {ln}")
-            elif TRUNCATED_RE.search(line):
-                self.report.reject("truncated sentence (no checksum)", f"line {ln}")
-            else:
-                self.report.reject("junk line ('$' but no sentence)", f"line {ln}")
-            return
-        if TRUNCATED_RE.search(line[matches[-1].end():]):
-            self.report.reject("truncated sentence (no checksum)", f"line {ln}")
-        for m in matches:
-            address, fields, ck = m.group(1), m.group(2), m.group(3)
-            if not nmea_checksum_ok(address, fields, ck):
-                self.report.reject("bad checksum", f"line {ln}")
-                continue
-            addr = address.decode("ascii")
-            self.report.accept(f"nmea {addr}")
-            stype = addr[2:] if len(addr) == 5 else ""
-            if stype not in USED_TYPES:
-                continue
-            try:
-                msg = NMEAReader.parse(m.group(0) + b"\r\n", validate=0)
-            except PARSE_ERRORS as exc:
-                self.report.reject(f"unparseable {stype}", f"line {ln}: {str(exc)[:60]}")
-                continue
-            if msg is None:
-                self.report.reject(f"unparseable {stype}", f"line {ln}")
-                continue
+        for stype, addr, msg in parsed_sentences(scan_nmea_line(line), self.report, f"line {ln}"):
             self._nmea_sentence(stype, addr, msg, ln, out)
 
     def _nmea_sentence(self, stype: str, addr: str, msg: Any, ln: int, out: list) -> None:

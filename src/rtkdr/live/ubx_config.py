@@ -76,41 +76,24 @@ def valset_bytes(group: ConfigGroup, layers: int) -> bytes:
 
 def _read_answer(port, timeout_s: float) -> tuple[str, int]:
     """Read until an ACK/NAK of CFG-VALSET: ('ack' | 'nak' | 'timeout', bytes skipped)."""
-    from rtkdr.io.readers.ubx import ubx_checksum
+    from rtkdr.io.readers.framing import Framer, UbxFrame
 
-    buf = bytearray()
+    framer = Framer(kinds=("ubx",))  # NMEA text and false syncs between the frames are skipped bytes
     skipped = 0
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         chunk = port.read(max(1, min(port.in_waiting, 4096)))
-        if chunk:
-            buf += chunk
-        while True:
-            i = buf.find(b"\xb5\x62")
-            if i < 0:
-                skipped += max(0, len(buf) - 1)
-                del buf[:-1]
-                break
-            if i:
-                skipped += i
-                del buf[:i]
-            if len(buf) < 6:
-                break
-            n = buf[4] | (buf[5] << 8)
-            if len(buf) < 8 + n:
-                break
-            frame = bytes(buf[:8 + n])
-            if ubx_checksum(frame[2:-2]) != frame[-2:]:
-                skipped += 1
-                del buf[:1]  # a false sync inside NMEA text
+        for frame in framer.feed(chunk) if chunk else ():
+            if not isinstance(frame, UbxFrame):
+                skipped += len(frame.data)
                 continue
-            del buf[:8 + n]
-            if frame[2] == ACK_CLASS and n >= 2 and frame[6] == CFG_CLASS and frame[7] == CFG_VALSET:
-                if frame[3] == ACK_ACK:
+            raw = frame.raw
+            if raw[2] == ACK_CLASS and len(frame.payload) >= 2 and raw[6] == CFG_CLASS and raw[7] == CFG_VALSET:
+                if raw[3] == ACK_ACK:
                     return "ack", skipped
-                if frame[3] == ACK_NAK:
+                if raw[3] == ACK_NAK:
                     return "nak", skipped
-            skipped += len(frame)
+            skipped += len(raw)
     return "timeout", skipped
 
 

@@ -1,6 +1,7 @@
 """NMEA 0183 reader: GGA/GNS + RMC + GST + VTG (+ ZDA date) -> one GnssFix per epoch.
 
-Scanning is our own (a byte-level regex over each line), so sentences survive
+Framing and scanning are our own (io/readers/framing.py, shared with the live
+stream parser: lines, then a byte-level regex over each line), so sentences survive
 binary junk on the same line (u-blox logs that interleave UBX), Android
 GnssLogger wrapping (``NMEA,<sentence>,<unix ms>``), CR/LF variants and any
 talker. Every ``$ADDR,...*hh`` found is either counted as a valid sentence
@@ -28,7 +29,7 @@ import math
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import IO
+from typing import IO, Any
 
 import pynmeagps
 from pynmeagps import NMEAReader
@@ -37,6 +38,7 @@ from rtkdr.core.types import Fix, GnssFix
 from rtkdr.core.units import DEG_TO_RAD, KMH_TO_MPS, KNOT_TO_MPS
 from rtkdr.io.errors import ReadReport
 from rtkdr.io.readers.context import ReaderContext
+from rtkdr.io.readers.framing import Framer, NmeaLine, scan_nmea_line
 from rtkdr.io.readers.timebase import day_start_s, nearest_day_time
 
 MAX_PLAUSIBLE_SPEED_MPS = 300.0
@@ -49,13 +51,9 @@ MAX_ABS_LON_DEG = 180.0
 TOD_KEY_DECIMALS = 3
 """Time-of-day keys are rounded to 1 ms so '103607.00' and '103607.000' are one epoch."""
 
-# $ + address + optional ,fields + * + up to 2 checksum chars. Field bytes: printable ASCII
-# except '$' and '*', so a sentence never swallows binary junk or the next sentence.
-_SENTENCE_RE = re.compile(rb"\$([A-Z][A-Z0-9]{1,9})((?:,[\x20-\x23\x25-\x29\x2b-\x7e]*)?)\*([\x20-\x7e]{0,2})")
-_TRUNCATED_RE = re.compile(rb"\$[A-Z][A-Z0-9]{1,9},")
+CHUNK_BYTES = 1 << 20
 _ANDROID_PREFIX = b"NMEA,"
 _ANDROID_MS_RE = re.compile(rb"^,(\d{10,16})")
-_HEX = b"0123456789ABCDEFabcdef"
 
 USED_TYPES = frozenset({"GGA", "GNS", "RMC", "GST", "VTG", "ZDA"})
 _PARSE_ERRORS = (
@@ -80,18 +78,6 @@ _MODE_TO_FIX = {
 }
 # Best first, for multi-constellation GNS mode strings such as "AANN".
 _MODE_RANK = "RFPDAEMS"
-
-
-def nmea_checksum_ok(address: bytes, fields: bytes, given: bytes) -> bool:
-    """XOR of every byte between '$' and '*' equals the two hex digits ``given``."""
-    if len(given) != 2 or given[0] not in _HEX or given[1] not in _HEX:
-        return False
-    c = 0
-    for b in address:
-        c ^= b
-    for b in fields:
-        c ^= b
-    return c == int(given, 16)
 
 
 def _num(v: object) -> float:
@@ -354,49 +340,57 @@ class _NmeaAssembler:
             self.pending = []
 
 
+def parsed_sentences(scan: NmeaLine, report: ReadReport, where: str) -> Iterator[tuple[str, str, Any]]:
+    """(sentence type, address, pynmeagps message) of each used sentence of a scanned line; the rest counted.
+
+    The line's own problem (junk, a truncated sentence) and every bad
+    checksum or unparseable sentence is rejected at ``where``; every valid
+    sentence is counted as ``nmea <ADDR>``. Shared by :func:`read_nmea` and
+    the live stream parser, so a recording reads as the stream did.
+    """
+    if scan.problem:
+        report.reject(scan.problem, where)
+    for s in scan.sentences:
+        if not s.ok:
+            report.reject("bad checksum", where)
+            continue
+        addr = s.address.decode("ascii")
+        report.accept(f"nmea {addr}")
+        stype = addr[2:] if len(addr) == 5 else ""
+        if stype not in USED_TYPES:
+            continue
+        try:
+            msg = NMEAReader.parse(s.raw + b"\r\n", validate=0)
+        except _PARSE_ERRORS as exc:
+            report.reject(f"unparseable {stype}", f"{where}: {str(exc)[:60]}")
+            continue
+        if msg is None:
+            report.reject(f"unparseable {stype}", where)
+            continue
+        yield stype, addr, msg
+
+
+def _lines(stream: IO[bytes]) -> Iterator[bytes]:
+    """The stream's lines (each with its ``\\n``), cut by the shared framer."""
+    framer = Framer(kinds=("nmea",))
+    while chunk := stream.read(CHUNK_BYTES):
+        for frame in framer.feed(chunk):
+            yield frame.data
+    for frame in framer.finish():
+        yield frame.data
+
+
 def read_nmea(stream: IO[bytes], *, name: str, report: ReadReport, context: ReaderContext) -> Iterator[GnssFix]:
     """Yield GnssFix records (UTC unix ``t_s``, degrees, metres, m/s, radians) from NMEA bytes."""
     asm = _NmeaAssembler(name, report, context)
-    for line_no, line in enumerate(stream, start=1):
-        matches = list(_SENTENCE_RE.finditer(line))
-        if not matches:
-            stripped = line.strip()
-            if not stripped:
-                continue
-            if b"$" not in line:
-                report.reject("non-NMEA line", f"line {line_no}")
-            elif _TRUNCATED_RE.search(line):
-                report.reject("truncated sentence (no checksum)", f"line {line_no}")
-            else:
-                report.reject("junk line ('$' but no sentence)", f"line {line_no}")
-            continue
+    for line_no, line in enumerate(_lines(stream), start=1):
+        scan = scan_nmea_line(line)
         host_ref_s = None
-        if line.startswith(_ANDROID_PREFIX):
-            mm = _ANDROID_MS_RE.match(line, matches[-1].end())
+        if scan.sentences and line.startswith(_ANDROID_PREFIX):
+            mm = _ANDROID_MS_RE.match(line, scan.sentences[-1].end)
             if mm:
                 host_ref_s = int(mm.group(1)) / 1000.0
-        # A sentence cut off before its '*' may precede a complete one on the same line.
-        tail = line[matches[-1].end():]
-        if _TRUNCATED_RE.search(tail):
-            report.reject("truncated sentence (no checksum)", f"line {line_no}")
-        for m in matches:
-            address, fields, ck = m.group(1), m.group(2), m.group(3)
-            if not nmea_checksum_ok(address, fields, ck):
-                report.reject("bad checksum", f"line {line_no}")
-                continue
-            addr = address.decode("ascii")
-            report.accept(f"nmea {addr}")
-            stype = addr[2:] if len(addr) == 5 else ""
-            if stype not in USED_TYPES:
-                continue
-            try:
-                msg = NMEAReader.parse(m.group(0) + b"\r\n", validate=0)
-            except _PARSE_ERRORS as exc:
-                report.reject(f"unparseable {stype}", f"line {line_no}: {str(exc)[:60]}")
-                continue
-            if msg is None:
-                report.reject(f"unparseable {stype}", f"line {line_no}")
-                continue
+        for stype, addr, msg in parsed_sentences(scan, report, f"line {line_no}"):
             yield from asm.feed(stype, addr, msg, line_no, host_ref_s)
     yield from asm.finish()
     if asm.context_date_used:
@@ -404,8 +398,5 @@ def read_nmea(stream: IO[bytes], *, name: str, report: ReadReport, context: Read
 
 
 # Public for incremental parsing (rtkdr.live.stream_nmea feeds a live byte stream
-# sentence by sentence through the same scanning and epoch assembly as read_nmea).
-SENTENCE_RE = _SENTENCE_RE
-TRUNCATED_RE = _TRUNCATED_RE
-PARSE_ERRORS = _PARSE_ERRORS
+# line by line through the same framing, parsed_sentences and epoch assembly as read_nmea).
 NmeaAssembler = _NmeaAssembler

@@ -77,23 +77,10 @@ _UBX_NAV_IDS = {(0x01, 0x07), (0x01, 0x14), (0x01, 0x03), (0x10, 0x02)}
 
 def _ubx_frames(head: bytes) -> tuple[int, bool]:
     """(number of checksum-valid UBX frames, whether one is a message we read) in ``head``."""
-    n, useful, i = 0, False, head.find(b"\xb5\x62")
-    while 0 <= i <= len(head) - 8:
-        cls, mid = head[i + 2], head[i + 3]
-        length = head[i + 4] | (head[i + 5] << 8)
-        end = i + 6 + length + 2
-        if end <= len(head):
-            a = b = 0
-            for byte in head[i + 2 : i + 6 + length]:
-                a = (a + byte) & 0xFF
-                b = (b + a) & 0xFF
-            if head[end - 2] == a and head[end - 1] == b:
-                n += 1
-                useful |= (cls, mid) in _UBX_NAV_IDS
-                i = head.find(b"\xb5\x62", end)
-                continue
-        i = head.find(b"\xb5\x62", i + 1)
-    return n, useful
+    from rtkdr.io.readers.framing import Framer, UbxFrame
+
+    keys = [f.key for f in Framer(kinds=("ubx",)).feed(head) if isinstance(f, UbxFrame)]
+    return len(keys), any(k in _UBX_NAV_IDS for k in keys)
 
 
 def sniff_kind(head: bytes, name: str = "<stream>") -> str:

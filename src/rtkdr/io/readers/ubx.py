@@ -1,7 +1,8 @@
 """u-blox UBX reader: NAV-PVT / NAV-HPPOSLLH / NAV-STATUS / NAV-TIMEGPS -> GnssFix, ESF-MEAS -> ticks, speed, IMU.
 
-Framing is our own (sync ``B5 62``, class, id, length, payload, Fletcher
-checksum) so every byte is accounted for: frames with a bad checksum, NMEA
+Framing is our own (io/readers/framing.py, shared with the live stream
+parser: sync ``B5 62``, class, id, length, payload, Fletcher checksum) so
+every byte is accounted for: frames with a bad checksum, NMEA
 sentences interleaved in the stream (read those with ``kind="nmea"``) and
 other junk are counted in the report; a frame cut off by the end of the file
 is counted too. NAV messages are parsed with pyubx2; ESF-MEAS is decoded
@@ -42,6 +43,7 @@ from rtkdr.core.types import Fix, GnssFix, Imu, WheelSpeed, WheelTicks
 from rtkdr.core.units import DEG_TO_RAD, MM_TO_M, MS_TO_S, NS_TO_S
 from rtkdr.io.errors import ReadReport
 from rtkdr.io.readers.context import ReaderContext
+from rtkdr.io.readers.framing import BadFrame, Frame, Framer, Truncated, UbxFrame
 from rtkdr.io.readers.timebase import (
     gps_to_utc_s,
     gps_week_of,
@@ -50,9 +52,6 @@ from rtkdr.io.readers.timebase import (
     utc_to_gps_s,
 )
 
-SYNC = b"\xb5\x62"
-HEADER_LEN = 6
-CHECKSUM_LEN = 2
 CHUNK_BYTES = 1 << 20
 HALF_WEEK_MS = 302_400_000
 MIN_COURSE_SPEED_MPS = 0.3
@@ -97,22 +96,18 @@ def sign_extend_24(v: int) -> int:
     return v - (1 << DATA_FIELD_BITS) if v & (1 << (DATA_FIELD_BITS - 1)) else v
 
 
-def ubx_checksum(body: bytes) -> bytes:
-    """8-bit Fletcher checksum over class, id, length and payload."""
-    a = b = 0
-    for byte in body:
-        a = (a + byte) & 0xFF
-        b = (b + a) & 0xFF
-    return bytes((a, b))
+def _chunks(stream: IO[bytes]) -> Iterator[Frame]:
+    """The stream's UBX frames and the bytes between them, cut by the shared push framer."""
+    framer = Framer(kinds=("ubx",))
+    while chunk := stream.read(CHUNK_BYTES):
+        yield from framer.feed(chunk)
+    yield from framer.finish()
 
 
 def _frames(stream: IO[bytes], report: ReadReport) -> Iterator[tuple[int, int, bytes, bytes, int]]:
     """(class, id, payload, raw frame, file offset) for each checksum-valid frame; junk counted."""
-    buf = bytearray()
-    base = 0  # file offset of buf[0]
     junk = bytearray()
     junk_at = 0
-    eof = False
 
     def flush_junk() -> None:
         if not junk:
@@ -125,64 +120,23 @@ def _frames(stream: IO[bytes], report: ReadReport) -> Iterator[tuple[int, int, b
             report.reject("non-UBX bytes", f"byte {junk_at} ({len(rest)} bytes)")
         junk.clear()
 
-    while True:
-        if not eof and len(buf) < CHUNK_BYTES:
-            chunk = stream.read(CHUNK_BYTES)
-            if not chunk:
-                eof = True
-            buf += chunk
-        i = buf.find(SYNC)
-        if i < 0:
-            keep = 1 if (buf and buf[-1] == SYNC[0] and not eof) else 0
-            if not junk:
-                junk_at = base
-            junk += buf[: len(buf) - keep]
-            base += len(buf) - keep
-            del buf[: len(buf) - keep]
-            if eof:
-                flush_junk()
-                return
+    for frame in _chunks(stream):
+        if isinstance(frame, UbxFrame):
+            flush_junk()
+            cls, mid = frame.key
+            yield cls, mid, frame.payload, frame.raw, frame.offset
             continue
-        if i > 0:
-            if not junk:
-                junk_at = base
-            junk += buf[:i]
-            base += i
-            del buf[:i]
-        if len(buf) < HEADER_LEN:
-            if eof:
-                flush_junk()
-                report.reject("truncated UBX frame at end of file", f"byte {base}")
-                return
-            chunk = stream.read(CHUNK_BYTES)
-            eof = not chunk
-            buf += chunk
+        if isinstance(frame, Truncated):
+            flush_junk()
+            report.reject("truncated UBX frame at end of file", f"byte {frame.offset}")
             continue
-        length = buf[4] | (buf[5] << 8)
-        end = HEADER_LEN + length + CHECKSUM_LEN
-        if len(buf) < end:
-            if eof:
-                flush_junk()
-                report.reject("truncated UBX frame at end of file", f"byte {base}")
-                return
-            chunk = stream.read(max(CHUNK_BYTES, end - len(buf)))
-            eof = not chunk
-            buf += chunk
-            continue
-        raw = bytes(buf[:end])
-        if ubx_checksum(raw[2 : end - CHECKSUM_LEN]) != raw[end - CHECKSUM_LEN :]:
-            report.reject("bad UBX checksum (or a false sync in junk)", f"byte {base}")
-            # Resynchronise one byte on: the sync may have been junk.
-            if not junk:
-                junk_at = base
-            junk += buf[:1]
-            base += 1
-            del buf[:1]
-            continue
-        flush_junk()
-        yield raw[2], raw[3], raw[HEADER_LEN : end - CHECKSUM_LEN], raw, base
-        base += end
-        del buf[:end]
+        if isinstance(frame, BadFrame):
+            report.reject("bad UBX checksum (or a false sync in junk)", f"byte {frame.offset}")
+        # junk between frames (and the sync byte of a bad frame): judged as a whole at the next frame
+        if not junk:
+            junk_at = frame.offset
+        junk += frame.data
+    flush_junk()
 
 
 def _fix_code(fix_type: int, fix_ok: bool, diff: bool, carr: int) -> int:
