@@ -15,7 +15,8 @@ with the public pieces of :mod:`rtkdr.core`:
    reaches back until its driven distance suits the fixes' std (issue 11);
 4. interval DR: the epoch-to-epoch increments (:func:`rtkdr.core.dr.relative_increment`)
    replayed from the base fix and its fit heading (:func:`rtkdr.core.validation.interval_dr_error_m`),
-   and the error against the fix, beside the threshold
+   and the error against the fix (the paper fusion also replays from the fused
+   heading at the base and keeps the worse), beside the threshold
    ``max_error_m + error_per_m x distance`` (+ with the Kalman fusion the fixes' std
    and the base heading's std over the distance);
 5. the engine's own decision at the step that handled the fix: its recorded
@@ -23,8 +24,7 @@ with the public pieces of :mod:`rtkdr.core`:
 
 What the engine does and this does not (so the two errors can differ by a
 little): the ring's skipped fixes (too old, time not increasing), the
-lever arm, a learned GNSS latency, the fused-heading replay of the paper
-fusion, standstill bases, and the offset/scale std terms of the Kalman
+lever arm, a learned GNSS latency, standstill bases, and the offset/scale std terms of the Kalman
 threshold (the engine does not output its covariance). Both errors are shown.
 """
 
@@ -103,6 +103,11 @@ class EpochReplay:
     fit_points_north_m: tuple[float, ...]
     path_east_m: tuple[float, ...]  # interval DR from the base to this epoch, at the step times
     path_north_m: tuple[float, ...]
+    fused_heading_rad: float  # the fused heading at the base (paper fusion: replayed too, the worse error kept; nan: not used)
+    error_gps_heading_m: float
+    error_fused_heading_m: float
+    path_fused_east_m: tuple[float, ...]
+    path_fused_north_m: tuple[float, ...]
     distance_m: float
     error_m: float
     threshold_m: float
@@ -233,6 +238,26 @@ class EpochReplayer:
             return (fit, idx, yaw_std), ""
         return None, "not the middle of any heading window"
 
+    def _path(self, ob, pose_i, t_base: float, t_i: float, e0: float, n0: float, yaw0: float) -> tuple[list[float], list[float]]:
+        """The interval-DR replay at every step between the base and the epoch (for drawing)."""
+        o = self.odo
+        k0, k1 = np.searchsorted(o.t_s, [t_base, t_i], side="right")
+        c0, s0 = math.cos(yaw0 - ob[2]), math.sin(yaw0 - ob[2])
+        pe: list[float] = []
+        pn: list[float] = []
+        for e_o, n_o in [(ob[0], ob[1])] + list(zip(o.east_m[k0:k1].tolist(), o.north_m[k0:k1].tolist())) + [(pose_i[0], pose_i[1])]:
+            de, dn = e_o - ob[0], n_o - ob[1]
+            pe.append(e0 + c0 * de - s0 * dn)
+            pn.append(n0 + s0 * de + c0 * dn)
+        return pe, pn
+
+    def _fused_yaw(self, j: int, odo_yaw_at_fix: float) -> float:
+        """The fused heading at fix j's time: the output yaw at the step that handled it, carried back by the odometry."""
+        k = int(self.decision_step[j])
+        if k < 0 or not math.isfinite(self.steps.yaw_rad[k]):
+            return math.nan
+        return float(self.steps.yaw_rad[k] - (self.odo.yaw_rad[k] - odo_yaw_at_fix))
+
     def replay(self, i: int) -> EpochReplay:
         vp, p = self.params.validation, self.params
         fx, tv = self.fixes, self.t_valid
@@ -266,23 +291,26 @@ class EpochReplayer:
                              + (f" (newest candidate {why_not[0]})" if why_not else ""))
         path_e: list[float] = []
         path_n: list[float] = []
-        err = thr = dist = math.nan
+        fused_e: list[float] = []
+        fused_n: list[float] = []
+        err = thr = dist = err_gps = err_fused = yaw_fused = math.nan
         agrees = None
         if base is not None and fit is not None and pose_i is not None:
             # increments epoch to epoch (the engine's ring), replayed from the base fix along its fit heading
             poses = [self.odo.at(float(tv[k])) for k in range(base, i + 1) if self.usable[k]]
             incs = [relative_increment(a[0], a[1], a[2], b[0], b[1], b[2]) for a, b in zip(poses, poses[1:])]
             e0, n0, yaw0 = float(fx.east_m[base]), float(fx.north_m[base]), float(fit.course_rad)
-            err = interval_dr_error_m(e0, n0, yaw0, incs, float(fx.east_m[i]), float(fx.north_m[i]))
-            # the drawn path: the same replay at every step in between
+            err_gps = interval_dr_error_m(e0, n0, yaw0, incs, float(fx.east_m[i]), float(fx.north_m[i]))
+            err = err_gps
             ob = poses[0]
-            o = self.odo
-            k0, k1 = np.searchsorted(o.t_s, [tv[base], tv[i]], side="right")
-            c0, s0 = math.cos(yaw0 - ob[2]), math.sin(yaw0 - ob[2])
-            for e_o, n_o in [(ob[0], ob[1])] + list(zip(o.east_m[k0:k1], o.north_m[k0:k1])) + [(pose_i[0], pose_i[1])]:
-                de, dn = e_o - ob[0], n_o - ob[1]
-                path_e.append(e0 + c0 * de - s0 * dn)
-                path_n.append(n0 + s0 * de + c0 * dn)
+            path_e, path_n = self._path(ob, pose_i, float(tv[base]), float(tv[i]), e0, n0, yaw0)
+            if p.fusion.method != "ekf" or vp.replay_fused_heading:
+                # the paper fusion replays from the fused heading at the base too and keeps the worse error
+                yaw_fused = self._fused_yaw(base, ob[2])
+                if math.isfinite(yaw_fused):
+                    err_fused = interval_dr_error_m(e0, n0, yaw_fused, incs, float(fx.east_m[i]), float(fx.north_m[i]))
+                    err = max(err_gps, err_fused)
+                    fused_e, fused_n = self._path(ob, pose_i, float(tv[base]), float(tv[i]), e0, n0, yaw_fused)
             dist = pose_i[3] - ob[3]
             thr = vp.max_error_m + vp.error_per_m * dist
             if p.fusion.method == "ekf":
@@ -299,6 +327,8 @@ class EpochReplayer:
             base_index=base, base_t_s=float(fx.t_s[base]) if base is not None else math.nan,
             fit_heading_rad=float(fit.course_rad) if fit is not None else math.nan, fit_speed_mps=float(fit.speed_mps) if fit is not None else math.nan,
             fit_points_east_m=fe, fit_points_north_m=fn, path_east_m=tuple(path_e), path_north_m=tuple(path_n),
+            fused_heading_rad=float(yaw_fused), error_gps_heading_m=float(err_gps), error_fused_heading_m=float(err_fused),
+            path_fused_east_m=tuple(fused_e), path_fused_north_m=tuple(fused_n),
             distance_m=float(dist), error_m=float(err), threshold_m=float(thr), agrees=agrees,
             engine_error_m=engine_err, engine_trusted=engine_trusted, engine_reason=engine_reason, decision=decision, notes=tuple(notes),
         )

@@ -4,7 +4,7 @@
   'use strict';
   const $ = (id) => document.getElementById(id);
   const CONFIG = {displaylogo: false, responsive: true, scrollZoom: true};
-  const OVERLAY = ['interval DR', 'interval DR: base fix', 'interval DR: fit fixes', 'interval DR: this fix'];
+  const OVERLAY = ['interval DR', 'interval DR: base fix', 'interval DR: fit fixes', 'interval DR: this fix', 'interval DR (fused heading)'];
   const S = {drive: 0, params: [], V: null, epoch: null, rejected: [], rejectPos: -1, fromVideo: false, t0click: null};
   window.rtkdrStudio = S;
 
@@ -278,6 +278,7 @@
       {x: r.base_index === null ? [] : [r.path_east_m[0]], y: r.base_index === null ? [] : [r.path_north_m[0]], mode: 'markers', name: OVERLAY[1], marker: {symbol: 'square', size: 11, color: '#ff7f0e'}},
       {x: r.fit_points_east_m, y: r.fit_points_north_m, mode: 'markers', name: OVERLAY[2], marker: {symbol: 'circle-open', size: 9, color: '#9467bd', line: {width: 2}}},
       {x: [r.east_m], y: [r.north_m], mode: 'markers', name: OVERLAY[3], marker: {symbol: 'star', size: 14, color: r.agrees === false ? '#d62728' : '#2ca02c'}},
+      {x: r.path_fused_east_m, y: r.path_fused_north_m, mode: 'lines', name: OVERLAY[4], line: {color: '#ff7f0e', width: 2, dash: 'dot'}},
     ];
     Plotly.addTraces(plan, tr);
     const deg = (a) => a === null ? '-' : ((90 - a * 180 / Math.PI + 360) % 360).toFixed(2) + ' deg (compass, grid)';
@@ -286,6 +287,7 @@
       'base epoch: ' + (r.base_index === null ? 'none' : 't = ' + fmt(r.base_t_s - S.V.t0_unix_s, 2) + ' s (' + fmt(r.t_s - r.base_t_s, 2) + ' s earlier)'),
       'fit heading at the base: ' + deg(r.fit_heading_rad) + ', ' + r.fit_points_east_m.length + ' fixes, ' + fmt(r.fit_speed_mps, 2) + ' m/s',
       'replayed distance: ' + fmt(r.distance_m, 2) + ' m',
+      'error from the fit heading: ' + fmt(r.error_gps_heading_m) + ' m' + (r.error_fused_heading_m === null ? '' : ', from the fused heading ' + deg(r.fused_heading_rad) + ': ' + fmt(r.error_fused_heading_m) + ' m (the worse counts)'),
       'validation error (replayed here): ' + fmt(r.error_m) + ' m  vs threshold ' + fmt(r.threshold_m) + ' m -> ' + (r.agrees === null ? 'not validated' : (r.agrees ? 'agrees' : 'DISAGREES')),
       "engine's recorded error: " + fmt(r.engine_error_m) + ' m',
       'decision: ' + r.decision,
