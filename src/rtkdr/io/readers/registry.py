@@ -77,9 +77,18 @@ _UBX_NAV_IDS = {(0x01, 0x07), (0x01, 0x14), (0x01, 0x03), (0x10, 0x02)}
 
 def _ubx_frames(head: bytes) -> tuple[int, bool]:
     """(number of checksum-valid UBX frames, whether one is a message we read) in ``head``."""
-    from rtkdr.io.readers.framing import Framer, UbxFrame
+    from rtkdr.io.readers.framing import Framer, Truncated, UbxFrame
 
-    keys = [f.key for f in Framer(kinds=("ubx",)).feed(head) if isinstance(f, UbxFrame)]
+    keys: list[tuple[int, int]] = []
+    pos = 0
+    while pos < len(head):
+        framer = Framer(kinds=("ubx",))
+        frames = framer.feed(head[pos:]) + framer.finish()
+        keys += [f.key for f in frames if isinstance(f, UbxFrame)]
+        if not (frames and isinstance(frames[-1], Truncated)):
+            break
+        # a frame running past the end of the head may be a false sync: look for frames after its sync byte
+        pos += frames[-1].offset + 1
     return len(keys), any(k in _UBX_NAV_IDS for k in keys)
 
 
