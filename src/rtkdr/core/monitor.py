@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import StrEnum
 
 from rtkdr.core.config import MonitorConfig
 
@@ -20,7 +21,7 @@ NAN = math.nan
 FLAG_SEPARATOR = ";"  # StepOutput.faults joins flags with this (the track CSV itself is comma-separated)
 
 
-class Flag:
+class Flag(StrEnum):
     """The fault flags of ``StepOutput.faults`` (docs/faults.md has the table)."""
 
     NAN_INPUT = "nan-input"  # a sample with nan/inf (or an implausible value) was dropped

@@ -9,7 +9,7 @@ a 1-hour 100 Hz drive is ~1e6 records). All values are SI; a missing value is
 from __future__ import annotations
 
 import math
-from enum import IntEnum
+from enum import IntEnum, StrEnum
 from typing import NamedTuple
 
 NAN = math.nan
@@ -124,7 +124,16 @@ class Imu(NamedTuple):
 Sample = GnssPosition | WheelSpeed | WheelSpeeds | WheelTicks | YawRate | Imu
 
 
-class Mode:
+class Stream(StrEnum):
+    """The input streams, by the names rejection reasons and time guards use."""
+
+    GNSS = "gnss"
+    WHEELS = "speed sample"
+    YAW_RATE = "yaw rate"
+    IMU = "imu"
+
+
+class Mode(StrEnum):
     """What the output position rests on (the track's ``mode`` column)."""
 
     INIT = "init"  # waiting for GNSS and motion: no position yet
@@ -133,13 +142,33 @@ class Mode:
     DR = "dr"  # dead reckoning only: GNSS missing or not trusted
 
 
-class Status:
+class Status(StrEnum):
     """Fusion status, as DR modules report it (the ``status`` column)."""
 
     INITIALISING = "initialising"
     CALIBRATING = "calibrating"  # fused, but the online calibrations have not settled
     FUSED = "fused"
     DR_ONLY = "dr-only"
+
+
+class Reason(StrEnum):
+    """Why a GNSS fix was not applied (``gnss_reject_reason``; counted in ``Engine.rejections``); NONE: applied."""
+
+    NONE = ""
+    FIX_TYPE = "fix type not usable"
+    NOT_TRUSTED = "validation: interval DR disagrees"
+    STD = "receiver std above DR error"
+    GATE = "innovation gate"
+    TOO_OLD = "fix older than the pose history"
+    NAN = "nan/inf in fix"
+    NO_HEADING = "waiting for a GPS heading"
+    STANDSTILL = "standstill: position held"
+    LATCH = "after a jump: large correction waits for longer consistency"
+
+
+GNSS_BENIGN_REASONS = frozenset((Reason.NONE, Reason.FIX_TYPE, Reason.STD, Reason.TOO_OLD, Reason.NAN, Reason.NO_HEADING,
+                                 Reason.STANDSTILL))
+"""Reasons a fix is not applied that say nothing against GNSS (every other reason raises ``gnss-rejected``)."""
 
 
 class StepOutput(NamedTuple):
