@@ -6,21 +6,37 @@ import functools
 from pathlib import Path
 from typing import Any, Callable
 
+from typing import TYPE_CHECKING
+
 import typer
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-from rich.table import Table as RichTable
 
-from rtkdr.core.config import ConfigError, Params, parse_override
-from rtkdr.io.errors import DriveFormatError, ReadReport
-from rtkdr.io.outputs import OutputPathError
-from rtkdr.io.projection import ProjectionError
+if TYPE_CHECKING:
+    from rich.progress import Progress
 
+    from rtkdr.core.config import Params
+    from rtkdr.io.errors import ReadReport
+
+# Everything past typer and rich is imported where it is used: `rtkdr --help` and the start of a run
+# must not pay for numpy's, pyproj's or the estimator's import (tests/test_startup.py).
 console = Console()
 err_console = Console(stderr=True)
 
-USER_ERRORS: tuple[type[Exception], ...] = (DriveFormatError, ConfigError, ProjectionError, FileNotFoundError, OutputPathError)
+
+def user_error_types() -> tuple[type[Exception], ...]:
+    """The exceptions that are the user's to fix: one red line, exit code 2."""
+    from rtkdr.core.config import ConfigError
+    from rtkdr.eval import EvalError
+    from rtkdr.export import ExportError
+    from rtkdr.io.calib import CalibrationFileError
+    from rtkdr.io.errors import DriveFormatError
+    from rtkdr.io.outputs import OutputPathError
+    from rtkdr.io.projection import ProjectionError
+    from rtkdr.replay import RunError
+
+    return (DriveFormatError, ConfigError, ProjectionError, FileNotFoundError, OutputPathError, RunError, EvalError,
+            CalibrationFileError, ExportError)
 
 ParamsOption = typer.Option(None, "--params", "-p", help="TOML parameter file (see `rtkdr params --toml`)")
 SetOption = typer.Option(None, "--set", "-s", help="override one parameter: key=value, e.g. validation.max_error_m=0.8")
@@ -31,14 +47,11 @@ def user_errors(fn: Callable) -> Callable:
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        from rtkdr.eval import EvalError
-        from rtkdr.export import ExportError
-        from rtkdr.io.calib import CalibrationFileError
-        from rtkdr.replay import RunError
-
         try:
             return fn(*args, **kwargs)
-        except (*USER_ERRORS, RunError, EvalError, CalibrationFileError, ExportError) as exc:
+        except Exception as exc:
+            if not isinstance(exc, user_error_types()):
+                raise
             err_console.print(f"[bold red]error:[/] {escape(str(exc))}", soft_wrap=True)
             raise typer.Exit(2) from None
 
@@ -46,11 +59,15 @@ def user_errors(fn: Callable) -> Callable:
 
 
 def overrides_from(sets: list[str] | None) -> dict[str, Any]:
+    from rtkdr.core.config import parse_override
+
     return dict(parse_override(s) for s in (sets or []))
 
 
 def load_params(params_file: Path | None, sets: list[str] | None) -> tuple[Params | None, dict[str, Any]]:
     """The user's parameter file (None if not given) and the --set overrides."""
+    from rtkdr.core.config import Params
+
     base = Params.from_toml(params_file) if params_file is not None else None
     overrides = overrides_from(sets)
     (base or Params()).with_overrides(overrides)  # check the keys now, before any work
@@ -58,6 +75,8 @@ def load_params(params_file: Path | None, sets: list[str] | None) -> tuple[Param
 
 
 def progress_bar() -> Progress:
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
     return Progress(
         TextColumn("[progress.description]{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
         TimeElapsedColumn(), TimeRemainingColumn(), console=err_console, transient=True,
@@ -70,6 +89,8 @@ def print_reports(reports: list[ReadReport], engine_rejections: dict[str, int] |
         style = "yellow" if rep.rejected else "dim"
         console.print(f"[{style}]{escape(rep.summary())}[/]")
     if engine_rejections:
+        from rich.table import Table as RichTable
+
         table = RichTable(title="estimator: samples ignored / fixes not applied", title_justify="left")
         table.add_column("reason")
         table.add_column("count", justify="right")

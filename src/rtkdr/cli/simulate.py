@@ -7,22 +7,17 @@ from pathlib import Path
 import typer
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import Progress
 
-from rtkdr.sim import ParamError, list_scenarios, parse_value, simulate, write_drive
-from rtkdr.sim.profiles import (
-    DEFAULT_GNSS_PROFILE,
-    DEFAULT_VEHICLE_PROFILE,
-    GNSS_PROFILES,
-    VEHICLE_PROFILES,
-    gnss_profile,
-    vehicle_profile,
-)
-from rtkdr.sim.scenarios import PRESETS, SUITE
+# The simulator (numpy, pyproj) is imported when the command runs, not when the CLI starts; the two
+# defaults are spelled here for the help text (tests/test_startup.py checks them against rtkdr.sim.profiles).
+DEFAULT_GNSS_PROFILE = "rtk-10hz"
+DEFAULT_VEHICLE_PROFILE = "can-50hz"
 
 
 def parse_sets(items: list[str]) -> dict[str, object]:
     """``["gnss.rate_hz=5", ...]`` -> ``{"gnss.rate_hz": 5}`` (values are TOML literals)."""
+    from rtkdr.sim import parse_value
+
     out: dict[str, object] = {}
     for item in items:
         key, sep, value = item.partition("=")
@@ -48,6 +43,10 @@ def register(app: typer.Typer) -> None:
         faults: list[str] = typer.Option([], "--fault", help="Inject a fault: NAME[@t0:t1][,key=value] (s from the start; docs/faults.md)."),
     ) -> None:
         """Simulate a drive (GNSS, wheels, yaw rate, IMU) with its ground truth and lane map."""
+        from rtkdr.sim import ParamError, list_scenarios, simulate, write_drive
+        from rtkdr.sim.profiles import GNSS_PROFILES, VEHICLE_PROFILES, gnss_profile, vehicle_profile
+        from rtkdr.sim.scenarios import PRESETS, SUITE
+
         console = Console()
         if list_:
             console.print("[bold]presets[/bold]", highlight=False)
@@ -81,6 +80,8 @@ def register(app: typer.Typer) -> None:
         names = list(PRESETS) if scenario == SUITE else [scenario]
         try:
             if scenario == SUITE:
+                from rich.progress import Progress
+
                 with Progress(console=console, transient=True) as progress:
                     task = progress.add_task("simulating", total=len(names))
                     for name in names:

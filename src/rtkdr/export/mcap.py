@@ -18,10 +18,13 @@ import numpy as np
 
 from rtkdr.export.base import Exporter, ExportError, ExportOptions, has_position
 from rtkdr.io.track import Track
-from rtkdr.live.channels import POSE_TOPIC, STATUS_TOPIC, pose_message, schema_bytes, status_message, time_ns
 
 
 def write_mcap(track: Track, path: Path, options: ExportOptions) -> int:
+    # here, not at the top: importing rtkdr.live loads the whole live stack (CAN, serial), and listing
+    # the export formats (rtkdr --help) must not
+    from rtkdr.live.channels import POSE_TOPIC, STATUS_TOPIC, pose_message, schema_bytes, status_message, time_ns
+
     try:
         from mcap.writer import Writer
     except ImportError:
