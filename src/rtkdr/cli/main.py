@@ -32,6 +32,7 @@ COMMANDS: tuple[str, ...] = (
     "rtkdr.cli.export",
     "rtkdr.cli.live",
     "rtkdr.cli.receiver",
+    "rtkdr.cli.studio",
 )
 
 # Command name -> the module that registers it, for the one-module start (tests/test_startup.py checks
@@ -53,6 +54,7 @@ COMMAND_MODULES: dict[str, str] = {
     "export": "rtkdr.cli.export",
     "live": "rtkdr.cli.live",
     "receiver": "rtkdr.cli.receiver",
+    "studio": "rtkdr.cli.studio",
 }
 
 
