@@ -19,7 +19,41 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rtkdr.core.ranges import check_all, range_error
+from rtkdr.core.ranges import order_errors, range_error
+
+
+class ConfigError(ValueError):
+    """A bad parameter file or override, naming the key."""
+
+
+_TYPES: dict[str, tuple[type, ...]] = {"bool": (bool,), "int": (int,), "float": (int, float), "str": (str,), "tuple[int, ...]": (tuple,)}
+
+
+def _field_problems(section: str, obj: Any) -> list[str]:
+    """Type and range problems of one section's fields (core/ranges.py has the ranges)."""
+    out = []
+    for f in dataclasses.fields(obj):
+        key, value = f"{section}.{f.name}", getattr(obj, f.name)
+        want = _TYPES.get(str(f.type))
+        wrong = want is not None and (not isinstance(value, want) or (bool not in want and isinstance(value, bool)))
+        if not wrong and str(f.type) == "tuple[int, ...]":
+            wrong = not all(isinstance(v, int) and not isinstance(v, bool) for v in value)
+        if wrong:
+            out.append(f"{key} must be {f.type} like {_toml_value(f.default)}, got {value!r}")
+            continue
+        problem = range_error(key, value)
+        if problem:
+            out.append(problem)
+    return out
+
+
+class _Section:
+    """Every section checks its own fields when it is built (also alone: ``VehicleConfig(speed_source="x")`` fails)."""
+
+    def __post_init__(self) -> None:
+        problems = _field_problems(_SECTION_NAMES[type(self)], self)
+        if problems:
+            raise ConfigError("; ".join(problems) + " (rtkdr params lists every range)")
 
 
 def _p(default: Any, doc: str) -> Any:
@@ -31,7 +65,7 @@ def _p(default: Any, doc: str) -> Any:
 
 
 @dataclass(frozen=True)
-class VehicleConfig:
+class VehicleConfig(_Section):
     speed_source: str = _p("rear", "which wheels give the vehicle speed: rear | front | all (reference point: rear-axle centre)")
     ticks_per_rev: float = _p(0.0, "wheel pulses per revolution (needed for tick counters)")
     wheel_circumference_m: float = _p(0.0, "nominal rolling circumference for tick counters")
@@ -41,7 +75,7 @@ class VehicleConfig:
 
 
 @dataclass(frozen=True)
-class SlopeConfig:
+class SlopeConfig(_Section):
     """3.1: road slope from accelerometers and the pitch gyro."""
 
     enabled: bool = _p(True, "estimate the road slope (False: level road assumed)")
@@ -52,7 +86,7 @@ class SlopeConfig:
 
 
 @dataclass(frozen=True)
-class DrConfig:
+class DrConfig(_Section):
     """3.2: dead reckoning."""
 
     yaw_rate_timeout_s: float = _p(0.5, "a yaw-rate sample older than this is stale: heading held, fault counted")
@@ -63,7 +97,7 @@ class DrConfig:
 
 
 @dataclass(frozen=True)
-class GnssConfig:
+class GnssConfig(_Section):
     std_single_m: float = _p(2.5, "1-sigma horizontal std assumed for a single fix without a receiver std")
     std_dgnss_m: float = _p(1.0, "... for a DGNSS fix without a receiver std")
     std_float_m: float = _p(0.3, "... for an RTK float fix without a receiver std")
@@ -79,7 +113,7 @@ class GnssConfig:
 
 
 @dataclass(frozen=True)
-class ValidationConfig:
+class ValidationConfig(_Section):
     """3.3: GPS heading and interval-DR validation."""
 
     fit_points: int = _p(5, "GNSS fixes in the heading curve fit (tangent at the middle one)")
@@ -99,7 +133,7 @@ class ValidationConfig:
 
 
 @dataclass(frozen=True)
-class DriftConfig:
+class DriftConfig(_Section):
     """3.4.1: yaw-rate drift offset, binary I-controller (adaptive step)."""
 
     enabled: bool = _p(True, "learn the yaw-rate offset while GNSS is trusted")
@@ -115,7 +149,7 @@ class DriftConfig:
 
 
 @dataclass(frozen=True)
-class MountConfig:
+class MountConfig(_Section):
     """3.4.2: IMU mount pitch angle, binary I-controller.
 
     The paper compares the wheel+IMU displacement with the GPS displacement. The
@@ -135,7 +169,7 @@ class MountConfig:
 
 
 @dataclass(frozen=True)
-class ScaleConfig:
+class ScaleConfig(_Section):
     """Wheel distance scale (effective tyre circumference), binary I-controller."""
 
     enabled: bool = _p(True, "learn the wheel scale from trusted GNSS chords")
@@ -149,7 +183,7 @@ class ScaleConfig:
 
 
 @dataclass(frozen=True)
-class LatencyConfig:
+class LatencyConfig(_Section):
     """Receiver latency estimation (beyond the paper), binary I-controller on top of gnss.latency_s."""
 
     enabled: bool = _p(True, "estimate the residual GNSS latency (ekf: a filter state; paper: the binary controller below while accelerating, biased on some simulated drives)")
@@ -164,7 +198,7 @@ class LatencyConfig:
 
 
 @dataclass(frozen=True)
-class FusionConfig:
+class FusionConfig(_Section):
     """3.5.1 heading blending and 3.5.2 position blending."""
 
     method: str = _p("ekf", "fusion of DR and GNSS: ekf (fixes weighted by their std against DR's covariance; default: holds on metre-level, 1 Hz and std-reporting receivers) | paper (the 3.5 blend)")
@@ -188,7 +222,7 @@ class FusionConfig:
 
 
 @dataclass(frozen=True)
-class EkfConfig:
+class EkfConfig(_Section):
     """The error-state Kalman filter that weights each fix against DR (core/ekf.py; beyond the paper)."""
 
     pos_noise_m2_per_m: float = _p(0.0004, "position random-walk variance per metre driven (wheel slip, lateral slip, road bumps)")
@@ -216,7 +250,7 @@ class EkfConfig:
 
 
 @dataclass(frozen=True)
-class ErrorConfig:
+class ErrorConfig(_Section):
     """3.5.3: the DR error estimate."""
 
     distance_error_frac: float = _p(0.003, "position error growth per metre driven while the wheel scale is not yet settled")
@@ -229,14 +263,14 @@ class ErrorConfig:
 
 
 @dataclass(frozen=True)
-class StandstillConfig:
+class StandstillConfig(_Section):
     speed_mps: float = _p(0.05, "wheel speed below which the car may be standing")
     min_duration_s: float = _p(0.5, "time below that speed before standstill is declared")
     max_gyro_dps: float = _p(3.0, "IMU pitch rate above which the car is not standing still (where an IMU exists)")
 
 
 @dataclass(frozen=True)
-class MonitorConfig:
+class MonitorConfig(_Section):
     """Sensor fault detection and handling (docs/faults.md): plausibility limits and time-outs."""
 
     max_abs_time_s: float = _p(1e10, "a time stamp beyond +/- this (year 2286 in unix seconds) is not a time: sample dropped")
@@ -277,7 +311,7 @@ class MonitorConfig:
 
 
 @dataclass(frozen=True)
-class ProjectionConfig:
+class ProjectionConfig(_Section):
     crs: str = _p("tm", "plane for positions: tm (centred on the drive) | utm | any pyproj CRS, e.g. EPSG:5186")
 
 
@@ -299,6 +333,8 @@ SECTIONS: dict[str, type] = {
     "projection": ProjectionConfig,
 }
 
+_SECTION_NAMES: dict[type, str] = {cls: name for name, cls in SECTIONS.items()}
+
 UNIT_SUFFIXES: tuple[tuple[str, str], ...] = (
     ("_dps2", "deg/s^2"),
     ("_mps2", "m/s^2"),
@@ -317,10 +353,6 @@ def unit_of(name: str) -> str:
         if name.endswith(suffix):
             return unit
     return ""
-
-
-class ConfigError(ValueError):
-    """A bad parameter file or override, naming the key."""
 
 
 @dataclass(frozen=True)
@@ -344,10 +376,24 @@ class Params:
     projection: ProjectionConfig = field(default_factory=ProjectionConfig)
 
     def __post_init__(self) -> None:
-        # every value inside its documented range (core/ranges.py), however the Params was built
-        problems = check_all(self.rows())
+        # every value of the right type, inside its documented range and in order (core/ranges.py),
+        # however the Params was built: TOML, --set, with_overrides or Python
+        self.validate()
+
+    def validate(self) -> "Params":
+        """Self if every choice, range and order of core/ranges.py holds; else ConfigError naming every bad key."""
+        problems = []
+        for name, cls in SECTIONS.items():
+            obj = getattr(self, name)
+            if type(obj) is not cls:
+                problems.append(f"[{name}] must be a {cls.__name__}, got {type(obj).__name__}")
+                continue
+            problems += _field_problems(name, obj)
+        if not problems:
+            problems = order_errors({key: value for key, value, *_ in self.rows()})
         if problems:
-            raise ConfigError("; ".join(problems))
+            raise ConfigError("; ".join(problems) + " (rtkdr params lists every range)")
+        return self
 
     # ---- building -------------------------------------------------------
     @classmethod
@@ -384,7 +430,10 @@ class Params:
             if problem:
                 raise ConfigError(f"{source}: {problem} (rtkdr params lists every range)")
             sections[section] = dataclasses.replace(current, **{name: coerced})
-        return Params(**sections)
+        try:
+            return Params(**sections)
+        except ConfigError as exc:  # a pair out of order: only the whole set can tell
+            raise ConfigError(f"{source}: {exc}") from None
 
     # ---- showing --------------------------------------------------------
     def rows(self) -> list[tuple[str, Any, str, str]]:

@@ -4,18 +4,25 @@
 params`` (and so documented there):
 
 - numbers: an interval ``[lo, hi]``, ``(lo, hi]``, ... (round bracket = bound
-  excluded; ``inf`` allowed); integers also must be whole;
+  excluded; ``inf`` allowed); integer parameters also must be whole
+  (``Params`` checks the type), ``odd in [lo, hi]`` also odd;
 - words: the choices ``a | b | c``;
 - ``true | false`` for switches; ``fix codes in [0, 8]`` for lists of GGA fix codes;
 - ``tm | utm | a projected CRS pyproj knows`` for the plane (pyproj checks it when the plane is made).
 
+``ORDER`` lists pairs that must be in order (a controller's smallest step
+below its largest, ...): :func:`order_errors` checks them on a whole Params.
+
 A new parameter gets its line here (tests/test_params_ranges.py fails for a
 parameter without one); a parameter without a line is not range-checked.
+This is the one list: ``Params`` (core/config.py) enforces it however it is
+built, ``rtkdr params`` and the studio show it.
 Standard library only: the core imports with numpy alone.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from dataclasses import dataclass
@@ -56,7 +63,7 @@ RANGES: dict[str, str] = {
     "gnss.heading_fixes": "fix codes in [0, 8]",
     "gnss.timeout_s": "(0, 3600]",
     "gnss.max_epoch_gap_s": "(0, 3600]",
-    "validation.fit_points": "[3, 100]",
+    "validation.fit_points": "odd in [3, 99]",
     "validation.min_speed_mps": "(0, 100]",
     "validation.min_baseline_m": "(0, 10000]",
     "validation.max_heading_noise_deg": "(0, 360]",
@@ -187,8 +194,30 @@ RANGES: dict[str, str] = {
     "projection.crs": "tm | utm | a projected CRS pyproj knows",
 }
 
+# (smaller, larger): the value of the first key must not exceed the second's.
+ORDER: tuple[tuple[str, str], ...] = (
+    ("validation.fit_points", "validation.max_fit_points"),
+    ("drift.step_min_dps", "drift.step_init_dps"),
+    ("drift.step_init_dps", "drift.step_max_dps"),
+    ("drift.step_max_dps", "drift.max_offset_dps"),
+    ("drift.window_s", "drift.baseline_s"),
+    ("mount.step_min_deg", "mount.step_init_deg"),
+    ("mount.step_init_deg", "mount.step_max_deg"),
+    ("mount.step_max_deg", "mount.max_deg"),
+    ("scale.step_min_frac", "scale.step_init_frac"),
+    ("scale.step_init_frac", "scale.step_max_frac"),
+    ("scale.step_max_frac", "scale.max_error_frac"),
+    ("latency.step_min_s", "latency.step_init_s"),
+    ("latency.step_init_s", "latency.step_max_s"),
+    ("latency.step_max_s", "latency.max_abs_s"),
+    ("fusion.heading_min_ratio", "fusion.heading_max_ratio"),
+    ("fusion.min_correction_mps", "fusion.max_correction_mps"),
+    ("error.calibrated_distance_error_frac", "error.distance_error_frac"),
+)
+
 _INTERVAL = re.compile(r"^\s*([\[(])\s*([-+0-9.eE]+|-inf)\s*,\s*([-+0-9.eE]+|inf)\s*([\])])\s*$")
 _CODES = re.compile(r"^fix codes in (\[.*\])$")
+_ODD = re.compile(r"^odd in (\[.*\])$")
 FREE_TEXT = "tm | utm | a projected CRS pyproj knows"
 
 
@@ -205,6 +234,7 @@ class Interval:
         return above and below
 
 
+@functools.lru_cache(maxsize=None)
 def parse_interval(text: str) -> Interval | None:
     m = _INTERVAL.match(text)
     if not m:
@@ -224,6 +254,12 @@ def range_error(key: str, value: Any, text: str | None = None) -> str | None:
         iv = parse_interval(m.group(1))
         bad = [c for c in value if not (isinstance(c, int) and iv is not None and iv.contains(c))]
         return f"{key} = {list(value)!r}: {bad} not {text.removeprefix('fix codes ')} (valid: {text})" if bad else None
+    m = _ODD.match(text)
+    if m:
+        problem = range_error(key, value, m.group(1))
+        if problem:
+            return f"{problem} (valid: {text})"
+        return None if float(value) % 2 == 1 else f"{key} = {value!r} is not odd (valid: {text}; the tangent is taken at the middle fix)"
     iv = parse_interval(text)
     if iv is None:  # word choices
         choices = [c.strip() for c in text.split("|")]
@@ -238,3 +274,13 @@ def range_error(key: str, value: Any, text: str | None = None) -> str | None:
 def check_all(rows) -> list[str]:
     """Every range error of (key, value, ...) rows (Params.rows())."""
     return [e for key, value, *_ in rows for e in [range_error(key, value)] if e]
+
+
+def order_errors(values: dict[str, Any]) -> list[str]:
+    """Every ``ORDER`` pair out of order in ``{dotted key: value}`` (pairs with a key missing are skipped)."""
+    out = []
+    for small, large in ORDER:
+        if small in values and large in values and values[small] > values[large]:
+            out.append(f"{small} = {values[small]!r} is above {large} = {values[large]!r} "
+                       f"(need {small.split('.', 1)[1]} <= {large.split('.', 1)[1]})")
+    return out
