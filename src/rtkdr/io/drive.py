@@ -17,18 +17,15 @@ from typing import Any
 import numpy as np
 
 from rtkdr.core.types import GnssFix, Imu, WheelSpeed, WheelSpeeds, WheelTicks, YawRate
+from rtkdr.io import schema
 from rtkdr.io.errors import DriveFormatError, ReadReport
 from rtkdr.io.tables import paused_gc, read_header, read_table
 
-DEG = math.pi / 180.0
+DEG = schema.DEG
 
-GNSS_OPTIONAL = ("height_m", "fix", "h_std_m", "std_north_m", "std_east_m", "num_sv", "hdop", "speed_mps", "course_deg")
-WHEEL_FORMS = {
-    "speed": ("speed_mps",),
-    "four": ("fl_mps", "fr_mps", "rl_mps", "rr_mps"),
-    "ticks": ("fl_ticks", "fr_ticks", "rl_ticks", "rr_ticks"),
-}
-IMU_COLUMNS = ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2", "gyro_x_dps", "gyro_y_dps", "gyro_z_dps")
+GNSS_OPTIONAL = schema.optional_names(schema.GNSS)
+WHEEL_FORMS = {form: tuple(c.name for c in cols[1:]) for form, cols in schema.WHEEL_FORMS.items()}
+IMU_COLUMNS = tuple(c.name for c in schema.IMU[1:])
 VEHICLE_KEYS = ("ticks_per_rev", "wheel_circumference_m", "ticks_wrap", "track_width_m")  # drive.toml [vehicle] -> Params.vehicle
 LATENCY_KEYS = ("wheel_latency_s", "yaw_rate_latency_s", "imu_latency_s")  # drive.toml [vehicle] -> Params.dr
 
@@ -108,21 +105,29 @@ def _opt(table, name: str, n: int) -> np.ndarray:
     return table[name] if name in table.columns else np.full(n, math.nan)
 
 
-def read_gnss_csv(path: Path, report: ReadReport) -> list[GnssFix]:
-    tab = read_table(path, ("t_s", "lat_deg", "lon_deg"), GNSS_OPTIONAL, report, kind="gnss")
+def _si_columns(tab, columns: tuple[schema.Column, ...]) -> dict[str, np.ndarray]:
+    """Record field -> SI values (shape (n,)) for the schema's columns; absent optional ones nan."""
     n = len(tab)
-    lat, lon = tab["lat_deg"], tab["lon_deg"]
+    return {c.field: _opt(tab, c.name, n) * c.si_factor if c.si_factor != 1.0 else _opt(tab, c.name, n) for c in columns}
+
+
+def records(cls, fields: dict[str, np.ndarray | list]) -> list:
+    """One ``cls`` NamedTuple per row, each field taken by its name from ``fields`` (columns of equal length)."""
+    return list(map(cls._make, zip(*[fields[f].tolist() if isinstance(fields[f], np.ndarray) else fields[f] for f in cls._fields])))
+
+
+def read_gnss_csv(path: Path, report: ReadReport) -> list[GnssFix]:
+    tab = read_table(path, schema.required_names(schema.GNSS), GNSS_OPTIONAL, report, kind="gnss")
+    fields = _si_columns(tab, schema.GNSS)
+    lat, lon = fields["lat_deg"], fields["lon_deg"]
     bad = (np.abs(lat) > 90.0) | (np.abs(lon) > 180.0)
-    fix = _opt(tab, "fix", n)
-    fix = np.where(np.isfinite(fix), fix, 1.0).astype(int)  # no fix column: a plain receiver, single
-    cols = [tab["t_s"], lat, lon, _opt(tab, "height_m", n), fix, _opt(tab, "h_std_m", n), _opt(tab, "std_north_m", n),
-            _opt(tab, "std_east_m", n), _opt(tab, "num_sv", n), _opt(tab, "hdop", n), _opt(tab, "speed_mps", n),
-            _opt(tab, "course_deg", n) * DEG]
+    fix = fields["fix"]
+    fields["fix"] = np.where(np.isfinite(fix), fix, 1.0).astype(int)  # no fix column: a plain receiver, single
     for i in np.flatnonzero(bad).tolist():
         report.reject(f"{path.name}: latitude/longitude out of range", f"line {tab.lines[i]}")
     report.records["gnss"] -= int(bad.sum())
     keep = ~bad
-    return list(map(GnssFix._make, zip(*[c[keep].tolist() for c in cols])))
+    return records(GnssFix, {k: v[keep] for k, v in fields.items()})
 
 
 def read_wheels_csv(path: Path, report: ReadReport) -> list[WheelSpeed | WheelSpeeds | WheelTicks]:
@@ -134,45 +139,42 @@ def read_wheels_csv(path: Path, report: ReadReport) -> list[WheelSpeed | WheelSp
     if not forms:
         raise DriveFormatError(path, "no wheel columns: need speed_mps, or fl/fr/rl/rr_mps, or fl/fr/rl/rr_ticks", line=1)
     form = "ticks" if "ticks" in forms else "four" if "four" in forms else "speed"
-    tab = read_table(path, ("t_s", *WHEEL_FORMS[form]), ("reverse",), report, kind="wheels")
-    rev = _opt(tab, "reverse", len(tab))
-    rev = (np.nan_to_num(rev) > 0.5).tolist()
-    t = tab["t_s"].tolist()
-    vals = [tab[c].tolist() for c in WHEEL_FORMS[form]]
+    columns = schema.WHEEL_FORMS[form]
+    tab = read_table(path, schema.required_names(columns), (schema.REVERSE.name,), report, kind="wheels")
+    fields = _si_columns(tab, columns)
+    fields["reverse"] = (np.nan_to_num(_opt(tab, schema.REVERSE.name, len(tab))) > 0.5).tolist()
     cls = {"speed": WheelSpeed, "four": WheelSpeeds, "ticks": WheelTicks}[form]
-    return list(map(cls._make, zip(t, *vals, rev)))
+    return records(cls, fields)
 
 
 def read_yaw_rate_csv(path: Path, report: ReadReport) -> list[YawRate]:
-    tab = read_table(path, ("t_s", "yaw_rate_dps"), (), report, kind="yaw_rate")
-    return list(map(YawRate._make, zip(tab["t_s"].tolist(), (tab["yaw_rate_dps"] * DEG).tolist())))
+    tab = read_table(path, schema.required_names(schema.YAW_RATE), (), report, kind="yaw_rate")
+    return records(YawRate, _si_columns(tab, schema.YAW_RATE))
 
 
 def read_imu_csv(path: Path, report: ReadReport) -> list[Imu]:
     tab = read_table(path, ("t_s",), IMU_COLUMNS, report, kind="imu")
-    n = len(tab)
     present = [c for c in IMU_COLUMNS if c in tab.columns]
     if not present:
         raise DriveFormatError(path, f"no IMU columns (any of {', '.join(IMU_COLUMNS)})", line=1)
-    cols = [_opt(tab, c, n) * (DEG if c.endswith("_dps") else 1.0) for c in IMU_COLUMNS]
-    return list(map(Imu._make, zip(tab["t_s"].tolist(), *[c.tolist() for c in cols])))
+    return records(Imu, _si_columns(tab, schema.IMU))
 
 
 def read_reference_csv(path: Path, report: ReadReport) -> Reference:
-    tab = read_table(path, ("t_s", "lat_deg", "lon_deg"), ("height_m", "heading_deg", "speed_mps"), report, kind="reference")
-    n = len(tab)
-    return Reference(tab["t_s"], tab["lat_deg"], tab["lon_deg"], _opt(tab, "height_m", n), _opt(tab, "heading_deg", n), _opt(tab, "speed_mps", n))
+    tab = read_table(path, schema.required_names(schema.REFERENCE), schema.optional_names(schema.REFERENCE), report, kind="reference")
+    fields = _si_columns(tab, tuple(c for c in schema.REFERENCE if c.read))
+    return Reference(**fields)
 
 
 def read_segments_csv(path: Path, report: ReadReport) -> list[Segment]:
-    tab = read_table(path, ("t_start_s", "t_end_s"), (), report, text=("label",), time_column=None, kind="segments")
+    tab = read_table(path, ("t_start_s", "t_end_s"), (), report, text=("label",), time_column=None, kind="segments")  # schema.SEGMENTS
     if "label" not in tab.text_columns:
         raise DriveFormatError(path, "missing required column 'label'", line=1, column="label")
     out = []
     for t0, t1, label, line in zip(tab["t_start_s"].tolist(), tab["t_end_s"].tolist(), tab.text_columns["label"], tab.lines.tolist()):
         if t1 < t0:
             raise DriveFormatError(path, f"segment ends before it starts ({t1} < {t0})", line=line, column="t_end_s")
-        out.append(Segment(t0, t1, label))
+        out.append(Segment(t_start_s=t0, t_end_s=t1, label=label))
     return out
 
 

@@ -14,41 +14,24 @@ from pathlib import Path
 
 import numpy as np
 
+from rtkdr.io import schema
 from rtkdr.io.errors import DriveFormatError, ReadReport
 from rtkdr.io.tables import read_table
 
 RAD2DEG = 180.0 / math.pi
 
-# (csv column, Track attribute, factor from SI to the file's unit); None factor: text or bool
-NUMERIC_COLUMNS: tuple[tuple[str, str, float], ...] = (
-    ("t_s", "t_s", 1.0),
-    ("lat_deg", "lat_deg", 1.0),
-    ("lon_deg", "lon_deg", 1.0),
-    ("heading_deg", "heading_deg", 1.0),
-    ("h_std_m", "h_std_m", 1.0),
-    ("east_m", "east_m", 1.0),
-    ("north_m", "north_m", 1.0),
-    ("speed_mps", "speed_mps", 1.0),
-    ("slope_deg", "slope_rad", RAD2DEG),
-    ("yaw_offset_dps", "yaw_offset_rps", RAD2DEG),
-    ("mount_pitch_deg", "mount_pitch_rad", RAD2DEG),
-    ("wheel_scale", "wheel_scale", 1.0),
-    ("validation_error_m", "validation_error_m", 1.0),
-    ("heading_std_deg", "heading_std_rad", RAD2DEG),
-    ("correction_m", "correction_m", 1.0),
+# (csv column, Track attribute, factor from SI to the file's unit), from the schema table; None factor: text or bool
+NUMERIC_COLUMNS: tuple[tuple[str, str, float], ...] = tuple(
+    (c.name, c.field, RAD2DEG if c.si_factor == schema.DEG else 1.0) for c in schema.TRACK if c.kind == schema.Kind.FLOAT
 )
-FLAG_COLUMNS: tuple[str, ...] = ("gnss_trusted", "standstill", "reverse")
-TEXT_COLUMNS: tuple[str, ...] = ("mode", "status", "gnss_reject_reason", "faults")
-CSV_ORDER: tuple[str, ...] = (
-    "t_s", "lat_deg", "lon_deg", "heading_deg", "h_std_m", "mode", "status", "east_m", "north_m", "speed_mps",
-    "slope_deg", "yaw_offset_dps", "mount_pitch_deg", "wheel_scale", "validation_error_m", "gnss_trusted",
-    "gnss_reject_reason", "heading_std_deg", "correction_m", "standstill", "reverse", "faults",
-)
-REQUIRED = ("t_s", "lat_deg", "lon_deg")
+FLAG_COLUMNS: tuple[str, ...] = tuple(c.name for c in schema.TRACK if c.kind == schema.Kind.BOOL)
+TEXT_COLUMNS: tuple[str, ...] = tuple(c.name for c in schema.TRACK if c.kind == schema.Kind.TEXT)
+CSV_ORDER: tuple[str, ...] = tuple(c.name for c in schema.TRACK)
+REQUIRED = schema.required_names(schema.TRACK)
 INJECTED_FAULTS_PREFIX = "# injected faults: "  # header comment: the --fault specs, joined by FAULT_SEPARATOR
 FAULT_SEPARATOR = " | "
-FLOAT_FORMAT = {"lat_deg": "%.9f", "lon_deg": "%.9f", "t_s": "%.6f", "wheel_scale": "%.6f", "yaw_offset_dps": "%.5f"}
 DEFAULT_FLOAT_FORMAT = "%.4f"
+FLOAT_FORMAT = {c.name: c.float_format for c in schema.TRACK if c.kind == schema.Kind.FLOAT and c.float_format != DEFAULT_FLOAT_FORMAT}
 
 
 @dataclass(frozen=True)
@@ -89,14 +72,17 @@ class Track:
         n = len(t_s)
         nan = np.full(n, math.nan)
         empty = np.full(n, "", dtype=object)
-        return cls(
-            np.asarray(t_s, float), np.asarray(lat_deg, float), np.asarray(lon_deg, float),
-            nan if heading_deg is None else np.asarray(heading_deg, float),
-            nan if h_std_m is None else np.asarray(h_std_m, float),
-            empty if mode is None else np.asarray(mode, dtype=object), empty,
-            nan, nan, nan, nan, nan, nan, nan, nan, np.zeros(n, bool), empty, nan, nan, np.zeros(n, bool), np.zeros(n, bool),
-            empty,
-        )
+        values = {c.field: nan for c in schema.TRACK if c.kind == schema.Kind.FLOAT}
+        values.update({c.field: np.zeros(n, bool) for c in schema.TRACK if c.kind == schema.Kind.BOOL})
+        values.update({c.field: empty for c in schema.TRACK if c.kind == schema.Kind.TEXT})
+        values.update(t_s=np.asarray(t_s, float), lat_deg=np.asarray(lat_deg, float), lon_deg=np.asarray(lon_deg, float))
+        if heading_deg is not None:
+            values["heading_deg"] = np.asarray(heading_deg, float)
+        if h_std_m is not None:
+            values["h_std_m"] = np.asarray(h_std_m, float)
+        if mode is not None:
+            values["mode"] = np.asarray(mode, dtype=object)
+        return cls(**values)
 
 
 def write_track_csv(track: Track, path: str | Path) -> None:

@@ -213,7 +213,7 @@ class _NotConfigured:
         self.name = name
 
     def snapshot(self, *_: Any, **__: Any) -> SourceStatus:
-        return SourceStatus(self.name, "", SourceState.NOT_CONFIGURED)
+        return SourceStatus(name=self.name, url="", state=SourceState.NOT_CONFIGURED)
 
 
 class LiveLoop:
@@ -448,7 +448,7 @@ class LiveLoop:
         for sink in self.extra_outputs:
             if hasattr(sink, "gnss"):
                 sink.gnss(g)
-        self.engine.add_gnss(GnssPosition(g.t_s, float(e[0]), float(n[0]), g.height_m, g.fix, g.h_std_m))
+        self.engine.add_gnss(GnssPosition(t_s=g.t_s, east_m=float(e[0]), north_m=float(n[0]), up_m=g.height_m, fix=g.fix, h_std_m=g.h_std_m))
         if self.recorder is not None:
             self.recorder.gnss(g)
 
@@ -499,10 +499,12 @@ class LiveLoop:
         g = self._last_fix
         c = self.corrections
         return OutputFix(
-            t_s, lat, lon, heading, speed, h_std, heading_std, mode, status, reverse, standstill, trusted,
-            int(g.fix) if g is not None else 0, g.height_m if g is not None else math.nan,
-            g.num_sv if g is not None else math.nan, g.hdop if g is not None else math.nan,
-            self._gnss_state, self._can_state, sum(self._drops.values()),
+            t_s=t_s, lat_deg=lat, lon_deg=lon, heading_deg=heading, speed_mps=speed, h_std_m=h_std,
+            heading_std_deg=heading_std, mode=mode, status=status, reverse=reverse, standstill=standstill,
+            gnss_trusted=trusted, last_fix=int(g.fix) if g is not None else 0,
+            last_height_m=g.height_m if g is not None else math.nan,
+            last_num_sv=g.num_sv if g is not None else math.nan, last_hdop=g.hdop if g is not None else math.nan,
+            gnss_state=self._gnss_state, can_state=self._can_state, dropped=sum(self._drops.values()),
             corr_age_s=c.age_s() if c is not None else math.nan,
             corr_state=c.state if c is not None else SourceState.NOT_CONFIGURED,
             corr_stale=(c is not None and not c.age_s() <= self.cfg.corrections_max_age_s),

@@ -19,6 +19,7 @@ import numpy as np
 
 from rtkdr.core import Calibration, Engine, Params
 from rtkdr.core.types import STEP_FIELDS, GnssPosition, StepOutput, YawRate
+from rtkdr.io import schema
 from rtkdr.io.drive import Drive
 from rtkdr.io.errors import ReadReport
 from rtkdr.io.projection import Plane
@@ -75,7 +76,7 @@ def gnss_positions(drive: Drive, plane: Plane) -> list[GnssPosition]:
     lon = np.array([g.lon_deg for g in drive.gnss])
     east, north = plane.to_grid(lat, lon)
     return [
-        GnssPosition(g.t_s, e, n, g.height_m, g.fix, g.h_std_m)
+        GnssPosition(t_s=g.t_s, east_m=e, north_m=n, up_m=g.height_m, fix=g.fix, h_std_m=g.h_std_m)
         for g, e, n in zip(drive.gnss, east.tolist(), north.tolist())
     ]
 
@@ -90,7 +91,7 @@ def merged_samples(drive: Drive, plane: Plane, notes: list[str]) -> Iterable:
     """All input samples in time order; yaw rate from the IMU's gyro_z when there is no yaw-rate sensor."""
     yaw = drive.yaw_rate
     if not yaw and drive.imu and any(math.isfinite(s.gyro_z_rps) for s in drive.imu[:100]):
-        yaw = [YawRate(s.t_s, s.gyro_z_rps) for s in drive.imu if math.isfinite(s.gyro_z_rps)]
+        yaw = [YawRate(t_s=s.t_s, yaw_rate_rps=s.gyro_z_rps) for s in drive.imu if math.isfinite(s.gyro_z_rps)]
         notes.append("no yaw-rate sensor: the IMU's gyro_z is used as the yaw rate")
     if not drive.imu:
         notes.append("no IMU: level road assumed (3.1 slope = 0, no mount-angle learning)")
@@ -215,13 +216,8 @@ def track_from_steps(steps: list, plane: Plane) -> Track:
     north = np.asarray(cols["north_m"], dtype=float)
     lat, lon = plane.to_geodetic(east, north) if len(east) else (east, east)
     heading = plane.true_heading_deg(np.asarray(cols["yaw_rad"], dtype=float), lat, lon) if len(east) else east
-    f = lambda k: np.asarray(cols[k], dtype=float)  # noqa: E731
-    b = lambda k: np.asarray(cols[k], dtype=bool)  # noqa: E731
-    o = lambda k: np.asarray(cols[k], dtype=object)  # noqa: E731
-    return Track(
-        f("t_s"), lat, lon, heading, f("h_std_m"), o("mode"), o("status"), east, north, f("speed_mps"),
-        f("slope_rad"), f("yaw_offset_rps"), f("mount_pitch_rad"), f("wheel_scale"), f("validation_error_m"),
-        b("gnss_trusted"), o("gnss_reject_reason"), f("heading_std_rad"), f("correction_m"), b("standstill"), b("reverse"),
-        o("faults"),
-    )
+    dtypes = {schema.Kind.FLOAT: float, schema.Kind.BOOL: bool, schema.Kind.TEXT: object}
+    values = {c.field: np.asarray(cols[c.field], dtype=dtypes[c.kind]) for c in schema.TRACK if c.field in cols}
+    values.update(lat_deg=lat, lon_deg=lon, heading_deg=heading, east_m=east, north_m=north)
+    return Track(**values)
 
