@@ -18,11 +18,6 @@ def _num(v: float, fmt: str) -> str:
     return format(v, fmt) if math.isfinite(v) else "-"
 
 
-def _short_end(start: str, end: str) -> str:
-    """The end time without its date when the stream starts on the same day (keeps the table narrow)."""
-    return end.split("T", 1)[1] if start[:10] == end[:10] and "T" in end else end
-
-
 def _print_streams(inv) -> None:
     from rtkdr.io.inventory import STREAMS
 

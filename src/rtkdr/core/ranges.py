@@ -271,10 +271,6 @@ def range_error(key: str, value: Any, text: str | None = None) -> str | None:
     return None
 
 
-def check_all(rows) -> list[str]:
-    """Every range error of (key, value, ...) rows (Params.rows())."""
-    return [e for key, value, *_ in rows for e in [range_error(key, value)] if e]
-
 
 def order_errors(values: dict[str, Any]) -> list[str]:
     """Every ``ORDER`` pair out of order in ``{dotted key: value}`` (pairs with a key missing are skipped)."""

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
@@ -120,7 +119,3 @@ def evaluate_drive(track: Track, drive: Drive, apply_track_faults: bool = True) 
         baseline_faults=faults,
         notes=tuple(notes),
     )
-
-
-def common_share(ev: Evaluation) -> float:
-    return ev.n_common / ev.fused.n_reference if ev.fused.n_reference else math.nan

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import datetime as dt
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -185,8 +184,3 @@ def load_raw_streams(folder: Path, drive_toml: dict[str, Any], *, date: dt.date 
         gnss=out["gnss"], wheels=out["wheels"], yaw_rate=out["yaw_rate"], imu=out["imu"],
         reports=reports, sources=sources, stats=stats, n_out_of_order=ooo, n_duplicates=dups,
     )
-
-
-def stream_names() -> Sequence[str]:
-    """The stream names used in RawStreams, reports and stats."""
-    return ("gnss", "wheels", "yaw_rate", "imu")

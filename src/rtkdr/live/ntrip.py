@@ -178,7 +178,6 @@ class NtripClient(threading.Thread):
         self._last_msg = -math.inf  # loop clock
         self.last_error = ""
         self._position: Any = None
-        self._sock: socket.socket | None = None
 
     # ------------------------------------------------------------------ loop side
     def position(self, o: Any) -> None:
@@ -227,14 +226,12 @@ class NtripClient(threading.Thread):
             except OSError as exc:
                 self._lost(f"cannot connect to {self.spec.host}:{self.spec.port}: {exc}")
             else:
-                self._sock = sock
                 connects = self.connects
                 try:
                     self._session(sock)
                 except (OSError, EOFError, ValueError) as exc:
                     self._lost(str(exc))
                 finally:
-                    self._sock = None
                     sock.close()
                 if self.connects > connects:
                     attempt = 0  # it worked for a while: start the backoff again from its minimum

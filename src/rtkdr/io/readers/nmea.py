@@ -119,7 +119,6 @@ class _Epoch:
     h_std: float = math.nan
     std_n: float = math.nan
     std_e: float = math.nan
-    n_sentences: int = 0
 
 
 class _NmeaAssembler:
@@ -150,7 +149,6 @@ class _NmeaAssembler:
             self.report.reject(f"{stype} before the first timed sentence", f"line {line}")
             return
         ep = self.epoch
-        ep.n_sentences += 1
         if host_ref_s is not None and ep.host_ref_s is None:
             ep.host_ref_s = host_ref_s
         getattr(self, f"_on_{stype.lower()}")(ep, msg, addr, line)

@@ -22,7 +22,6 @@ import datetime as dt
 import math
 
 SECONDS_PER_DAY = 86400.0
-HALF_DAY_S = SECONDS_PER_DAY / 2.0
 SECONDS_PER_WEEK = 604800.0
 GPS_EPOCH_UNIX_S = 315964800.0
 """1980-01-06 00:00:00 UTC as unix seconds: the start of GPS week 0."""

@@ -180,7 +180,6 @@ class _UbxState:
         self.esf_offset_s: float | None = None
         self.last_nav_t: float | None = None
         self.esf_pending: list[tuple[int, bytes, str]] = []
-        self.no_week_noted = False
 
     # -- NAV ---------------------------------------------------------------
     def nav(self, key: tuple[int, int], raw: bytes, where: str) -> Iterator[GnssFix]:
