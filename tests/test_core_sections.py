@@ -293,8 +293,8 @@ def test_engine_counts_what_it_ignores():
     assert eng.add(WheelSpeed(1.0, 1.0)) is None
     eng.add(YawRate(1.0, math.nan))
     eng.add(Imu(1.0))
-    assert eng.rejections["speed sample: time not increasing"] == 1
-    assert eng.rejections["yaw rate: nan/inf"] == 1
+    assert eng.rejections["wheels: time not increasing"] == 1
+    assert eng.rejections["yaw_rate: nan/inf"] == 1
     assert eng.rejections["imu: nan/inf"] == 1
 
 

@@ -40,6 +40,14 @@ def user_error_types() -> tuple[type[Exception], ...]:
 
 ParamsOption = typer.Option(None, "--params", "-p", help="TOML parameter file (see `rtkdr params --toml`)")
 SetOption = typer.Option(None, "--set", "-s", help="override one parameter: key=value, e.g. validation.max_error_m=0.8")
+FusionOption = typer.Option(
+    None, "--fusion", help="ekf (error-state Kalman filter, the default) or paper (the paper's blend, 3.5): --set fusion.method=..."
+)
+
+
+def with_fusion(sets: list[str] | None, fusion: str | None) -> list[str] | None:
+    """--fusion as the --set it stands for (after the user's own --set, so it wins)."""
+    return [*(sets or []), f"fusion.method={fusion}"] if fusion else sets
 
 
 def user_errors(fn: Callable) -> Callable:

@@ -12,7 +12,7 @@ import typer
 
 from rich.markup import escape
 
-from rtkdr.cli.common import ParamsOption, SetOption, console, err_console, load_params, user_errors
+from rtkdr.cli.common import FusionOption, ParamsOption, SetOption, console, err_console, load_params, user_errors, with_fusion
 
 STATUS_EVERY_S = 1.0
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -96,6 +96,7 @@ def register(app: typer.Typer) -> None:
         quiet: bool = typer.Option(False, "--quiet", "-q", help="no status line every second"),
         params: Path = ParamsOption,
         set_: list[str] = SetOption,
+        fusion: str = FusionOption,
     ) -> None:
         """Fuse a live receiver and vehicle bus in real time; publish on CAN and NMEA/TCP; Ctrl-C stops (the record is flushed)."""
         from rtkdr.core import Params
@@ -110,7 +111,7 @@ def register(app: typer.Typer) -> None:
             raise typer.BadParameter("give at least --gnss or --can")
         if record is not None and "%" in str(record):
             record = Path(time.strftime(str(record)))  # one folder per start (a service restarts with the same command)
-        base, overrides = load_params(params, set_)
+        base, overrides = load_params(params, with_fusion(set_, fusion))
         can_map = None
         table: dict = {}
         if drive_config is not None:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from rtkdr.cli.common import ParamsOption, SetOption, console, load_params, print_reports, progress_bar, user_errors
+from rtkdr.cli.common import FusionOption, ParamsOption, SetOption, console, load_params, print_reports, progress_bar, user_errors, with_fusion
 
 
 def require_pyarrow(what: str) -> None:
@@ -26,6 +26,7 @@ def register(app: typer.Typer) -> None:
         output: Path = typer.Option(None, "--output", "-o", help="also write the fused track CSV"),
         params: Path = ParamsOption,
         set_: list[str] = SetOption,
+        fusion: str = FusionOption,
     ) -> None:
         """Replay a drive and write a trace: every StepOutput field at every speed-sensor step."""
         from rtkdr.io.drive import load_drive
@@ -39,7 +40,7 @@ def register(app: typer.Typer) -> None:
         output_file(trace, "trace file")  # checked before the work
         if output is not None:
             output_file(output, "track CSV")
-        base, overrides = load_params(params, set_)
+        base, overrides = load_params(params, with_fusion(set_, fusion))
         d = load_drive(drive)
         p = params_for_drive(d, base, overrides)
         with progress_bar() as bar:

@@ -9,7 +9,7 @@ from pathlib import Path
 import typer
 from rich.markup import escape
 
-from rtkdr.cli.common import ParamsOption, SetOption, console, load_params, print_reports, progress_bar, user_errors
+from rtkdr.cli.common import FusionOption, ParamsOption, SetOption, console, load_params, print_reports, progress_bar, user_errors, with_fusion
 
 
 def print_run_summary(result, drive) -> None:
@@ -36,9 +36,11 @@ def register(app: typer.Typer) -> None:
         output: Path = typer.Option(Path("track.csv"), "--output", "-o", help="fused track CSV to write"),
         params: Path = ParamsOption,
         set_: list[str] = SetOption,
+        fusion: str = FusionOption,
         calib: Path = typer.Option(None, "--calib", help="start from a calibration saved by a previous run"),
         save_calib: Path = typer.Option(None, "--save-calib", help="write the calibration learned on this drive"),
         faults: list[str] = typer.Option([], "--fault", help="inject a fault first: NAME[@t0:t1][,key=value] (docs/faults.md)"),
+        smooth: bool = typer.Option(False, "--smooth", help="offline: the Kalman filter forward, then the RTS smoother backward (the track holds the smoothed pose and std)"),
     ) -> None:
         """Run the RTK-DR estimator over a drive and write the fused track (with diagnostics)."""
         from rtkdr.io.calib import load_calibration, save_calibration
@@ -50,7 +52,7 @@ def register(app: typer.Typer) -> None:
         output_file(output, "track CSV")  # before any work: a directory or a file in the way is one clear line
         if save_calib is not None:
             output_file(save_calib, "calibration file")
-        base, overrides = load_params(params, set_)
+        base, overrides = load_params(params, with_fusion(set_, fusion))
         start = load_calibration(calib) if calib is not None else None
         d = load_drive(drive)
         if faults:
@@ -62,9 +64,11 @@ def register(app: typer.Typer) -> None:
             except ValueError as exc:
                 raise typer.BadParameter(str(exc), param_hint="--fault") from exc
         p = params_for_drive(d, base, overrides)
+        if smooth and p.fusion.method != "ekf":
+            raise typer.BadParameter(f"the smoother needs the Kalman fusion; fusion.method is {p.fusion.method!r}", param_hint="--smooth")
         with progress_bar() as bar:
             task = bar.add_task(f"running {d.name}", total=1.0)
-            result = run_drive(d, p, calibration=start, progress=lambda f: bar.update(task, completed=f))
+            result = run_drive(d, p, calibration=start, progress=lambda f: bar.update(task, completed=f), smooth=smooth)
         track = dataclasses.replace(result.track, injected_faults=tuple(faults)) if faults else result.track
         write_track_csv(track, output)
         rate = result.n_samples / result.wall_s if result.wall_s > 0 else float("inf")

@@ -9,7 +9,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table as RichTable
 
-from rtkdr.cli.common import ParamsOption, SetOption, console, err_console, load_params, progress_bar, user_errors
+from rtkdr.cli.common import FusionOption, ParamsOption, SetOption, console, err_console, load_params, progress_bar, user_errors, with_fusion
 
 TOP_SHOWN = 5
 
@@ -69,6 +69,7 @@ def register(app: typer.Typer) -> None:
         retry_failed: bool = typer.Option(False, "--retry-failed", help="run jobs that failed in an earlier run again (default: keep them)"),
         params: Path = ParamsOption,
         set_: list[str] = SetOption,
+        fusion: str = FusionOption,
     ) -> None:
         """Sweep parameter combinations over drives; write a results table and the best parameter set.
 
@@ -85,7 +86,7 @@ def register(app: typer.Typer) -> None:
         missing = [str(d) for d in drives if not d.exists()]
         if missing:
             raise typer.BadParameter(f"no such drive folder: {', '.join(missing)}", param_hint="DRIVES")
-        base, overrides = load_params(params, set_)
+        base, overrides = load_params(params, with_fusion(set_, fusion))
         plan = plan_sweep(drives, list(grid or []), objective=objective, maximize=maximize, random_n=random_n, seed=seed, base=base, overrides=overrides)
         picked = f" ({len(plan.combinations)} of {plan.n_grid} drawn with seed {seed})" if random_n is not None else ""
         console.print(

@@ -20,6 +20,7 @@ from rtkdr.core.epochs import Epoch
 from rtkdr.core.fusion import correction_speed_mps
 from rtkdr.core.fusion_api import FusedPose
 from rtkdr.core.monitor import ClockOffsetMonitor
+from rtkdr.core.smoother import SmootherRecord
 from rtkdr.core.types import Reason
 
 EKF_FIX_CLASS = {4: "fixed", 5: "float"}  # others: "other" (single, DGNSS, ...)
@@ -54,6 +55,8 @@ class EkfFusion(FusedPose):
         self._disagree_m, self._disagree_t = 0.0, 0.0  # recent GNSS-vs-output disagreement (a decaying peak) [m], [s]
         self._hdg_prev: Epoch | None = None  # the last GPS heading the filter compared (non-overlapping fits)
         self._still_offset_var = deg(kp.standstill_offset_std_dps) ** 2
+        self.n_updates = 0  # measurements injected (and re-anchors, resets): the smoother's record tells steps apart
+        self.recorder: SmootherRecord | None = None  # set for an offline run (rtkdr.core.smoother)
 
     # ------------------------------------------------------------------ start and predict
     def initialise(self, ep: Epoch, heading_epoch: Epoch, t_s: float, still_total_s: float) -> None:
@@ -88,10 +91,27 @@ class EkfFusion(FusedPose):
         if (self._drift_on and standstill and still_s >= self.params.drift.standstill_tau_s
                 and P[ekf.OFFSET][ekf.OFFSET] > self._still_offset_var):
             ekf.set_variance(P, ekf.OFFSET, self._still_offset_var)
+        before = [row[:] for row in P] if self.recorder is not None else None
         ekf.predict(P, d_east, d_north, dt_s if turning else 0.0, self._q_pos * abs(dist_2d_m),
                     self._q_yaw * dt_s if turning else 0.0, self._q_offset * dt_s, self._q_scale * dt_s, self._q_latency * dt_s)
         if not yaw_fresh:  # turning unobserved: the heading may be off by up to this rate
             ekf.grow_std(P, ekf.YAW, self._stale_yaw_rps * dt_s)
+        if before is not None:
+            self.recorder.predicted(d_east, d_north, dt_s if turning else 0.0, before, [row[:] for row in P],
+                                    self.nominal(), self.n_updates)
+
+    def nominal(self) -> tuple[float, float, float, float, float, float]:
+        """The estimate in the error state's order: position with the correction still to blend in, yaw, offset,
+        scale, latency (SI)."""
+        cal = self.cal
+        return (self.east_m + self.corr_east_m, self.north_m + self.corr_north_m, self.yaw_rad, cal.drift.value,
+                cal.scale.value, cal.latency.value)
+
+    def end_step(self, t_s: float) -> None:
+        """An output step is complete: the smoother's record takes it."""
+        if self.recorder is not None:
+            floor = DISAGREEMENT_SHARE * self._disagree_m * math.exp(-(t_s - self._disagree_t) / DISAGREEMENT_TAU_S)
+            self.recorder.step(t_s, self.P, self.nominal(), self.n_updates, floor)
 
     def grow(self, d_heading_rad: float, d_pos_m: float) -> None:
         P = self.P
@@ -313,6 +333,7 @@ class EkfFusion(FusedPose):
 
         With drift.enabled = false the offset is a considered, not an estimated, state: its residual
         (error.heading_drift_dps) keeps growing the heading error, but it is never corrected or reduced."""
+        self.n_updates += 1
         if not self._drift_on:
             dx[ekf.OFFSET] = 0.0
             ekf.set_variance(self.P, ekf.OFFSET, self._heading_drift_rps ** 2)
@@ -327,6 +348,7 @@ class EkfFusion(FusedPose):
         """GNSS self-consistent but far from DR for reanchor_s: the position covariance opens by the innovation,
         and the heading restarts from the newest GPS heading (its std from the fit)."""
         P = self.P
+        self.n_updates += 1
         ekf.inflate_position(P, innov_e * innov_e + innov_n * innov_n)
         h = self.last_heading_epoch
         if h is not None and h.usable_heading and t_s - h.t_s <= self.params.ekf.reanchor_s:
@@ -342,6 +364,7 @@ class EkfFusion(FusedPose):
         the gate lets GNSS in (longer than any multipath episode; the position itself is not opened)."""
         P = self.P
         kp = self.params.ekf
+        self.n_updates += 1
         if self._drift_on:
             ekf.set_variance(P, ekf.OFFSET, max(P[ekf.OFFSET][ekf.OFFSET], math.radians(kp.initial_offset_std_dps) ** 2))
         ekf.set_variance(P, ekf.YAW, max(P[ekf.YAW][ekf.YAW], math.radians(self.params.error.initial_heading_std_deg) ** 2))

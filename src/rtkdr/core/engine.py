@@ -39,6 +39,7 @@ from rtkdr.core.monitor import Flag
 from rtkdr.core.odometry import Odometry
 from rtkdr.core.paper_blend import PaperBlend
 from rtkdr.core.slope import RoadSlope, displacement_2d_m
+from rtkdr.core.smoother import Smoothed, SmootherRecord, smooth
 from rtkdr.core.types import (
     Fix,
     GnssPosition,
@@ -66,7 +67,8 @@ BLEND_START_FACTOR = 4.0  # mode blend starts when the remaining correction exce
 class Engine:
     """Streaming RTK + DR estimator. All inputs SI, plane coordinates (see ``rtkdr``)."""
 
-    def __init__(self, params: Params | None = None, calibration: Calibration | None = None):
+    def __init__(self, params: Params | None = None, calibration: Calibration | None = None, smoother: bool = False):
+        """smoother: store what the RTS smoother's backward pass needs (offline runs; :meth:`smoothed`)."""
         self.params = p = params or Params()
         self.rejections: Counter[str] = Counter()  # counted per reason: samples ignored, fixes not applied
         self.inputs = InputMonitor(p, self.rejections)
@@ -79,6 +81,11 @@ class Engine:
         self.epochs = EpochBuffer(p, self.limits, widened=ekf_on, calibration_std=lambda: self.fusion.calibration_std())
         parts = (p, self.calibrator, self.odometry, self.epochs, self.limits, self.rejections)
         self.fusion: Fusion = EkfFusion(*parts, clockmon=self.inputs.clockmon) if ekf_on else PaperBlend(*parts)
+        self._record: SmootherRecord | None = None
+        if smoother:
+            if not ekf_on:
+                raise ValueError("the smoother needs the Kalman fusion (fusion.method = ekf), not fusion.method = paper")
+            self._record = self.fusion.recorder = SmootherRecord()
         self._lat_s = p.gnss.latency_s
         self._lever = (p.gnss.lever_arm_x_m, p.gnss.lever_arm_y_m)
         self._std_default = {Fix.SINGLE: p.gnss.std_single_m, Fix.DGNSS: p.gnss.std_dgnss_m,
@@ -152,7 +159,7 @@ class Engine:
         if not inputs.admit(Stream.WHEELS, s.t_s):
             return None
         if not math.isfinite(s.speed_mps):
-            inputs.drop("wheel speed: nan/inf", Flag.NAN_INPUT)
+            inputs.drop("wheels: nan/inf speed", Flag.NAN_INPUT)
             return None
         return self._wheel_step(s.t_s - self.params.dr.wheel_latency_s, s.speed_mps, s.reverse)
 
@@ -195,6 +202,8 @@ class Engine:
         if not self._speed_step(t, v, reverse, dist_m):
             return None
         inputs.clock_check(self._t, self.odometry, self._gnss_latency_s(), self._on_clock_pair)
+        if self._init:
+            self.fusion.end_step(self._t)
         return self.state()
 
     def _on_clock_pair(self) -> None:
@@ -212,10 +221,10 @@ class Engine:
             return True
         dt = t - self._t
         if not dt > 0.0:
-            self.rejections["speed sample: time not increasing"] += 1
+            self.rejections["wheels: time not increasing"] += 1
             return False
         if dt > self.limits.max_gap_s:
-            self.rejections["speed sensor gap bridged"] += 1
+            self.rejections["wheels: gap bridged"] += 1
         v_prev = self._speed
         self._t, self._speed, self._reverse = t, v, reverse
         self.inputs.t_engine = t
@@ -233,7 +242,7 @@ class Engine:
         # yaw rate minus drift offset (3.2, 3.4.1)
         yaw_fresh = t - self.inputs.yaw_t_s <= self.limits.yaw_timeout_s
         if not yaw_fresh:
-            self.rejections["yaw rate stale: heading held"] += 1
+            self.rejections["yaw_rate: stale, heading held"] += 1
             dyaw = 0.0
         elif self._standstill:
             # the offset is observed directly at rest (issue: beyond the paper); heading held
@@ -314,6 +323,13 @@ class Engine:
         self._init = True
 
     # ------------------------------------------------------------------ outputs
+    def smoothed(self) -> Smoothed:
+        """The RTS smoother's backward pass over everything so far (``Engine(..., smoother=True)``): one row per
+        StepOutput since initialisation (the track's last rows)."""
+        if self._record is None:
+            raise ValueError("this engine stores nothing for the smoother: build it with Engine(..., smoother=True)")
+        return smooth(self._record)
+
     def calibration(self) -> Calibration:
         """The learned sensor errors now."""
         return self.calibrator.calibration()

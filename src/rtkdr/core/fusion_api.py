@@ -48,6 +48,7 @@ class Fusion(Protocol):
     def calibration_std(self) -> tuple[float, float]: ...
     def errors(self, t_s: float) -> tuple[float, float]: ...
     def settled(self) -> bool: ...
+    def end_step(self, t_s: float) -> None: ...
 
 
 class FusedPose:
@@ -133,3 +134,6 @@ class FusedPose:
 
     def latency_measurement(self, t_s: float) -> None:
         """The clock-offset regression has a new estimate (only the Kalman fusion uses it as a measurement)."""
+
+    def end_step(self, t_s: float) -> None:
+        """An output step is complete (the Kalman fusion's smoother record takes it)."""

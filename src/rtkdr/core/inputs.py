@@ -174,12 +174,12 @@ class InputMonitor:
         t = s.t_s - self._lat[1]
         r = s.yaw_rate_rps
         if not math.isfinite(r):
-            self.drop("yaw rate: nan/inf", Flag.NAN_INPUT)
+            self.drop("yaw_rate: nan/inf", Flag.NAN_INPUT)
             return t
         ym, lim = self.yawmon, self.lim
         stuck = ym.update_stuck(t, r, r - offset_rps, lim)
         if ym.is_spike(t, r, lim):
-            self.drop("yaw rate: spike replaced by the last good value", Flag.YAW_SPIKE)
+            self.drop("yaw_rate: spike replaced by the last good value", Flag.YAW_SPIKE)
             if not math.isfinite(ym.good):
                 return t  # nothing good yet to replace it with
             r = ym.good
@@ -189,11 +189,11 @@ class InputMonitor:
         alt = ym.alternative(t, lim) if stuck else NAN
         if math.isfinite(alt):
             # frozen raw values while the wheels/gyro turn: take the yaw rate from them (offset-free + the offset DR removes)
-            self.drop("yaw rate: stuck, taken from the wheels/gyro", Flag.YAW_STUCK)
+            self.drop("yaw_rate: stuck, taken from the wheels/gyro", Flag.YAW_STUCK)
             r = alt + offset_rps
             self._yaw_subst_t = t
         elif stuck:
-            self.drop("yaw rate: stuck, no wheels/gyro to replace it", Flag.YAW_STUCK)
+            self.drop("yaw_rate: stuck, no wheels/gyro to replace it", Flag.YAW_STUCK)
         self.yaw_raw_rps = r
         self.yaw_t_s = t
         return t
@@ -338,10 +338,10 @@ class InputMonitor:
         if bad:
             fixed = repair_wheels(wheels, bad, self._axle_diff) if len(bad) < len(wheels) else None
             if fixed is None:
-                self.drop("wheel speeds: nan/inf", Flag.NAN_INPUT)
+                self.drop("wheels: nan/inf wheel speeds", Flag.NAN_INPUT)
                 return None
             nonfinite = any(not math.isfinite(wheels[i]) for i in bad)
-            self.drop("wheel speeds: one wheel rebuilt from its axle partner", Flag.NAN_INPUT if nonfinite else Flag.WHEEL_GLITCH)
+            self.drop("wheels: one wheel rebuilt from its axle partner", Flag.NAN_INPUT if nonfinite else Flag.WHEEL_GLITCH)
             wheels = fixed
         else:
             self._axle_diff = (wheels[1] - wheels[0], wheels[3] - wheels[2])
@@ -363,7 +363,7 @@ class InputMonitor:
         vp = self.params.vehicle
         ticks = (s.fl_ticks, s.fr_ticks, s.rl_ticks, s.rr_ticks)
         if not all(math.isfinite(x) for x in ticks):
-            self.drop("wheel ticks: nan/inf", Flag.NAN_INPUT)
+            self.drop("wheels: nan/inf tick counters", Flag.NAN_INPUT)
             return None
         if vp.ticks_per_rev <= 0 or vp.wheel_circumference_m <= 0:
             raise ValueError("wheel ticks need vehicle.ticks_per_rev and vehicle.wheel_circumference_m")
@@ -392,7 +392,7 @@ class InputMonitor:
         t0, d0 = window[0]
         speed = (self._tick_dist - d0) / (t - t0) if t > t0 else (dist / dt if dt > 0 else 0.0)
         if abs(dist / dt if dt > 0 else 0.0) > self.lim.cfg.max_speed_mps:
-            self.drop("wheel ticks: implausible speed", Flag.WHEEL_GLITCH)
+            self.drop("wheels: implausible tick speed", Flag.WHEEL_GLITCH)
             window.pop()
             self._tick_dist -= dist
             return None
@@ -402,7 +402,7 @@ class InputMonitor:
         """A speed after the plausibility and dropout checks: (speed to use, reverse, bridged) or None (dropped)."""
         cfg = self.lim.cfg
         if abs(v) > cfg.max_speed_mps:
-            self.drop("wheel speed: implausible", Flag.WHEEL_GLITCH)
+            self.drop("wheels: implausible speed", Flag.WHEEL_GLITCH)
             return None
         imu_fresh = t - self._imu_acc_t <= cfg.imu_timeout_s
         # the IMU, where there is one, must not see the braking the wheels claim (a real hard stop it does see)
@@ -410,7 +410,7 @@ class InputMonitor:
         v_ref = self._gnss_step_speed if t - self._gnss_step_t <= self.limits.gnss_timeout_s else NAN
         v_use, bridged = self.dropout.check(t, v, v_ref, imu_calm, self.lim)
         if bridged:
-            self.drop("wheel speed: dropout bridged at the last speed", Flag.WHEEL_DROPOUT)
+            self.drop("wheels: dropout bridged at the last speed", Flag.WHEEL_DROPOUT)
         reverse = reverse or v_use < 0.0
         return (-abs(v_use) if reverse else v_use), reverse, bridged
 
@@ -422,7 +422,7 @@ class InputMonitor:
             return None
         v_gnss = self._fresh_gnss_speed(t)
         v = math.copysign(v_gnss, -1.0 if reverse else 1.0) if math.isfinite(v_gnss) else speed_mps
-        self.drop("speed sensor silent: bridged step", Flag.WHEELS_STALE)
+        self.drop("wheels: silent, bridged step", Flag.WHEELS_STALE)
         return v
 
     def before_step(self, t: float, bridged: bool, silent: bool, offset_rps: float) -> None:
@@ -437,7 +437,7 @@ class InputMonitor:
             alt = self.yawmon.alternative(t, self.lim)
             if math.isfinite(alt):  # no yaw-rate sensor: the wheel difference / gyro keeps the heading going
                 self.yaw_raw_rps, self.yaw_t_s, self._yaw_subst_t = alt + offset_rps, t, t
-                self.rejections["yaw rate stale: taken from the wheels/gyro"] += 1
+                self.rejections["yaw_rate: stale, taken from the wheels/gyro"] += 1
 
     def extra_growth(self, t: float, dt: float, bridged: bool) -> tuple[float, float]:
         """3.5.3 on top of the fusion's own growth over a step of ``dt``: what the substitutes do not know.

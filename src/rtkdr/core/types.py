@@ -128,8 +128,8 @@ class Stream(StrEnum):
     """The input streams, by the names rejection reasons and time guards use."""
 
     GNSS = "gnss"
-    WHEELS = "speed sample"
-    YAW_RATE = "yaw rate"
+    WHEELS = "wheels"
+    YAW_RATE = "yaw_rate"
     IMU = "imu"
 
 

@@ -157,11 +157,14 @@ def run_drive(
     calibration: Calibration | None = None,
     progress: Callable[[float], None] | None = None,
     on_sample: Callable[[object, StepOutput | None], None] | None = None,
+    smooth: bool = False,
 ) -> RunResult:
     """Run the estimator over a whole drive; one track row per speed-sensor step.
 
     on_sample(sample, out): called after every input sample with the engine's
     output for it (None for non-speed samples), e.g. to record a trace.
+    smooth: run the RTS smoother's backward pass after the forward filter (rtkdr.core.smoother; ekf fusion only):
+    the track then holds the smoothed pose and std.
     """
     params = params or params_for_drive(drive)
     if not drive.gnss or not drive.wheels:
@@ -170,7 +173,7 @@ def run_drive(
         raise RunError(missing_stream_message(drive, "gnss" if not drive.gnss else "wheels"))
     plane = plane_for(drive, params)
     notes: list[str] = []
-    engine = Engine(params, calibration)
+    engine = Engine(params, calibration, smoother=smooth)
     cal0 = engine.calibration()
     n_total = len(drive.gnss) + len(drive.wheels) + len(drive.yaw_rate) + len(drive.imu)
     steps = []
@@ -190,6 +193,11 @@ def run_drive(
     if progress is not None:
         progress(1.0)
     notes.extend(engine.calibration_notes())
+    if smooth:
+        from rtkdr.core.smoother import apply
+
+        steps = apply(steps, engine.smoothed())
+        notes.append("smoothed: forward Kalman filter, then the RTS backward pass (docs/algorithm.md, Smoother)")
     return RunResult(
         drive_name=drive.name,
         track=track_from_steps(steps, plane),
