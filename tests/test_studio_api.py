@@ -238,3 +238,12 @@ def test_other_address_refused_unless_allowed(tmp_path):
     assert res.exit_code == 2
     out = " ".join((res.output + (res.stderr if hasattr(res, "stderr") and res.stderr_bytes is not None else "")).split())
     assert "refusing to bind 0.0.0.0" in out and "--allow-remote" in out
+
+
+def test_internals_panel_on_demand(client, studio):
+    run(client, studio, PAPER)
+    r = client.get("/api/internals/0").json()
+    names = [t.get("name", "") for t in r["figure"]["data"]]
+    assert r["run_id"] == studio.slots[0].current.run_id
+    assert "current run: mode" in names and "previous run: mode" in names
+    assert "figures" in client.get("/api/view/0").json() and "internals" not in client.get("/api/view/0").json()["figures"]

@@ -10,7 +10,8 @@
     POST /api/run                  {"drive": i, "edits": ...} -> a job (runs in the background)
     POST /api/run_all              {"edits": ...} -> a job: every drive through the sweep executor
     GET  /api/jobs/<id>            status, progress [0..1], message, error
-    GET  /api/view/<i>             figures, cursor data, metrics table, rejected fixes, video
+    GET  /api/view/<i>             plan + lateral figures, cursor data, metrics table, rejected fixes, video
+    GET  /api/internals/<i>        the internal-variables figure (large: fetched when its panel is open)
     GET  /api/epoch/<i>?t_s=T      interval-DR replay of the fix nearest to T (drive clock, s) in the current run
     GET  /api/run_all              the drives x metrics table, old vs new
     GET  /video/<i>                the drive's video (HTTP range requests: seeking works)
@@ -30,7 +31,7 @@ from starlette.routing import Route
 
 from rtkdr.core.config import ConfigError
 from rtkdr.studio import params_api
-from rtkdr.studio.figures import clean, metrics_table, view_payload
+from rtkdr.studio.figures import clean, internals_figure, metrics_table, view_payload
 from rtkdr.studio.state import Studio
 
 STATIC = Path(__file__).parent / "static"
@@ -181,6 +182,14 @@ def create_app(studio: Studio) -> Starlette:
                             "file": v.path.name} if v is not None else None
         return _json(payload)
 
+    def internals(request: Request) -> Response:
+        try:
+            slot = _slot(request)
+        except LookupError as exc:
+            return _error(str(exc), 404)
+        return _json({"figure": internals_figure(slot.drive, slot.current, slot.previous),
+                      "run_id": slot.current.run_id if slot.current is not None else 0})
+
     def epoch(request: Request) -> Response:
         try:
             slot = _slot(request)
@@ -212,6 +221,7 @@ def create_app(studio: Studio) -> Starlette:
 
     routes = [
         Route("/", page),
+        Route("/favicon.ico", lambda request: Response(status_code=204)),
         Route("/static/{name}", static),
         Route("/api/drives", drives),
         Route("/api/params", params),
@@ -224,6 +234,7 @@ def create_app(studio: Studio) -> Starlette:
         Route("/api/jobs/{job_id:int}", job),
         Route("/api/view/{drive:int}", view),
         Route("/api/epoch/{drive:int}", epoch),
+        Route("/api/internals/{drive:int}", internals),
         Route("/video/{drive:int}", video),
     ]
     @contextlib.asynccontextmanager

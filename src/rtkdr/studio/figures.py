@@ -48,8 +48,16 @@ def studio_tracks(drive: Drive, current: StudioRun | None, previous: StudioRun |
     return default_tracks(drive, runs)
 
 
+def internals_figure(drive: Drive, current: StudioRun | None, previous: StudioRun | None, max_points: int = vh.MAX_POINTS) -> dict[str, Any]:
+    """The internal-variables panel (plotly JSON): built on demand, it is the largest figure (~0.8 MB, ~0.3 s)."""
+    tracks = studio_tracks(drive, current, previous)
+    starts = [float(np.nanmin(t.track.t_s)) for t in tracks if len(t.track)]
+    t0 = min(starts) if starts else 0.0
+    return json.loads(vh._internals_figure(drive, tracks, vh._colours(tracks), max_points, t0).to_json(validate=False))
+
+
 def view_payload(drive: Drive, current: StudioRun | None, previous: StudioRun | None, max_points: int = vh.MAX_POINTS) -> dict[str, Any]:
-    """Figures (plotly JSON) and the cursor data, built as ``rtkdr view`` builds its page."""
+    """The plan and lateral figures (plotly JSON) and the cursor data, built as ``rtkdr view`` builds its page."""
     tracks = studio_tracks(drive, current, previous)
     plane = vh.view_plane(drive)
     starts = [float(np.nanmin(t.track.t_s)) for t in tracks if len(t.track)]
@@ -66,7 +74,6 @@ def view_payload(drive: Drive, current: StudioRun | None, previous: StudioRun | 
                        "gap_s": round(gap_s, 3), "mode": [str(m) for m in vt.track.mode[idx]] if vt.role != "reference" else None})
     plan = vh._plan_figure(drive, tracks, grid, plane, None, None, colours, max_points, t0)
     lateral = vh._lateral_figure(drive, tracks, plane, colours, max_points, t0)
-    internals = vh._internals_figure(drive, tracks, colours, max_points, t0)
     ref = drive.reference if drive.reference is not None and len(drive.reference.t_s) else None
     ref_dist = None
     if ref is not None:
@@ -74,7 +81,7 @@ def view_payload(drive: Drive, current: StudioRun | None, previous: StudioRun | 
         ridx = vh.decimation_index(len(ref.t_s), max_points)
         ref_dist = {"t": vh._r(ref.t_s[ridx] - t0, 3), "d": vh._r(dist[ridx], 2)}
     t_end = max(float(np.nanmax(t.track.t_s)) for t in tracks if len(t.track)) - t0 if starts else 0.0
-    figs = {k: json.loads(f.to_json(validate=False)) for k, f in (("plan", plan), ("lateral", lateral), ("internals", internals))}
+    figs = {k: json.loads(f.to_json(validate=False)) for k, f in (("plan", plan), ("lateral", lateral))}
     return {
         "t0_unix_s": t0, "t_end_s": round(t_end, 3), "tracks": cursor, "track_names": [t.name for t in tracks],
         "figures": figs, "cursor_traces": vh._cursor_trace_indices(plan), "ref_distance": ref_dist,

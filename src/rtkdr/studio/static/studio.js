@@ -102,7 +102,7 @@
     while (job.status === 'queued' || job.status === 'running') {
       $('progress').value = job.progress;
       status(job.label + ': ' + (job.message || job.status));
-      await new Promise((r) => setTimeout(r, 60));
+      await new Promise((r) => setTimeout(r, 40));
       job = await api('GET', '/api/jobs/' + job.job_id);
     }
     $('progress').value = job.status === 'done' ? 1 : 0;
@@ -162,10 +162,12 @@
   async function loadView() {
     const V = await api('GET', '/api/view/' + S.drive);
     S.V = V;
-    ['plan', 'lateral', 'internals'].forEach((id) => {
+    ['plan', 'lateral'].forEach((id) => {
       const f = V.figures[id];
       Plotly.react(id, f.data, f.layout, CONFIG);
     });
+    S.internalsRun = null;
+    if ($('internals-box').open) loadInternals();
     bindClicks();
     const slider = $('cursor');
     slider.max = V.t_end_s;
@@ -179,6 +181,18 @@
     setCursor(parseFloat(slider.value) || 0);
     document.body.dataset.viewRun = cur ? cur.run_id : 0;
   }
+
+  // the internal variables: the largest figure, fetched only while its panel is open
+  async function loadInternals() {
+    const cur = S.V && S.V.runs.current ? S.V.runs.current.run_id : 0;
+    if (S.internalsRun === cur) return;
+    const r = await api('GET', '/api/internals/' + S.drive);
+    S.internalsRun = r.run_id;
+    await Plotly.react('internals', r.figure.data, r.figure.layout, CONFIG);
+    bindClicks();
+    setCursor(parseFloat($('cursor').value) || 0);
+  }
+  $('internals-box').addEventListener('toggle', () => { if ($('internals-box').open) loadInternals(); });
 
   // ---------- cursor
   function bisect(t, x) { let lo = 0, hi = t.length - 1; if (!t.length || t[0] > x) return -1; while (lo < hi) { const m = (lo + hi + 1) >> 1; if (t[m] <= x) lo = m; else hi = m - 1; } return lo; }
@@ -248,7 +262,7 @@
   function bindClicks() {
     ['plan', 'lateral', 'internals'].forEach((id) => {
       const div = $(id);
-      if (div.dataset.bound) return;
+      if (div.dataset.bound || !div.on) return;
       div.dataset.bound = '1';
       div.on('plotly_click', (ev) => {
         const pt = ev.points && ev.points[0];
