@@ -118,6 +118,7 @@ def test_garbage_between_frames_is_counted_to_the_byte():
     assert f.counts["ubx frames"] == 2 and f.counts["rtcm3 frames"] == 2
     got = [fr for fr in frames if isinstance(fr, RtcmFrame)]
     assert [g.raw for g in got] == rtcm[:2] and [g.number for g in got] == [message_number(r) for r in rtcm[:2]]
+    assert [g.payload for g in got] == [r[3:-3] for r in rtcm[:2]]
     # without lines garbage is handed out as it comes (in pieces), the frames and the byte count do not change
     for k in range(1, len(data)):
         split, fk = _frame_all(data, [k], kinds=("ubx", "rtcm3"))

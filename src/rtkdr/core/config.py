@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rtkdr.core.ranges import order_errors, range_error
+from rtkdr.core.ranges import ORDER, order_errors, range_error
 
 
 class ConfigError(ValueError):
@@ -377,23 +377,28 @@ class Params:
 
     def __post_init__(self) -> None:
         # every value of the right type, inside its documented range and in order (core/ranges.py),
-        # however the Params was built: TOML, --set, with_overrides or Python
-        self.validate()
+        # however the Params was built: TOML, --set, with_overrides or Python. The sections have
+        # checked their own fields when they were built; what is left is their type and the pairs.
+        self._check(fields=False)
 
     def validate(self) -> "Params":
-        """Self if every choice, range and order of core/ranges.py holds; else ConfigError naming every bad key."""
+        """Self if every type, choice, range and order of core/ranges.py holds; else ConfigError naming every bad key."""
+        self._check(fields=True)
+        return self
+
+    def _check(self, fields: bool) -> None:
         problems = []
         for name, cls in SECTIONS.items():
             obj = getattr(self, name)
             if type(obj) is not cls:
                 problems.append(f"[{name}] must be a {cls.__name__}, got {type(obj).__name__}")
-                continue
-            problems += _field_problems(name, obj)
+            elif fields:
+                problems += _field_problems(name, obj)
         if not problems:
-            problems = order_errors({key: value for key, value, *_ in self.rows()})
+            problems = order_errors({key: getattr(getattr(self, key.split(".")[0]), key.split(".")[1])
+                                     for pair in ORDER for key in pair})
         if problems:
             raise ConfigError("; ".join(problems) + " (rtkdr params lists every range)")
-        return self
 
     # ---- building -------------------------------------------------------
     @classmethod

@@ -262,11 +262,6 @@ class Framer:
         self._buf = bytearray()
         self._base = 0  # stream offset of _buf[0]
 
-    @property
-    def offset(self) -> int:
-        """Stream offset of the first byte not yet framed (bytes fed so far minus the kept tail)."""
-        return self._base
-
     def feed(self, data: bytes) -> list[Frame]:
         """The frames that ``data`` (after what was kept) completes, in stream order."""
         self._buf += data
