@@ -34,6 +34,9 @@ MPH_TO_MPS: float = 0.44704
 KNOT_TO_MPS: float = 1852.0 / 3600.0
 """knots (nautical miles per hour) -> m/s (exact: 1852 m / 3600 s)."""
 
+MPS_TO_KNOT: float = 3600.0 / 1852.0
+"""m/s -> knots (NMEA RMC/VTG speeds)."""
+
 MM_TO_M: float = 1e-3
 """millimetres -> metres."""
 

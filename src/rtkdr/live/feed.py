@@ -24,11 +24,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rtkdr.core.types import GnssFix
-from rtkdr.core.units import RAD_TO_DEG
+from rtkdr.core.units import MPS_TO_KNOT, RAD_TO_DEG
 from rtkdr.io.readers.can import CanDecoder
 from rtkdr.io.readers.canmap import IMU_KEYS
 from rtkdr.live.loop import LiveLoop
-from rtkdr.live.outputs import MPS_TO_KNOT, _hhmmss, _sentence
+from rtkdr.live.outputs import _hhmmss, _sentence
 
 
 

@@ -37,6 +37,7 @@ from importlib import resources
 from typing import Any, NamedTuple
 
 from rtkdr.core.types import Fix, Mode, Status
+from rtkdr.core.units import MPS_TO_KNOT
 from rtkdr.live.status import STATE_CODES, SourceState
 
 OUTPUT_DBC = "rtkdr_output.dbc"
@@ -50,7 +51,6 @@ STATUS_CODES = {Status.INITIALISING: 0, Status.CALIBRATING: 1, Status.FUSED: 2, 
 H_STD_NA_M = 655.35  # RTKDR_MOTION.H_STD raw 0xFFFF: not available
 HEADING_STD_NA_DEG = 327.67
 SECONDS_PER_DAY = 86400.0
-MPS_TO_KNOT = 3600.0 / 1852.0  # the inverse of rtkdr.core.units.KNOT_TO_MPS, as NMEA writes knots
 NMEA_CLIENT_MAX_BACKLOG_BYTES = 256 * 1024  # a client this far behind is disconnected (counted)
 _RMC_MODE = {Fix.SINGLE: "A", Fix.DGNSS: "D", Fix.PPS: "P", Fix.RTK_FIXED: "R", Fix.RTK_FLOAT: "F",
              Fix.DEAD_RECKONING: "E", Fix.MANUAL: "M", Fix.SIMULATION: "S"}
