@@ -240,11 +240,12 @@ class Framer:
 
     ``kinds``: which of "nmea", "ubx", "rtcm3" to frame. Without "ubx" a
     ``B5 62`` is text, without "rtcm3" a ``D3`` is text. ``lines``: cut text
-    into :class:`TextLine` frames (else it is :class:`Garbage`, emitted at
-    once; default: lines when "nmea" is framed). ``max_line_bytes``: a line still without ``\\n`` (or a sync) past
-    this many bytes is :class:`Garbage` (None: no limit, as for files).
-    ``max_ubx_payload``: a UBX length above this is a false sync
-    (:class:`BadFrame` "ubx length"; None: any 16-bit length).
+    into :class:`TextLine` frames, else it is :class:`Garbage`, handed out at
+    once (default: lines when "nmea" is framed). ``max_line_bytes``: a line
+    still without ``\\n`` (or a sync) past this many bytes is :class:`Garbage`
+    (None: no limit, as for files). ``max_ubx_payload``: a UBX length above
+    this is a false sync (:class:`BadFrame` "ubx length"; None: any 16-bit
+    length, as for files).
     """
 
     def __init__(self, kinds: Iterable[str] = ("nmea", "ubx"), *, lines: bool | None = None,
@@ -286,7 +287,7 @@ class Framer:
 
     # ------------------------------------------------------------------
     def _sync_at(self, buf: bytearray, pos: int, n: int) -> str | None:
-        """The binary frame kind whose sync (or the start of it, at the end of the buffer) is at ``pos``."""
+        """The binary frame kind whose whole sync is at ``pos`` (None: text, or a lone B5 at the end of the buffer)."""
         b = buf[pos]
         if self._ubx and b == UBX_SYNC[0] and (pos + 1 == n or buf[pos + 1] == UBX_SYNC[1]):
             return "ubx" if pos + 1 < n else None
