@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rtkdr.io.readers.framing import RTCM_PREAMBLE
+from rtkdr.io.readers.framing import RTCM_PREAMBLE, Framer
 
 
 class _Bits:
@@ -97,7 +97,7 @@ def synthetic_rtcm(n_epochs: int, seed: int, ecef_m: tuple[float, float, float] 
 class _Client:
     sock: socket.socket
     chunked: bool
-    gga: list[bytes] = field(default_factory=list)
+    framer: Framer = field(default_factory=lambda: Framer(kinds=("nmea",)))  # GGA lines may span two reads
 
 
 class LocalCaster:
@@ -230,8 +230,9 @@ class LocalCaster:
             if not data:
                 self._remove(c)
                 continue
+            sentences = [s.raw + b"\r\n" for line in c.framer.feed(data) for s in line.nmea.sentences if s.ok]
             with self._lock:
-                self.gga += [ln + b"\r\n" for ln in data.split(b"\r\n") if ln.startswith(b"$")]
+                self.gga += sentences
 
     def _remove(self, c: _Client) -> None:
         with self._lock:
