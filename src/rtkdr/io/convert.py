@@ -34,12 +34,13 @@ import tomli_w
 
 from rtkdr import __version__
 from rtkdr.core.types import WheelSpeed, WheelSpeeds, WheelTicks
-from rtkdr.io.drive import WHEEL_FORMS, Drive, load_drive
+from rtkdr.io import schema
+from rtkdr.io.drive import Drive, load_drive
 
 FORMATS: tuple[str, ...] = ("csv", "parquet")
 TABLES: tuple[str, ...] = ("gnss", "wheels", "yaw_rate", "imu", "reference", "segments")
 RAD2DEG = 180.0 / math.pi
-T_DECIMALS = 6
+T_DECIMALS = schema.column(schema.Stream.GNSS, "t_s").decimals
 WHEEL_FORM_PRECEDENCE = ("ticks", "four", "speed")  # as read_wheels_csv picks a form when several are present
 WHEEL_CLASS = {"speed": WheelSpeed, "four": WheelSpeeds, "ticks": WheelTicks}
 COPIED_PREFIXES = ("license", "licence", "copying", "readme")
@@ -49,14 +50,7 @@ class ConvertError(ValueError):
     """The conversion cannot be done as asked (output folder, format, missing pyarrow)."""
 
 
-@dataclass(frozen=True)
-class Column:
-    """One output column: name (unit in it), kind, decimals in CSV, required (a row needs it finite)."""
-
-    name: str
-    kind: str  # "float" | "int" | "bool" | "text"
-    decimals: int = 0
-    required: bool = False
+Column = schema.Column  # columns, units, decimals and required flags: the drive format's table (io/schema.py)
 
 
 @dataclass(frozen=True)
@@ -88,18 +82,15 @@ class ConvertResult:
     notes: tuple[str, ...]
 
 
-def _f(name: str, decimals: int, required: bool = False) -> Column:
-    return Column(name, "float", decimals, required)
+def _file_values(recs: list, c: Column) -> np.ndarray:
+    """Column ``c`` of records (by field name), in the file's unit."""
+    v = np.array([getattr(r, c.field) for r in recs], dtype=float)
+    return v * RAD2DEG if c.si_factor == schema.DEG else v
 
 
 def _gnss_table(drive: Drive) -> NormTable:
-    g = drive.gnss
-    col = lambda i: np.array([r[i] for r in g], dtype=float)  # noqa: E731
-    cols = (_f("t_s", T_DECIMALS, True), _f("lat_deg", 9, True), _f("lon_deg", 9, True), _f("height_m", 4),
-            Column("fix", "int"), _f("h_std_m", 4), _f("std_north_m", 4), _f("std_east_m", 4), Column("num_sv", "int"),
-            _f("hdop", 3), _f("speed_mps", 6), _f("course_deg", 6))
-    vals = [col(i) for i in range(11)] + [col(11) * RAD2DEG]  # GnssFix field order; course_rad -> course_deg
-    return NormTable("gnss", cols, dict(zip((c.name for c in cols), vals)))
+    cols = schema.GNSS
+    return NormTable("gnss", cols, {c.name: _file_values(drive.gnss, c) for c in cols})
 
 
 def _wheel_tables(drive: Drive) -> tuple[NormTable | None, list[Dropped]]:
@@ -112,45 +103,33 @@ def _wheel_tables(drive: Drive) -> tuple[NormTable | None, list[Dropped]]:
     if len(recs) != len(drive.wheels):
         others = ", ".join(sorted(present - {form}))
         dropped.append(Dropped("wheels", f"wheel records in form {others} (wheels.csv holds one form: {form})", len(drive.wheels) - len(recs)))
-    names = WHEEL_FORMS[form]
-    decimals = 3 if form == "ticks" else 6
-    cols = (_f("t_s", T_DECIMALS, True), *(_f(n, decimals, True) for n in names), Column("reverse", "bool"))
-    vals = {"t_s": np.array([r.t_s for r in recs], dtype=float)}
-    for i, n in enumerate(names, start=1):
-        vals[n] = np.array([r[i] for r in recs], dtype=float)
+    cols = (*schema.WHEEL_FORMS[form], schema.REVERSE)
+    vals = {c.name: _file_values(recs, c) for c in cols[:-1]}
     vals["reverse"] = np.array([bool(r.reverse) for r in recs], dtype=bool)
     return NormTable("wheels", cols, vals), dropped
 
 
 def _yaw_table(drive: Drive) -> NormTable:
-    cols = (_f("t_s", T_DECIMALS, True), _f("yaw_rate_dps", 6, True))
-    return NormTable("yaw_rate", cols, {
-        "t_s": np.array([r.t_s for r in drive.yaw_rate], dtype=float),
-        "yaw_rate_dps": np.array([r.yaw_rate_rps for r in drive.yaw_rate], dtype=float) * RAD2DEG,
-    })
+    cols = schema.YAW_RATE
+    return NormTable("yaw_rate", cols, {c.name: _file_values(drive.yaw_rate, c) for c in cols})
 
 
 def _imu_table(drive: Drive) -> NormTable:
-    arr = np.array([tuple(r) for r in drive.imu], dtype=float).reshape(-1, 7)
-    names = ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2", "gyro_x_dps", "gyro_y_dps", "gyro_z_dps")
-    vals = {"t_s": arr[:, 0]}
-    for i, n in enumerate(names, start=1):
-        vals[n] = arr[:, i] * (RAD2DEG if n.endswith("_dps") else 1.0)
+    vals = {c.name: _file_values(drive.imu, c) for c in schema.IMU}
     # axes the IMU does not have are left out (an empty column says nothing); keep all if none has data
-    axes = [n for n in names if np.isfinite(vals[n]).any()] or list(names)
-    cols = (_f("t_s", T_DECIMALS, True), *(_f(n, 6) for n in axes))
+    axes = [c for c in schema.IMU[1:] if np.isfinite(vals[c.name]).any()] or list(schema.IMU[1:])
+    cols = (schema.IMU[0], *axes)
     return NormTable("imu", cols, {c.name: vals[c.name] for c in cols})
 
 
 def _reference_table(drive: Drive) -> NormTable:
     r = drive.reference
-    cols = (_f("t_s", T_DECIMALS, True), _f("lat_deg", 9, True), _f("lon_deg", 9, True), _f("height_m", 4),
-            _f("heading_deg", 4), _f("speed_mps", 6))
-    return NormTable("reference", cols, {c.name: np.asarray(getattr(r, c.name), dtype=float) for c in cols})
+    cols = tuple(c for c in schema.REFERENCE if c.read)
+    return NormTable("reference", cols, {c.name: np.asarray(getattr(r, c.field), dtype=float) for c in cols})
 
 
 def _segments_table(drive: Drive) -> NormTable:
-    cols = (_f("t_start_s", T_DECIMALS, True), _f("t_end_s", T_DECIMALS, True), Column("label", "text"))
+    cols = schema.SEGMENTS
     return NormTable("segments", cols, {
         "t_start_s": np.array([s.t_start_s for s in drive.segments], dtype=float),
         "t_end_s": np.array([s.t_end_s for s in drive.segments], dtype=float),
@@ -163,7 +142,7 @@ def _drop_unwritable(table: NormTable, dropped: list[Dropped]) -> NormTable:
     n = len(table)
     keep = np.ones(n, dtype=bool)
     for c in table.columns:
-        if c.required:
+        if c.required and c.kind == schema.Kind.FLOAT:
             bad = ~np.isfinite(table.values[c.name])
             if bad.any():
                 dropped.append(Dropped(table.name, f"missing {c.name} (a required column)", int((bad & keep).sum())))

@@ -7,9 +7,13 @@ writers that round use (the drive reader, ``rtkdr convert``, the simulator and
 the fault writer; the live recorder writes the shortest exact form instead),
 and whether a row needs the value to be kept.
 
-Decimals are the finest any writer used before this table existed, so no
-writer lost precision by adopting it: 1e-10 deg (~0.01 mm) for positions,
-1 us for times, 1e-6 for speeds, rates and accelerations.
+Decimals are the finest any writer used before this table existed -- 1e-10 deg
+(~0.01 mm) for positions, 1 us for times, 1e-6 for speeds, rates and
+accelerations -- except the GNSS receiver's own speed (1 mm/s), course
+(0.01 deg) and HDOP (0.01), and whole wheel ticks: there the simulator's
+resolution, which is the receivers' and counters' own, is kept (simulated
+drives are byte-for-byte golden, tests/test_sim_profiles.py), and
+``rtkdr convert`` rounds to it too.
 """
 
 from __future__ import annotations
@@ -78,14 +82,14 @@ GNSS: tuple[Column, ...] = (
     Column("std_north_m", "std_north_m", "m", 1.0, 4),
     Column("std_east_m", "std_east_m", "m", 1.0, 4),
     Column("num_sv", "num_sv", "satellites", 1.0, 0, kind=Kind.INT),
-    Column("hdop", "hdop", "1", 1.0, 3),
-    Column("speed_mps", "speed_mps", "m/s", 1.0, 6),
-    Column("course_deg", "course_rad", "deg", DEG, 6),
+    Column("hdop", "hdop", "1", 1.0, 2),
+    Column("speed_mps", "speed_mps", "m/s", 1.0, 3),
+    Column("course_deg", "course_rad", "deg", DEG, 2),
 )
 
 WHEEL_SPEED: tuple[Column, ...] = (_t(), Column("speed_mps", "speed_mps", "m/s", 1.0, 6, True))
 WHEEL_SPEEDS: tuple[Column, ...] = (_t(), *(Column(f"{w}_mps", f"{w}_mps", "m/s", 1.0, 6, True) for w in ("fl", "fr", "rl", "rr")))
-WHEEL_TICKS: tuple[Column, ...] = (_t(), *(Column(f"{w}_ticks", f"{w}_ticks", "ticks", 1.0, 3, True) for w in ("fl", "fr", "rl", "rr")))
+WHEEL_TICKS: tuple[Column, ...] = (_t(), *(Column(f"{w}_ticks", f"{w}_ticks", "ticks", 1.0, 0, True, Kind.INT) for w in ("fl", "fr", "rl", "rr")))
 REVERSE = Column("reverse", "reverse", "0/1", 1.0, 0, kind=Kind.BOOL)
 WHEEL_FORMS: dict[str, tuple[Column, ...]] = {"speed": WHEEL_SPEED, "four": WHEEL_SPEEDS, "ticks": WHEEL_TICKS}
 """wheels.csv holds one of three forms (then ``reverse``); the reader picks ticks, then four, then speed."""

@@ -48,13 +48,19 @@ from typing import IO, Any
 
 from rtkdr.core.config import Params
 from rtkdr.core.types import GnssFix, Imu, StepOutput, WheelSpeed, WheelSpeeds, WheelTicks, YawRate
+from rtkdr.io import schema
 from rtkdr.io.track import CSV_ORDER, DEFAULT_FLOAT_FORMAT, FLAG_COLUMNS, FLOAT_FORMAT, NUMERIC_COLUMNS
 
-DEG = math.pi / 180.0  # the drive reader's factor (rtkdr.io.drive.DEG)
+DEG = schema.DEG  # the drive reader's factor (rtkdr.io.drive.DEG)
 ULP_SEARCH = 8
 FLUSH_EVERY_S = 0.5  # wall time between flushes: a crash loses at most this much of the record
 
 _TRACK_FACTORS = {name: (attr, f) for name, attr, f in NUMERIC_COLUMNS}
+_WHEEL_RECORDS = {
+    WheelSpeeds: ("wheel speeds", schema.WHEEL_SPEEDS),
+    WheelTicks: ("wheel ticks", schema.WHEEL_TICKS),
+    WheelSpeed: ("vehicle speed", schema.WHEEL_SPEED),
+}
 
 
 def _f(v: float) -> str:
@@ -232,14 +238,26 @@ class Recorder:
             self.inexact_angles += 1
         return text
     # ------------------------------------------------------------------ inputs
+    def _cells(self, record: Any, columns: tuple[schema.Column, ...]) -> list[str]:
+        """The record's fields as the schema's columns (by field name): exact degrees, shortest floats."""
+        cells = []
+        for c in columns:
+            v = getattr(record, c.field)
+            if c.kind == schema.Kind.BOOL:
+                cells.append("1" if v else "0")
+            elif c.kind == schema.Kind.INT:
+                cells.append(str(int(v)) if math.isfinite(v) else "")
+            elif c.si_factor == DEG:
+                cells.append(self._deg(v))
+            else:
+                cells.append(_f(v))
+        return cells
+
+    def _write_record(self, stream: schema.Stream, columns: tuple[schema.Column, ...], comment: str, record: Any) -> None:
+        self._write(f"{stream}.csv", ",".join(c.name for c in columns), comment, self._cells(record, columns))
+
     def gnss(self, g: GnssFix) -> None:
-        self._write(
-            "gnss.csv",
-            "t_s,lat_deg,lon_deg,height_m,fix,h_std_m,std_north_m,std_east_m,num_sv,hdop,speed_mps,course_deg",
-            "# rtkdr live: GNSS fixes as received (receiver UTC t_s)",
-            [_f(g.t_s), _f(g.lat_deg), _f(g.lon_deg), _f(g.height_m), str(int(g.fix)), _f(g.h_std_m), _f(g.std_north_m),
-             _f(g.std_east_m), _f(g.num_sv), _f(g.hdop), _f(g.speed_mps), self._deg(g.course_rad)],
-        )
+        self._write_record(schema.Stream.GNSS, schema.GNSS, "# rtkdr live: GNSS fixes as received (receiver UTC t_s)", g)
 
     def sample(self, s: Any) -> None:
         if isinstance(s, (WheelSpeeds, WheelSpeed, WheelTicks)):
@@ -251,24 +269,12 @@ class Recorder:
                 key = f"wheels.csv: {form} after {self._wheel_form} (not recorded)"
                 self.refused[key] = self.refused.get(key, 0) + 1
                 return
-            rev = "1" if s.reverse else "0"
-            if isinstance(s, WheelSpeeds):
-                self._write("wheels.csv", "t_s,fl_mps,fr_mps,rl_mps,rr_mps,reverse", "# rtkdr live: wheel speeds as received",
-                            [_f(s.t_s), _f(s.fl_mps), _f(s.fr_mps), _f(s.rl_mps), _f(s.rr_mps), rev])
-            elif isinstance(s, WheelTicks):
-                self._write("wheels.csv", "t_s,fl_ticks,fr_ticks,rl_ticks,rr_ticks,reverse", "# rtkdr live: wheel ticks as received",
-                            [_f(s.t_s), _f(s.fl_ticks), _f(s.fr_ticks), _f(s.rl_ticks), _f(s.rr_ticks), rev])
-            else:
-                self._write("wheels.csv", "t_s,speed_mps,reverse", "# rtkdr live: vehicle speed as received",
-                            [_f(s.t_s), _f(s.speed_mps), rev])
+            what, columns = _WHEEL_RECORDS[type(s)]
+            self._write_record(schema.Stream.WHEELS, (*columns, schema.REVERSE), f"# rtkdr live: {what} as received", s)
         elif isinstance(s, YawRate):
-            self._write("yaw_rate.csv", "t_s,yaw_rate_dps", "# rtkdr live: yaw rate as received (+ left)",
-                        [_f(s.t_s), self._deg(s.yaw_rate_rps)])
+            self._write_record(schema.Stream.YAW_RATE, schema.YAW_RATE, "# rtkdr live: yaw rate as received (+ left)", s)
         elif isinstance(s, Imu):
-            self._write("imu.csv", "t_s,acc_x_mps2,acc_y_mps2,acc_z_mps2,gyro_x_dps,gyro_y_dps,gyro_z_dps",
-                        "# rtkdr live: IMU as received (vehicle frame, specific force)",
-                        [_f(s.t_s), _f(s.acc_x_mps2), _f(s.acc_y_mps2), _f(s.acc_z_mps2),
-                         self._deg(s.gyro_x_rps), self._deg(s.gyro_y_rps), self._deg(s.gyro_z_rps)])
+            self._write_record(schema.Stream.IMU, schema.IMU, "# rtkdr live: IMU as received (vehicle frame, specific force)", s)
 
     # ------------------------------------------------------------------ outputs
     def step(self, out: StepOutput, lat_deg: float, lon_deg: float, heading_deg: float) -> None:

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import tomli_w
 
+from rtkdr.io import schema
 from rtkdr.sim.drive import SimDrive
 from rtkdr.sim.sensors import Table
 
@@ -28,10 +29,17 @@ def _column_text(values: np.ndarray, fmt: str) -> np.ndarray:
 
 
 def write_table(table: Table, folder: Path) -> Path:
-    """One CSV: optional ``# comment`` line, header, rows (comma-separated, '\\n' line ends)."""
+    """One CSV: optional ``# comment`` line, header, rows (comma-separated, '\\n' line ends).
+
+    Numbers are written with the schema's decimals for the columns the drive format knows; the
+    simulator's own formats only for columns it adds (none today)."""
     path = folder / table.name
     names = list(table.columns)
-    texts = [_column_text(table.columns[n], table.formats[n]) for n in names]
+    formats = dict(table.formats)
+    stream = table.name.removesuffix(".csv")
+    if stream in schema.STREAMS.keys():
+        formats.update(schema.table_formats(stream, names))  # the drive format's decimals (io/schema.py)
+    texts = [_column_text(table.columns[n], formats[n]) for n in names]
     lines = []
     if table.comment:
         lines.append(f"# {table.comment}")
