@@ -13,6 +13,22 @@ import typer
 from rtkdr.cli.common import SetOption, err_console, overrides_from, user_errors
 
 FAIL_EXIT = 1
+FusionsOption = typer.Option(False, "--fusions", help="instead: the paper blend, the Kalman filter and the filter + RTS smoother "
+                             "side by side on the same drives (exit 1 unless the smoother beats the filter wherever there is an outage)")
+
+
+def _side_by_side(cases, jobs: int, overrides: dict) -> None:
+    """``--fusions``: every case with the three fusion variants, one table (exit 1 on its FAIL)."""
+    from rtkdr.bench.fusions import all_passed, format_table, run_cases
+    from rtkdr.cli.common import progress_bar
+
+    t0 = time.perf_counter()
+    with progress_bar() as bar:
+        task = bar.add_task("fusions", total=len(cases))
+        results = run_cases(cases, jobs, overrides, progress=lambda r: bar.update(task, advance=1, description=f"{r.case.label} seed {r.case.seed}"))
+    typer.echo(format_table(results, time.perf_counter() - t0))
+    if not all_passed(results):
+        raise typer.Exit(FAIL_EXIT)
 
 
 def register(app: typer.Typer) -> None:
@@ -24,6 +40,8 @@ def register(app: typer.Typer) -> None:
         seeds: list[int] = typer.Option([0, 1, 2], "--seed", help="simulator seeds (repeat the option)"),
         scenario: list[str] = typer.Option(None, "--scenario", help="presets to run (default: the whole suite)"),
         set_: list[str] = SetOption,
+        fusions: bool = FusionsOption,
+        jobs: int = typer.Option(1, "--jobs", "-j", min=1, help="worker processes for --fusions"),
     ) -> None:
         """Simulate the suite, run RTK-only beside RTK+DR, score every target (exit 1 on a FAIL)."""
         from rtkdr.bench.accuracy import SCENARIOS, all_passed, format_table, run_suite
@@ -32,6 +50,11 @@ def register(app: typer.Typer) -> None:
         unknown = [s for s in chosen if s not in SCENARIOS]
         if unknown:
             raise typer.BadParameter(f"unknown scenario {', '.join(unknown)} (choose from {', '.join(SCENARIOS)})")
+        if fusions:
+            from rtkdr.bench.fusions import accuracy_cases
+
+            _side_by_side(accuracy_cases(chosen, tuple(seeds)), jobs, overrides_from(set_))
+            return
         with err_console.status("simulating and running ...") as status:
             summaries = run_suite(list(seeds), chosen, overrides_from(set_), progress=lambda m: status.update(m))
         typer.echo(format_table(summaries))  # plain text: the table is wider than a terminal rich would wrap at
@@ -48,6 +71,7 @@ def register(app: typer.Typer) -> None:
         json_file: Path = typer.Option(None, "--json", help="also write every run's scores to this JSON file"),
         list_: bool = typer.Option(False, "--list", help="print the cell names and exit"),
         set_: list[str] = SetOption,
+        fusions: bool = FusionsOption,
     ) -> None:
         """The estimator on every receiver and road (issue 11): scenario x GNSS profile x vehicle profile x seeds.
 
@@ -65,6 +89,11 @@ def register(app: typer.Typer) -> None:
             typer.echo("\n".join(c.name for c in cells))
             return
         chosen_seeds = tuple(seeds) if seeds else SEEDS
+        if fusions:
+            from rtkdr.bench.fusions import robustness_cases
+
+            _side_by_side(robustness_cases(cells, chosen_seeds), jobs, overrides_from(set_))
+            return
         t0 = time.perf_counter()
         with progress_bar() as bar:
             task = bar.add_task("robustness", total=len(cells) * len(chosen_seeds))
