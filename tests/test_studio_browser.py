@@ -17,9 +17,10 @@ if CHROMIUM is None:
 sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install playwright): browser test not run")
 uvicorn = pytest.importorskip("uvicorn", reason="the studio needs uvicorn: pip install 'rtkdr[studio]'")
 
+from test_studio_api import VIDEO_OFFSET_S, drive_with_video  # noqa: E402
+
 from rtkdr.studio.app import create_app  # noqa: E402
 from rtkdr.studio.state import Studio  # noqa: E402
-from test_studio_api import VIDEO_OFFSET_S, drive_with_video  # noqa: E402
 
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
         "--disable-sync", "--no-first-run", "--autoplay-policy=no-user-gesture-required"]

@@ -26,14 +26,21 @@ def toml_text(value: Any) -> str:
     return repr(value)
 
 
+def section_doc(cls: type) -> str:
+    """The first line of a config section's docstring ('' when it has none: dataclass's generated signature is no doc)."""
+    doc = (cls.__doc__ or "").strip()
+    if not doc or doc.startswith(cls.__name__ + "("):
+        return ""
+    return doc.splitlines()[0]
+
+
 def params_listing(current: Params) -> list[dict[str, Any]]:
     """Sections in config order, each with its keys: value (current and default), unit, valid range, doc."""
     defaults = {k: v for k, v, _, _ in Params().rows()}
     out: dict[str, dict[str, Any]] = {}
     for key, value, unit, doc in current.rows():
         section = key.split(".", 1)[0]
-        sec = out.setdefault(section, {"section": section, "doc": (type(getattr(current, section)).__doc__ or "").strip().splitlines()[0]
-                                       if type(getattr(current, section)).__doc__ else "", "keys": []})
+        sec = out.setdefault(section, {"section": section, "doc": section_doc(type(getattr(current, section))), "keys": []})
         sec["keys"].append({
             "key": key, "value": toml_text(value), "default": toml_text(defaults[key]), "unit": unit,
             "range": RANGES.get(key, ""), "doc": doc, "changed": value != defaults[key],

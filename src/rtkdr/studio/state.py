@@ -67,7 +67,7 @@ class Studio:
         return self.slots[slot_id]
 
     def params_for(self, slot: DriveSlot, overrides: dict[str, Any]) -> Params:
-        return params_for_drive(slot.drive, None, overrides, )
+        return params_for_drive(slot.drive, None, overrides)
 
     def run_now(self, slot: DriveSlot, overrides: dict[str, Any], job: Job | None = None) -> StudioRun:
         """Run one drive (in the calling thread: the worker, or startup); current becomes previous."""

@@ -237,8 +237,14 @@
     }
   }
   $('cursor').addEventListener('input', () => setCursor(parseFloat($('cursor').value)));
+  // play: with a video the video plays and drives the cursor (timeupdate); without one a timer steps it
   let timer = null;
   $('play').addEventListener('click', () => {
+    const video = $('video');
+    if (S.V && S.V.video && video.readyState >= 1) {
+      if (video.paused) video.play(); else video.pause();
+      return;
+    }
     if (timer) { clearInterval(timer); timer = null; return; }
     timer = setInterval(() => { const x = parseFloat($('cursor').value) + 0.1; if (!S.V || x > S.V.t_end_s) { clearInterval(timer); timer = null; return; } setCursor(x); }, 100);
   });
@@ -295,6 +301,14 @@
       {x: r.path_fused_east_m, y: r.path_fused_north_m, mode: 'lines', name: OVERLAY[4], line: {color: '#ff7f0e', width: 2, dash: 'dot'}},
     ];
     Plotly.addTraces(plan, tr);
+    if ($('zoom-epoch').checked && r.path_east_m.length) {
+      // the replay spans metres to tens of metres: zoom the plan onto it (and the fit fixes)
+      const xs = r.path_east_m.concat(r.fit_points_east_m, r.path_fused_east_m, [r.east_m]);
+      const ys = r.path_north_m.concat(r.fit_points_north_m, r.path_fused_north_m, [r.north_m]);
+      const cx = (Math.min(...xs) + Math.max(...xs)) / 2, cy = (Math.min(...ys) + Math.max(...ys)) / 2;
+      const h = Math.max(Math.max(...xs) - Math.min(...xs), Math.max(...ys) - Math.min(...ys)) * 0.7 + 3;
+      Plotly.relayout(plan, {'xaxis.range': [cx - h, cx + h], 'yaxis.range': [cy - h, cy + h]});
+    }
     const deg = (a) => a === null ? '-' : ((90 - a * 180 / Math.PI + 360) % 360).toFixed(2) + ' deg (compass, grid)';
     $('epoch-info').textContent = [
       'fix t = ' + fmt(r.t_s - S.V.t0_unix_s, 2) + ' s (index ' + r.index + ', fix type ' + r.fix + ', std ' + fmt(r.std_m, 2) + ' m)',
