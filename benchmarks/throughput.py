@@ -1,20 +1,39 @@
-"""Throughput and step latency of the estimator core on a 1-hour synthetic 100 Hz stream.
+"""Speed end to end (issue 13): rtkdr run as a user sees it, the core alone, a plain reference EKF, sweeps.
 
-    .venv/bin/python benchmarks/throughput.py [--minutes 60]
+    .venv/bin/python benchmarks/throughput.py                    # end to end + core (~2 min)
+    .venv/bin/python benchmarks/throughput.py --sweep --drives 50 --sets 8   # + the sweep scaling figure
 
-Inputs: wheel speed, yaw rate and IMU at 100 Hz, RTK GNSS at 10 Hz, on a
-winding, hilly road. Prints a table: input samples/s (target >= 200,000 on
-one core), step latency p50 / p99 / max (target p99 < 0.2 ms), and the core's
-memory at 1/6 and at the end of the stream (target: flat).
+In one run on the same machine, side by side:
+
+1. ``rtkdr run`` as a process on a 26-minute drive (wheel speed, yaw rate and IMU at 50 Hz, RTK GNSS at
+   1 Hz: 235,560 samples), written as CSVs into a temp folder by :func:`write_bench_drive`; its split
+   into load / engine / write (in-process, no profiler);
+2. the core alone (``Engine.add`` over the same drive's merged samples);
+3. a reference EKF written here (:func:`reference_ekf`): pure Python, the csv module, a unicycle model
+   with yaw-rate bias and wheel-scale states and a Mahalanobis gate, run as a process on the same CSVs;
+4. the 1-hour 100 Hz synthetic stream through the core: samples/s, step latency p50/p99, memory;
+5. with ``--sweep``: ``rtkdr sweep``'s engine (Dask LocalCluster) with 1 and with 2 single-threaded
+   workers over N drives x M parameter sets; the speed-up and whether the results are identical.
+
+Targets: end to end >= 250,000 samples/s and <= 0.5 x the reference EKF's time; core on the 1-hour
+stream >= 300,000 samples/s, p99 < 0.2 ms, memory flat; sweep 2 workers >= 1.7 x faster than 1.
+Prints a PASS/FAIL table; exit 1 on any FAIL. The machines are shared: each time is the best of
+``--repeats`` runs.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import gc
 import math
+import shutil
+import subprocess
+import sys
+import tempfile
 import time
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 
@@ -23,10 +42,12 @@ from rtkdr.core import Engine, GnssPosition, Imu, Params, WheelSpeed, YawRate
 RATE_HZ = 100.0
 GNSS_EVERY = 10  # 10 Hz GNSS
 G = 9.80665
-TARGET_SAMPLES_PER_S = 200_000
+TARGET_E2E_SAMPLES_PER_S = 250_000
+TARGET_E2E_VS_REFERENCE = 0.5
+TARGET_CORE_SAMPLES_PER_S = 300_000
 TARGET_P99_MS = 0.2
+TARGET_SWEEP_SPEEDUP = 1.7
 REPEATS = 3
-
 
 E2E_RATE_HZ = 50.0
 E2E_GNSS_HZ = 1.0
@@ -37,8 +58,9 @@ EARTH_R_M = 6_378_137.0
 def write_bench_drive(folder, minutes: float = 26.0, seed: int = 0) -> int:
     """Write a drive folder: wheels (one speed), yaw rate and IMU at 50 Hz, RTK GNSS at 1 Hz; returns the sample count.
 
-    A winding, hilly road at 15-30 m/s; a yaw-rate offset of 0.2 deg/s and a wheel scale of 1.012 to learn.
-    Written with numpy (the benchmark's own data, not rtkdr's writers).
+    A winding, hilly road at 16-28 m/s (from rest); a yaw-rate offset of 0.2 deg/s and a wheel scale of
+    1.012 to learn; reference.csv holds the truth at 10 Hz. Written with numpy (the benchmark's own
+    data, not rtkdr's writers); the same seed gives the same files.
     """
     from pathlib import Path
 
@@ -73,6 +95,13 @@ def write_bench_drive(folder, minutes: float = 26.0, seed: int = 0) -> int:
     gyro_y = -np.degrees(np.gradient(slope, dt)) + rng.normal(0, 0.1, n)
     np.savetxt(folder / "imu.csv", np.column_stack([t + dt / 2, acc_x, acc_z, gyro_y]), fmt=["%.6f", "%.5f", "%.5f", "%.5f"],
                delimiter=",", header="t_s,acc_x_mps2,acc_z_mps2,gyro_y_dps", comments="")
+    r = np.arange(0, n, int(E2E_RATE_HZ / 10.0))  # truth at 10 Hz (for sweeps: they evaluate against it)
+    ref_lat = LAT0_DEG + np.degrees(north[r] / EARTH_R_M)
+    ref_lon = LON0_DEG + np.degrees(east[r] / (EARTH_R_M * math.cos(math.radians(LAT0_DEG))))
+    heading = np.mod(90.0 - np.degrees(yaw[r]), 360.0)
+    np.savetxt(folder / "reference.csv", np.column_stack([t[r], ref_lat, ref_lon, up[r], heading, v[r]]),
+               fmt=["%.6f", "%.10f", "%.10f", "%.4f", "%.6f", "%.6f"], delimiter=",",
+               header="t_s,lat_deg,lon_deg,height_m,heading_deg,speed_mps", comments="")
     (folder / "drive.toml").write_text('name = "throughput-26min"\ndescription = "benchmarks/throughput.py: 50 Hz CAN + IMU, 1 Hz RTK"\n', encoding="utf-8")
     return 3 * n + k.size
 
@@ -108,77 +137,292 @@ def synthetic_stream(minutes: float, seed: int = 0) -> list:
     return out
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--minutes", type=float, default=60.0)
-    args = ap.parse_args()
-    print(f"generating {args.minutes:.0f} min of 100 Hz inputs ...", flush=True)
-    samples = synthetic_stream(args.minutes)
-    n = len(samples)
 
-    # 1) throughput: the plain loop a replay runs, REPEATS times (the best is the machine's speed, the
-    #    median shows how noisy the machine was; these machines are shared)
+# --------------------------------------------------------------------------- the reference EKF
+CHI2_GATE_2DOF = 13.82  # 99.9 % of a 2-dof chi-square: a fix beyond it is rejected
+
+
+def _read_csv(path: Path) -> tuple[list[str], list[list[float]]]:
+    """Header and float rows (empty cell -> nan) of a CSV, skipping # comment lines: the csv module only."""
+    with path.open(newline="", encoding="utf-8") as f:
+        rows = (r for r in csv.reader(f) if r and not r[0].startswith("#"))
+        header = next(rows)
+        return header, [[float(c) if c else math.nan for c in r] for r in rows]
+
+
+def reference_ekf(folder: Path, out_path: Path) -> dict[str, float]:
+    """A plain EKF over a drive folder: state [east, north, yaw, yaw-rate bias, wheel scale], pure Python.
+
+    Predicts at every wheel sample with the latest yaw rate (unicycle), updates with every GNSS fix
+    (position, its std as noise) unless the fix's Mahalanobis distance is beyond the 99.9 % gate, and
+    writes one row per wheel sample (t, east, north, yaw) with the csv module, as rtkdr run writes a track.
+    """
+    _, gnss = _read_csv(folder / "gnss.csv")
+    _, wheels = _read_csv(folder / "wheels.csv")
+    _, yaw_rate = _read_csv(folder / "yaw_rate.csv")
+    _, imu = _read_csv(folder / "imu.csv")  # read like the others; the model has no use for it
+    events = [(r[0], 2, r) for r in gnss] + [(r[0], 1, r) for r in wheels] + [(r[0], 0, r) for r in yaw_rate] + [(r[0], 3, r) for r in imu]
+    events.sort(key=lambda e: (e[0], e[1]))
+    lat0, lon0 = gnss[0][1], gnss[0][2]
+    k_n = math.pi / 180.0 * EARTH_R_M
+    k_e = k_n * math.cos(math.radians(lat0))
+    x = [0.0, 0.0, 0.0, 0.0, 1.0]
+    P = [[0.0] * 5 for _ in range(5)]
+    q_pos, q_yaw, q_bias, q_scale = 0.05**2, math.radians(0.05) ** 2, math.radians(0.002) ** 2, 1e-6**2
+    w = 0.0
+    t_last = None
+    first = None
+    initialised = False
+    n_rejected = n_updates = 0
+    out = out_path.open("w", newline="", encoding="utf-8")
+    writer = csv.writer(out)
+    writer.writerow(["t_s", "east_m", "north_m", "yaw_rad"])
+    for t, kind, r in events:
+        if kind == 0:
+            w = math.radians(r[1])
+        elif kind == 1:
+            dt = 0.0 if t_last is None else t - t_last
+            t_last = t
+            if initialised and dt > 0.0:
+                vm = r[1]
+                v = x[4] * vm
+                c, s_ = math.cos(x[2]), math.sin(x[2])
+                x[0] += v * c * dt
+                x[1] += v * s_ * dt
+                x[2] += (w - x[3]) * dt
+                # P = F P F^T + Q with F = I + the five non-zero Jacobian terms, written out (F is sparse)
+                a02, a04, a12, a14 = -v * s_ * dt, vm * c * dt, v * c * dt, vm * s_ * dt
+                p0, p1, p2, p3, p4 = P
+                f0 = [p0[j] + a02 * p2[j] + a04 * p4[j] for j in range(5)]
+                f1 = [p1[j] + a12 * p2[j] + a14 * p4[j] for j in range(5)]
+                f2 = [p2[j] - dt * p3[j] for j in range(5)]
+                P = [[r[0] + a02 * r[2] + a04 * r[4], r[1] + a12 * r[2] + a14 * r[4], r[2] - dt * r[3], r[3], r[4]]
+                     for r in (f0, f1, f2, p3, p4)]
+                P[0][0] += q_pos * dt
+                P[1][1] += q_pos * dt
+                P[2][2] += q_yaw * dt
+                P[3][3] += q_bias * dt
+                P[4][4] += q_scale * dt
+            writer.writerow((t, x[0], x[1], x[2]))
+        elif kind == 2:
+            e, nn = (r[2] - lon0) * k_e, (r[1] - lat0) * k_n
+            std = r[5] if len(r) > 5 and math.isfinite(r[5]) else 1.0
+            if not initialised:
+                if first is None:
+                    first = (e, nn)
+                elif math.hypot(e - first[0], nn - first[1]) > 5.0:
+                    x = [e, nn, math.atan2(nn - first[1], e - first[0]), 0.0, 1.0]
+                    P = [[0.0] * 5 for _ in range(5)]
+                    for i, p0 in enumerate((std**2, std**2, math.radians(2.0) ** 2, math.radians(0.5) ** 2, 0.02**2)):
+                        P[i][i] = p0
+                    initialised = True
+                continue
+            y0, y1 = e - x[0], nn - x[1]
+            s00, s01, s11 = P[0][0] + std**2, P[0][1], P[1][1] + std**2
+            det = s00 * s11 - s01 * s01
+            i00, i01, i11 = s11 / det, -s01 / det, s00 / det
+            if y0 * (i00 * y0 + i01 * y1) + y1 * (i01 * y0 + i11 * y1) > CHI2_GATE_2DOF:
+                n_rejected += 1
+                continue
+            K = [[P[i][0] * i00 + P[i][1] * i01, P[i][0] * i01 + P[i][1] * i11] for i in range(5)]
+            for i in range(5):
+                x[i] += K[i][0] * y0 + K[i][1] * y1
+            P = [[P[i][j] - K[i][0] * P[0][j] - K[i][1] * P[1][j] for j in range(5)] for i in range(5)]
+            n_updates += 1
+    out.close()
+    return {"samples": len(events), "updates": n_updates, "rejected": n_rejected,
+            "bias_dps": math.degrees(x[3]), "scale": x[4]}
+
+
+# --------------------------------------------------------------------------- measurements
+def _rtkdr_command() -> list[str]:
+    script = Path(sys.executable).with_name("rtkdr")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "rtkdr.cli.main"]
+
+
+def _best_wall(cmd: list[str], repeats: int) -> float:
     walls = []
-    for _ in range(REPEATS):
-        eng = Engine(Params())
-        add = eng.add
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        walls.append(time.perf_counter() - t0)
+    return min(walls)
+
+
+def end_to_end(folder: Path, work: Path, repeats: int) -> dict[str, float]:
+    """rtkdr run and the reference EKF as processes; rtkdr's load / engine / write split in-process."""
+    from rtkdr.io.drive import load_drive
+    from rtkdr.io.track import write_track_csv
+    from rtkdr.replay import params_for_drive, run_drive
+    from rtkdr.replay.run import merged_samples, plane_for
+
+    e2e = _best_wall([*_rtkdr_command(), "run", str(folder), "-o", str(work / "track.csv")], repeats)
+    ref = _best_wall([sys.executable, __file__, "--reference-ekf", str(folder), str(work / "reference_track.csv")], repeats)
+    splits = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        drive = load_drive(folder)
+        t1 = time.perf_counter()
+        result = run_drive(drive, params_for_drive(drive))
+        t2 = time.perf_counter()
+        write_track_csv(result.track, work / "track_inprocess.csv")
+        t3 = time.perf_counter()
+        splits.append((t1 - t0, t2 - t1, t3 - t2))
+    load_s, run_s, write_s = (min(s[i] for s in splits) for i in range(3))
+    # the core alone: Engine.add over the merged samples, nothing kept
+    params = params_for_drive(drive)
+    samples = list(merged_samples(drive, plane_for(drive, params), []))
+    walls = []
+    for _ in range(repeats):
+        add = Engine(params).add
+        gc.collect()
+        t0 = time.perf_counter()
+        for smp in samples:
+            add(smp)
+        walls.append(time.perf_counter() - t0)
+    return {"e2e_s": e2e, "ref_s": ref, "load_s": load_s, "run_s": run_s, "write_s": write_s, "core_s": min(walls),
+            "n": len(samples), "rows": len(result.track)}
+
+
+def core_hour(minutes: float, repeats: int) -> dict[str, float]:
+    """The 1-hour 100 Hz synthetic stream: throughput, per-call latency, traced memory at 1/6 and at the end."""
+    samples = synthetic_stream(minutes)
+    n = len(samples)
+    walls = []
+    for _ in range(repeats):
+        add = Engine(Params()).add
         gc.collect()
         t0 = time.perf_counter()
         for s in samples:
             add(s)
         walls.append(time.perf_counter() - t0)
-    wall = min(walls)
-    final = eng.state()
-
-    # 2) latency of every call (a separate pass: timing every call costs time itself)
-    eng = Engine(Params())
-    add = eng.add
+    add = Engine(Params()).add
     lat_ns = np.empty(n, dtype=np.int64)
     clock = time.perf_counter_ns
     for i, s in enumerate(samples):
         a = clock()
         add(s)
         lat_ns[i] = clock() - a
-
-    # 3) memory of the core over the stream (no outputs kept): traced allocations at 1/6 and at the end
-    eng = Engine(Params())
-    add = eng.add
+    add = Engine(Params()).add
     mark = n // 6
     tracemalloc.start()
     for s in samples[: mark + 1]:
         add(s)
     gc.collect()
     mem_mark = tracemalloc.get_traced_memory()[0]
-    for s in samples[mark + 1 :]:
+    for s in samples[mark + 1:]:
         add(s)
     gc.collect()
     mem_end = tracemalloc.get_traced_memory()[0]
     tracemalloc.stop()
-    lat_ms = lat_ns / 1e6
-    p50, p99 = np.percentile(lat_ms, [50, 99])
-    rate = n / wall
-    drive_s = args.minutes * 60
+    p50, p99 = np.percentile(lat_ns / 1e6, [50, 99])
+    return {"n": n, "wall_s": min(walls), "median_s": sorted(walls)[len(walls) // 2], "p50_ms": p50, "p99_ms": p99,
+            "max_ms": lat_ns.max() / 1e6, "mem_mark": mem_mark, "mem_end": mem_end}
 
-    rows = [
-        ("input samples", f"{n:,}", ""),
-        ("drive time", f"{drive_s:,.0f} s", ""),
-        ("core wall time", f"{wall:.2f} s", f"{drive_s / wall:,.0f}x real time"),
-        ("throughput (best)", f"{rate:,.0f} samples/s", f"target >= {TARGET_SAMPLES_PER_S:,}: {'PASS' if rate >= TARGET_SAMPLES_PER_S else 'FAIL'}"),
-        (f"throughput (median of {REPEATS})", f"{n / sorted(walls)[len(walls) // 2]:,.0f} samples/s", ""),
-        ("step latency p50", f"{p50 * 1000:.1f} us", ""),
-        ("step latency p99", f"{p99 * 1000:.1f} us", f"target < {TARGET_P99_MS * 1000:.0f} us: {'PASS' if p99 < TARGET_P99_MS else 'FAIL'}"),
-        ("step latency max", f"{lat_ms.max() * 1000:.0f} us", "(includes GC pauses)"),
-        ("core memory at 1/6", f"{mem_mark / 1024:.0f} KiB", ""),
-        ("core memory at end", f"{mem_end / 1024:.0f} KiB", f"flat: {'PASS' if mem_end <= mem_mark * 1.05 + 65536 else 'FAIL'}"),
-        ("final mode / h_std", f"{final.mode} / {final.h_std_m:.3f} m", ""),
-    ]
+
+def sweep_scaling(work: Path, n_drives: int, n_sets: int, drive_minutes: float) -> dict[str, float]:
+    """The same sweep on a Dask LocalCluster with 1 and with 2 workers: wall times and identical results."""
+    from rtkdr.sweep import EngineSpec, execute_sweep, plan_sweep
+
+    drives = []
+    for k in range(n_drives):
+        folder = work / "sweep_drives" / f"drive{k:03d}"
+        write_bench_drive(folder, minutes=drive_minutes, seed=100 + k)
+        drives.append(folder)
+    values = ", ".join(f"{v:.3f}" for v in np.linspace(0.3, 1.2, n_sets))
+    plan = plan_sweep(drives, [f"validation.max_error_m=[{values}]"], objective="lat_rms_m")
+    out = {"jobs": len(plan.jobs)}
+    metrics = {}
+    for workers in (1, 2):
+        folder = work / f"sweep_out_{workers}"
+        shutil.rmtree(folder, ignore_errors=True)  # a journal would make it resume, not run
+        t0 = time.perf_counter()
+        report = execute_sweep(plan, EngineSpec("dask-local", workers=workers), folder)
+        out[f"wall_{workers}_s"] = time.perf_counter() - t0
+        out[f"failed_{workers}"] = report.outcome.n_failed
+        metrics[workers] = {r.job_id: r.metrics for r in report.outcome.results}
+    same = metrics[1].keys() == metrics[2].keys() and all(
+        m1.keys() == metrics[2][j].keys() and all(
+            (math.isnan(v) and math.isnan(metrics[2][j][k])) or v == metrics[2][j][k] for k, v in m1.items())
+        for j, m1 in metrics[1].items())
+    out["identical"] = float(same)
+    out["speedup"] = out["wall_1_s"] / out["wall_2_s"]
+    return out
+
+
+# --------------------------------------------------------------------------- report
+def _verdict(ok: bool) -> str:
+    return "PASS" if ok else "FAIL"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--minutes", type=float, default=60.0, help="length of the 100 Hz core stream (default 60)")
+    ap.add_argument("--e2e-minutes", type=float, default=26.0, help="length of the 50 Hz end-to-end drive (default 26)")
+    ap.add_argument("--repeats", type=int, default=REPEATS, help="runs per timing; the best counts (default 3)")
+    ap.add_argument("--sweep", action="store_true", help="also measure the sweep scaling (Dask, 1 vs 2 workers)")
+    ap.add_argument("--drives", type=int, default=50, help="sweep: simulated drives (default 50)")
+    ap.add_argument("--sets", type=int, default=8, help="sweep: parameter sets (default 8)")
+    ap.add_argument("--drive-minutes", type=float, default=2.0, help="sweep: minutes per drive (default 2)")
+    ap.add_argument("--keep", type=Path, default=None, help="write the drives here and keep them (default: a temp folder)")
+    ap.add_argument("--reference-ekf", nargs=2, metavar=("DRIVE", "OUT"), help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.reference_ekf:
+        reference_ekf(Path(args.reference_ekf[0]), Path(args.reference_ekf[1]))
+        return 0
+    work = args.keep or Path(tempfile.mkdtemp(prefix="rtkdr-throughput-"))
+    rows: list[tuple[str, str, str]] = []
+    ok = True
+    try:
+        print(f"writing a {args.e2e_minutes:.0f}-minute 50 Hz drive into {work} ...", flush=True)
+        drive = work / "drive"
+        write_bench_drive(drive, minutes=args.e2e_minutes)
+        print("end to end: rtkdr run, the reference EKF, the core ...", flush=True)
+        e = end_to_end(drive, work, args.repeats)
+        ref_info = reference_ekf(drive, work / "reference_track_check.csv")
+        rate = e["n"] / e["e2e_s"]
+        ratio = e["e2e_s"] / e["ref_s"]
+        ok &= rate >= TARGET_E2E_SAMPLES_PER_S and ratio <= TARGET_E2E_VS_REFERENCE
+        rows += [
+            ("drive: samples / track rows", f"{e['n']:,} / {e['rows']:,}", f"{args.e2e_minutes:.0f} min, 50 Hz wheels/yaw rate/IMU, 1 Hz RTK"),
+            ("rtkdr run (process)", f"{e['e2e_s']:.2f} s", f"{rate:,.0f} samples/s, target >= {TARGET_E2E_SAMPLES_PER_S:,}: {_verdict(rate >= TARGET_E2E_SAMPLES_PER_S)}"),
+            ("  load / run / write", f"{e['load_s']:.2f} / {e['run_s']:.2f} / {e['write_s']:.2f} s", "in-process split (the rest is start-up and the summary)"),
+            ("core alone (Engine.add)", f"{e['core_s']:.2f} s", f"{e['n'] / e['core_s']:,.0f} samples/s"),
+            ("reference EKF (process)", f"{e['ref_s']:.2f} s", f"pure Python + csv; learned bias {ref_info['bias_dps']:+.3f} deg/s, scale {ref_info['scale']:.4f}, {ref_info['rejected']} fixes gated"),
+            ("rtkdr / reference time", f"{ratio:.2f} x", f"target <= {TARGET_E2E_VS_REFERENCE}: {_verdict(ratio <= TARGET_E2E_VS_REFERENCE)}"),
+        ]
+        print(f"core: the {args.minutes:.0f}-minute 100 Hz stream ...", flush=True)
+        c = core_hour(args.minutes, args.repeats)
+        core_rate = c["n"] / c["wall_s"]
+        flat = c["mem_end"] <= c["mem_mark"] * 1.05 + 65536
+        ok &= core_rate >= TARGET_CORE_SAMPLES_PER_S and c["p99_ms"] < TARGET_P99_MS and flat
+        rows += [
+            (f"core {args.minutes:.0f} min 100 Hz", f"{core_rate:,.0f} samples/s", f"{c['n']:,} samples, best of {args.repeats}; target >= {TARGET_CORE_SAMPLES_PER_S:,}: {_verdict(core_rate >= TARGET_CORE_SAMPLES_PER_S)}"),
+            ("  step latency p50 / p99", f"{c['p50_ms'] * 1000:.1f} / {c['p99_ms'] * 1000:.1f} us", f"p99 target < {TARGET_P99_MS * 1000:.0f} us: {_verdict(c['p99_ms'] < TARGET_P99_MS)} (max {c['max_ms'] * 1000:.0f} us, GC included)"),
+            ("  memory at 1/6 / end", f"{c['mem_mark'] / 1024:.0f} / {c['mem_end'] / 1024:.0f} KiB", f"flat: {_verdict(flat)}"),
+        ]
+        if args.sweep:
+            print(f"sweep: {args.drives} drives x {args.sets} sets on a Dask LocalCluster, 1 then 2 workers ...", flush=True)
+            sw = sweep_scaling(work, args.drives, args.sets, args.drive_minutes)
+            good = sw["speedup"] >= TARGET_SWEEP_SPEEDUP and sw["identical"] == 1.0 and sw["failed_1"] == 0 == sw["failed_2"]
+            ok &= good
+            rows += [
+                ("sweep jobs", f"{sw['jobs']}", f"{args.drives} drives ({args.drive_minutes:g} min each) x {args.sets} sets"),
+                ("sweep 1 / 2 workers", f"{sw['wall_1_s']:.1f} / {sw['wall_2_s']:.1f} s", f"failed {sw['failed_1']:.0f} / {sw['failed_2']:.0f}; results identical: {'yes' if sw['identical'] else 'NO'}"),
+                ("sweep speed-up", f"{sw['speedup']:.2f} x", f"target >= {TARGET_SWEEP_SPEEDUP}: {_verdict(good)}"),
+            ]
+    finally:
+        if args.keep is None:
+            shutil.rmtree(work, ignore_errors=True)
     w0 = max(len(r[0]) for r in rows)
     w1 = max(len(r[1]) for r in rows)
     print(f"\n{'metric':<{w0}}  {'value':>{w1}}  note")
-    print("-" * (w0 + w1 + 40))
-    for a, b, c in rows:
-        print(f"{a:<{w0}}  {b:>{w1}}  {c}")
+    print("-" * (w0 + w1 + 60))
+    for a, b, note in rows:
+        print(f"{a:<{w0}}  {b:>{w1}}  {note}")
+    print(f"\noverall: {_verdict(ok)}")
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
