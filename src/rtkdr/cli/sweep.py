@@ -7,7 +7,6 @@ from pathlib import Path
 
 import typer
 from rich.markup import escape
-from rich.table import Table as RichTable
 
 from rtkdr.cli.common import FusionOption, ParamsOption, SetOption, console, err_console, load_params, progress_bar, user_errors, with_fusion
 
@@ -36,6 +35,8 @@ def _cell(v) -> str:
 
 
 def print_ranking(report, plan) -> None:
+    from rich.table import Table as RichTable
+
     table = RichTable(title=f"best combinations by mean {plan.objective} ({'higher' if plan.maximize else 'lower'} is better)", title_justify="left")
     table.add_column("#", justify="right")
     for key in plan.swept_keys:
@@ -96,18 +97,23 @@ def register(app: typer.Typer) -> None:
         if random_n is not None and random_n > plan.n_grid:
             console.print(f"[yellow]note:[/] --random {random_n} is more than the grid has: running all {plan.n_grid}")
 
+        from rtkdr.sweep.progress import SweepProgress
+
+        progress = SweepProgress()
         with progress_bar() as bar:
             task = bar.add_task("sweep", total=None)
 
             def on_start(n_pending: int, n_skipped: int) -> None:
                 if n_skipped:
                     bar.console.print(f"resuming: skipped {n_skipped} finished job(s) found in {out / 'journal.jsonl'}")
-                bar.update(task, total=n_pending, description=f"sweep: {n_pending} jobs")
+                progress.start(n_pending, n_skipped)
+                bar.update(task, total=n_pending, description=escape(progress.line()))
 
             def on_result(r) -> None:
                 if not r.ok:
                     bar.console.print(f"[yellow]failed[/] {r.job_id} {escape(r.drive)} {escape(_cell(dict(r.combination)))}: {escape(r.error)}")
-                bar.advance(task)
+                progress.add(r)
+                bar.update(task, advance=1, description=escape(progress.line()))
 
             try:
                 report = execute_sweep(plan, engine, out, retry_failed=retry_failed, on_start=on_start, on_result=on_result)

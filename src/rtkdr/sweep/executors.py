@@ -44,11 +44,18 @@ class EngineSpec:
         return f"Dask cluster at {self.address}"
 
 
+# One thread per worker process: the estimator is pure Python (threads would share the GIL), and a BLAS
+# pool per process would put W x cores threads on the machine's cores. Dask's nanny sets the same.
+SINGLE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+
+
 def _ignore_sigint() -> None:
     """Worker initializer: Ctrl-C reaches the whole process group, but only the parent should act on it
     (it journals what finished, cancels the queue and stops the workers) instead of every worker
-    printing a KeyboardInterrupt traceback."""
+    printing a KeyboardInterrupt traceback. Also one BLAS thread (set before the job imports numpy)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for key, value in SINGLE_THREAD_ENV.items():
+        os.environ.setdefault(key, value)
 
 
 @contextmanager
