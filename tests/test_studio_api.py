@@ -236,7 +236,7 @@ def test_other_address_refused_unless_allowed(tmp_path):
 
     res = CliRunner().invoke(app, ["studio", str(COMMA2K19_DRIVE), "--host", "0.0.0.0"])
     assert res.exit_code == 2
-    out = " ".join((res.output + (res.stderr if hasattr(res, "stderr") and res.stderr_bytes is not None else "")).split())
+    out = " ".join(res.output.split())  # the terminal's text (stderr included), rich's wrapping undone
     assert "refusing to bind 0.0.0.0" in out and "--allow-remote" in out
 
 
@@ -247,3 +247,14 @@ def test_internals_panel_on_demand(client, studio):
     assert r["run_id"] == studio.slots[0].current.run_id
     assert "current run: mode" in names and "previous run: mode" in names
     assert "figures" in client.get("/api/view/0").json() and "internals" not in client.get("/api/view/0").json()["figures"]
+
+
+def test_epoch_replay_close_to_the_kalman_engine(client, studio):
+    """Default (Kalman) fusion: the replay lacks the learned GNSS latency per step, so it is close, not exact."""
+    run(client, studio, {})
+    slot = studio.slots[0]
+    rep = slot.replayer(slot.current)
+    diffs = np.array([abs(r.error_m - r.engine_error_m) for r in map(rep.replay, range(0, len(slot.current.fixes.t_s), 3))
+                      if math.isfinite(r.error_m) and math.isfinite(r.engine_error_m)])
+    assert len(diffs) > 150
+    assert np.median(diffs) < 0.05 and np.percentile(diffs, 90) < 0.2, (np.median(diffs), np.percentile(diffs, 90))
