@@ -22,6 +22,7 @@ import csv
 import gc
 import math
 import re
+import sys
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -87,7 +88,7 @@ def read_table(
     """
     path = Path(path)
     report = report if report is not None else ReadReport(path.name)
-    fast = _read_fast(path, required, optional, text, time_column)
+    fast = _read_fast(path, required, optional, text, time_column) if _worth_pyarrow(path) else None
     if fast is not None:
         table, unknown = fast
         if unknown:
@@ -116,6 +117,20 @@ def read_header(path: str | Path) -> tuple[list[str], int]:
         except UnicodeDecodeError as exc:
             raise DriveFormatError(path, f"not UTF-8 text: {exc.reason}") from exc
     raise DriveFormatError(path, "empty file: no header row")
+
+
+# Importing pyarrow.csv costs ~45 ms (after numpy), the row reader ~4 us a row: below ~10,000 rows
+# (a few hundred KiB) the row reader is done first, unless pyarrow is loaded already.
+FAST_MIN_BYTES = 256 * 1024
+
+
+def _worth_pyarrow(path: Path) -> bool:
+    if "pyarrow.csv" in sys.modules:
+        return True
+    try:
+        return path.stat().st_size >= FAST_MIN_BYTES
+    except OSError:
+        return False  # the row reader words the error
 
 
 # A data line the fast path accepts starts with a number's first character; anything else (a comment,

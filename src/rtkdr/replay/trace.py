@@ -137,15 +137,13 @@ def trace_from_steps(steps: list, kinds: list[str], gnss_counts: list[int], resu
 
     schema = _schema()
     track = result.track
-    cols: dict[str, list] = {name: [] for name in STEP_FIELDS}
-    for step in steps:
-        for name, value in zip(STEP_FIELDS, step):
-            cols[name].append(value)
+    # one transpose (zip) instead of a Python append per field per step
+    cols: dict[str, Any] = dict(zip(STEP_FIELDS, zip(*steps))) if steps else {name: () for name in STEP_FIELDS}
     arrays = []
     for f in schema:
         name = f.name
         if name in STEP_FIELDS:
-            values: Any = cols[name]
+            values: Any = list(cols[name])
         elif name in GEODETIC_FIELDS:
             values = np.asarray(getattr(track, name), dtype=float)
         elif name == "sample_kind":
