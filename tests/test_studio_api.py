@@ -258,3 +258,15 @@ def test_epoch_replay_close_to_the_kalman_engine(client, studio):
                       if math.isfinite(r.error_m) and math.isfinite(r.engine_error_m)])
     assert len(diffs) > 150
     assert np.median(diffs) < 0.05 and np.percentile(diffs, 90) < 0.2, (np.median(diffs), np.percentile(diffs, 90))
+
+
+def test_foreign_host_header_and_non_json_posts_refused(studio):
+    from rtkdr.studio.server import allowed_hosts
+
+    hosts = allowed_hosts("127.0.0.1", allow_remote=False)
+    assert hosts == ["127.0.0.1", "localhost"] and allowed_hosts("127.0.0.1", allow_remote=True) is None
+    app = create_app(studio, hosts)
+    assert TestClient(app, base_url="http://127.0.0.1:8050").get("/api/drives").status_code == 200
+    assert TestClient(app, base_url="http://rebound.example:8050").get("/api/drives").status_code == 400
+    form = TestClient(app, base_url="http://127.0.0.1:8050").post("/api/run", content=b'{"drive": 0}', headers={"content-type": "text/plain"})
+    assert form.status_code == 400 and "application/json" in form.json()["error"]

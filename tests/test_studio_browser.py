@@ -20,6 +20,7 @@ uvicorn = pytest.importorskip("uvicorn", reason="the studio needs uvicorn: pip i
 from test_studio_api import VIDEO_OFFSET_S, drive_with_video  # noqa: E402
 
 from rtkdr.studio.app import create_app  # noqa: E402
+from rtkdr.studio.server import allowed_hosts  # noqa: E402
 from rtkdr.studio.state import Studio  # noqa: E402
 
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
@@ -39,7 +40,7 @@ def server(tmp_path_factory):
     folder = drive_with_video(tmp_path_factory.mktemp("studio-browser") / "rav4-video")
     st = Studio([folder])
     port = free_port()
-    srv = uvicorn.Server(uvicorn.Config(create_app(st), host="127.0.0.1", port=port, log_level="warning"))
+    srv = uvicorn.Server(uvicorn.Config(create_app(st, allowed_hosts("127.0.0.1", False)), host="127.0.0.1", port=port, log_level="warning"))
     th = threading.Thread(target=srv.run, daemon=True)
     th.start()
     t_end = time.monotonic() + 20

@@ -25,6 +25,8 @@ from pathlib import Path
 from typing import Any
 
 from starlette.applications import Starlette
+from starlette.middleware import Middleware
+from starlette.middleware.trustedhost import TrustedHostMiddleware
 from starlette.requests import Request
 from starlette.responses import FileResponse, JSONResponse, Response
 from starlette.routing import Route
@@ -57,6 +59,9 @@ def _json(obj: Any) -> JSONResponse:
 
 
 async def _body(request: Request) -> dict[str, Any]:
+    # JSON only: a cross-site page cannot send that without a CORS preflight, which this server never grants
+    if not request.headers.get("content-type", "").startswith("application/json"):
+        raise ConfigError("send the request body as JSON (content-type: application/json)")
     try:
         data = json.loads(await request.body() or b"{}")
     except json.JSONDecodeError as exc:
@@ -73,8 +78,11 @@ def _edits(data: dict[str, Any]) -> dict[str, Any]:
     return params_api.parse_edits({str(k): str(v) for k, v in edits.items()})
 
 
-def create_app(studio: Studio) -> Starlette:
-    """The ASGI app over a loaded :class:`Studio`."""
+def create_app(studio: Studio, allowed_hosts: list[str] | None = None) -> Starlette:
+    """The ASGI app over a loaded :class:`Studio`.
+
+    allowed_hosts: the Host header values served (others get 400: a DNS-rebinding page cannot reach the API); None: any.
+    """
 
     async def page(request: Request) -> Response:
         return FileResponse(STATIC / "studio.html", media_type="text/html")
@@ -242,6 +250,7 @@ def create_app(studio: Studio) -> Starlette:
         yield
         studio.queue.shutdown()
 
-    app = Starlette(routes=routes, lifespan=lifespan)
+    middleware = [Middleware(TrustedHostMiddleware, allowed_hosts=allowed_hosts)] if allowed_hosts else []
+    app = Starlette(routes=routes, lifespan=lifespan, middleware=middleware)
     app.state.studio = studio
     return app

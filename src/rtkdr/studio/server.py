@@ -37,6 +37,13 @@ def check_bind(host: str, allow_remote: bool) -> None:
         )
 
 
+def allowed_hosts(host: str, allow_remote: bool) -> list[str] | None:
+    """Host headers to serve: on IPv4 loopback only the loopback names (no DNS rebinding), else any."""
+    if allow_remote or not is_loopback(host) or ":" in host:
+        return None
+    return sorted({host, "127.0.0.1", "localhost"})
+
+
 def serve(app, host: str = "127.0.0.1", port: int = 8050, allow_remote: bool = False, log_level: str = "warning") -> None:
     check_bind(host, allow_remote)
     import uvicorn
