@@ -15,9 +15,17 @@ import traceback
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Any
 
-QUEUED, RUNNING, DONE, FAILED = "queued", "running", "done", "failed"
+class JobStatus(StrEnum):
+    QUEUED = "queued"
+    RUNNING = "running"
+    DONE = "done"
+    FAILED = "failed"
+
+
+QUEUED, RUNNING, DONE, FAILED = JobStatus.QUEUED, JobStatus.RUNNING, JobStatus.DONE, JobStatus.FAILED
 
 
 @dataclass
@@ -27,7 +35,7 @@ class Job:
     job_id: int
     kind: str
     label: str
-    status: str = QUEUED
+    status: JobStatus = QUEUED
     progress: float = 0.0
     message: str = ""
     error: str = ""
@@ -36,7 +44,7 @@ class Job:
     wall_s: float = float("nan")
 
     def to_json(self) -> dict[str, Any]:
-        return {"job_id": self.job_id, "kind": self.kind, "label": self.label, "status": self.status,
+        return {"job_id": self.job_id, "kind": self.kind, "label": self.label, "status": str(self.status),
                 "progress": round(self.progress, 4), "message": self.message, "error": self.error, "result": self.result,
                 "wall_s": None if self.wall_s != self.wall_s else round(self.wall_s, 3)}
 
