@@ -181,14 +181,24 @@ def run_drive(
     t0 = time.perf_counter()
     n = 0
     with paused_gc():  # one StepOutput per speed step is kept: the collector would walk them again and again
-        for n, sample in enumerate(merged_samples(drive, plane, notes), start=1):
-            out = add(sample)
-            if out is not None:
-                steps.append(out)
-            if on_sample is not None:
-                on_sample(sample, out)
-            if progress is not None and n % PROGRESS_EVERY == 0:
-                progress(n / max(n_total, 1))
+        samples = merged_samples(drive, plane, notes)
+        if on_sample is None and isinstance(samples, list):
+            # the plain replay: map() drives the engine in chunks (no Python loop body per sample);
+            # a StepOutput is a non-empty tuple, so filter(None) keeps exactly the steps
+            for i in range(0, len(samples), PROGRESS_EVERY):
+                steps.extend(filter(None, map(add, samples[i:i + PROGRESS_EVERY])))
+                n = min(i + PROGRESS_EVERY, len(samples))
+                if progress is not None and n % PROGRESS_EVERY == 0:
+                    progress(n / max(n_total, 1))
+        else:
+            for n, sample in enumerate(samples, start=1):
+                out = add(sample)
+                if out is not None:
+                    steps.append(out)
+                if on_sample is not None:
+                    on_sample(sample, out)
+                if progress is not None and n % PROGRESS_EVERY == 0:
+                    progress(n / max(n_total, 1))
     wall = time.perf_counter() - t0
     if progress is not None:
         progress(1.0)
