@@ -161,3 +161,18 @@ def test_track_writer_round_trip_is_byte_identical(tmp_path):
     lines = first.read_text().splitlines()[2:]
     assert [ln.split(",")[0] for ln in lines] == format_column(result.track.t_s, "%.6f")
     assert [ln.split(",")[1] for ln in lines] == format_column(result.track.lat_deg, "%.9f")
+
+
+def test_vectorised_compass_heading_is_the_scalar_function_bit_for_bit():
+    import math
+
+    from rtkdr.core.angles import compass_deg_from_yaw
+    from rtkdr.io.projection import compass_deg_from_yaw_array
+
+    rng = np.random.default_rng(3)
+    yaw = np.concatenate([rng.uniform(-10, 10, 50000), [math.pi / 2, math.pi / 2 + 1e-17, -1.5 * math.pi, 0.0, -0.0, 1e-300, 1e10, np.nan, np.inf]])
+    ref = np.array([compass_deg_from_yaw(y) if math.isfinite(y) else math.nan for y in yaw])
+    got = compass_deg_from_yaw_array(yaw)
+    finite = np.isfinite(ref)
+    assert np.array_equal(ref[finite].view(np.int64), got[finite].view(np.int64))
+    assert np.isnan(got[~finite]).all() and (got[finite] < 360.0).all()

@@ -15,10 +15,21 @@ import numpy as np
 from pyproj import CRS, Transformer
 from pyproj.exceptions import CRSError
 
-from rtkdr.core.angles import compass_deg_from_yaw
+from rtkdr.core.angles import HALF_PI, compass_deg_from_yaw  # noqa: F401 (the scalar reference)
 
 WGS84 = "EPSG:4326"
 CONVERGENCE_DLAT_DEG = 1e-4  # finite-difference step for the grid convergence (~11 m)
+
+
+def compass_deg_from_yaw_array(yaw_rad: np.ndarray) -> np.ndarray:
+    """:func:`rtkdr.core.angles.compass_deg_from_yaw` over an array, bit for bit (nan stays nan).
+
+    np.degrees multiplies by the same 180/pi as math.degrees, and np.mod is Python's float %
+    (fmod, then the divisor's sign); tests/test_columnar_io.py checks it against the scalar function.
+    """
+    with np.errstate(invalid="ignore"):  # an infinite yaw is nan, as the scalar path makes it
+        heading = np.mod(np.degrees(HALF_PI - yaw_rad), 360.0)
+    return np.where(heading >= 360.0, 0.0, heading)
 
 
 class ProjectionError(ValueError):
@@ -90,7 +101,7 @@ class Plane:
 
     def true_heading_deg(self, yaw_rad: np.ndarray, lat_deg, lon_deg) -> np.ndarray:
         """Grid yaw [rad] -> true compass heading [deg], [0, 360)."""
-        grid = np.array([compass_deg_from_yaw(y) if math.isfinite(y) else math.nan for y in np.asarray(yaw_rad, dtype=float)])
+        grid = compass_deg_from_yaw_array(np.asarray(yaw_rad, dtype=float))
         return np.mod(grid - np.degrees(self.convergence_rad(lat_deg, lon_deg)), 360.0)
 
     def grid_yaw_rad(self, true_heading_deg, lat_deg, lon_deg) -> np.ndarray:

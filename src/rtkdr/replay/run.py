@@ -223,19 +223,26 @@ def run_drive(
     )
 
 
+_DTYPES = {schema.Kind.FLOAT: float, schema.Kind.BOOL: bool, schema.Kind.TEXT: object}
+
+
 def track_from_steps(steps: list, plane: Plane) -> Track:
     """Columns of StepOutputs -> a Track with geodetic positions and true headings."""
     if not steps:
         empty = np.zeros(0)
         cols = {f: empty for f in STEP_FIELDS}
     else:
-        cols = {f: np.asarray(c, dtype=object if f in ("mode", "status", "gnss_reject_reason", "faults") else None) for f, c in zip(STEP_FIELDS, zip(*steps))}
+        # column by column straight into arrays of the schema's kind (a zip(*steps) transpose of
+        # 78,000 tuples costs three times as much); fields the track does not hold (yaw_rad) are floats
+        kinds = {c.field: c.kind for c in schema.TRACK}
+        n = len(steps)
+        cols = {f: np.fromiter(map(itemgetter(i), steps), dtype=_DTYPES[kinds.get(f, schema.Kind.FLOAT)], count=n)
+                for i, f in enumerate(STEP_FIELDS)}
     east = np.asarray(cols["east_m"], dtype=float)
     north = np.asarray(cols["north_m"], dtype=float)
     lat, lon = plane.to_geodetic(east, north) if len(east) else (east, east)
     heading = plane.true_heading_deg(np.asarray(cols["yaw_rad"], dtype=float), lat, lon) if len(east) else east
-    dtypes = {schema.Kind.FLOAT: float, schema.Kind.BOOL: bool, schema.Kind.TEXT: object}
-    values = {c.field: np.asarray(cols[c.field], dtype=dtypes[c.kind]) for c in schema.TRACK if c.field in cols}
+    values = {c.field: np.asarray(cols[c.field], dtype=_DTYPES[c.kind]) for c in schema.TRACK if c.field in cols}
     values.update(lat_deg=lat, lon_deg=lon, heading_deg=heading, east_m=east, north_m=north)
     return Track(**values)
 
