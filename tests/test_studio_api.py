@@ -270,3 +270,19 @@ def test_foreign_host_header_and_non_json_posts_refused(studio):
     assert TestClient(app, base_url="http://rebound.example:8050").get("/api/drives").status_code == 400
     form = TestClient(app, base_url="http://127.0.0.1:8050").post("/api/run", content=b'{"drive": 0}', headers={"content-type": "text/plain"})
     assert form.status_code == 400 and "application/json" in form.json()["error"]
+
+
+def test_lane_map_drawn_under_the_plan(tmp_path):
+    """A drive folder's lanes.geojson (here one 3.6 m lane along the reference) is drawn on the plan, as rtkdr view does."""
+    from rtkdr.viewer.lanes import Lane, LaneMap, write_lane_map
+
+    folder = drive_with_video(tmp_path / "lanes")
+    ref = load_drive(folder).reference
+    write_lane_map(LaneMap((Lane("r/0", "r", 0, 3.6, np.asarray(ref.lat_deg[::20]), np.asarray(ref.lon_deg[::20])),)), folder / "lanes.geojson")
+    st = Studio([folder])
+    try:
+        with TestClient(create_app(st)) as c:
+            names = [t.get("name") for t in c.get("/api/view/0").json()["figures"]["plan"]["data"]]
+    finally:
+        st.queue.shutdown()
+    assert names[:2] == ["lanes", "lane ids"]

@@ -171,7 +171,7 @@ def create_app(studio: Studio, allowed_hosts: list[str] | None = None) -> Starle
         except LookupError as exc:
             return _error(str(exc), 404)
         cur, prev = slot.current, slot.previous
-        payload = view_payload(slot.drive, cur, prev)
+        payload = view_payload(slot.drive, cur, prev, lane_map=slot.lane_map)
         payload["metrics"] = metrics_table(cur, prev)
         payload["drive"] = {"id": slot.slot_id, "name": slot.drive.name, "description": str(slot.drive.config.get("description", ""))}
         payload["runs"] = {name: ({"run_id": r.run_id, "overrides": {k: params_api.toml_text(v) for k, v in r.overrides.items()},

@@ -18,6 +18,7 @@ from rtkdr.eval.metrics import MAX_GAP_S, reference_grid
 from rtkdr.io.drive import Drive
 from rtkdr.studio.recording import StudioRun
 from rtkdr.viewer import html as vh
+from rtkdr.viewer.matching import PlaneLanes
 from rtkdr.viewer.tracks import ViewTrack, default_tracks
 
 CURRENT, PREVIOUS = "current run", "previous run"
@@ -56,8 +57,12 @@ def internals_figure(drive: Drive, current: StudioRun | None, previous: StudioRu
     return json.loads(vh._internals_figure(drive, tracks, vh._colours(tracks), max_points, t0).to_json(validate=False))
 
 
-def view_payload(drive: Drive, current: StudioRun | None, previous: StudioRun | None, max_points: int = vh.MAX_POINTS) -> dict[str, Any]:
-    """The plan and lateral figures (plotly JSON) and the cursor data, built as ``rtkdr view`` builds its page."""
+def view_payload(drive: Drive, current: StudioRun | None, previous: StudioRun | None, max_points: int = vh.MAX_POINTS,
+                 lane_map=None) -> dict[str, Any]:
+    """The plan and lateral figures (plotly JSON) and the cursor data, built as ``rtkdr view`` builds its page.
+
+    lane_map: the drive's HD lanes (:class:`rtkdr.viewer.lanes.LaneMap`), drawn under the plan, or None.
+    """
     tracks = studio_tracks(drive, current, previous)
     plane = vh.view_plane(drive)
     starts = [float(np.nanmin(t.track.t_s)) for t in tracks if len(t.track)]
@@ -72,7 +77,8 @@ def view_payload(drive: Drive, current: StudioRun | None, previous: StudioRun | 
         gap_s = max(MAX_GAP_S, 3.0 * vh._median_dt(vt.track.t_s[idx]))
         cursor.append({"name": vt.name, "t": vh._r(vt.track.t_s[idx] - t0, 3), "x": vh._r(e[idx], 2), "y": vh._r(n[idx], 2),
                        "gap_s": round(gap_s, 3), "mode": [str(m) for m in vt.track.mode[idx]] if vt.role != "reference" else None})
-    plan = vh._plan_figure(drive, tracks, grid, plane, None, None, colours, max_points, t0)
+    lanes_pl = PlaneLanes.of(lane_map, plane) if lane_map is not None else None
+    plan = vh._plan_figure(drive, tracks, grid, plane, lanes_pl, lane_map, colours, max_points, t0)
     lateral = vh._lateral_figure(drive, tracks, plane, colours, max_points, t0)
     ref = drive.reference if drive.reference is not None and len(drive.reference.t_s) else None
     ref_dist = None

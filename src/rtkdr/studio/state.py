@@ -20,6 +20,7 @@ from rtkdr.studio.epochs import EpochReplayer
 from rtkdr.studio.jobs import Job, JobQueue
 from rtkdr.studio.recording import StudioRun, studio_run
 from rtkdr.studio.video import DriveVideo, drive_video
+from rtkdr.viewer.lanes import drive_lane_map, load_lane_map
 
 RUN_ALL_METRICS: tuple[str, ...] = ("coverage", "lat_rms_m", "lat_p95_m", "hz_rms_m", "hz_p95_m")
 
@@ -32,6 +33,7 @@ class DriveSlot:
     path: Path
     drive: Drive
     video: DriveVideo | None
+    lane_map: Any = None  # the folder's lanes.geojson (rtkdr.viewer.lanes.LaneMap), drawn under the plan
     current: StudioRun | None = None
     previous: StudioRun | None = None
     replayers: dict[int, EpochReplayer] = field(default_factory=dict)
@@ -53,7 +55,8 @@ class Studio:
         self.slots = []
         for i, p in enumerate(drive_paths):
             drive = load_drive(p)
-            self.slots.append(DriveSlot(i, Path(p).resolve(), drive, drive_video(drive)))
+            lanes = drive_lane_map(p)
+            self.slots.append(DriveSlot(i, Path(p).resolve(), drive, drive_video(drive), load_lane_map(lanes) if lanes else None))
         self.queue = JobQueue()
         self.workers = workers or min(len(self.slots), os.cpu_count() or 1)
         self._run_ids = iter(range(1, 1 << 62))
