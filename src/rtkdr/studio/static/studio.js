@@ -263,6 +263,11 @@
   }
   $('video').addEventListener('seeked', fromVideo);
   $('video').addEventListener('timeupdate', fromVideo);
+  // timeupdate comes ~4 times a second: while playing, follow every frame
+  $('video').addEventListener('play', () => {
+    const step = () => { if (!$('video').paused) { fromVideo(); requestAnimationFrame(step); } };
+    requestAnimationFrame(step);
+  });
 
   // ---------- clicks: a GNSS fix -> its epoch; anything else -> the cursor
   function bindClicks() {
