@@ -28,7 +28,7 @@ from rtkdr.cli.main import app
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text(encoding="utf-8")
 BLOCKS = re.findall(r"```(\w+)\n(.*?)```", README, re.S)
-PARSE_ONLY = {"live", "sweep", "bench", "simulate", "receiver"}  # devices / minutes: argument parsing only
+PARSE_ONLY = {"live", "sweep", "bench", "simulate", "receiver", "studio"}  # devices / minutes / a server: argument parsing only
 
 
 def _commands(text: str) -> list[str]:
