@@ -24,7 +24,8 @@ A sentence that arrives for an epoch already emitted is refused and counted
 ("after its epoch was emitted"), and joins the signature so the next epochs
 wait for it. A fix not newer than the previous one (a receiver sending the
 same solution as NMEA and UBX) is refused and counted. Nothing is dropped
-without a reason in ``report``.
+without a reason in ``report``; framing problems name the byte of the
+stream (since the parser was made: one per connection) where they begin.
 """
 
 from __future__ import annotations
@@ -106,11 +107,11 @@ class GnssStreamParser:
                 if self.protocol != "ubx":
                     self._nmea_line(frame.data, out)
                 elif frame.data.strip():
-                    self.report.reject("non-UBX bytes")
+                    self.report.reject("non-UBX bytes", f"byte {frame.offset}")
             elif isinstance(frame, BadFrame):
-                self.report.reject(_BAD_FRAME[frame.reason])
+                self.report.reject(_BAD_FRAME[frame.reason], f"byte {frame.offset}")
             elif isinstance(frame, Garbage):
-                self.report.reject(f"junk: no line end in {MAX_LINE_BYTES} bytes")
+                self.report.reject(f"junk: no line end in {MAX_LINE_BYTES} bytes", f"byte {frame.offset}")
         return out
 
     def idle(self) -> list:
