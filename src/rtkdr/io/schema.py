@@ -7,18 +7,19 @@ writers that round use (the drive reader, ``rtkdr convert``, the simulator and
 the fault writer; the live recorder writes the shortest exact form instead),
 and whether a row needs the value to be kept.
 
-Decimals are the finest any writer used before this table existed -- 1e-10 deg
-(~0.01 mm) for positions, 1 us for times, 1e-6 for speeds, rates and
-accelerations -- except the GNSS receiver's own speed (1 mm/s), course
-(0.01 deg) and HDOP (0.01), and whole wheel ticks: there the simulator's
-resolution, which is the receivers' and counters' own, is kept (simulated
-drives are byte-for-byte golden, tests/test_sim_profiles.py), and
-``rtkdr convert`` rounds to it too.
+Decimals are the format's precision, the finest any writer used before this
+table existed, so no writer lost precision by adopting it: 1e-10 deg (~0.01
+mm) for positions, 1 us for times, 1e-6 for speeds, rates, accelerations and
+the receiver's course, 1e-3 for wheel ticks and HDOP. A simulated sensor may
+quantise coarser than that (the simulator's receiver gives HDOP to 0.01 and
+its speed to 1 mm/s, like NMEA): the simulator writes its own resolution,
+capped by these decimals (:func:`capped_format`).
 """
 
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from enum import StrEnum
 
@@ -82,14 +83,14 @@ GNSS: tuple[Column, ...] = (
     Column("std_north_m", "std_north_m", "m", 1.0, 4),
     Column("std_east_m", "std_east_m", "m", 1.0, 4),
     Column("num_sv", "num_sv", "satellites", 1.0, 0, kind=Kind.INT),
-    Column("hdop", "hdop", "1", 1.0, 2),
-    Column("speed_mps", "speed_mps", "m/s", 1.0, 3),
-    Column("course_deg", "course_rad", "deg", DEG, 2),
+    Column("hdop", "hdop", "1", 1.0, 3),
+    Column("speed_mps", "speed_mps", "m/s", 1.0, 6),
+    Column("course_deg", "course_rad", "deg", DEG, 6),
 )
 
 WHEEL_SPEED: tuple[Column, ...] = (_t(), Column("speed_mps", "speed_mps", "m/s", 1.0, 6, True))
 WHEEL_SPEEDS: tuple[Column, ...] = (_t(), *(Column(f"{w}_mps", f"{w}_mps", "m/s", 1.0, 6, True) for w in ("fl", "fr", "rl", "rr")))
-WHEEL_TICKS: tuple[Column, ...] = (_t(), *(Column(f"{w}_ticks", f"{w}_ticks", "ticks", 1.0, 0, True, Kind.INT) for w in ("fl", "fr", "rl", "rr")))
+WHEEL_TICKS: tuple[Column, ...] = (_t(), *(Column(f"{w}_ticks", f"{w}_ticks", "ticks", 1.0, 3, True) for w in ("fl", "fr", "rl", "rr")))
 REVERSE = Column("reverse", "reverse", "0/1", 1.0, 0, kind=Kind.BOOL)
 WHEEL_FORMS: dict[str, tuple[Column, ...]] = {"speed": WHEEL_SPEED, "four": WHEEL_SPEEDS, "ticks": WHEEL_TICKS}
 """wheels.csv holds one of three forms (then ``reverse``); the reader picks ticks, then four, then speed."""
@@ -187,3 +188,23 @@ def table_formats(stream: Stream | str, names: list[str] | tuple[str, ...]) -> d
     """The schema's printf format for each of ``names`` that ``stream``'s table knows."""
     known = {c.name: c for c in STREAMS[Stream(stream)]}
     return {n: known[n].float_format for n in names if n in known}
+
+
+_FIXED = re.compile(r"%\.(\d+)f")
+
+
+def capped_format(stream: Stream | str, name: str, own: str | None) -> str:
+    """The format a writer with its own resolution (``own``, e.g. ``"%.2f"`` or ``"%d"``) uses for a column:
+    its own where it is coarser than the format's decimals, the format's otherwise (and without one)."""
+    known = {c.name: c for c in STREAMS[Stream(stream)]}
+    if name not in known:
+        if own is None:
+            raise KeyError(f"{stream}.csv has no column '{name}' and the writer gives no format for it")
+        return own
+    c = known[name]
+    m = _FIXED.fullmatch(own or "")
+    if c.kind == Kind.FLOAT and m is not None:
+        return f"%.{min(int(m.group(1)), c.decimals)}f"
+    if c.kind == Kind.FLOAT and own == "%d":
+        return own  # whole counts (simulated tick counters)
+    return c.float_format

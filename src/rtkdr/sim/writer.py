@@ -31,14 +31,15 @@ def _column_text(values: np.ndarray, fmt: str) -> np.ndarray:
 def write_table(table: Table, folder: Path) -> Path:
     """One CSV: optional ``# comment`` line, header, rows (comma-separated, '\\n' line ends).
 
-    Numbers are written with the schema's decimals for the columns the drive format knows; the
-    simulator's own formats only for columns it adds (none today)."""
+    A column the drive format knows is written at the simulated sensor's resolution, capped by the
+    format's decimals (io/schema.py capped_format); the simulator's extra columns in its own format."""
     path = folder / table.name
     names = list(table.columns)
-    formats = dict(table.formats)
     stream = table.name.removesuffix(".csv")
+    formats = dict(table.formats)
     if stream in schema.STREAMS.keys():
-        formats.update(schema.table_formats(stream, names))  # the drive format's decimals (io/schema.py)
+        # the sensors' own resolution, capped by the drive format's decimals (io/schema.py)
+        formats = {n: schema.capped_format(stream, n, table.formats.get(n)) for n in names}
     texts = [_column_text(table.columns[n], formats[n]) for n in names]
     lines = []
     if table.comment:
