@@ -176,3 +176,36 @@ def test_vectorised_compass_heading_is_the_scalar_function_bit_for_bit():
     finite = np.isfinite(ref)
     assert np.array_equal(ref[finite].view(np.int64), got[finite].view(np.int64))
     assert np.isnan(got[~finite]).all() and (got[finite] < 360.0).all()
+
+
+def test_schema_units_names_and_si_factors_agree():
+    from rtkdr.io import schema
+
+    suffix_unit = {"_deg": "deg", "_dps": "deg/s", "_m": "m", "_mps": "m/s", "_mps2": "m/s^2", "_s": "s", "_ticks": "ticks"}
+    for stream, columns in schema.STREAMS.items():
+        names = [c.name for c in columns]
+        assert len(set(names)) == len(names), stream
+        for c in columns:
+            unit = next((u for suf, u in sorted(suffix_unit.items(), key=lambda kv: -len(kv[0])) if c.name.endswith(suf)), None)
+            if unit is not None and c.kind == schema.Kind.FLOAT:
+                assert c.unit == unit, (stream, c.name, c.unit)
+            # radians inside: a degree column fills a _rad/_rps field through the DEG factor, and only then
+            radian_field = c.field.endswith(("_rad", "_rps"))
+            assert radian_field == (c.si_factor == schema.DEG), (stream, c.name, c.field)
+        assert [c.name for c in columns if c.required][:1] in (["t_s"], ["t_start_s"]), stream
+
+
+def test_simulator_writes_at_most_the_formats_decimals(tmp_path):
+    from rtkdr.io import schema
+    from rtkdr.sim import simulate
+
+    sim = simulate("parking", seed=1)
+    for table in sim.tables.values():
+        stream = table.name.removesuffix(".csv")
+        for name in table.columns:
+            fmt = schema.capped_format(stream, name, table.formats.get(name))
+            col = {c.name: c for c in schema.STREAMS[schema.Stream(stream)]}.get(name)
+            if col is not None and col.kind == schema.Kind.FLOAT and fmt.endswith("f"):
+                assert int(fmt[2:-1]) <= col.decimals, (stream, name, fmt)
+            # the simulated sensors are never finer than the format: the cap changes nothing (golden files)
+            assert fmt == table.formats[name], (stream, name, fmt, table.formats[name])
