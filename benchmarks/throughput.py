@@ -140,6 +140,7 @@ def synthetic_stream(minutes: float, seed: int = 0) -> list:
 
 # --------------------------------------------------------------------------- the reference EKF
 CHI2_GATE_2DOF = 13.82  # 99.9 % of a 2-dof chi-square: a fix beyond it is rejected
+RESET_AFTER_REJECTIONS = 5  # fixes gated in a row: the filter restarts its position on the fix
 
 
 def _read_csv(path: Path) -> tuple[list[str], list[list[float]]]:
@@ -168,12 +169,12 @@ def reference_ekf(folder: Path, out_path: Path) -> dict[str, float]:
     k_e = k_n * math.cos(math.radians(lat0))
     x = [0.0, 0.0, 0.0, 0.0, 1.0]
     P = [[0.0] * 5 for _ in range(5)]
-    q_pos, q_yaw, q_bias, q_scale = 0.05**2, math.radians(0.05) ** 2, math.radians(0.002) ** 2, 1e-6**2
+    q_pos, q_yaw, q_bias, q_scale = 0.1**2, math.radians(0.1) ** 2, math.radians(0.002) ** 2, 1e-6**2
     w = 0.0
     t_last = None
     first = None
     initialised = False
-    n_rejected = n_updates = 0
+    n_rejected = n_updates = n_resets = n_in_row = 0
     out = out_path.open("w", newline="", encoding="utf-8")
     writer = csv.writer(out)
     writer.writerow(["t_s", "east_m", "north_m", "yaw_rad"])
@@ -223,14 +224,27 @@ def reference_ekf(folder: Path, out_path: Path) -> dict[str, float]:
             i00, i01, i11 = s11 / det, -s01 / det, s00 / det
             if y0 * (i00 * y0 + i01 * y1) + y1 * (i01 * y0 + i11 * y1) > CHI2_GATE_2DOF:
                 n_rejected += 1
+                n_in_row += 1
+                if n_in_row >= RESET_AFTER_REJECTIONS:
+                    # locked out by its own gate: restart the position on the fix with a wide covariance
+                    x[0], x[1] = e, nn
+                    for i in range(5):
+                        P[0][i] = P[i][0] = P[1][i] = P[i][1] = 0.0
+                    P[0][0] = P[1][1] = std**2
+                    P[2][2] += math.radians(5.0) ** 2
+                    n_resets += 1
+                    n_in_row = 0
                 continue
+            n_in_row = 0
             K = [[P[i][0] * i00 + P[i][1] * i01, P[i][0] * i01 + P[i][1] * i11] for i in range(5)]
             for i in range(5):
                 x[i] += K[i][0] * y0 + K[i][1] * y1
-            P = [[P[i][j] - K[i][0] * P[0][j] - K[i][1] * P[1][j] for j in range(5)] for i in range(5)]
+            # P - K S K^T: the symmetric form of (I - K H) P (the plain form drifts off symmetric and blows up)
+            KS = [(k0 * s00 + k1 * s01, k0 * s01 + k1 * s11) for k0, k1 in K]
+            P = [[P[i][j] - (KS[i][0] * K[j][0] + KS[i][1] * K[j][1]) for j in range(5)] for i in range(5)]
             n_updates += 1
     out.close()
-    return {"samples": len(events), "updates": n_updates, "rejected": n_rejected,
+    return {"samples": len(events), "updates": n_updates, "rejected": n_rejected, "resets": n_resets,
             "bias_dps": math.degrees(x[3]), "scale": x[4]}
 
 
@@ -336,9 +350,13 @@ def sweep_scaling(work: Path, n_drives: int, n_sets: int, drive_minutes: float) 
     for workers in (1, 2):
         folder = work / f"sweep_out_{workers}"
         shutil.rmtree(folder, ignore_errors=True)  # a journal would make it resume, not run
+        marks: dict[str, float] = {}
         t0 = time.perf_counter()
-        report = execute_sweep(plan, EngineSpec("dask-local", workers=workers), folder)
+        report = execute_sweep(plan, EngineSpec("dask-local", workers=workers), folder,
+                               on_start=lambda *_: marks.setdefault("start", time.perf_counter()),
+                               on_result=lambda _: marks.__setitem__("last", time.perf_counter()))
         out[f"wall_{workers}_s"] = time.perf_counter() - t0
+        out[f"jobs_{workers}_s"] = marks["last"] - marks["start"]  # without the cluster's start and stop
         out[f"failed_{workers}"] = report.outcome.n_failed
         metrics[workers] = {r.job_id: r.metrics for r in report.outcome.results}
     same = metrics[1].keys() == metrics[2].keys() and all(
@@ -347,6 +365,7 @@ def sweep_scaling(work: Path, n_drives: int, n_sets: int, drive_minutes: float) 
         for j, m1 in metrics[1].items())
     out["identical"] = float(same)
     out["speedup"] = out["wall_1_s"] / out["wall_2_s"]
+    out["jobs_speedup"] = out["jobs_1_s"] / out["jobs_2_s"]
     return out
 
 
@@ -408,7 +427,8 @@ def main() -> int:
             ok &= good
             rows += [
                 ("sweep jobs", f"{sw['jobs']}", f"{args.drives} drives ({args.drive_minutes:g} min each) x {args.sets} sets"),
-                ("sweep 1 / 2 workers", f"{sw['wall_1_s']:.1f} / {sw['wall_2_s']:.1f} s", f"failed {sw['failed_1']:.0f} / {sw['failed_2']:.0f}; results identical: {'yes' if sw['identical'] else 'NO'}"),
+                ("sweep 1 / 2 workers", f"{sw['wall_1_s']:.1f} / {sw['wall_2_s']:.1f} s", f"whole sweep (cluster start included); failed {sw['failed_1']:.0f} / {sw['failed_2']:.0f}; results identical: {'yes' if sw['identical'] else 'NO'}"),
+                ("  jobs only", f"{sw['jobs_1_s']:.1f} / {sw['jobs_2_s']:.1f} s", f"first submit to last result: {sw['jobs_speedup']:.2f} x"),
                 ("sweep speed-up", f"{sw['speedup']:.2f} x", f"target >= {TARGET_SWEEP_SPEEDUP}: {_verdict(good)}"),
             ]
     finally:
