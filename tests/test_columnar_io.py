@@ -5,6 +5,7 @@ heapq.merge; the column-at-a-time track writer writes the reference bytes."""
 from __future__ import annotations
 
 import heapq
+from pathlib import Path
 from operator import attrgetter
 
 import numpy as np
@@ -209,3 +210,29 @@ def test_simulator_writes_at_most_the_formats_decimals(tmp_path):
                 assert int(fmt[2:-1]) <= col.decimals, (stream, name, fmt)
             # the simulated sensors are never finer than the format: the cap changes nothing (golden files)
             assert fmt == table.formats[name], (stream, name, fmt, table.formats[name])
+
+
+def test_reading_running_and_writing_a_drive_never_imports_pandas(tmp_path):
+    """pa.array()/ChunkedArray.to_numpy() would import pandas (~0.27 s) where it is installed."""
+    import json
+    import subprocess
+    import sys
+
+    code = f"""
+import json, sys
+from pathlib import Path
+sys.path.insert(0, {str(Path(__file__).resolve().parent.parent / "benchmarks")!r})
+from throughput import write_bench_drive
+write_bench_drive(Path({str(tmp_path / "d")!r}), minutes=3.0)  # large enough for the pyarrow path
+from rtkdr.cli.main import main
+sys.argv = ["rtkdr", "run", {str(tmp_path / "d")!r}, "-o", {str(tmp_path / "t.csv")!r}]
+try:
+    main()
+except SystemExit:
+    pass
+print(json.dumps(["pyarrow.csv" in sys.modules, "pandas" in sys.modules]))
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
+    used_pyarrow, used_pandas = json.loads(out.stdout.strip().splitlines()[-1])
+    assert used_pyarrow and not used_pandas
+    assert (tmp_path / "t.csv").stat().st_size > 100_000

@@ -184,7 +184,9 @@ def _read_fast(path: Path, required, optional, text, time_column) -> tuple[Table
     except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
         return None
     n = tab.num_rows
-    columns = {c: tab.column(c).to_numpy(zero_copy_only=False).astype(float, copy=False) for c in wanted}
+    from rtkdr.io.arrow import floats
+
+    columns = {c: floats(tab.column(c)) for c in wanted}
     if any(not np.isfinite(columns[c]).all() for c in required):
         return None  # an empty or nan required field: the row reader counts it per line
     if wanted and n > 1:

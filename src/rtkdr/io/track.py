@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rtkdr.io import schema
+from rtkdr.io import arrow, schema
 from rtkdr.io.errors import DriveFormatError, ReadReport
 from rtkdr.io.tables import read_table
 
@@ -106,13 +106,14 @@ def write_track_csv(track: Track, path: str | Path) -> None:
             fmt = FLOAT_FORMAT.get(name, DEFAULT_FLOAT_FORMAT)
             cols.append(format_fixed_arrow(values, fmt) if pa is not None else format_column(values, fmt))
         elif name in FLAG_COLUMNS:
-            flags = np.where(np.asarray(getattr(track, name), dtype=bool), "1", "0")
-            cols.append(pa.array(flags, type=pa.string()) if pa is not None else flags.tolist())
+            flags = np.asarray(getattr(track, name), dtype=bool)
+            cols.append(pc.if_else(arrow.bool_array(flags), arrow.string_scalar("1"), arrow.string_scalar("0"))
+                        if pa is not None else np.where(flags, "1", "0").tolist())
         else:
             text = list(map(str, getattr(track, name).tolist()))
-            cols.append(pa.array(text, type=pa.string()) if pa is not None else text)
+            cols.append(arrow.string_array(text) if pa is not None else text)
     if pa is not None:
-        rows = pc.binary_join_element_wise(*cols, ",").to_pylist() if len(track) else []
+        rows = pc.binary_join_element_wise(*cols, arrow.string_scalar(",")).to_pylist() if len(track) else []
     else:
         rows = list(map(",".join, zip(*cols)))
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -151,7 +152,7 @@ def format_fixed_arrow(values: np.ndarray, fmt: str):
     values = np.asarray(values, dtype=float)
     m = _FIXED_FORMAT.fullmatch(fmt)
     if m is None:
-        return pa.array(format_column(values, fmt), type=pa.string())
+        return arrow.string_array(format_column(values, fmt))
     nd = int(m.group(1))
     finite = np.isfinite(values)
     a = np.abs(np.where(finite, values, 0.0))
@@ -162,19 +163,21 @@ def format_fixed_arrow(values: np.ndarray, fmt: str):
     rounded = np.rint(scaled)
     python = finite & (huge | (np.abs(scaled - np.floor(scaled) - 0.5) <= 2.0 * np.spacing(scaled)))
     carry = rounded >= 10.0**nd
-    whole = pc.cast(pa.array(ip.astype(np.int64) + carry), pa.string())
+    string = pa.string()
+    whole = pc.cast(arrow.int_array(ip.astype(np.int64) + carry), string)
     if nd:
-        frac = pc.utf8_lpad(pc.cast(pa.array(np.where(carry, 0.0, rounded).astype(np.int64)), pa.string()), nd, "0")
-        body = pc.binary_join_element_wise(whole, frac, ".")
+        frac = pc.utf8_lpad(pc.cast(arrow.int_array(np.where(carry, 0.0, rounded).astype(np.int64)), string), nd, "0")
+        body = pc.binary_join_element_wise(whole, frac, arrow.string_scalar("."))
     else:
         body = whole
-    body = pc.if_else(pa.array(np.signbit(values)), pc.binary_join_element_wise("-", body, ""), body)
-    body = pc.if_else(pa.array(finite), body, "")
+    empty = arrow.string_scalar("")
+    body = pc.if_else(arrow.bool_array(np.signbit(values)), pc.binary_join_element_wise(arrow.string_scalar("-"), body, empty), body)
+    body = pc.if_else(arrow.bool_array(finite), body, empty)
     if python.any():
         out = body.to_pylist()
         for i in np.flatnonzero(python).tolist():
             out[i] = fmt % values[i]
-        body = pa.array(out, type=pa.string())
+        body = arrow.string_array(out)
     return body
 
 
