@@ -131,6 +131,23 @@ class Trace:
         return params_from_toml_text(self.params_toml, source=f"trace of {self.drive_name}")
 
 
+def _column_array(values, typ):
+    """One trace column as a pyarrow array, built from buffers (``pa.array`` would import pandas)."""
+    import pyarrow as pa
+
+    from rtkdr.io import arrow
+
+    if typ == pa.float64():
+        return arrow.float_array(np.asarray(values, dtype=float))
+    if typ == pa.bool_():
+        return arrow.bool_array(np.asarray(values, dtype=bool))
+    if typ == pa.int32():
+        return arrow.int_array(np.asarray(values, dtype=np.int64)).cast(pa.int32())
+    if typ == pa.string() and all(isinstance(v, str) for v in values):
+        return arrow.string_array(list(values))
+    return pa.array(values, type=typ)
+
+
 def trace_from_steps(steps: list, kinds: list[str], gnss_counts: list[int], result: RunResult):
     """Build the trace table from the raw StepOutputs and the track made from them."""
     import pyarrow as pa
@@ -150,7 +167,7 @@ def trace_from_steps(steps: list, kinds: list[str], gnss_counts: list[int], resu
             values = kinds
         else:
             values = gnss_counts
-        arrays.append(pa.array(values, type=f.type))
+        arrays.append(_column_array(values, f.type))
     table = pa.Table.from_arrays(arrays, schema=schema)
     return Trace(table, result.drive_name, rtkdr.__version__, params_toml_text(result.params))
 
