@@ -347,7 +347,7 @@ def sweep_scaling(work: Path, n_drives: int, n_sets: int, drive_minutes: float) 
     plan = plan_sweep(drives, [f"validation.max_error_m=[{values}]"], objective="lat_rms_m")
     out = {"jobs": len(plan.jobs)}
     metrics = {}
-    for workers in (1, 2):
+    for workers in (2, 1):  # 2 first: the later run has the warmer caches, so the order does not favour the target
         folder = work / f"sweep_out_{workers}"
         shutil.rmtree(folder, ignore_errors=True)  # a journal would make it resume, not run
         marks: dict[str, float] = {}
