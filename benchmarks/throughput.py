@@ -27,6 +27,7 @@ import argparse
 import csv
 import gc
 import math
+import os
 import shutil
 import subprocess
 import sys
@@ -357,6 +358,10 @@ def sweep_scaling(work: Path, n_drives: int, n_sets: int, drive_minutes: float) 
                                on_result=lambda _: marks.__setitem__("last", time.perf_counter()))
         out[f"wall_{workers}_s"] = time.perf_counter() - t0
         out[f"jobs_{workers}_s"] = marks["last"] - marks["start"]  # without the cluster's start and stop
+        # busy workers: the jobs' own wall times over the sweep's (2.0 = both workers busy throughout);
+        # whether that becomes a speed-up depends on the cores the other users of the machine leave free
+        out[f"occupancy_{workers}"] = sum(r.wall_s for r in report.outcome.results) / out[f"jobs_{workers}_s"]
+        out[f"load_{workers}"] = os.getloadavg()[0]
         out[f"failed_{workers}"] = report.outcome.n_failed
         metrics[workers] = {r.job_id: r.metrics for r in report.outcome.results}
     same = metrics[1].keys() == metrics[2].keys() and all(
@@ -421,7 +426,7 @@ def main() -> int:
             ("  memory at 1/6 / end", f"{c['mem_mark'] / 1024:.0f} / {c['mem_end'] / 1024:.0f} KiB", f"flat: {_verdict(flat)}"),
         ]
         if args.sweep:
-            print(f"sweep: {args.drives} drives x {args.sets} sets on a Dask LocalCluster, 1 then 2 workers ...", flush=True)
+            print(f"sweep: {args.drives} drives x {args.sets} sets on a Dask LocalCluster, 2 then 1 workers ...", flush=True)
             sw = sweep_scaling(work, args.drives, args.sets, args.drive_minutes)
             good = sw["speedup"] >= TARGET_SWEEP_SPEEDUP and sw["identical"] == 1.0 and sw["failed_1"] == 0 == sw["failed_2"]
             ok &= good
@@ -429,6 +434,7 @@ def main() -> int:
                 ("sweep jobs", f"{sw['jobs']}", f"{args.drives} drives ({args.drive_minutes:g} min each) x {args.sets} sets"),
                 ("sweep 1 / 2 workers", f"{sw['wall_1_s']:.1f} / {sw['wall_2_s']:.1f} s", f"whole sweep (cluster start included); failed {sw['failed_1']:.0f} / {sw['failed_2']:.0f}; results identical: {'yes' if sw['identical'] else 'NO'}"),
                 ("  jobs only", f"{sw['jobs_1_s']:.1f} / {sw['jobs_2_s']:.1f} s", f"first submit to last result: {sw['jobs_speedup']:.2f} x"),
+                ("  busy workers", f"{sw['occupancy_1']:.2f} / {sw['occupancy_2']:.2f}", f"sum of job times / sweep time; 1-min load average after each: {sw['load_1']:.1f} / {sw['load_2']:.1f} on {os.cpu_count()} cores"),
                 ("sweep speed-up", f"{sw['speedup']:.2f} x", f"target >= {TARGET_SWEEP_SPEEDUP}: {_verdict(good)}"),
             ]
     finally:
