@@ -238,6 +238,8 @@ class EkfConfig(_Section):
     calibrated_latency_std_s: float = _p(0.02, "GNSS latency std when a calibration file is loaded")
     standstill_offset_std_dps: float = _p(0.02, "offset std after the rate has been observed at rest (standstill.min_duration_s and longer)")
     gate_chi2: float = _p(16.0, "innovation gate: squared Mahalanobis distance of a fix (2 dof; 16 = 1 in 3000 for a white error)")
+    latch_max_multipath_m: float = _p(25.0, "after a validation failure, an RTK fix further than this from DR is not a multipath plateau: DR's covariance alone decides (as for metre-level fixes)")
+    latch_chi2: float = _p(6.0, "after a validation failure, a correction beyond an RTK fix's own error needs a GPS heading applied since and a squared Mahalanobis distance below this (2 dof; 6 = 5 %), or fusion.latch_confirm_s of consistency")
     corr_time_fixed_s: float = _p(0.0, "error correlation time of RTK fixed fixes: a fix counts as independent after this long")
     corr_time_float_s: float = _p(5.0, "... of RTK float fixes")
     corr_time_other_s: float = _p(5.0, "... of DGNSS and single fixes (canyons bias them to one side for tens of seconds)")

@@ -54,6 +54,7 @@ class EkfFusion(FusedPose):
         self._latency_t = -math.inf  # last latency measurement from the clock regression
         self._disagree_m, self._disagree_t = 0.0, 0.0  # recent GNSS-vs-output disagreement (a decaying peak) [m], [s]
         self._hdg_prev: Epoch | None = None  # the last GPS heading the filter compared (non-overlapping fits)
+        self._heading_t = -math.inf  # last GPS heading applied
         self._still_offset_var = deg(kp.standstill_offset_std_dps) ** 2
         self.n_updates = 0  # measurements injected (and re-anchors, resets): the smoother's record tells steps apart
         self.recorder: SmootherRecord | None = None  # set for an offline run (rtkdr.core.smoother)
@@ -180,7 +181,13 @@ class EkfFusion(FusedPose):
         heading. Fixes refused for ``reset_s`` for any reason reset the filter's confidence in its
         calibration (offset and heading back to their priors), so the thresholds of 3.3 widen too.
         """
+        de, dn = self.odo.since(ep.odo, self.yaw_rad)
+        innov_e = ep.east_m - (self.east_m + self.corr_east_m - de)
+        innov_n = ep.north_m - (self.north_m + self.corr_north_m - dn)
         if not self.position_usable(ep, standstill):
+            if standstill and ep.fix in self._pos_fixes and self.epochs.trusted:
+                # at rest the position is held, but what self-consistent fixes say about it still counts for h_std
+                self._observe_disagreement(t_s, math.hypot(innov_e, innov_n))
             return
         P = self.P
         cls = EKF_FIX_CLASS.get(ep.fix, "other")
@@ -188,9 +195,6 @@ class EkfFusion(FusedPose):
         since = t_s - self._applied_t[cls]
         corr = tau / since if tau > since > 0.0 else 1.0
         r = ep.std_m * ep.std_m * self._inflation[cls] * corr
-        de, dn = self.odo.since(ep.odo, self.yaw_rad)
-        innov_e = ep.east_m - (self.east_m + self.corr_east_m - de)
-        innov_n = ep.north_m - (self.north_m + self.corr_north_m - dn)
         # the latency is left to the clock regression (latency_measurement): in positions it trades with an offset
         he, hn = ekf.position_h(dn, -de)
         d2 = ekf.mahalanobis2(P, he, hn, r, innov_e, innov_n)
@@ -220,17 +224,19 @@ class EkfFusion(FusedPose):
     def _observe_spread(self, cls: str, t_s: float, innov_e: float, innov_n: float, d2: float) -> None:
         """A fix 3.3 trusts: what its innovation says about the output's honesty and the fix class's weight."""
         kp = self.params.ekf
-        # honesty (issue 11): a self-consistent fix that disagrees with the output by d means one of the two is off
-        # by about d; until they agree again the reported h_std is at least DISAGREEMENT_SHARE x d (a peak that
-        # decays over DISAGREEMENT_TAU_S), whichever the filter believes
-        innov_m = math.hypot(innov_e, innov_n)
-        decayed = self._disagree_m * math.exp(-(t_s - self._disagree_t) / DISAGREEMENT_TAU_S)
-        self._disagree_m, self._disagree_t = max(innov_m, decayed), t_s
+        self._observe_disagreement(t_s, math.hypot(innov_e, innov_n))
         # the spread of the fixes 3.3 trusts against what the filter expects (chi-square 2 dof: mean 2), clipped
         # so one outlier moves it little: a receiver that under-reports its std gets its fixes weighted down
         nis = d2 if d2 < 2.0 * kp.gate_chi2 else 2.0 * kp.gate_chi2
         infl = self._inflation[cls] * (1.0 + (0.5 * nis - 1.0) / kp.adapt_epochs)
         self._inflation[cls] = min(max(infl, 1.0), kp.max_inflation)
+
+    def _observe_disagreement(self, t_s: float, innov_m: float) -> None:
+        """Honesty (issue 11): a self-consistent fix that disagrees with the output by d means one of the two is off
+        by about d; until they agree again the reported h_std is at least DISAGREEMENT_SHARE x d (a peak that
+        decays over DISAGREEMENT_TAU_S), whichever the filter believes."""
+        decayed = self._disagree_m * math.exp(-(t_s - self._disagree_t) / DISAGREEMENT_TAU_S)
+        self._disagree_m, self._disagree_t = max(innov_m, decayed), t_s
 
     def _refused(self, ep: Epoch, t_s: float, innov_e: float, innov_n: float, d2: float) -> bool:
         """Not trusted, latched, or gated (counted with its reason); a long gated run re-anchors instead (False)."""
@@ -240,9 +246,24 @@ class EkfFusion(FusedPose):
             # after a validation failure (a jump or ramp away from DR) the receiver's std is not believed: a large
             # correction waits until GNSS has stayed self-consistent longer than a multipath plateau lasts (3.5.2's
             # latch, kept for the filter: a plateau agrees with itself, not with DR)
+            # DR's own uncertainty may explain a larger correction (after a long tunnel DR may be far off), but only
+            # once a GPS heading has been applied since the latch began and then within ekf.latch_chi2: a heading
+            # that agrees with DR's says DR has not drifted sideways (through the yaw-position correlation the
+            # cross-track variance shrinks), so a multipath plateau at a tunnel exit stays latched; one that
+            # disagrees moves DR toward the fixes, which then pass
+            # (RTK fixes only: a metre-level fix's std already spans its multipath, and DR's covariance widens its
+            # threshold as before)
+            # A correction beyond ekf.latch_max_multipath_m is no plateau (a wrong integer fix is metres off, not
+            # tens): there DR's covariance decides alone, as for metre-level fixes.
             innov = math.hypot(innov_e, innov_n)
-            small = fp.latch_sigma * math.hypot(ekf.position_std_m(self.P), ep.std_m) + fp.latch_small_m
-            latch = innov > small and t_s - epochs.trusted_since < fp.latch_confirm_s
+            dr_small = fp.latch_sigma * math.hypot(ekf.position_std_m(self.P), ep.std_m) + fp.latch_small_m
+            if ep.fix in EKF_FIX_CLASS:
+                small = fp.latch_sigma * ep.std_m + fp.latch_small_m
+                explained = (self._heading_t >= epochs.latched_at and d2 <= kp.latch_chi2) or (
+                    kp.latch_max_multipath_m < innov <= dr_small)
+            else:
+                small, explained = dr_small, False
+            latch = innov > small and not explained and t_s - epochs.trusted_since < fp.latch_confirm_s
         if not (not epochs.trusted or latch or d2 > kp.gate_chi2):
             return False
         if t_s - self._refused_since >= kp.reset_s:
@@ -298,6 +319,7 @@ class EkfFusion(FusedPose):
         dx = [0.0] * ekf.N_STATES
         ekf.scalar_update(P, hy, r, innov, dx)
         self._inject(dx)
+        self._heading_t = t_s
 
     def latency_measurement(self, t_s: float) -> None:
         """The clock-offset regression (speeds while accelerating) as a measurement of the filter's latency state.

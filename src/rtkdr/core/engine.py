@@ -349,6 +349,7 @@ class Engine:
         t = self._t if self._t is not None else NAN
         fusion, cal, epochs = self.fusion, self.calibrator, self.epochs
         corr = math.hypot(fusion.corr_east_m, fusion.corr_north_m)
+        offset_std, scale_std = fusion.calibration_std()
         if not self._init:
             mode, status = Mode.INIT, Status.INITIALISING
             e, n, h_std = self._pre_init_position(t)
@@ -366,6 +367,8 @@ class Engine:
             gnss_reject_reason=fusion.reason, heading_std_rad=heading_std, correction_m=corr,
             standstill=self._standstill, reverse=self._reverse,
             faults=self.inputs.faults(t, self._init, fusion.reason, self.road.imu_seen),
+            validation_threshold_m=epochs.threshold_m, gnss_latency_s=self._gnss_latency_s(),
+            yaw_offset_std_rps=offset_std, wheel_scale_std=scale_std,
         )
 
     def _mode(self, t: float, corr_m: float) -> tuple[Mode, Status]:

@@ -69,9 +69,11 @@ class EpochBuffer:
         self._errors: deque[float] = deque(maxlen=p.validation.consecutive_epochs)
         self._thresholds: deque[float] = deque(maxlen=p.validation.consecutive_epochs)
         self.error_m = NAN  # the newest validation error
+        self.threshold_m = NAN  # ... and its threshold
         self.trusted = False
         self.trusted_since = math.inf  # when the current run of trusted epochs began
         self.latched = False  # a validation failure happened: GNSS must return to DR before it is applied
+        self.latched_at = -math.inf  # the latest validation failure while initialised [s]
 
     def append(self, ep: Epoch) -> bool:
         """Add the newest epoch with its interval increment; False (not added) if not newer than the last."""
@@ -166,7 +168,7 @@ class EpochBuffer:
             err, thr = NAN, self.params.validation.max_error_m
         else:
             err, thr = self._replay_error(ep, base, increments)
-        self.error_m = err
+        self.error_m, self.threshold_m = err, thr
         self._errors.append(err)
         self._thresholds.append(thr)
         was_trusted = self.trusted
@@ -176,7 +178,7 @@ class EpochBuffer:
         if initialised and err > thr:
             # GNSS jumped or ramped away from DR: even once it is self-consistent again it must come back to
             # where DR says the car is (a multipath plateau is consistent with itself, not with DR)
-            self.latched = True
+            self.latched, self.latched_at = True, t_now
 
     def _base_for(self, ep: Epoch) -> tuple[Epoch | None, list[Increment]]:
         """The epoch to replay from (lookback_s old, with a heading) and the increments from it to ``ep``, oldest first."""

@@ -140,6 +140,8 @@ RANGES: dict[str, str] = {
     "ekf.calibrated_latency_std_s": "(0, 3600]",
     "ekf.standstill_offset_std_dps": "(0, 360]",
     "ekf.gate_chi2": "(0, 1e6]",
+    "ekf.latch_chi2": "(0, 1e6]",
+    "ekf.latch_max_multipath_m": "[0, 1e6]",
     "ekf.corr_time_fixed_s": "[0, 3600]",
     "ekf.corr_time_float_s": "(0, 3600]",
     "ekf.corr_time_other_s": "(0, 3600]",

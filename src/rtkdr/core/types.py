@@ -201,6 +201,10 @@ class StepOutput(NamedTuple):
     standstill: bool
     reverse: bool
     faults: str = ""  # active fault flags joined by ";" (the track CSV is comma-separated; docs/faults.md); "" when none
+    validation_threshold_m: float = NAN  # 3.3 threshold the last epoch's validation error was held against
+    gnss_latency_s: float = NAN  # GNSS latency in use: configured + learned (a fix stamped t is valid at t - this)
+    yaw_offset_std_rps: float = NAN  # 1-sigma of the yaw-rate offset (Kalman fusion; 0 for the paper's)
+    wheel_scale_std: float = NAN  # 1-sigma of the wheel scale (Kalman fusion; 0 for the paper's)
 
 
 STEP_FIELDS: tuple[str, ...] = StepOutput._fields
