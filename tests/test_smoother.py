@@ -95,3 +95,26 @@ def test_smoother_needs_the_kalman_fusion():
         Engine(Params().with_overrides({"fusion.method": "paper"}), smoother=True)
     with pytest.raises(ValueError, match="smoother=True"):
         Engine(Params()).smoothed()
+
+
+def test_cli_runs_both_fusions_and_the_smoother_on_the_bundled_drive(comma_drive_path, tmp_path):
+    """rtkdr run --fusion ekf|paper and --smooth on the real drive; the smoothed track reads back and differs."""
+    from typer.testing import CliRunner
+
+    from rtkdr.cli.main import app
+    from rtkdr.io.track import read_track_csv
+
+    runner = CliRunner()
+    tracks = {}
+    for name, args in {"ekf": ["--fusion", "ekf"], "paper": ["--fusion", "paper"], "smooth": ["--smooth"]}.items():
+        out = tmp_path / f"{name}.csv"
+        r = runner.invoke(app, ["run", str(comma_drive_path), "-o", str(out), *args])
+        assert r.exit_code == 0, r.output
+        tracks[name] = read_track_csv(out)
+    assert "smoothed: forward Kalman filter, then the RTS backward pass" in r.output
+    n = len(tracks["ekf"].t_s)
+    assert len(tracks["smooth"].t_s) == n == len(tracks["paper"].t_s)
+    moved = np.abs(np.asarray(tracks["smooth"].lat_deg) - np.asarray(tracks["ekf"].lat_deg))
+    assert np.nanmax(moved) > 1e-7  # the backward pass changed the track (1e-7 deg ~ 1 cm)
+    r = runner.invoke(app, ["run", str(comma_drive_path), "-o", str(tmp_path / "x.csv"), "--fusion", "paper", "--smooth"])
+    assert r.exit_code == 2 and "the smoother needs the Kalman fusion" in r.output and "Traceback" not in r.output
