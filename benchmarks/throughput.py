@@ -398,7 +398,7 @@ def main() -> int:
     rows: list[tuple[str, str, str]] = []
     ok = True
     try:
-        print(f"writing a {args.e2e_minutes:.0f}-minute 50 Hz drive into {work} ...", flush=True)
+        print(f"writing a {args.e2e_minutes:g}-minute 50 Hz drive into {work} ...", flush=True)
         drive = work / "drive"
         write_bench_drive(drive, minutes=args.e2e_minutes)
         print("end to end: rtkdr run, the reference EKF, the core ...", flush=True)
@@ -408,20 +408,20 @@ def main() -> int:
         ratio = e["e2e_s"] / e["ref_s"]
         ok &= rate >= TARGET_E2E_SAMPLES_PER_S and ratio <= TARGET_E2E_VS_REFERENCE
         rows += [
-            ("drive: samples / track rows", f"{e['n']:,} / {e['rows']:,}", f"{args.e2e_minutes:.0f} min, 50 Hz wheels/yaw rate/IMU, 1 Hz RTK"),
+            ("drive: samples / track rows", f"{e['n']:,} / {e['rows']:,}", f"{args.e2e_minutes:g} min, 50 Hz wheels/yaw rate/IMU, 1 Hz RTK"),
             ("rtkdr run (process)", f"{e['e2e_s']:.2f} s", f"{rate:,.0f} samples/s, target >= {TARGET_E2E_SAMPLES_PER_S:,}: {_verdict(rate >= TARGET_E2E_SAMPLES_PER_S)}"),
             ("  load / run / write", f"{e['load_s']:.2f} / {e['run_s']:.2f} / {e['write_s']:.2f} s", "in-process split (the rest is start-up and the summary)"),
             ("core alone (Engine.add)", f"{e['core_s']:.2f} s", f"{e['n'] / e['core_s']:,.0f} samples/s"),
             ("reference EKF (process)", f"{e['ref_s']:.2f} s", f"pure Python + csv; learned bias {ref_info['bias_dps']:+.3f} deg/s, scale {ref_info['scale']:.4f}, {ref_info['rejected']} fixes gated"),
             ("rtkdr / reference time", f"{ratio:.2f} x", f"target <= {TARGET_E2E_VS_REFERENCE}: {_verdict(ratio <= TARGET_E2E_VS_REFERENCE)}"),
         ]
-        print(f"core: the {args.minutes:.0f}-minute 100 Hz stream ...", flush=True)
+        print(f"core: the {args.minutes:g}-minute 100 Hz stream ...", flush=True)
         c = core_hour(args.minutes, args.repeats)
         core_rate = c["n"] / c["wall_s"]
         flat = c["mem_end"] <= c["mem_mark"] * 1.05 + 65536
         ok &= core_rate >= TARGET_CORE_SAMPLES_PER_S and c["p99_ms"] < TARGET_P99_MS and flat
         rows += [
-            (f"core {args.minutes:.0f} min 100 Hz", f"{core_rate:,.0f} samples/s", f"{c['n']:,} samples, best of {args.repeats}; target >= {TARGET_CORE_SAMPLES_PER_S:,}: {_verdict(core_rate >= TARGET_CORE_SAMPLES_PER_S)}"),
+            (f"core {args.minutes:g} min 100 Hz", f"{core_rate:,.0f} samples/s", f"{c['n']:,} samples, best of {args.repeats}; target >= {TARGET_CORE_SAMPLES_PER_S:,}: {_verdict(core_rate >= TARGET_CORE_SAMPLES_PER_S)}"),
             ("  step latency p50 / p99", f"{c['p50_ms'] * 1000:.1f} / {c['p99_ms'] * 1000:.1f} us", f"p99 target < {TARGET_P99_MS * 1000:.0f} us: {_verdict(c['p99_ms'] < TARGET_P99_MS)} (max {c['max_ms'] * 1000:.0f} us, GC included)"),
             ("  memory at 1/6 / end", f"{c['mem_mark'] / 1024:.0f} / {c['mem_end'] / 1024:.0f} KiB", f"flat: {_verdict(flat)}"),
         ]

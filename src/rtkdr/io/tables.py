@@ -10,10 +10,11 @@ Optional fields may be empty (missing value = nan).
 Two paths, one behaviour: a clean file (one row per line, no comment, blank,
 quoted or non-ASCII line after the header, every required value finite, time
 strictly increasing) is parsed column by column with ``pyarrow.csv``; any file
-the fast path cannot vouch for -- and every file when pyarrow is not installed
--- goes through the row-by-row reader, which finds the bad line exactly and
+the fast path cannot vouch for -- and every file when pyarrow is not installed,
+or a small one (under ``FAST_MIN_BYTES``) while pyarrow is not loaded yet --
+goes through the row-by-row reader, which finds the bad line exactly and
 raises or counts as described above. Both give bit-identical columns (both
-parse decimal text with correct rounding).
+parse decimal text with correct rounding; tests/test_columnar_io.py).
 """
 
 from __future__ import annotations
