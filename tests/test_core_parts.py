@@ -298,3 +298,12 @@ def test_predict_moves_the_pose_and_grows_its_error(kind):
     assert f.east_m == pytest.approx(0.0, abs=1e-9) and f.north_m == pytest.approx(100.0, rel=1e-12)
     h1, hdg1 = f.errors(110.0)
     assert h1 > h0 and hdg1 > 0.0
+
+
+def test_one_units_module():
+    """Issue 12.6: the degree and gravity factors are defined once, in rtkdr.core.units."""
+    src = CORE.parent
+    pattern = ("pi / 180", "180.0 / math.pi", "180 / math.pi", "9.80665")
+    local = [f"{p.relative_to(src)}:{i}" for p in sorted(src.rglob("*.py")) if p.name != "units.py"
+             for i, line in enumerate(p.read_text().splitlines(), 1) if any(x in line for x in pattern)]
+    assert not local, local

@@ -28,7 +28,7 @@ from rtkdr.io.drive import Drive, Segment
 OUTAGE_LABEL = "outage"
 FAULT_LABEL_PREFIX = "fault:"
 EARTH_RADIUS_M = 6378137.0  # metres -> degrees for position faults (WGS84 equatorial radius; cm-exact over 50 m)
-G_MPS2 = 9.80665
+from rtkdr.core.units import STANDARD_GRAVITY_MPS2 as G_MPS2  # noqa: E402
 STREAM_NAMES = ("gnss", "wheels", "yaw_rate", "imu")
 
 

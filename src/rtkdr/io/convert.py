@@ -39,7 +39,7 @@ from rtkdr.io.drive import Drive, load_drive
 
 FORMATS: tuple[str, ...] = ("csv", "parquet")
 TABLES: tuple[str, ...] = ("gnss", "wheels", "yaw_rate", "imu", "reference", "segments")
-RAD2DEG = 180.0 / math.pi
+from rtkdr.core.units import RAD_TO_DEG as RAD2DEG  # noqa: E402
 T_DECIMALS = schema.column(schema.Stream.GNSS, "t_s").decimals
 WHEEL_FORM_PRECEDENCE = ("ticks", "four", "speed")  # as read_wheels_csv picks a form when several are present
 WHEEL_CLASS = {"speed": WheelSpeed, "four": WheelSpeeds, "ticks": WheelTicks}

@@ -23,7 +23,7 @@ import re
 from dataclasses import dataclass
 from enum import StrEnum
 
-DEG = math.pi / 180.0
+from rtkdr.core.units import DEG_TO_RAD as DEG  # noqa: E402
 
 
 class Stream(StrEnum):

@@ -18,7 +18,7 @@ from rtkdr.io import arrow, schema
 from rtkdr.io.errors import DriveFormatError, ReadReport
 from rtkdr.io.tables import read_table
 
-RAD2DEG = 180.0 / math.pi
+from rtkdr.core.units import RAD_TO_DEG as RAD2DEG  # noqa: E402
 
 # (csv column, Track attribute, factor from SI to the file's unit), from the schema table; None factor: text or bool
 NUMERIC_COLUMNS: tuple[tuple[str, str, float], ...] = tuple(

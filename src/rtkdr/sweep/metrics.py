@@ -20,7 +20,7 @@ import re
 
 from rtkdr.eval.metrics import Evaluation, TrackMetrics
 
-RAD2DEG = 180.0 / math.pi
+from rtkdr.core.units import RAD_TO_DEG as RAD2DEG  # noqa: E402
 STATS: tuple[str, ...] = ("mean_m", "rms_m", "p68_m", "p95_m", "max_m")
 COMPONENTS: tuple[tuple[str, str], ...] = (("lat", "lateral"), ("lon", "longitudinal"), ("hz", "horizontal"))
 TRACK_METRICS: tuple[str, ...] = (
