@@ -250,14 +250,19 @@ def test_internals_panel_on_demand(client, studio):
 
 
 def test_epoch_replay_close_to_the_kalman_engine(client, studio):
-    """Default (Kalman) fusion: the replay lacks the learned GNSS latency per step, so it is close, not exact."""
+    """Default (Kalman) fusion: with the engine's latency in use and its offset/scale std (step outputs), the replay
+    matches the engine's validation error and threshold to millimetres (the lever arm and standstill bases aside)."""
     run(client, studio, {})
     slot = studio.slots[0]
     rep = slot.replayer(slot.current)
     diffs = np.array([abs(r.error_m - r.engine_error_m) for r in map(rep.replay, range(0, len(slot.current.fixes.t_s), 3))
                       if math.isfinite(r.error_m) and math.isfinite(r.engine_error_m)])
     assert len(diffs) > 150
-    assert np.median(diffs) < 0.05 and np.percentile(diffs, 90) < 0.2, (np.median(diffs), np.percentile(diffs, 90))
+    assert np.median(diffs) < 0.001 and np.percentile(diffs, 90) < 0.01, (np.median(diffs), np.percentile(diffs, 90))
+    reps = [rep.replay(i) for i in range(0, len(slot.current.fixes.t_s), 3)]
+    thr = np.array([abs(r.threshold_m - slot.current.steps.validation_threshold_m[max(int(rep.decision_step[r.index]), 0)])
+                    for r in reps if math.isfinite(r.threshold_m)])
+    assert len(thr) > 150 and np.median(thr) < 0.005, np.median(thr)
 
 
 def test_foreign_host_header_and_non_json_posts_refused(studio):

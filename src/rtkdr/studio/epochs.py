@@ -8,7 +8,7 @@ with the public pieces of :mod:`rtkdr.core`:
    with the calibration the run had at each step (``wheel_scale``,
    ``slope_rad``, ``yaw_offset_rps``; heading held at standstill), as
    ``Engine._speed_step`` does (:func:`rtkdr.core.dr.dr_step`);
-2. the odometry pose at each fix's time of validity (``t - gnss.latency_s``);
+2. the odometry pose at each fix's time of validity (``t`` minus the latency in use, ``gnss_latency_s``);
 3. the base: the newest earlier epoch at least ``validation.lookback_s`` old
    with a usable fit heading (:func:`rtkdr.core.validation.fit_heading`): the
    paper's 5 fixes centred on it, or with the Kalman fusion the window that
@@ -23,9 +23,11 @@ with the public pieces of :mod:`rtkdr.core`:
    ``validation_error_m``, ``gnss_trusted`` and ``gnss_reject_reason``.
 
 What the engine does and this does not (so the two errors can differ by a
-little): the ring's skipped fixes (too old, time not increasing), the
-lever arm, a learned GNSS latency, standstill bases, and the offset/scale std terms of the Kalman
-threshold (the engine does not output its covariance). Both errors are shown.
+little): the ring's skipped fixes (too old, time not increasing), the lever
+arm and standstill bases. The latency in use and the filter's offset/scale std
+(in the Kalman threshold) come from the engine's step outputs
+(``gnss_latency_s``, ``yaw_offset_std_rps``, ``wheel_scale_std``). Both errors
+are shown.
 """
 
 from __future__ import annotations
@@ -125,7 +127,10 @@ class EpochReplayer:
     def __init__(self, steps: StepColumns, fixes: FixRecord, params: Params):
         self.steps, self.fixes, self.params = steps, fixes, params
         self.odo = odometry(steps)
-        self.t_valid = fixes.t_s - params.gnss.latency_s
+        # the latency in use when the fix arrived (configured + learned: the engine outputs it at every step)
+        arrived = np.clip(fixes.steps_before - 1, 0, max(len(steps.t_s) - 1, 0))
+        latency = steps.gnss_latency_s[arrived] if len(steps.t_s) else np.zeros(len(fixes.t_s))
+        self.t_valid = fixes.t_s - np.where(np.isfinite(latency), latency, params.gnss.latency_s)
         ok = np.isfinite(fixes.east_m) & np.isfinite(fixes.north_m)
         if len(self.odo.t_s):
             ok &= (self.t_valid >= self.odo.t_s[0]) & (self.t_valid <= self.odo.t_s[-1])
@@ -316,8 +321,13 @@ class EpochReplayer:
             if p.fusion.method == "ekf":
                 std_b = self._std(base)
                 yaw_std = base_yaw_std if math.isfinite(base_yaw_std) else 0.0
-                thr += vp.std_factor * math.hypot(std_i, std_b) + dist * math.tan(min(yaw_std, 1.0))
-                notes.append("threshold without the filter's offset/scale std terms (not in the engine's outputs): a lower bound")
+                j = max(int(self.decision_step[i]), 0)
+                off_std = float(self.steps.yaw_offset_std_rps[j]) if len(self.steps.t_s) else 0.0
+                scale_std = float(self.steps.wheel_scale_std[j]) if len(self.steps.t_s) else 0.0
+                off_std = off_std if math.isfinite(off_std) else 0.0
+                scale_std = scale_std if math.isfinite(scale_std) else 0.0
+                thr += vp.std_factor * math.hypot(std_i, std_b) + dist * (
+                    math.tan(min(yaw_std, 1.0)) + scale_std + 0.5 * off_std * (float(tv[i]) - float(tv[base])))
             agrees = bool(err < thr)
         decision = _decision_text(engine_trusted, engine_reason, agrees)
         fe = tuple(float(fx.east_m[k]) for k in fit_idx)

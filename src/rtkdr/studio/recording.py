@@ -41,6 +41,10 @@ class StepColumns:
     gnss_trusted: np.ndarray
     gnss_reject_reason: np.ndarray
     yaw_rad: np.ndarray
+    validation_threshold_m: np.ndarray  # the engine's 3.3 threshold of the last epoch
+    gnss_latency_s: np.ndarray  # configured + learned latency in use
+    yaw_offset_std_rps: np.ndarray  # the filter's offset std (0: paper fusion)
+    wheel_scale_std: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -97,6 +101,8 @@ def run_recorded(drive: Drive, params: Params, progress: Callable[[float], None]
         wheel_scale=col("wheel_scale"), standstill=col("standstill", bool), yaw_raw_rps=np.asarray(yaw_at_step, float),
         validation_error_m=col("validation_error_m"), gnss_trusted=col("gnss_trusted", bool),
         gnss_reject_reason=col("gnss_reject_reason", object), yaw_rad=col("yaw_rad"),
+        validation_threshold_m=col("validation_threshold_m"), gnss_latency_s=col("gnss_latency_s"),
+        yaw_offset_std_rps=col("yaw_offset_std_rps"), wheel_scale_std=col("wheel_scale_std"),
     )
     fixes = FixRecord(
         t_s=np.asarray([g.t_s for g in fix_rows], float), east_m=np.asarray([g.east_m for g in fix_rows], float),
