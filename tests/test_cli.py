@@ -58,13 +58,17 @@ def test_demo_writes_its_report(tmp_path):
     out = tmp_path / "demo"
     res = runner.invoke(app, ["demo", "--out", str(out)])
     assert res.exit_code == 0, res.output
-    for name in ("track.csv", "track_outage.csv", "track_metrics.json", "track_lateral.png", "summary.md"):
+    for name in ("track.csv", "track_outage.csv", "track_outage_smoothed.csv", "track_metrics.json", "track_lateral.png", "summary.md"):
         assert (out / name).exists(), name
     summary = (out / "summary.md").read_text()
     # issue 14: both runs, the outage one first, and the drift plot; the baseline named after its fixes
     assert summary.index("30 s GNSS outage") < summary.index("## as recorded") and "drift.png" in summary
     assert "RTK only" not in summary and "GNSS only (single point)" in summary and "no position for 5" in summary
     page = (out / "report.html").read_text()
-    assert page.index('id="drift-png"') < page.index('id="run-0"') < page.index('id="run-1"')
-    assert "RTK+DR (30 s GNSS outage mid-drive)" in page and "RTK+DR (as recorded)" in page
+    assert page.index('id="drift-png"') < page.index('id="run-0"') < page.index('id="run-1"') < page.index('id="run-2"')
+    # the viewer shows 4 positions at most: reference, GNSS only and the outage run beside its smoothed version
+    assert "RTK+DR (30 s GNSS outage mid-drive)" in page and "RTK+DR (30 s GNSS outage, smoothed offline" in page
+    smoothed = json.loads((out / "track_outage_smoothed_metrics.json").read_text())
+    forward = json.loads((out / "track_outage_metrics.json").read_text())
+    assert smoothed["fused"]["lateral"]["max_m"] < 0.5 * forward["fused"]["lateral"]["max_m"]  # the outage closes from both ends
     assert (out / "drift.png").stat().st_size > 10000

@@ -15,7 +15,7 @@ def register(app: typer.Typer) -> None:
     @app.command()
     @user_errors
     def demo(out: Path = typer.Option(Path("rtkdr-demo"), "--out", "-o", help="folder for the demo's outputs")) -> None:
-        """Run the estimator on the bundled comma2k19 drive with and without a GNSS outage; evaluate both; write the report."""
+        """Run the estimator on the bundled comma2k19 drive with and without a GNSS outage (and the outage smoothed offline); evaluate each; write the report."""
         from rtkdr.cli.eval_cmd import print_evaluation
         from rtkdr.data import COMMA2K19_DRIVE
         from rtkdr.eval import evaluate_drive, rtk_only_track
@@ -32,10 +32,12 @@ def register(app: typer.Typer) -> None:
         console.print(f"[bold]{drive.name}[/]: {drive.config.get('description', '')}", soft_wrap=True)
         outage = mid_gnss_outage(drive, DEMO_OUTAGE_S)
         # the outage first: it is what dead reckoning is for
-        cases = ((f"{DEMO_OUTAGE_S:.0f} s GNSS outage mid-drive", outage, "track_outage"), ("as recorded", drive, "track"))
+        cases = ((f"{DEMO_OUTAGE_S:.0f} s GNSS outage mid-drive", outage, "track_outage", False),
+                 (f"{DEMO_OUTAGE_S:.0f} s GNSS outage, smoothed offline (rtkdr run --smooth)", outage, "track_outage_smoothed", True),
+                 ("as recorded", drive, "track", False))
         sections, runs = [], []
-        for label, d, stem in cases:
-            result = run_drive(d)
+        for label, d, stem, smooth in cases:
+            result = run_drive(d, smooth=smooth)
             runs.append((label, d, result))
             write_track_csv(result.track, out / f"{stem}.csv")
             ev = evaluate_drive(result.track, d)
@@ -51,4 +53,4 @@ def register(app: typer.Typer) -> None:
         drift = "## Dead-reckoning drift through the outage\n\n![horizontal error, both runs](drift.png)\n"
         (out / "summary.md").write_text(f"# rtkdr demo: {drive.name}\n\n{drive.config.get('description', '')}\n\n{drift}\n" + "\n".join(sections))
         (out / "report.html").write_text(comparison_report_html(runs), encoding="utf-8")
-        console.print(f"[green]wrote[/] {out}/: track_outage.csv, track.csv, *_metrics.json, *_lateral.png, drift.png, summary.md, report.html", soft_wrap=True)
+        console.print(f"[green]wrote[/] {out}/: track_outage.csv, track.csv, track_outage_smoothed.csv, *_metrics.json, *_lateral.png, drift.png, summary.md, report.html", soft_wrap=True)

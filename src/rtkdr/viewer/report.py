@@ -24,7 +24,7 @@ from rtkdr.eval.report import fmt, header, metric_rows, plot_lateral, plot_outag
 from rtkdr.io.drive import Drive
 from rtkdr.io.track import Track
 from rtkdr.replay import RunResult, run_drive
-from rtkdr.viewer.html import MAX_POINTS, View, build_view, lane_match_text, page_html
+from rtkdr.viewer.html import MAX_POINTS, MAX_TRACKS, View, build_view, lane_match_text, page_html
 from rtkdr.viewer.lanes import LaneMap
 from rtkdr.viewer.tracks import ViewTrack, default_tracks, run_track
 
@@ -162,13 +162,17 @@ def comparison_report_html(runs: list[tuple[str, Drive, RunResult]], lane_map: L
     against the drive with the outage); one plot shows the horizontal error of
     every run and of the first run's GNSS-only baseline with the outage
     shaded, so the dead-reckoning drift is visible at a glance; the viewer
-    shows every run on the first run's drive.
+    shows the first runs on the first run's drive (4 positions at most, the reference and GNSS-only included).
     """
     first_label, first_drive, first_run = runs[0]
     blocks = "\n".join(_metrics_block(label, d, r.track, f"run-{k}") for k, (label, d, r) in enumerate(runs))
     drift = drift_png_data_uri([(f"RTK+DR ({label})", r.track) for label, _, r in runs], first_drive)
     tracks = [run_track(r.track, f"RTK+DR ({label})", "fused" if k == 0 else "other") for k, (label, _, r) in enumerate(runs)]
-    view = build_view(first_drive, default_tracks(first_drive, tracks), lane_map, max_points)
+    shown = default_tracks(first_drive, tracks)
+    while len(shown) > MAX_TRACKS and len(tracks) > 1:  # the viewer shows 4 positions at once: the first runs
+        tracks = tracks[:-1]
+        shown = default_tracks(first_drive, tracks)
+    view = build_view(first_drive, shown, lane_map, max_points)
     body = f"""<style>{REPORT_CSS}</style>
 <h1>rtkdr report: {esc(first_drive.name)}</h1>
 <p class="dim">rtkdr {esc(__version__)} &middot; runs: {esc(", ".join(label for label, _, _ in runs))}</p>
