@@ -11,7 +11,7 @@ covariance of its errors and turns a GNSS position into a correction of each:
     4      wheel scale            1       (distance = raw x scale)
     5      GNSS latency           s       (a fix stamped t is valid at t - latency)
 
-The latency is measured by the clock-offset regression of speeds (engine ``_ekf_latency_update``), not
+The latency is measured by the clock-offset regression of speeds (``EkfFusion.latency_measurement``), not
 by positions: at a steady speed a late clock and a position offset look the same in positions.
 
 Why beyond the paper (docs/algorithm.md, "Fusion"): the paper replaces the DR

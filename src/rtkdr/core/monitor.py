@@ -1,10 +1,10 @@
 """Sensor fault detection for the engine's inputs (docs/faults.md).
 
-Plain classes on explicit state, standard library only, no I/O: the engine
-owns one :class:`Monitor` and calls it from its ``add_*`` methods before a
-sample reaches the estimator. Every check answers one question about one
-sample (is its time plausible, is this yaw rate a spike, is this wheel an
-outlier, ...) and the engine counts what is dropped or replaced. All values
+Plain classes on explicit state, standard library only, no I/O: the input
+monitor (:class:`rtkdr.core.inputs.InputMonitor`) holds one of each and calls
+them before a sample reaches the estimator. Every check answers one question
+about one sample (is its time plausible, is this yaw rate a spike, is this
+wheel an outlier, ...) and the input monitor counts what is dropped or replaced. All values
 are SI; the thresholds come from :class:`rtkdr.core.config.MonitorConfig`
 (converted to SI once, in :class:`Limits`).
 """
