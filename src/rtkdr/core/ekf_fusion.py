@@ -201,7 +201,10 @@ class EkfFusion(FusedPose):
         if self._refused_since == math.inf:
             self._refused_since = t_s
         if self.epochs.trusted:
-            self._observe_spread(cls, t_s, innov_e, innov_n, d2)
+            # the spread is judged without the correlation factor: it only says how much a fix adds to the last one,
+            # and would hide a receiver whose std under-reports (5 Hz single point: corr 25 made every NIS small)
+            d2_white = ekf.mahalanobis2(P, he, hn, r / corr, innov_e, innov_n) if corr != 1.0 else d2
+            self._observe_spread(cls, t_s, innov_e, innov_n, d2_white)
         if self._refused(ep, t_s, innov_e, innov_n, d2):
             return
         self._gated_since = self._refused_since = math.inf
