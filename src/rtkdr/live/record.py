@@ -105,6 +105,7 @@ def params_toml(params: Params) -> str:
 
 
 ARRIVAL_FILE = "arrival.csv"
+FLUSH_ORDER = {ARRIVAL_FILE: 1, "track.csv": 2}  # written after the input tables, in this order (Recorder.flush)
 ARRIVAL_COMMENT = "# rtkdr live: one row per recorded input, in the order the estimator saw them (rtkdr run replays in it)"
 ARRIVAL_STREAMS = {"gnss.csv": "gnss", "wheels.csv": "wheels", "yaw_rate.csv": "yaw_rate", "imu.csv": "imu"}
 
@@ -297,10 +298,15 @@ class Recorder:
 
     # ------------------------------------------------------------------ end
     def flush(self, sync: bool = True) -> None:
-        """Append the pending rows of every table (whole lines, one snapshot of all tables), fsync if ``sync``."""
+        """Append the pending rows of every table (whole lines, one snapshot of all tables), fsync if ``sync``.
+
+        The inputs go to disk first, then their arrival order, the fused track last: a crash (kill -9) between two
+        writes never leaves a track row whose inputs are missing, so the record always replays every live row.
+        """
         with self._io_lock:
             with self._lock:
                 chunks = [(t, t.take()) for t in self._tables.values()]
+            chunks.sort(key=lambda c: FLUSH_ORDER.get(c[0].path.name, 0))  # stable: the inputs keep their order
             for t, data in chunks:
                 t.write(data, sync)
             self.flushes += 1
