@@ -99,13 +99,18 @@ def read_table(
     return _read_rows(path, required, optional, report, text, time_column, kind)
 
 
+def _open_csv(path: Path):
+    """The table opened for the csv module; a file that cannot be opened is a DriveFormatError naming it."""
+    try:
+        return path.open(newline="", encoding="utf-8")
+    except OSError as exc:
+        raise DriveFormatError(path, f"cannot open: {exc.strerror}") from exc
+
+
 def read_header(path: str | Path) -> tuple[list[str], int]:
     """The stripped header row of a CSV table (comment and blank lines before it skipped) and its line."""
     path = Path(path)
-    try:
-        handle = path.open(newline="", encoding="utf-8")
-    except OSError as exc:
-        raise DriveFormatError(path, f"cannot open: {exc.strerror}") from exc
+    handle = _open_csv(path)
     with handle:
         rows = csv.reader(handle)
         try:
@@ -210,10 +215,7 @@ def _read_fast(path: Path, required, optional, text, time_column) -> tuple[Table
 
 def _read_rows(path: Path, required, optional, report: ReadReport, text, time_column, kind: str) -> Table:
     """The row-by-row reader: the reference behaviour, and the path that locates every problem."""
-    try:
-        handle = path.open(newline="", encoding="utf-8")
-    except OSError as exc:
-        raise DriveFormatError(path, f"cannot open: {exc.strerror}") from exc
+    handle = _open_csv(path)
     with handle:
         rows = csv.reader(handle)
         header: list[str] | None = None

@@ -50,6 +50,10 @@ def plotly_js_path() -> Path:
     return path
 
 
+class NoSuchDrive(LookupError):
+    """A request names a drive slot the studio does not have (answered 404)."""
+
+
 def _error(message: str, status: int = 400) -> JSONResponse:
     return JSONResponse({"error": message}, status_code=status)
 
@@ -133,10 +137,11 @@ def create_app(studio: Studio, allowed_hosts: list[str] | None = None) -> Starle
                         headers={"content-disposition": 'attachment; filename="rtkdr-params.toml"'})
 
     def _slot(request: Request, key: str = "drive"):
+        """The drive slot the path names; an unknown one answers 404 (the app's NoSuchDrive handler, for every route)."""
         try:
             return studio.slot(int(request.path_params.get(key, -1)))
         except (KeyError, ValueError) as exc:
-            raise LookupError(str(exc)) from None
+            raise NoSuchDrive(str(exc)) from None
 
     async def run(request: Request) -> Response:
         try:
@@ -166,10 +171,7 @@ def create_app(studio: Studio, allowed_hosts: list[str] | None = None) -> Starle
         return _json(j.to_json())
 
     def view(request: Request) -> Response:  # sync: starlette runs it in a thread (figure building takes ~0.3 s)
-        try:
-            slot = _slot(request)
-        except LookupError as exc:
-            return _error(str(exc), 404)
+        slot = _slot(request)
         cur, prev = slot.current, slot.previous
         payload = view_payload(slot.drive, cur, prev, lane_map=slot.lane_map)
         payload["metrics"] = metrics_table(cur, prev)
@@ -191,18 +193,12 @@ def create_app(studio: Studio, allowed_hosts: list[str] | None = None) -> Starle
         return _json(payload)
 
     def internals(request: Request) -> Response:
-        try:
-            slot = _slot(request)
-        except LookupError as exc:
-            return _error(str(exc), 404)
+        slot = _slot(request)
         return _json({"figure": internals_figure(slot.drive, slot.current, slot.previous),
                       "run_id": slot.current.run_id if slot.current is not None else 0})
 
     def epoch(request: Request) -> Response:
-        try:
-            slot = _slot(request)
-        except LookupError as exc:
-            return _error(str(exc), 404)
+        slot = _slot(request)
         if slot.current is None:
             return _error(f"{slot.drive.name} has not been run yet", 409)
         try:
@@ -219,10 +215,7 @@ def create_app(studio: Studio, allowed_hosts: list[str] | None = None) -> Starle
         return _json(asdict(r) | {"run_id": slot.current.run_id})
 
     async def video(request: Request) -> Response:
-        try:
-            slot = _slot(request)
-        except LookupError as exc:
-            return _error(str(exc), 404)
+        slot = _slot(request)
         if slot.video is None:
             return _error(f"{slot.drive.name} has no video (docs/drive_format.md, Video)", 404)
         return FileResponse(slot.video.path, media_type=slot.video.media_type)
@@ -251,6 +244,7 @@ def create_app(studio: Studio, allowed_hosts: list[str] | None = None) -> Starle
         studio.queue.shutdown()
 
     middleware = [Middleware(TrustedHostMiddleware, allowed_hosts=allowed_hosts)] if allowed_hosts else []
-    app = Starlette(routes=routes, lifespan=lifespan, middleware=middleware)
+    app = Starlette(routes=routes, lifespan=lifespan, middleware=middleware,
+                    exception_handlers={NoSuchDrive: lambda request, exc: _error(str(exc), 404)})
     app.state.studio = studio
     return app
