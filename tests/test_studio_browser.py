@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-import os
-import shutil
 import socket
 import threading
 import time
-from pathlib import Path
 
 import pytest
 
-CHROMIUM = os.environ.get("RTKDR_CHROMIUM") or ("/usr/bin/chromium" if Path("/usr/bin/chromium").exists() else shutil.which("chromium"))
+from browser import CHROMIUM, offline_page  # noqa: E402
+
 if CHROMIUM is None:
     pytest.skip("chromium is not installed (apt-get install chromium): browser test not run", allow_module_level=True)
 sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install playwright): browser test not run")
@@ -23,8 +21,7 @@ from rtkdr.studio.app import create_app  # noqa: E402
 from rtkdr.studio.server import allowed_hosts  # noqa: E402
 from rtkdr.studio.state import Studio  # noqa: E402
 
-ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-        "--disable-sync", "--no-first-run", "--autoplay-policy=no-user-gesture-required"]
+AUTOPLAY = ("--autoplay-policy=no-user-gesture-required",)  # the video test plays without a click
 
 PLAN_TRACE_X = "(name) => { const t = document.getElementById('plan').data.find(d => d.name === name); return t ? t.x : null; }"
 
@@ -66,103 +63,85 @@ def run_and_wait(page) -> int:
 
 def test_studio_in_chromium(server):
     base, st = server
-    errors: list[str] = []
-    outside: list[str] = []
+    with offline_page(base, {"width": 1500, "height": 1000}, AUTOPLAY) as (page, errors, outside):
+        page.goto(base + "/")
+        page.wait_for_function("document.body.dataset.ready === '1'", timeout=30_000)
+        n_inputs = page.locator("#params input[data-key]").count()
+        assert n_inputs == len(__import__("rtkdr.core", fromlist=["Params"]).Params().rows())
 
-    def route(r):
-        if r.request.url.startswith(base):
-            r.continue_()
-        else:  # offline: nothing beyond the studio's own server may be fetched
-            outside.append(r.request.url)
-            r.abort()
+        # 1. paper fusion, run; then a strict validation.max_error_m, run: the current track and the metrics move
+        set_param(page, "fusion.method", "paper")
+        run_and_wait(page)
+        first_x = page.evaluate(PLAN_TRACE_X, "current run")
+        first_lat = page.locator('#metrics tr[data-metric="lat_rms_m"] td.cur').inner_text()
+        set_param(page, "validation.max_error_m", "0.15")
+        page.wait_for_function("document.getElementById('diff').textContent.includes('validation.max_error_m')")
+        run_and_wait(page)
+        cur_x = page.evaluate(PLAN_TRACE_X, "current run")
+        prev_x = page.evaluate(PLAN_TRACE_X, "previous run")
+        assert prev_x == first_x and cur_x != first_x
+        lat_row = page.locator('#metrics tr[data-metric="lat_rms_m"]')
+        assert lat_row.locator("td.cur").inner_text() != first_lat
+        assert lat_row.locator("td.worse").count() == 1  # the change, coloured worse
+        assert page.locator("#plan .scatterlayer .trace").count() >= 8
+        cycle_s = page.evaluate("window.rtkdrStudio.lastCycleS")
+        print(f"\nchange-run-look cycle in the browser: {cycle_s:.2f} s")
 
-    with sync_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        try:
-            page = browser.new_page(viewport={"width": 1500, "height": 1000})
-            page.route("**/*", route)
-            page.on("pageerror", lambda e: errors.append(str(e)))
-            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-            page.goto(base + "/")
-            page.wait_for_function("document.body.dataset.ready === '1'", timeout=30_000)
-            n_inputs = page.locator("#params input[data-key]").count()
-            assert n_inputs == len(__import__("rtkdr.core", fromlist=["Params"]).Params().rows())
+        # an invalid edit is refused on the page, naming the key
+        set_param(page, "validation.max_error_m", "-3")
+        page.wait_for_function("document.getElementById('param-error').textContent.includes('validation.max_error_m')")
+        assert page.locator('#params input[data-key="validation.max_error_m"].invalid').count() == 1
+        set_param(page, "validation.max_error_m", "0.15")
+        page.wait_for_function("document.getElementById('param-error').textContent === ''")
+        assert errors == ["Failed to load resource: the server responded with a status of 400 (Bad Request)"]  # the refused check
+        errors.clear()
 
-            # 1. paper fusion, run; then a strict validation.max_error_m, run: the current track and the metrics move
-            set_param(page, "fusion.method", "paper")
-            run_and_wait(page)
-            first_x = page.evaluate(PLAN_TRACE_X, "current run")
-            first_lat = page.locator('#metrics tr[data-metric="lat_rms_m"] td.cur').inner_text()
-            set_param(page, "validation.max_error_m", "0.15")
-            page.wait_for_function("document.getElementById('diff').textContent.includes('validation.max_error_m')")
-            run_and_wait(page)
-            cur_x = page.evaluate(PLAN_TRACE_X, "current run")
-            prev_x = page.evaluate(PLAN_TRACE_X, "previous run")
-            assert prev_x == first_x and cur_x != first_x
-            lat_row = page.locator('#metrics tr[data-metric="lat_rms_m"]')
-            assert lat_row.locator("td.cur").inner_text() != first_lat
-            assert lat_row.locator("td.worse").count() == 1  # the change, coloured worse
-            assert page.locator("#plan .scatterlayer .trace").count() >= 8
-            cycle_s = page.evaluate("window.rtkdrStudio.lastCycleS")
-            print(f"\nchange-run-look cycle in the browser: {cycle_s:.2f} s")
+        # the internal variables are drawn when their panel is opened
+        page.click("#internals-box summary")
+        page.wait_for_function("(document.getElementById('internals').data || []).length >= 12", timeout=10_000)
 
-            # an invalid edit is refused on the page, naming the key
-            set_param(page, "validation.max_error_m", "-3")
-            page.wait_for_function("document.getElementById('param-error').textContent.includes('validation.max_error_m')")
-            assert page.locator('#params input[data-key="validation.max_error_m"].invalid').count() == 1
-            set_param(page, "validation.max_error_m", "0.15")
-            page.wait_for_function("document.getElementById('param-error').textContent === ''")
-            assert errors == ["Failed to load resource: the server responded with a status of 400 (Bad Request)"]  # the refused check
-            errors.clear()
+        # 2. click a GNSS fix on the plan: its interval-DR replay is drawn
+        # zoomed in on a fix (as a user would, so no other track is within a pixel of it), then clicked
+        page.evaluate("""() => {
+          const gd = document.getElementById('plan');
+          const tr = gd.data.find(t => (t.name || '').startsWith('GNSS fix'));
+          const k = Math.floor(tr.x.length * 0.6);
+          window._fix = [tr.x[k], tr.y[k]];
+          return Plotly.relayout(gd, {'xaxis.range': [tr.x[k] - 4, tr.x[k] + 4], 'yaxis.range': [tr.y[k] - 4, tr.y[k] + 4]});
+        }""")
+        page.evaluate("window.scrollTo(0, 0)")  # opening the internals scrolled the page down
+        target = page.evaluate("""() => {
+          const gd = document.getElementById('plan'), L = gd._fullLayout, box = gd.getBoundingClientRect();
+          return {x: box.left + L._size.l + L.xaxis.l2p(window._fix[0]), y: box.top + L._size.t + L.yaxis.l2p(window._fix[1])};
+        }""")
+        page.mouse.move(target["x"], target["y"])
+        page.mouse.click(target["x"], target["y"])
+        page.wait_for_function("document.getElementById('plan').data.some(t => t.name === 'interval DR' && t.x.length >= 3)", timeout=10_000)
+        info = page.locator("#epoch-info").inner_text()
+        assert "validation error (replayed here)" in info and "base epoch: t =" in info and "decision:" in info
+        n_overlay = page.evaluate("document.getElementById('plan').data.filter(t => (t.name || '').startsWith('interval DR')).length")
+        assert n_overlay == 5
 
-            # the internal variables are drawn when their panel is opened
-            page.click("#internals-box summary")
-            page.wait_for_function("(document.getElementById('internals').data || []).length >= 12", timeout=10_000)
+        # step through the rejected fixes: each one's replay in turn, the overlay replaced, not stacked
+        page.select_option("#reject-reason", "validation: interval DR disagrees")
+        page.click("#reject-next")
+        page.wait_for_function("document.getElementById('reject-count').textContent.startsWith('1 of')")
+        page.wait_for_function("document.getElementById('epoch-info').textContent.includes('not applied: validation: interval DR disagrees')")
+        i1 = page.evaluate("document.getElementById('epoch').dataset.index")
+        page.click("#reject-next")
+        page.wait_for_function(f"document.getElementById('epoch').dataset.index !== '{i1}'")
+        assert page.evaluate("document.getElementById('plan').data.filter(t => (t.name || '').startsWith('interval DR')).length") == 5
 
-            # 2. click a GNSS fix on the plan: its interval-DR replay is drawn
-            # zoomed in on a fix (as a user would, so no other track is within a pixel of it), then clicked
-            page.evaluate("""() => {
-              const gd = document.getElementById('plan');
-              const tr = gd.data.find(t => (t.name || '').startsWith('GNSS fix'));
-              const k = Math.floor(tr.x.length * 0.6);
-              window._fix = [tr.x[k], tr.y[k]];
-              return Plotly.relayout(gd, {'xaxis.range': [tr.x[k] - 4, tr.x[k] + 4], 'yaxis.range': [tr.y[k] - 4, tr.y[k] + 4]});
-            }""")
-            page.evaluate("window.scrollTo(0, 0)")  # opening the internals scrolled the page down
-            target = page.evaluate("""() => {
-              const gd = document.getElementById('plan'), L = gd._fullLayout, box = gd.getBoundingClientRect();
-              return {x: box.left + L._size.l + L.xaxis.l2p(window._fix[0]), y: box.top + L._size.t + L.yaxis.l2p(window._fix[1])};
-            }""")
-            page.mouse.move(target["x"], target["y"])
-            page.mouse.click(target["x"], target["y"])
-            page.wait_for_function("document.getElementById('plan').data.some(t => t.name === 'interval DR' && t.x.length >= 3)", timeout=10_000)
-            info = page.locator("#epoch-info").inner_text()
-            assert "validation error (replayed here)" in info and "base epoch: t =" in info and "decision:" in info
-            n_overlay = page.evaluate("document.getElementById('plan').data.filter(t => (t.name || '').startsWith('interval DR')).length")
-            assert n_overlay == 5
-
-            # step through the rejected fixes: each one's replay in turn, the overlay replaced, not stacked
-            page.select_option("#reject-reason", "validation: interval DR disagrees")
-            page.click("#reject-next")
-            page.wait_for_function("document.getElementById('reject-count').textContent.startsWith('1 of')")
-            page.wait_for_function("document.getElementById('epoch-info').textContent.includes('not applied: validation: interval DR disagrees')")
-            i1 = page.evaluate("document.getElementById('epoch').dataset.index")
-            page.click("#reject-next")
-            page.wait_for_function(f"document.getElementById('epoch').dataset.index !== '{i1}'")
-            assert page.evaluate("document.getElementById('plan').data.filter(t => (t.name || '').startsWith('interval DR')).length") == 5
-
-            # 3. video: cursor -> video.currentTime, video -> cursor
-            page.wait_for_function("document.getElementById('video').readyState >= 1", timeout=15_000)
-            start = st.slots[0].drive.t_range_s[0] + VIDEO_OFFSET_S
-            t0 = page.evaluate("window.rtkdrStudio.V.t0_unix_s")
-            for x in (20.0, 41.5):
-                page.evaluate(f"() => {{ const s = document.getElementById('cursor'); s.value = {x}; s.dispatchEvent(new Event('input')); }}")
-                want = t0 + x - start
-                page.wait_for_function(f"Math.abs(document.getElementById('video').currentTime - {want}) < 0.05", timeout=10_000)
-            page.evaluate("document.getElementById('video').currentTime = 12.0")
-            want_x = start + 12.0 - t0
-            page.wait_for_function(f"Math.abs(parseFloat(document.getElementById('cursor').value) - {want_x}) < 0.06", timeout=10_000)
-        finally:
-            browser.close()
+        # 3. video: cursor -> video.currentTime, video -> cursor
+        page.wait_for_function("document.getElementById('video').readyState >= 1", timeout=15_000)
+        start = st.slots[0].drive.t_range_s[0] + VIDEO_OFFSET_S
+        t0 = page.evaluate("window.rtkdrStudio.V.t0_unix_s")
+        for x in (20.0, 41.5):
+            page.evaluate(f"() => {{ const s = document.getElementById('cursor'); s.value = {x}; s.dispatchEvent(new Event('input')); }}")
+            want = t0 + x - start
+            page.wait_for_function(f"Math.abs(document.getElementById('video').currentTime - {want}) < 0.05", timeout=10_000)
+        page.evaluate("document.getElementById('video').currentTime = 12.0")
+        want_x = start + 12.0 - t0
+        page.wait_for_function(f"Math.abs(parseFloat(document.getElementById('cursor').value) - {want_x}) < 0.06", timeout=10_000)
     assert not outside, f"the page fetched from outside the studio: {outside}"
     assert not errors, errors

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import os
-import shutil
 from pathlib import Path
 
 import pytest
 
-CHROMIUM = os.environ.get("RTKDR_CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
+from browser import CHROMIUM, offline_page  # noqa: E402
+
 if CHROMIUM is None:
     pytest.skip("chromium is not installed (apt-get install chromium): browser test not run", allow_module_level=True)
 sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install playwright): browser test not run")
@@ -20,8 +19,6 @@ from rtkdr.replay import run_drive  # noqa: E402
 from rtkdr.viewer.html import build_view, write_view  # noqa: E402
 from rtkdr.viewer.tracks import default_tracks, run_track  # noqa: E402
 
-ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-        "--disable-sync", "--no-first-run"]
 TRACKS = ("reference", "GNSS only (single point)", "RTK+DR", "outage run")
 
 MARKERS_JS = """() => {
@@ -40,56 +37,38 @@ def view_html(tmp_path_factory) -> Path:
 
 
 def test_viewer_in_chromium(view_html, tmp_path):
-    attempted: list[str] = []
-    errors: list[str] = []
+    with offline_page("file://", {"width": 1400, "height": 1000}) as (page, errors, attempted):
+        page.goto(view_html.as_uri())
+        page.wait_for_function("document.getElementById('rtkdr-viewer').dataset.ready === '1'", timeout=30_000)
 
-    def route(r):
-        if r.request.url.startswith("file://"):
-            r.continue_()
-        else:  # the page must work offline: nothing may be fetched
-            attempted.append(r.request.url)
-            r.abort()
+        counts = page.evaluate("['plan', 'lateral', 'internals'].map(id => document.getElementById(id).data.length)")
+        assert counts[0] >= 2 * len(TRACKS) and counts[1] == len(TRACKS) - 1 and counts[2] >= 12, counts
+        names = page.evaluate("document.getElementById('plan').data.map(t => t.name)")
+        for name in TRACKS:
+            assert name in names and f"cursor:{name}" in names
+        # every track and panel is really rendered (SVG paths in each plot, not just data)
+        for panel in ("plan", "lateral", "internals"):
+            assert page.locator(f"#{panel} .main-svg .scatterlayer .trace").count() >= counts[("plan", "lateral", "internals").index(panel)]
+        assert page.evaluate("document.getElementById('lateral').data.every(t => t.x.length > 100)")
 
-    with sync_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        try:
-            page = browser.new_page(viewport={"width": 1400, "height": 1000})
-            page.route("**/*", route)
-            page.on("pageerror", lambda e: errors.append(str(e)))
-            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-            page.goto(view_html.as_uri())
-            page.wait_for_function("document.getElementById('rtkdr-viewer').dataset.ready === '1'", timeout=30_000)
+        # move the cursor with the slider: every marker moves, the time line follows
+        slider = page.locator("input#cursor")
+        slider.evaluate("(el) => { el.value = 10; el.dispatchEvent(new Event('input')); }")
+        before = page.evaluate(MARKERS_JS)
+        slider.evaluate("(el) => { el.value = 50; el.dispatchEvent(new Event('input')); }")
+        after = page.evaluate(MARKERS_JS)
+        assert set(before) == set(after) == set(TRACKS)
+        for name in TRACKS:
+            assert None not in before[name] + after[name], (name, before[name], after[name])
+            moved = ((after[name][0] - before[name][0]) ** 2 + (after[name][1] - before[name][1]) ** 2) ** 0.5
+            assert moved > 100.0, (name, moved)  # 40 s at ~18 m/s
+        line = page.evaluate("(() => { const s = document.getElementById('internals').layout.shapes; return s[s.length - 1].x0; })()")
+        assert line == pytest.approx(50.0)
+        assert "50.00 s" in page.locator("#cursor-time").inner_text()
+        assert "RTK+DR" in page.locator("#readout").inner_text()
 
-            counts = page.evaluate("['plan', 'lateral', 'internals'].map(id => document.getElementById(id).data.length)")
-            assert counts[0] >= 2 * len(TRACKS) and counts[1] == len(TRACKS) - 1 and counts[2] >= 12, counts
-            names = page.evaluate("document.getElementById('plan').data.map(t => t.name)")
-            for name in TRACKS:
-                assert name in names and f"cursor:{name}" in names
-            # every track and panel is really rendered (SVG paths in each plot, not just data)
-            for panel in ("plan", "lateral", "internals"):
-                assert page.locator(f"#{panel} .main-svg .scatterlayer .trace").count() >= counts[("plan", "lateral", "internals").index(panel)]
-            assert page.evaluate("document.getElementById('lateral').data.every(t => t.x.length > 100)")
-
-            # move the cursor with the slider: every marker moves, the time line follows
-            slider = page.locator("input#cursor")
-            slider.evaluate("(el) => { el.value = 10; el.dispatchEvent(new Event('input')); }")
-            before = page.evaluate(MARKERS_JS)
-            slider.evaluate("(el) => { el.value = 50; el.dispatchEvent(new Event('input')); }")
-            after = page.evaluate(MARKERS_JS)
-            assert set(before) == set(after) == set(TRACKS)
-            for name in TRACKS:
-                assert None not in before[name] + after[name], (name, before[name], after[name])
-                moved = ((after[name][0] - before[name][0]) ** 2 + (after[name][1] - before[name][1]) ** 2) ** 0.5
-                assert moved > 100.0, (name, moved)  # 40 s at ~18 m/s
-            line = page.evaluate("(() => { const s = document.getElementById('internals').layout.shapes; return s[s.length - 1].x0; })()")
-            assert line == pytest.approx(50.0)
-            assert "50.00 s" in page.locator("#cursor-time").inner_text()
-            assert "RTK+DR" in page.locator("#readout").inner_text()
-
-            shot = tmp_path / "viewer.png"
-            page.screenshot(path=str(shot), full_page=True)
-            assert shot.stat().st_size > 50_000
-        finally:
-            browser.close()
+        shot = tmp_path / "viewer.png"
+        page.screenshot(path=str(shot), full_page=True)
+        assert shot.stat().st_size > 50_000
     assert attempted == [], f"the page tried to fetch: {attempted}"
     assert errors == [], errors
