@@ -38,7 +38,10 @@ class Fusion(Protocol):
     corr_east_m: float
     corr_north_m: float
     t_applied_s: float  # last time a fix was applied
+    heading_std_rad: float  # the heading error estimate (before initialisation: its prior)
     reason: Reason  # the verdict on the last fix (NONE: applied)
+
+    def reject(self, reason: Reason) -> None: ...
 
     def initialise(self, ep: Epoch, heading_epoch: Epoch, t_s: float, still_total_s: float) -> None: ...
     def predict(self, dt_s: float, dist_2d_m: float, dyaw_rad: float, yaw_fresh: bool, standstill: bool, still_s: float) -> None: ...
