@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from synth import make_truth, run, sensor_samples
 
-from rtkdr.core import Engine, Params
+from rtkdr.core import Engine, Params, ekf
 from rtkdr.core.smoother import CHUNK, SmootherRecord, apply
 
 OUTAGE = (200.0, 260.0)
@@ -82,12 +82,12 @@ def test_after_the_last_update_the_smoother_is_the_filter():
 
 def test_record_memory_is_bounded_per_step():
     rec = SmootherRecord()
-    p = [[float(i == j) for j in range(6)] for i in range(6)]
-    x = (0.0,) * 6
+    p = [[float(i == j) for j in range(ekf.N_STATES)] for i in range(ekf.N_STATES)]
+    x = (0.0,) * ekf.N_STATES
     for k in range(CHUNK):
-        rec.predicted(0.1, 0.0, 0.02, p, p, x, 0)
+        rec.predicted(0.1, 0.0, 0.02, 0.999, p, p, x, 0)
         rec.step(float(k), p, x, 0, 0.0)
-    assert rec.nbytes / CHUNK <= 232  # the figure docs/algorithm.md states (no update rows here)
+    assert rec.nbytes / CHUNK <= 360  # the figure docs/algorithm.md states (no update rows here)
 
 
 def test_smoother_needs_the_kalman_fusion():

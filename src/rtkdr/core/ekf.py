@@ -10,6 +10,12 @@ covariance of its errors and turns a GNSS position into a correction of each:
     3      yaw-rate offset        rad/s   (yaw rate = raw - offset)
     4      wheel scale            1       (distance = raw x scale)
     5      GNSS latency           s       (a fix stamped t is valid at t - latency)
+    6, 7   GNSS bias east, north  m       (fix = position + bias + white noise; first-order Gauss-Markov)
+
+The bias states carry the part of a receiver's error that stays on one side for
+tens of seconds (multipath, a canyon's reflections, DGPS/SBAS corrections ageing):
+treating it as white noise lets every fix pull the heading through the
+position-yaw correlation, and DR then drifts between fixes by more than the fixes err.
 
 The latency is measured by the clock-offset regression of speeds (``EkfFusion.latency_measurement``), not
 by positions: at a steady speed a late clock and a position offset look the same in positions.
@@ -30,8 +36,8 @@ from __future__ import annotations
 
 import math
 
-N_STATES = 6
-E, N, YAW, OFFSET, SCALE, LATENCY = range(N_STATES)
+N_STATES = 8
+E, N, YAW, OFFSET, SCALE, LATENCY, BIAS_E, BIAS_N = range(N_STATES)
 
 
 def zeros() -> list[list[float]]:
@@ -47,14 +53,15 @@ def diagonal(values: tuple[float, ...]) -> list[list[float]]:
 
 
 def predict(p: list[list[float]], d_east_m: float, d_north_m: float, dt_s: float, q_pos_m2: float, q_yaw_rad2: float,
-            q_offset: float, q_scale: float, q_latency: float) -> None:
+            q_offset: float, q_scale: float, q_latency: float, bias_decay: float = 1.0, q_bias_m2: float = 0.0) -> None:
     """Propagate the covariance over one DR step (3.2), in place.
 
-    d_east_m, d_north_m: the step's displacement in the plane; dt_s: its duration.
+    d_east_m, d_north_m: the step's displacement in the plane; dt_s: its turning duration.
     Linearised motion: east += d cos(yaw), north += d sin(yaw), yaw += (raw - offset) dt,
-    d = raw distance x scale, so F = I except
-    F[e][yaw] = -d_north, F[n][yaw] = d_east, F[e][scale] = d_east, F[n][scale] = d_north, F[yaw][offset] = -dt.
-    q_*: process noise added to each diagonal element (variances).
+    d = raw distance x scale, bias *= bias_decay (exp(-step / tau)), so F = I except
+    F[e][yaw] = -d_north, F[n][yaw] = d_east, F[e][scale] = d_east, F[n][scale] = d_north, F[yaw][offset] = -dt,
+    F[b][b] = bias_decay.
+    q_*: process noise added to each diagonal element (variances); q_bias_m2 to each bias variance.
     """
     a = -d_north_m
     b = d_east_m
@@ -64,7 +71,7 @@ def predict(p: list[list[float]], d_east_m: float, d_north_m: float, dt_s: float
     r0 = [p0[j] + a * p2[j] + b * p4[j] for j in range(N_STATES)]
     r1 = [p1[j] + b * p2[j] + d_north_m * p4[j] for j in range(N_STATES)]
     r2 = [p2[j] + c * p3[j] for j in range(N_STATES)]
-    rows = [r0, r1, r2, p3, p[4], p[5]]
+    rows = [r0, r1, r2, p3, p[4], p[5], p[6], p[7]]
     # P' = A F^T (columns 0, 1 and 2 change the same way)
     for i in range(N_STATES):
         r = rows[i]
@@ -79,6 +86,20 @@ def predict(p: list[list[float]], d_east_m: float, d_north_m: float, dt_s: float
     p[3][3] += q_offset
     p[4][4] += q_scale
     p[5][5] += q_latency
+    if bias_decay != 1.0:
+        for i in range(BIAS_E):
+            row = p[i]
+            row[BIAS_E] *= bias_decay
+            row[BIAS_N] *= bias_decay
+        d2 = bias_decay * bias_decay
+        for i in (BIAS_E, BIAS_N):
+            row = p[i]
+            for j in range(BIAS_E):
+                row[j] *= bias_decay
+            row[BIAS_E] *= d2
+            row[BIAS_N] *= d2
+    p[BIAS_E][BIAS_E] += q_bias_m2
+    p[BIAS_N][BIAS_N] += q_bias_m2
     _symmetrise(p)
 
 
@@ -94,12 +115,12 @@ def _symmetrise(p: list[list[float]]) -> None:
 def position_h(j_yaw_east: float, j_yaw_north: float) -> tuple[list[float], list[float]]:
     """The two measurement rows of a GNSS position (antenna already moved to the reference point).
 
-    The fix is compared at its time of validity: predicted = fused now - (odometry since then, rotated),
+    The fix is compared at its time of validity: predicted = fused now - (odometry since then, rotated) + bias,
     so the yaw error enters through the rotated displacement (j_yaw_*). The latency column is 0 (see the
     module docstring).
     """
-    he = [1.0, 0.0, j_yaw_east, 0.0, 0.0, 0.0]
-    hn = [0.0, 1.0, j_yaw_north, 0.0, 0.0, 0.0]
+    he = [1.0, 0.0, j_yaw_east, 0.0, 0.0, 0.0, 1.0, 0.0]
+    hn = [0.0, 1.0, j_yaw_north, 0.0, 0.0, 0.0, 0.0, 1.0]
     return he, hn
 
 

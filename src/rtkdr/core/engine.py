@@ -41,7 +41,6 @@ from rtkdr.core.paper_blend import PaperBlend
 from rtkdr.core.slope import RoadSlope, displacement_2d_m
 from rtkdr.core.smoother import Smoothed, SmootherRecord, smooth
 from rtkdr.core.types import (
-    Fix,
     GnssPosition,
     Imu,
     Mode,
@@ -88,8 +87,6 @@ class Engine:
             self._record = self.fusion.recorder = SmootherRecord()
         self._lat_s = p.gnss.latency_s
         self._lever = (p.gnss.lever_arm_x_m, p.gnss.lever_arm_y_m)
-        self._std_default = {Fix.SINGLE: p.gnss.std_single_m, Fix.DGNSS: p.gnss.std_dgnss_m,
-                             Fix.RTK_FLOAT: p.gnss.std_float_m, Fix.RTK_FIXED: p.gnss.std_fixed_m}
         self._pos_fixes = frozenset(p.gnss.position_fixes)
         self._ss_gyro_rps = math.radians(p.standstill.max_gyro_dps)
         # --- time and motion ---
@@ -278,7 +275,7 @@ class Engine:
         if odo is None:
             fusion.reject(Reason.TOO_OLD)
             return
-        std = g.h_std_m if math.isfinite(g.h_std_m) else self._std_default.get(g.fix, p.gnss.std_single_m)
+        std = g.h_std_m if math.isfinite(g.h_std_m) else p.gnss.default_std_m(g.fix)
         std = max(std, p.gnss.min_std_m)
         east, north = g.east_m, g.north_m
         lx, ly = self._lever

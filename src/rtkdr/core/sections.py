@@ -104,6 +104,9 @@ class GnssConfig(_Section):
     timeout_s: float = _p(1.0, "no GNSS applied for this long: the output is dead reckoning (mode dr)")
     max_epoch_gap_s: float = _p(1.5, "fixes further apart than this do not form a heading fit")
 
+    def default_std_m(self, fix: int) -> float:
+        """The 1-sigma horizontal std [m] assumed for a fix of this GGA quality code without a receiver std."""
+        return {1: self.std_single_m, 2: self.std_dgnss_m, 5: self.std_float_m, 4: self.std_fixed_m}.get(int(fix), self.std_single_m)
 
 @dataclass(frozen=True)
 class ValidationConfig(_Section):
@@ -233,11 +236,13 @@ class EkfConfig(_Section):
     gate_chi2: float = _p(16.0, "innovation gate: squared Mahalanobis distance of a fix (2 dof; 16 = 1 in 3000 for a white error)")
     latch_max_multipath_m: float = _p(25.0, "after a validation failure, an RTK fix further than this from DR is not a multipath plateau: DR's covariance alone decides (as for metre-level fixes)")
     latch_chi2: float = _p(6.0, "after a validation failure, a correction beyond an RTK fix's own error needs a GPS heading applied since and a squared Mahalanobis distance below this (2 dof; 6 = 5 %), or fusion.latch_confirm_s of consistency")
-    corr_time_fixed_s: float = _p(0.0, "error correlation time of RTK fixed fixes: a fix counts as independent after this long")
-    corr_time_float_s: float = _p(5.0, "... of RTK float fixes")
-    corr_time_other_s: float = _p(5.0, "... of DGNSS and single fixes (canyons bias them to one side for tens of seconds)")
+    corr_time_fixed_s: float = _p(0.0, "time constant of the GNSS bias states (Gauss-Markov) for RTK fixed fixes; 0 = their error is white")
+    corr_time_float_s: float = _p(30.0, "... for RTK float fixes")
+    corr_time_other_s: float = _p(30.0, "... for DGNSS and single fixes (canyons bias them to one side for tens of seconds)")
+    corr_share: float = _p(0.99, "share of a fix's variance that is bias (correlated over corr_time), the rest white noise")
     adapt_epochs: int = _p(30, "fixes over which the observed innovation spread adapts the fix weights (R inflation)")
     max_inflation: float = _p(25.0, "largest inflation of a fix's variance from its observed spread")
+    min_inflation_default_std: float = _p(0.1, "smallest inflation of a fix type's default std (no std reported: the default is a guess; a reported std is never deflated)")
     heading_consistent_fits: int = _p(1, "GPS headings (non-overlapping fits) that must agree with the one before, carried by DR, before one is applied")
     reanchor_s: float = _p(45.0, "GNSS self-consistent (3.3 trusted) but gated this long in a row: DR is judged wrong, the covariance opens")
     max_correction_mps: float = _p(10.0, "fastest convergence of a correction (a 100 m re-anchor closes in 10 s; fusion.max_correction_step_m bounds each step)")

@@ -6,14 +6,15 @@ stored; a tunnel's drift then closes from both ends. The forward pass
 (:class:`rtkdr.core.ekf_fusion.EkfFusion` with a :class:`SmootherRecord`)
 stores per output step, after initialisation:
 
-- the step's transition (the DR displacement east/north [m] and the turning time [s] of :func:`rtkdr.core.ekf.predict`),
-- the covariance the next step's prediction starts from (its upper triangle: 21 floats),
+- the step's transition (the DR displacement east/north [m], the turning time [s] and the GNSS bias decay of
+  :func:`rtkdr.core.ekf.predict`),
+- the covariance the next step's prediction starts from (its upper triangle: 36 floats),
 - the nominal state after the step (position incl. the correction still to blend in, east_m/north_m, and yaw_rad),
 - at steps with a measurement (or whose covariance changed before the next prediction: the monitor's
-  growth, a standstill cap) only: the covariance after the step's prediction and the nominal jump (6 floats).
+  growth, a standstill cap) only: the covariance after the step's prediction and the nominal jump (8 floats).
 
-That is 8 x (1 + 3 + 21 + 3 + 1) = 232 bytes per step, plus 8 x 27 = 216 bytes per update: at 50 Hz speed
-steps and 10 Hz fixes, about 50 MB per hour of drive (numpy arrays, grown in chunks). The backward pass
+That is 8 x (1 + 4 + 36 + 3 + 1) = 360 bytes per step, plus 8 x 72 = 576 bytes per update: at 50 Hz speed
+steps and 10 Hz fixes, about 85 MB per hour of drive (numpy arrays, grown in chunks). The backward pass
 works on the error state relative to the forward estimate:
 
     e_k = C_k (e_{k+1} + d_{k+1}),   C_k = P_k|k F_{k+1}^T P_{k+1|k}^-1
@@ -21,7 +22,8 @@ works on the error state relative to the forward estimate:
 
 with d the nominal jump of an update (x_{k+1|k+1} - x_{k+1|k}). Non-Kalman changes of the covariance
 (the position floor, a re-anchor, a confidence reset, the monitor's growth) count as process noise of
-their step. States whose variance is 0 (frozen by ``*.enabled = false``) are left out.
+their step. States whose variance is 0 throughout (frozen by ``*.enabled = false``, the bias of RTK-fixed-only
+drives) are left out.
 """
 
 from __future__ import annotations
@@ -34,8 +36,11 @@ import numpy as np
 from rtkdr.core import ekf
 
 N = ekf.N_STATES
+N_UPPER = N * (N + 1) // 2
+N_TRANSITION = 4  # d_east_m, d_north_m, dt_turn_s, bias decay
 CHUNK = 65536  # rows allocated at a time
 _IU = np.triu_indices(N)
+_DIAG = [k for k, (i, j) in enumerate(zip(*_IU)) if i == j]  # the diagonal's places in an upper triangle
 
 
 def _upper(p: list[list[float]]) -> list[float]:
@@ -43,21 +48,23 @@ def _upper(p: list[list[float]]) -> list[float]:
 
 
 def _full(upper: np.ndarray) -> np.ndarray:
-    """(n, 21) upper triangles -> (n, 6, 6) symmetric matrices."""
+    """(n, N_UPPER) upper triangles -> (n, N, N) symmetric matrices."""
     out = np.zeros((upper.shape[0], N, N))
     out[:, _IU[0], _IU[1]] = upper
     out[:, _IU[1], _IU[0]] = upper
     return out
 
 
-def transition(d_east_m: np.ndarray, d_north_m: np.ndarray, dt_turn_s: np.ndarray) -> np.ndarray:
-    """The (n, 6, 6) Jacobians F of :func:`rtkdr.core.ekf.predict` (identity plus its five terms)."""
+def transition(d_east_m: np.ndarray, d_north_m: np.ndarray, dt_turn_s: np.ndarray, bias_decay: np.ndarray) -> np.ndarray:
+    """The (n, N, N) Jacobians F of :func:`rtkdr.core.ekf.predict` (identity plus its five terms and the bias decay)."""
     f = np.broadcast_to(np.eye(N), (len(d_east_m), N, N)).copy()
     f[:, ekf.E, ekf.YAW] = -d_north_m
     f[:, ekf.N, ekf.YAW] = d_east_m
     f[:, ekf.E, ekf.SCALE] = d_east_m
     f[:, ekf.N, ekf.SCALE] = d_north_m
     f[:, ekf.YAW, ekf.OFFSET] = -dt_turn_s
+    f[:, ekf.BIAS_E, ekf.BIAS_E] = bias_decay
+    f[:, ekf.BIAS_N, ekf.BIAS_N] = bias_decay
     return f
 
 
@@ -67,8 +74,8 @@ class SmootherRecord:
     def __init__(self) -> None:
         self.n = 0
         self._t = np.empty(0)
-        self._f = np.empty((0, 3))
-        self._p = np.empty((0, 21))
+        self._f = np.empty((0, N_TRANSITION))
+        self._p = np.empty((0, N_UPPER))
         self._x = np.empty((0, 3))
         self._floor = np.empty(0)
         self.updates: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # row -> (prior upper triangle, nominal jump)
@@ -77,16 +84,16 @@ class SmootherRecord:
     def _grow(self) -> None:
         size = self._t.shape[0] + CHUNK
         self._t = np.resize(self._t, size)
-        self._f = np.resize(self._f, (size, 3))
-        self._p = np.resize(self._p, (size, 21))
+        self._f = np.resize(self._f, (size, N_TRANSITION))
+        self._p = np.resize(self._p, (size, N_UPPER))
         self._x = np.resize(self._x, (size, 3))
         self._floor = np.resize(self._floor, size)
 
-    def predicted(self, d_east_m: float, d_north_m: float, dt_turn_s: float, p_before: list[list[float]],
+    def predicted(self, d_east_m: float, d_north_m: float, dt_turn_s: float, bias_decay: float, p_before: list[list[float]],
                   p_after: list[list[float]], x: tuple[float, ...], n_updates: int) -> None:
         """At the step's predict: its transition, the covariance it propagated (which becomes the previous row's:
         what the monitor's growth or a standstill cap did since that row belongs to it) and the predicted
-        covariance and nominal (6 states)."""
+        covariance and nominal (N states)."""
         k = self.n - 1
         if k >= 0:
             upper = _upper(p_before)
@@ -95,23 +102,23 @@ class SmootherRecord:
                 # what the row stored, kept as its prior
                 self.updates[k] = (_full(self._p[k:k + 1])[0], np.zeros(N))
             self._p[k] = upper
-        self._pending = (d_east_m, d_north_m, dt_turn_s, p_after, x, n_updates)
+        self._pending = (d_east_m, d_north_m, dt_turn_s, bias_decay, p_after, x, n_updates)
 
     def step(self, t_s: float, p: list[list[float]], x: tuple[float, ...], n_updates: int, floor_m: float) -> None:
-        """The end of an output step: the covariance and nominal (6 states) after everything the step did, and the
+        """The end of an output step: the covariance and nominal (N states) after everything the step did, and the
         forward h_std's honesty floor (the recent disagreement of self-consistent fixes) [m]."""
         if self.n == self._t.shape[0]:
             self._grow()
         k = self.n
         pending, self._pending = self._pending, None
         if pending is None:  # the first step (initialisation: no predict before it) or a step without predict
-            f = (0.0, 0.0, 0.0)
+            f = (0.0, 0.0, 0.0, 1.0)
             changed = False
         else:
-            f = pending[:3]
-            changed = n_updates != pending[5]
+            f = pending[:N_TRANSITION]
+            changed = n_updates != pending[6]
             if changed:
-                self.updates[k] = (np.array(pending[3]), np.subtract(x, pending[4]))
+                self.updates[k] = (np.array(pending[4]), np.subtract(x, pending[5]))
         self._t[k] = t_s
         self._f[k] = f
         self._p[k] = _upper(p)
@@ -145,14 +152,14 @@ def smooth(record: SmootherRecord) -> Smoothed:
     if n == 0:
         empty = np.zeros(0)
         return Smoothed(empty, empty, empty, empty, empty, empty)
-    active = np.flatnonzero(np.diagonal(_full(record._p[:1])[0]) > 0.0)
+    active = np.flatnonzero((record._p[:n][:, _DIAG] > 0.0).any(axis=0))
     ix = np.ix_(active, active)
     m = len(active)
 
     def matrices(a: int, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Rows a..b-1: F, the covariance after the step, before its update, and the nominal jump (active states)."""
         post = _full(record._p[a:b])[:, active][:, :, active]
-        F = transition(f_par[a:b, 0], f_par[a:b, 1], f_par[a:b, 2])[:, active][:, :, active]
+        F = transition(f_par[a:b, 0], f_par[a:b, 1], f_par[a:b, 2], f_par[a:b, 3])[:, active][:, :, active]
         prior = post.copy()  # without a measurement the step's covariance is its prediction
         jump = np.zeros((b - a, m))
         for k in range(a, b):
@@ -195,8 +202,10 @@ def smooth(record: SmootherRecord) -> Smoothed:
 
 
 def _regular(p: np.ndarray) -> np.ndarray:
-    """A tiny diagonal loading (relative to each matrix's own scale) so a near-singular prediction solves."""
-    scale = np.maximum(np.abs(np.diagonal(p, axis1=1, axis2=2)), 1e-300)
+    """A tiny diagonal loading (relative to each state's own scale) so a near-singular prediction solves; a state
+    with no variance at that step (the GNSS bias while fixes are RTK fixed) gets 1e-30 (its rows of P are 0, so
+    its gain is 0)."""
+    scale = np.maximum(np.abs(np.diagonal(p, axis1=1, axis2=2)), 1e-18)
     return p + np.eye(p.shape[1]) * (1e-12 * scale)[:, :, None]
 
 
