@@ -130,6 +130,15 @@ def test_recovery_ratio_window_floor_and_missing():
     assert math.isnan(C.recovery_ratio(t, fused, np.full(len(t), NAN), 20.0))  # GNSS gone again: nothing to judge
 
 
+def test_recovery_ratio_passes_the_fixes_themselves():
+    """A track that is the GNSS-only track is back at once, however much the fixes spread (ratio 1)."""
+    t = np.arange(0.0, 60.0, 0.5)
+    rng = np.random.default_rng(3)
+    gnss = np.where(t < 20, NAN, np.abs(rng.normal(0.0, 2.0, len(t))))  # metre-level fixes: max ~3 x median
+    assert np.nanmax(gnss[(t >= 30) & (t <= 40)]) > 2.0 * np.nanmedian(gnss[(t >= 30) & (t <= 40)])
+    assert C.recovery_ratio(t, np.where(t < 20, 9.0, gnss), gnss, 20.0) == pytest.approx(1.0)
+
+
 # --------------------------------------------------------------------------- one hand-made run
 def _series(**changes) -> R.RunSeries:
     """200 s along a straight road: still for 10 s, then 10 m/s; 1 Hz fixes with a 20 s outage at 100-120 s.

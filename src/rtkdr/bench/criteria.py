@@ -199,8 +199,11 @@ def gnss_return_times_s(fix_t_s: np.ndarray, min_gap_s: float = RETURN_GAP_MIN_S
 def recovery_ratio(t_s: np.ndarray, fused_err_m: np.ndarray, gnss_err_m: np.ndarray, t_return_s: float,
                    delay_s: float = RECOVERY_DELAY_S, window_s: float = RECOVERY_WINDOW_S,
                    floor_m: float = RECOVERY_FLOOR_M) -> float:
-    """Worst fused error over [t_return + delay, + window] / max(floor, median GNSS-only error there).
+    """Worst fused error over [t_return + delay, + window] / max(floor, worst GNSS-only error there).
 
+    The same statistic on both sides: against the GNSS-only median, a track that simply was the fixes failed
+    (metre-level fixes' worst over 10 s is often 2-3 x their median), so the criterion judged the receiver's
+    own spread rather than the way back.
     nan when the window holds no GNSS-only error (GNSS gone again, drive over);
     inf when the fused track has no position there.
     """
@@ -211,4 +214,4 @@ def recovery_ratio(t_s: np.ndarray, fused_err_m: np.ndarray, gnss_err_m: np.ndar
     f = fused_err_m[w]
     if not np.isfinite(f).all():
         return math.inf
-    return float(f.max()) / max(floor_m, float(np.median(g)))
+    return float(f.max()) / max(floor_m, float(g.max()))

@@ -32,7 +32,7 @@ LEGEND = (
     f"{C.DIVERGENCE_P95_FACTOR:g} x GNSS-only p95); drift %: error growth through tunnels/outages "
     f">= {C.DRIFT_MIN_LENGTH_M:g} m, <= {C.DRIFT_PCT_MAX:g} % of length;\n"
     f"recov x: max error {C.RECOVERY_DELAY_S:g}-{C.RECOVERY_DELAY_S + C.RECOVERY_WINDOW_S:g} s after GNSS returns / "
-    f"max({C.RECOVERY_FLOOR_M:g} m, GNSS-only median there), <= {C.RECOVERY_FACTOR:g}; "
+    f"max({C.RECOVERY_FLOOR_M:g} m, GNSS-only max there), <= {C.RECOVERY_FACTOR:g}; "
     f"step m: largest step beyond the distance driven, from initialisation on, <= {C.STEP_EXCESS_MAX_M:g}; "
     f"3sig %: within 3 x h_std, >= {100 * C.WITHIN_3SIGMA_MIN:g}.\n"
     "Each column: the worst seed; '-': nothing to judge (no tunnel, GNSS never lost)."

@@ -197,3 +197,14 @@ def floor_position(p: list[list[float]], var_m2: float) -> None:
     for i in (E, N):
         if p[i][i] < var_m2:
             p[i][i] = var_m2
+
+
+def bias_heading_variance(bias_var_m2: float, tau_s: float, span_s: float, span_m: float) -> float:
+    """Variance [rad^2] a Gauss-Markov GNSS bias (stationary variance bias_var_m2 per axis [m^2], time constant
+    tau_s [s]) gives a heading fitted over span_s [s] and span_m [m]: the bias moves by
+    2 bias_var (1 - exp(-span_s / tau)) [m^2] between the fit's ends, sideways over span_m (small angles).
+    0 without a bias (variance or time constant 0) or a span."""
+    if not (bias_var_m2 > 0.0 and tau_s > 0.0 and span_m > 0.0 and span_s >= 0.0):
+        return 0.0
+    return 2.0 * bias_var_m2 * (1.0 - math.exp(-span_s / tau_s)) / (span_m * span_m)
+

@@ -415,7 +415,7 @@ class EkfFusion(FusedPose):
         # two fits' errors in each residual: one heading's variance is half their mean square
         resid = self._heading_resid
         spread2 = 0.5 * sum(r * r for r in resid) / len(resid)
-        r = max(spread2, self._min_heading_std ** 2)
+        r = max(spread2, self._min_heading_std ** 2) + self._bias_heading_var(h)
         P = self.P
         hy = [0.0] * ekf.N_STATES
         hy[ekf.YAW] = 1.0
@@ -427,6 +427,15 @@ class EkfFusion(FusedPose):
         ekf.scalar_update(P, hy, r, innov, dx)
         self._inject(dx)
         self._heading_t = t_s
+
+    def _bias_heading_var(self, h: Epoch) -> float:
+        """The variance [rad^2] the GNSS bias gives this fitted heading (ekf.bias_heading_variance).
+
+        The same fixes also correct the heading through the position updates, where the bias state accounts for
+        this; without it here, the heading followed the bias's slow drift (synthetic 1 Hz DGPS, 1.5 m across the
+        road over 40 s, 3 seeds: fused lateral error 1.00 x the fixes' own on average, 0.93 x with it)."""
+        span_s = h.fit_span_s if math.isfinite(h.fit_span_s) else 0.0
+        return ekf.bias_heading_variance(self._bias_var_m2, self._bias_tau_s, span_s, h.fit_span_m)
 
     def latency_measurement(self, t_s: float) -> None:
         """The clock-offset regression (speeds while accelerating) as a measurement of the filter's latency state.

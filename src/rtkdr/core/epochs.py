@@ -27,7 +27,8 @@ class Epoch:
     """One GNSS epoch in the interval-DR ring buffer (3.2, 3.3); plane frame, SI."""
 
     __slots__ = ("t_s", "east_m", "north_m", "up_m", "fix", "std_m", "odo", "reverse", "inc", "gps_yaw", "gps_speed",
-                 "usable_heading", "dr_yaw", "standing", "reported_std", "gps_yaw_std", "fit_span_s")
+                 "usable_heading", "dr_yaw", "standing", "reported_std", "gps_yaw_std", "fit_span_s",
+                 "fit_span_m")
 
     def __init__(self, t_s, east_m, north_m, up_m, fix, std_m, odo: OdoPose, reverse: bool):
         self.t_s = t_s  # time of validity (stamp minus latency) [s]
@@ -43,6 +44,7 @@ class Epoch:
         self.gps_speed = NAN  # fitted horizontal speed [m/s]
         self.gps_yaw_std = NAN  # 1-sigma of gps_yaw from the fixes' std and the fitted span [rad]
         self.fit_span_s = NAN  # time spanned by the fit that gave gps_yaw [s]
+        self.fit_span_m = NAN  # ... and the distance [m]
         self.dr_yaw = NAN  # fused heading at this epoch (validation only) [rad]
         self.standing = False  # the car was standing still at this epoch
         self.reported_std = False  # std_m came from the receiver (not a per-fix default)
@@ -131,6 +133,7 @@ class EpochBuffer:
         mid = window[k // 2]
         mid.gps_yaw_std = yaw_std
         mid.fit_span_s = window[-1].t_s - window[0].t_s
+        mid.fit_span_m = fit.span_m
         return _mark_heading(mid, fit)
 
     def _fit_heading_paper(self) -> Epoch | None:

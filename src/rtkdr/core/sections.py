@@ -223,7 +223,7 @@ class EkfConfig(_Section):
 
     pos_noise_m2_per_m: float = _p(0.0004, "position random-walk variance per metre driven (wheel slip, lateral slip, road bumps)")
     yaw_noise_dps: float = _p(0.05, "yaw-rate white noise, as heading random walk [deg per sqrt(s)]")
-    offset_walk_dps: float = _p(0.002, "yaw-rate offset random walk [deg/s per sqrt(s)]")
+    offset_walk_dps: float = _p(0.001, "yaw-rate offset random walk [deg/s per sqrt(s)]")
     scale_walk_frac: float = _p(0.00002, "wheel-scale random walk [per sqrt(s)]")
     latency_walk_s: float = _p(0.0002, "GNSS latency random walk [s per sqrt(s)]")
     initial_offset_std_dps: float = _p(1.0, "yaw-rate offset std at a cold start (offsets of +/-1.5 deg/s are common)")
