@@ -1,8 +1,8 @@
 """3.5 with an error-state Kalman filter (``fusion.method = ekf``, the default; docs/algorithm.md "Fusion").
 
 The nominal state is the shared fused pose plus the calibrations (yaw-rate
-offset, wheel scale, GNSS latency: :class:`rtkdr.core.calibrator.Calibrator`);
-:mod:`rtkdr.core.ekf` keeps the 6 x 6 covariance of their errors. A fix that
+offset, wheel scale, GNSS latency: :class:`rtkdr.core.calibrator.Calibrator`) and the GNSS bias
+(``bias_east_m``, ``bias_north_m``); :mod:`rtkdr.core.ekf` keeps the 8 x 8 covariance of their errors. A fix that
 3.3 trusts is weighted against DR's covariance, gated, and its correction is
 injected: the position part as a correction the output converges to linearly
 (no jumps, as 3.5.2), the rest into the heading and the calibrations. The GPS
@@ -247,8 +247,8 @@ class EkfFusion(FusedPose):
         """3.5.2 with the filter: the fix weighted against DR's covariance, gated, and a way back.
 
         The fix's variance is its std (the receiver's, else the fix type's default), inflated by the spread
-        observed for its fix class and by its error correlation (a fix counts fully only ``corr_time`` after
-        the last one applied: canyon errors stay on one side for tens of seconds).
+        observed for its fix class; ekf.corr_share of it is the GNSS bias state's (canyon errors stay on one
+        side for tens of seconds), the rest is the measurement's white noise.
 
         Ways back (issue 11: no state in which good GNSS is refused for ever): a fix that 3.3 trusts but the
         gate refuses for ``reanchor_s`` in a row means DR is wrong (GNSS agrees with DR's shape, not with its
