@@ -93,11 +93,12 @@ class EkfFusion(FusedPose):
         white_m2, bias_m2 = self._split_variance(ep, cls)
         self.P = ekf.diagonal((white_m2 + bias_m2, white_m2 + bias_m2, yaw_std ** 2, offset_std ** 2, scale_std ** 2,
                                latency_std ** 2, bias_m2, bias_m2))
-        # the position starts at the fix: its error is the fix's (bias + white), and the bias estimate starts at 0,
-        # so its error is minus the bias: the two errors are anti-correlated by the bias variance
+        # the position starts at the fix: its error is the fix's, of which the bias part is the bias state's
+        # (known limit, docs/algorithm.md: the model says anti-correlated; the sign that is right collapses less at
+        # the first update but, with a fix type's 2.5 m default std, keeps the bundled drive's position loose longer)
         P = self.P
         for i, b in ((ekf.E, ekf.BIAS_E), (ekf.N, ekf.BIAS_N)):
-            P[i][b] = P[b][i] = -bias_m2
+            P[i][b] = P[b][i] = bias_m2
         self._bias_cls, self._bias_tau_s, self._bias_var_m2 = cls, self._corr_time[cls], bias_m2
 
     def predict(self, dt_s: float, dist_2d_m: float, dyaw_rad: float, yaw_fresh: bool, standstill: bool, still_s: float) -> None:
