@@ -192,13 +192,6 @@ def grow_std(p: list[list[float]], i: int, d_sigma: float) -> None:
     p[i][i] = (sigma + d_sigma) ** 2
 
 
-def floor_position(p: list[list[float]], var_m2: float) -> None:
-    """Raise each position variance to at least var_m2 (adding to a diagonal keeps P positive definite)."""
-    for i in (E, N):
-        if p[i][i] < var_m2:
-            p[i][i] = var_m2
-
-
 def bias_heading_variance(bias_var_m2: float, tau_s: float, span_s: float, span_m: float) -> float:
     """Variance [rad^2] a Gauss-Markov GNSS bias (stationary variance bias_var_m2 per axis [m^2], time constant
     tau_s [s]) gives a heading fitted over span_s [s] and span_m [m]: the bias moves by

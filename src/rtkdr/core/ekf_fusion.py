@@ -2,7 +2,7 @@
 
 The nominal state is the shared fused pose plus the calibrations (yaw-rate
 offset, wheel scale, GNSS latency: :class:`rtkdr.core.calibrator.Calibrator`) and the GNSS bias
-(``bias_east_m``, ``bias_north_m``); :mod:`rtkdr.core.ekf` keeps the 8 x 8 covariance of their errors. A fix that
+(:class:`rtkdr.core.gnss_error.GnssErrorModel`); :mod:`rtkdr.core.ekf` keeps the 8 x 8 covariance of their errors. A fix that
 3.3 trusts is weighted against DR's covariance, gated, and its correction is
 injected: the position part as a correction the output converges to linearly
 (no jumps, as 3.5.2), the rest into the heading and the calibrations. The GPS
@@ -19,11 +19,11 @@ from rtkdr.core.angles import wrap_pi
 from rtkdr.core.epochs import Epoch
 from rtkdr.core.fusion import correction_speed_mps
 from rtkdr.core.fusion_api import FusedPose
+from rtkdr.core.gnss_error import EKF_FIX_CLASS, GnssErrorModel, fix_class
 from rtkdr.core.monitor import ClockOffsetMonitor
 from rtkdr.core.smoother import SmootherRecord
 from rtkdr.core.types import Reason
 
-EKF_FIX_CLASS = {4: "fixed", 5: "float"}  # others: "other" (single, DGNSS, ...)
 DISAGREEMENT_SHARE = 0.5  # h_std >= this x the recent disagreement of self-consistent fixes with the output
 DISAGREEMENT_TAU_S = 10.0  # ... which decays with this time constant once they agree again
 CLOCK_PAIR_STD_S = 0.05  # 1-sigma of one clock-offset regression estimate, before its pairs' overlap is counted
@@ -46,17 +46,7 @@ class EkfFusion(FusedPose):
         self._q_offset = deg(kp.offset_walk_dps) ** 2 if p.drift.enabled else 0.0
         self._q_scale = kp.scale_walk_frac ** 2 if p.scale.enabled else 0.0
         self._q_latency = kp.latency_walk_s ** 2 if p.latency.enabled else 0.0
-        self._corr_time = {"fixed": kp.corr_time_fixed_s, "float": kp.corr_time_float_s, "other": kp.corr_time_other_s}
-        self._corr_share = kp.corr_share
-        # the GNSS bias states (core/ekf.py): their fix class, time constant, stationary variance, and the estimate
-        self._bias_cls = ""
-        self._bias_tau_s = math.inf
-        self._bias_var_m2 = 0.0
-        self.bias_east_m, self.bias_north_m = 0.0, 0.0
-        self._decay_key, self._decay = (0.0, math.inf), 1.0  # exp(-dt / tau) of the last step (dt repeats)
-        # observed spread / claimed, per fix class and whether the receiver reported the std (else the fix type's default)
-        self._inflation = {(c, reported): 1.0 for c in ("fixed", "float", "other") for reported in (True, False)}
-        self._spread_t: dict[tuple[str, bool], float] = {}  # the last fix each inflation observed
+        self.gnss = GnssErrorModel(p)  # the GNSS bias states' model and the fix weights
         self._gated_since = math.inf  # first of an unbroken run of gated, validation-trusted fixes
         self._refused_since = math.inf  # first of an unbroken run of usable fixes not applied (any reason)
         self._usable_t = -math.inf  # the last usable fix the filter saw
@@ -87,10 +77,7 @@ class EkfFusion(FusedPose):
         yaw_std = math.hypot(heading_epoch.gps_yaw_std if math.isfinite(heading_epoch.gps_yaw_std) else self.heading_std_rad,
                              offset_std * since_s)
         self.heading_std_rad = yaw_std
-        cls = EKF_FIX_CLASS.get(ep.fix, "other")
-        if ep.reported_std and cls == "other":
-            self._first_claim((cls, True), ep)
-        white_m2, bias_m2 = self._split_variance(ep, cls)
+        white_m2, bias_m2 = self.gnss.start(ep)
         self.P = ekf.diagonal((white_m2 + bias_m2, white_m2 + bias_m2, yaw_std ** 2, offset_std ** 2, scale_std ** 2,
                                latency_std ** 2, bias_m2, bias_m2))
         # the position starts at the fix: its error is the fix's, of which the bias part is the bias state's
@@ -99,7 +86,6 @@ class EkfFusion(FusedPose):
         P = self.P
         for i, b in ((ekf.E, ekf.BIAS_E), (ekf.N, ekf.BIAS_N)):
             P[i][b] = P[b][i] = bias_m2
-        self._bias_cls, self._bias_tau_s, self._bias_var_m2 = cls, self._corr_time[cls], bias_m2
 
     def predict(self, dt_s: float, dist_2d_m: float, dyaw_rad: float, yaw_fresh: bool, standstill: bool, still_s: float) -> None:
         """The pose advances (3.2); its covariance over the step (core/ekf.py).
@@ -114,76 +100,22 @@ class EkfFusion(FusedPose):
                 and P[ekf.OFFSET][ekf.OFFSET] > self._still_offset_var):
             ekf.set_variance(P, ekf.OFFSET, self._still_offset_var)
         before = [row[:] for row in P] if self.recorder is not None else None
-        decay = self._bias_decay(dt_s)
-        self.bias_east_m *= decay
-        self.bias_north_m *= decay
+        decay, q_bias = self.gnss.advance(dt_s)
         ekf.predict(P, d_east, d_north, dt_s if turning else 0.0, self._q_pos * abs(dist_2d_m),
                     self._q_yaw * dt_s if turning else 0.0, self._q_offset * dt_s, self._q_scale * dt_s, self._q_latency * dt_s,
-                    decay, self._bias_var_m2 * (1.0 - decay * decay))
+                    decay, q_bias)
         if not yaw_fresh:  # turning unobserved: the heading may be off by up to this rate
             ekf.grow_std(P, ekf.YAW, self._stale_yaw_rps * dt_s)
         if before is not None:
             self.recorder.predicted(d_east, d_north, dt_s if turning else 0.0, decay, before, [row[:] for row in P],
                                     self.nominal(), self.n_updates)
 
-    def _bias_decay(self, dt_s: float) -> float:
-        """exp(-dt / tau) of the GNSS bias over a step (cached: a stream's steps repeat the same dt)."""
-        key = (dt_s, self._bias_tau_s)
-        if key != self._decay_key:
-            self._decay_key = key
-            self._decay = math.exp(-dt_s / self._bias_tau_s) if self._bias_tau_s > 0.0 else 0.0
-        return self._decay
-
-    def _split_variance(self, ep: Epoch, cls: str) -> tuple[float, float]:
-        """A fix's variance per axis [m^2] (its std, inflated by the spread observed for its class) as
-        (white part, Gauss-Markov bias part): ekf.corr_share of it stays with the receiver for corr_time."""
-        var = ep.std_m * ep.std_m * self._inflation[cls, ep.reported_std]
-        share = self._corr_share if self._corr_time[cls] > 0.0 else 0.0
-        return (1.0 - share) * var, share * var
-
-    def _bias_model(self) -> tuple:
-        """The GNSS bias model as it stands: its rows of P, the estimate, class, time constant and variance."""
-        P = self.P
-        return (P[ekf.BIAS_E][:], P[ekf.BIAS_N][:], self.bias_east_m, self.bias_north_m, self._bias_cls,
-                self._bias_tau_s, self._bias_var_m2)
-
-    def _restore_bias_model(self, kept: tuple) -> None:
-        row_e, row_n, self.bias_east_m, self.bias_north_m, self._bias_cls, self._bias_tau_s, self._bias_var_m2 = kept
-        P = self.P
-        for b, row in ((ekf.BIAS_E, row_e), (ekf.BIAS_N, row_n)):
-            P[b] = row[:]
-            for j in range(ekf.N_STATES):
-                P[j][b] = row[j]
-
-    def _bias_for(self, ep: Epoch, cls: str) -> float:
-        """Bring the bias states to this fix (class and std) and return the white part of its variance [m^2].
-
-        Another fix class is another error (float -> fixed, DGPS -> single): the bias restarts at 0 with the
-        new class's variance. Within a class the stationary variance follows the fix's std; a bias variance
-        above it (the receiver now claims better) is capped, its correlations scaled alike."""
-        white, bias = self._split_variance(ep, cls)
-        P = self.P
-        if cls != self._bias_cls:
-            self._bias_cls, self._bias_tau_s = cls, self._corr_time[cls]
-            self.bias_east_m = self.bias_north_m = 0.0
-            ekf.set_variance(P, ekf.BIAS_E, bias)
-            ekf.set_variance(P, ekf.BIAS_N, bias)
-        else:
-            for b in (ekf.BIAS_E, ekf.BIAS_N):
-                if P[b][b] > bias > 0.0:
-                    f = math.sqrt(bias / P[b][b])
-                    for j in range(ekf.N_STATES):
-                        P[b][j] *= f
-                        P[j][b] *= f
-        self._bias_var_m2 = bias
-        return white
-
     def nominal(self) -> tuple[float, ...]:
         """The estimate in the error state's order: position with the correction still to blend in, yaw, offset,
         scale, latency, GNSS bias (SI)."""
         cal = self.cal
         return (self.east_m + self.corr_east_m, self.north_m + self.corr_north_m, self.yaw_rad, cal.drift.value,
-                cal.scale.value, cal.latency.value, self.bias_east_m, self.bias_north_m)
+                cal.scale.value, cal.latency.value, self.gnss.east_m, self.gnss.north_m)
 
     def end_step(self, t_s: float) -> None:
         """An output step is complete: the smoother's record takes it."""
@@ -268,14 +200,14 @@ class EkfFusion(FusedPose):
                 self._observe_disagreement(t_s, math.hypot(raw_e, raw_n))
             return
         P = self.P
-        cls = EKF_FIX_CLASS.get(ep.fix, "other")
-        if ep.reported_std and cls == "other" and (cls, True) not in self._spread_t:
-            self._first_claim((cls, True), ep)
+        gnss = self.gnss
+        cls = fix_class(ep.fix)
+        gnss.claim(ep, cls)
         # a fix of another class is judged with its own bias model, which stays only if the fix is applied: a
         # refused jump claiming RTK fixed must not wipe the bias learned from the single-point fixes around it
-        kept = self._bias_model() if cls != self._bias_cls else None
-        r = self._bias_for(ep, cls)
-        innov_e, innov_n = raw_e - self.bias_east_m, raw_n - self.bias_north_m
+        kept = gnss.kept(P) if cls != gnss.cls else None
+        r = gnss.bias_for(P, ep, cls)
+        innov_e, innov_n = raw_e - gnss.east_m, raw_n - gnss.north_m
         # the latency is left to the clock regression (latency_measurement): in positions it trades with an offset
         he, hn = ekf.position_h(dn, -de)
         d2 = ekf.mahalanobis2(P, he, hn, r, innov_e, innov_n)
@@ -286,11 +218,11 @@ class EkfFusion(FusedPose):
         self._usable_t = t_s
         if self.epochs.trusted:
             self._observe_disagreement(t_s, math.hypot(raw_e, raw_n))
-            self._observe_spread((cls, ep.reported_std), d2, t_s)
+            gnss.observe_spread(ep, cls, d2, t_s)
         n_before = self.n_updates
         if self._refused(ep, t_s, innov_e, innov_n, d2):
             if kept is not None and self.n_updates == n_before:
-                self._restore_bias_model(kept)
+                gnss.restore(P, kept)
             return
         self._gated_since = self._refused_since = math.inf
         self.epochs.latched = False
@@ -303,42 +235,6 @@ class EkfFusion(FusedPose):
         self.corr_speed_mps = correction_speed_mps(corr_m, fp.blend_time_s, fp.min_correction_mps, kp.max_correction_mps)
         self.t_applied_s = t_s
         self.reason = Reason.NONE
-
-    def _first_claim(self, key: tuple[str, bool], ep: Epoch) -> None:
-        """The first reported std of single-point or DGNSS fixes: a claim better than the fix type's default std
-        is not believed before the spread confirms it (the inflation starts at (default / claimed)^2, within its limits; it comes
-        back over the class's corr_time if the receiver is that good). A 0.3 m claim on a single-point fix that
-        errs by 1 m otherwise gave a 0.3 m h_std for the first 5 s. RTK claims of centimetres are normal: believed."""
-        default = self.params.gnss.default_std_m(ep.fix)
-        ratio2 = (default / ep.std_m) ** 2 if ep.std_m > 0.0 else 1.0
-        self._inflation[key] = min(max(ratio2, 1.0), self.params.ekf.max_inflation)
-        self._spread_t[key] = -math.inf
-
-    def _observe_spread(self, key: tuple[str, bool], d2: float, t_s: float) -> None:
-        """A fix 3.3 trusts: what its innovation (the bias model's, so white for an honest receiver) says about
-        the weight of its fix class (key: class, std reported). A reported std is never taken as too large
-        (receivers under-report); a fix type's default is a guess either way, so there the weight may also grow
-        (down to ekf.min_inflation_default_std).
-
-        The weight adapts over ekf.adapt_epochs fixes; a reported std's inflation comes back no faster than over
-        the class's corr_time: at 10 Hz, 30 fixes are 3 s, and a bias that the bias state has absorbed shows in
-        neither statistic while it lasts. (A default std is a guess: its weight follows the spread both ways.)"""
-        kp = self.params.ekf
-        # the spread of the fixes 3.3 trusts against what the filter expects (chi-square 2 dof: mean 2), and the
-        # estimated bias against its own stationary variance (also chi-square 2 dof: an under-reported std shows
-        # there once the bias state has absorbed it, when the innovations alone look white again), the larger,
-        # clipped so one outlier moves it little: a receiver that under-reports its std gets its fixes weighted down
-        if self._bias_var_m2 > 0.0:
-            d2 = max(d2, (self.bias_east_m ** 2 + self.bias_north_m ** 2) / self._bias_var_m2)
-        nis = d2 if d2 < 2.0 * kp.gate_chi2 else 2.0 * kp.gate_chi2
-        gain = 1.0 / kp.adapt_epochs
-        dt = t_s - self._spread_t.get(key, -math.inf)
-        self._spread_t[key] = t_s
-        if nis < 2.0 and key[1] and 0.0 < dt < math.inf:
-            gain = min(gain, dt / self._corr_time[key[0]]) if self._corr_time[key[0]] > 0.0 else gain
-        infl = self._inflation[key] * (1.0 + (0.5 * nis - 1.0) * gain)
-        low = 1.0 if key[1] else kp.min_inflation_default_std
-        self._inflation[key] = min(max(infl, low), kp.max_inflation)
 
     def _observe_disagreement(self, t_s: float, innov_m: float) -> None:
         """Honesty (issue 11): a self-consistent fix that disagrees with the output by d means one of the two is off
@@ -417,7 +313,7 @@ class EkfFusion(FusedPose):
         # two fits' errors in each residual: one heading's variance is half their mean square
         resid = self._heading_resid
         spread2 = 0.5 * sum(r * r for r in resid) / len(resid)
-        r = max(spread2, self._min_heading_std ** 2) + self._bias_heading_var(h)
+        r = max(spread2, self._min_heading_std ** 2) + self.gnss.heading_var(h)
         P = self.P
         hy = [0.0] * ekf.N_STATES
         hy[ekf.YAW] = 1.0
@@ -429,15 +325,6 @@ class EkfFusion(FusedPose):
         ekf.scalar_update(P, hy, r, innov, dx)
         self._inject(dx)
         self._heading_t = t_s
-
-    def _bias_heading_var(self, h: Epoch) -> float:
-        """The variance [rad^2] the GNSS bias gives this fitted heading (ekf.bias_heading_variance).
-
-        The same fixes also correct the heading through the position updates, where the bias state accounts for
-        this; without it here, the heading followed the bias's slow drift (synthetic 1 Hz DGPS, 1.5 m across the
-        road over 40 s, 3 seeds: fused lateral error 1.00 x the fixes' own on average, 0.93 x with it)."""
-        span_s = h.fit_span_s if math.isfinite(h.fit_span_s) else 0.0
-        return ekf.bias_heading_variance(self._bias_var_m2, self._bias_tau_s, span_s, h.fit_span_m)
 
     def latency_measurement(self, t_s: float) -> None:
         """The clock-offset regression (speeds while accelerating) as a measurement of the filter's latency state.
@@ -479,8 +366,7 @@ class EkfFusion(FusedPose):
             ekf.set_variance(self.P, ekf.OFFSET, self._heading_drift_rps ** 2)
         self.corr_east_m += dx[ekf.E]
         self.corr_north_m += dx[ekf.N]
-        self.bias_east_m += dx[ekf.BIAS_E]
-        self.bias_north_m += dx[ekf.BIAS_N]
+        self.gnss.inject(dx[ekf.BIAS_E], dx[ekf.BIAS_N])
         self.yaw_rad += dx[ekf.YAW]
         d_latency = self.cal.correct(dx[ekf.OFFSET], dx[ekf.SCALE], dx[ekf.LATENCY])
         if d_latency != 0.0:  # the clock regression reports the residual of what is in use
@@ -492,9 +378,7 @@ class EkfFusion(FusedPose):
         P = self.P
         self.n_updates += 1
         ekf.inflate_position(P, innov_e * innov_e + innov_n * innov_n)
-        self.bias_east_m = self.bias_north_m = 0.0  # the bias learned against a wrong DR is not the receiver's
-        ekf.set_variance(P, ekf.BIAS_E, self._bias_var_m2)
-        ekf.set_variance(P, ekf.BIAS_N, self._bias_var_m2)
+        self.gnss.restart(P)
         h = self.last_heading_epoch
         if h is not None and h.usable_heading and t_s - h.t_s <= self.params.ekf.reanchor_s:
             yaw_now = self.odo.yaw_now(h.gps_yaw, h.odo)
