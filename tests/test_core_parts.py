@@ -237,6 +237,53 @@ def test_validation_trusts_agreement_and_latches_on_a_jump():
     assert buf.error_m == pytest.approx(3.0, abs=1e-6) and not buf.trusted and buf.latched
 
 
+def _after_outage(buf: EpochBuffer, heading_rad: float, jump_m: float, dr_yaw_std: float) -> list[Epoch]:
+    """Four 1 Hz fixes on a straight line, as after a tunnel: each carries the fused heading (no GPS heading can
+    be fitted yet: fit_points is 5); the last one ``jump_m`` east of where DR says."""
+    out = []
+    for k in range(4):
+        t = 500.0 + k
+        d = 15.0 * k
+        odo = OdoPose(t, d * math.cos(heading_rad), d * math.sin(heading_rad), heading_rad, d, 0.0)
+        ep = Epoch(t, odo.east_m + (jump_m if k == 3 else 0.0), odo.north_m, 0.0, 1, 2.0, odo, False)
+        ep.dr_yaw, ep.dr_yaw_std = heading_rad, dr_yaw_std
+        assert buf.append(ep)
+        assert buf.fit_heading() is None
+        buf.validate(ep, t, initialised=True)
+        out.append(ep)
+    return out
+
+
+def test_validation_after_an_outage_replays_from_the_fused_heading():
+    """Issue 11: with no GPS heading yet (the first fixes after a tunnel) the epoch before replays interval DR
+    with the fused heading, so GNSS is trusted after consecutive_epochs + 1 fixes instead of a heading fit later;
+    the fused heading's std widens the threshold, and a jump is still refused."""
+    buf = epoch_buffer()
+    _after_outage(buf, 0.7, 0.0, math.radians(0.5))
+    assert buf.error_m == pytest.approx(0.0, abs=1e-9) and buf.trusted and not buf.latched
+    # the threshold: max_error + error_per_m x 15 m + 15 m x tan(0.5 deg); not the fixes' std (over one second a
+    # metre-level fix moves by its white noise, and a portal's multipath ramp must fail)
+    vp = Params().validation
+    expected = vp.max_error_m + vp.error_per_m * 15.0 + 15.0 * math.tan(math.radians(0.5))
+    assert buf.threshold_m == pytest.approx(expected, rel=1e-9)
+    jumped = epoch_buffer()
+    _after_outage(jumped, 0.7, 12.0, math.radians(0.5))
+    # ... refused, but not latched: the fused heading may be what is wrong (a latch would hold GNSS off)
+    assert jumped.error_m == pytest.approx(12.0, abs=1e-6) and not jumped.trusted and not jumped.latched
+    paper = epoch_buffer(widened=False)  # the paper's validation waits for a GPS heading
+    _after_outage(paper, 0.7, 0.0, math.radians(0.5))
+    assert math.isnan(paper.error_m) and not paper.trusted
+    # only after an outage: max_fit_s after the gap, the fused heading is no base any more
+    late = epoch_buffer()
+    for k in range(int(Params().validation.max_fit_s) + 2):
+        odo = OdoPose(500.0 + k, 15.0 * k, 0.0, 0.0, 15.0 * k, 0.0)
+        ep = Epoch(500.0 + k, 15.0 * k, 0.0, 0.0, 1, 2.0, odo, False)
+        ep.dr_yaw, ep.dr_yaw_std = 0.0, math.radians(0.5)
+        assert late.append(ep)
+        late.validate(ep, ep.t_s, initialised=True)
+    assert math.isnan(late.error_m)
+
+
 # ---------------------------------------------------------------------- the fusions
 def fusion(kind: type, **over):
     p = Params().with_overrides(over) if over else Params()

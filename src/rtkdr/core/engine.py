@@ -293,6 +293,7 @@ class Engine:
             # the fused heading at this epoch (never blended or learned from): validation may also replay from it;
             # and a standing car keeps its heading, so a standstill epoch can be a base once it moves off
             ep.dr_yaw = odometry.yaw_at_epoch(fusion.yaw_rad, odo)
+            ep.dr_yaw_std = fusion.heading_std_rad
             ep.standing = self._standstill
         heading_epoch = self.epochs.fit_heading()
         self.epochs.validate(ep, self._t, self._init)

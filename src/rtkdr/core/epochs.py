@@ -27,7 +27,7 @@ class Epoch:
     """One GNSS epoch in the interval-DR ring buffer (3.2, 3.3); plane frame, SI."""
 
     __slots__ = ("t_s", "east_m", "north_m", "up_m", "fix", "std_m", "odo", "reverse", "inc", "gps_yaw", "gps_speed",
-                 "usable_heading", "dr_yaw", "standing", "reported_std", "gps_yaw_std", "fit_span_s",
+                 "usable_heading", "dr_yaw", "dr_yaw_std", "standing", "reported_std", "gps_yaw_std", "fit_span_s",
                  "fit_span_m")
 
     def __init__(self, t_s, east_m, north_m, up_m, fix, std_m, odo: OdoPose, reverse: bool):
@@ -46,6 +46,7 @@ class Epoch:
         self.fit_span_s = NAN  # time spanned by the fit that gave gps_yaw [s]
         self.fit_span_m = NAN  # ... and the distance [m]
         self.dr_yaw = NAN  # fused heading at this epoch (validation only) [rad]
+        self.dr_yaw_std = NAN  # ... and its 1-sigma [rad]
         self.standing = False  # the car was standing still at this epoch
         self.reported_std = False  # std_m came from the receiver (not a per-fix default)
         self.usable_heading = False
@@ -76,10 +77,13 @@ class EpochBuffer:
         self.trusted_since = math.inf  # when the current run of trusted epochs began
         self.latched = False  # a validation failure happened: GNSS must return to DR before it is applied
         self.latched_at = -math.inf  # the latest validation failure while initialised [s]
+        self._run_start_s = -math.inf  # the first epoch after the latest gap in the fixes (an outage) [s]
 
     def append(self, ep: Epoch) -> bool:
         """Add the newest epoch with its interval increment; False (not added) if not newer than the last."""
         epochs = self.epochs
+        if not epochs or ep.t_s - epochs[-1].t_s > self._limits.max_epoch_gap_s:
+            self._run_start_s = ep.t_s
         if epochs:
             prev = epochs[-1]
             if ep.t_s <= prev.t_s:
@@ -166,11 +170,11 @@ class EpochBuffer:
     # ------------------------------------------------------------------ 3.3 steps 3-5
     def validate(self, ep: Epoch, t_now: float, initialised: bool) -> None:
         """3.3 steps 3-5: replay interval DR from an older epoch's GPS pose; error; trust."""
-        base, increments = self._base_for(ep)
+        base, increments, fallback = self._base_for(ep)
         if base is None:
             err, thr = NAN, self.params.validation.max_error_m
         else:
-            err, thr = self._replay_error(ep, base, increments)
+            err, thr = self._replay_error(ep, base, increments, fallback)
         self.error_m, self.threshold_m = err, thr
         self._errors.append(err)
         self._thresholds.append(thr)
@@ -178,15 +182,19 @@ class EpochBuffer:
         self.trusted = trusted(self._errors, self._thresholds, self.params.validation.consecutive_epochs)
         if self.trusted and not was_trusted:
             self.trusted_since = t_now
-        if initialised and err > thr:
+        if initialised and err > thr and not fallback:
             # GNSS jumped or ramped away from DR: even once it is self-consistent again it must come back to
-            # where DR says the car is (a multipath plateau is consistent with itself, not with DR)
+            # where DR says the car is (a multipath plateau is consistent with itself, not with DR). Not from the
+            # fused-heading fallback: there the heading may be what is wrong, and a latch would hold GNSS off
+            # (tests/test_robustness_rows.py: an over-confident filter's way back came 30 s late)
             self.latched, self.latched_at = True, t_now
 
-    def _base_for(self, ep: Epoch) -> tuple[Epoch | None, list[Increment]]:
-        """The epoch to replay from (lookback_s old, with a heading) and the increments from it to ``ep``, oldest first."""
+    def _base_for(self, ep: Epoch) -> tuple[Epoch | None, list[Increment], bool]:
+        """The epoch to replay from (lookback_s old, with a heading), the increments from it to ``ep`` (oldest first),
+        and whether it is the fused-heading fallback."""
         vp = self.params.validation
-        base = None
+        base = fallback = None
+        n_fallback = 0
         increments: list[Increment] = []
         # the newest GPS headings lag half a fit window (up to max_fit_s / 2 at low rates or with metre-level fixes)
         max_age = max(3.0 * vp.lookback_s, vp.max_fit_s) if self._widened else 3.0 * vp.lookback_s
@@ -204,12 +212,22 @@ class EpochBuffer:
             ):
                 base = old
                 break
+            if fallback is None and age >= vp.lookback_s and math.isfinite(old.dr_yaw_std):
+                fallback, n_fallback = old, len(increments)
             increments.append(old.inc)
+        if base is None and fallback is not None and self._widened and ep.t_s - self._run_start_s <= max_age:
+            # beyond the paper (issue 11): the first fixes after an outage have no GPS heading to replay from (a fit
+            # needs several), so replay from the newest epoch old enough with the fused heading, its std in the
+            # threshold; a fallback, never the worse of two (that locked GNSS out on a wrong heading). Only then:
+            # at a parking standstill it kept GNSS trusted and h_std at the fixes' claimed 2 cm while they erred 4
+            increments.reverse()
+            return fallback, increments[len(increments) - n_fallback:], True
         increments.reverse()  # oldest first; base.inc (into the base) is not replayed
-        return base, increments
+        return base, increments, False
 
-    def _replay_error(self, ep: Epoch, base: Epoch, increments: list[Increment]) -> tuple[float, float]:
-        """Interval DR from ``base`` replayed to ``ep``: (its error against the fix [m], the threshold [m])."""
+    def _replay_error(self, ep: Epoch, base: Epoch, increments: list[Increment], fallback: bool) -> tuple[float, float]:
+        """Interval DR from ``base`` replayed to ``ep``: (its error against the fix [m], the threshold [m]).
+        fallback: the base has no GPS heading and replays with the fused one (see _base_for)."""
         vp = self.params.validation
         if base.usable_heading:
             yaws = [base.gps_yaw]
@@ -225,9 +243,13 @@ class EpochBuffer:
         if self._widened:
             # beyond the paper (issue 11): what the fixes' own errors allow, so metre-level fixes can agree
             # (their std, and the base heading's std over the replayed distance); RTK fixed keeps the paper's gate
-            yaw_std = base.gps_yaw_std if base.usable_heading and math.isfinite(base.gps_yaw_std) else 0.0
+            yaw_std = base.gps_yaw_std if base.usable_heading else base.dr_yaw_std
+            if not math.isfinite(yaw_std):
+                yaw_std = 0.0
             off_std, scale_std = self._calibration_std()
-            thr += vp.std_factor * math.hypot(ep.std_m, base.std_m) + dist * (
+            # the fixes' std, except from the fallback base: over its lookback_s a fix moves by its white noise,
+            # not its std (mostly bias), and a portal's multipath ramp must fail here to latch
+            thr += (0.0 if fallback else vp.std_factor * math.hypot(ep.std_m, base.std_m)) + dist * (
                 math.tan(min(yaw_std, 1.0)) + scale_std + 0.5 * off_std * (ep.t_s - base.t_s))
         return err, thr
 
