@@ -219,7 +219,7 @@ class EpochBuffer:
             # beyond the paper (issue 11): the first fixes after an outage have no GPS heading to replay from (a fit
             # needs several), so replay from the newest epoch old enough with the fused heading, its std in the
             # threshold; a fallback, never the worse of two (that locked GNSS out on a wrong heading). Only then:
-            # at a parking standstill it kept GNSS trusted and h_std at the fixes' claimed 2 cm while they erred 4
+            # at a parking standstill it kept GNSS trusted and h_std at the fixes' claimed 2 cm while they erred 4 cm
             increments.reverse()
             return fallback, increments[len(increments) - n_fallback:], True
         increments.reverse()  # oldest first; base.inc (into the base) is not replayed
