@@ -193,11 +193,16 @@ class EpochBuffer:
         """The epoch to replay from (lookback_s old, with a heading), the increments from it to ``ep`` (oldest first),
         and whether it is the fused-heading fallback."""
         vp = self.params.validation
-        base = fallback = None
-        n_fallback = 0
+        base = None
         increments: list[Increment] = []
         # the newest GPS headings lag half a fit window (up to max_fit_s / 2 at low rates or with metre-level fixes)
         max_age = max(3.0 * vp.lookback_s, vp.max_fit_s) if self._widened else 3.0 * vp.lookback_s
+        # beyond the paper (issue 11): the first fixes after an outage have no GPS heading to replay from (a fit
+        # needs several), so the newest epoch old enough may be replayed from with the fused heading, its std in
+        # the threshold; a fallback, never the worse of two (that locked GNSS out on a wrong heading). Only then:
+        # at a parking standstill it kept GNSS trusted and h_std at the fixes' claimed 2 cm while they erred 4 cm
+        may_fall_back = self._widened and ep.t_s - self._run_start_s <= max_age
+        fallback, n_fallback = None, 0
         for old in reversed(self.epochs):
             if old is ep:
                 increments.append(old.inc)
@@ -212,18 +217,15 @@ class EpochBuffer:
             ):
                 base = old
                 break
-            if fallback is None and age >= vp.lookback_s and math.isfinite(old.dr_yaw_std):
+            if may_fall_back and fallback is None and age >= vp.lookback_s and math.isfinite(old.dr_yaw_std):
                 fallback, n_fallback = old, len(increments)
             increments.append(old.inc)
-        if base is None and fallback is not None and self._widened and ep.t_s - self._run_start_s <= max_age:
-            # beyond the paper (issue 11): the first fixes after an outage have no GPS heading to replay from (a fit
-            # needs several), so replay from the newest epoch old enough with the fused heading, its std in the
-            # threshold; a fallback, never the worse of two (that locked GNSS out on a wrong heading). Only then:
-            # at a parking standstill it kept GNSS trusted and h_std at the fixes' claimed 2 cm while they erred 4 cm
-            increments.reverse()
-            return fallback, increments[len(increments) - n_fallback:], True
+        is_fallback = base is None and fallback is not None
+        if is_fallback:
+            base = fallback
+            del increments[n_fallback:]  # those reach past the fallback base
         increments.reverse()  # oldest first; base.inc (into the base) is not replayed
-        return base, increments, False
+        return base, increments, is_fallback
 
     def _replay_error(self, ep: Epoch, base: Epoch, increments: list[Increment], fallback: bool) -> tuple[float, float]:
         """Interval DR from ``base`` replayed to ``ep``: (its error against the fix [m], the threshold [m]).
@@ -248,7 +250,7 @@ class EpochBuffer:
                 yaw_std = 0.0
             off_std, scale_std = self._calibration_std()
             # the fixes' std, except from the fallback base: over its lookback_s a fix moves by its white noise,
-            # not its std (mostly bias), and a portal's multipath ramp must fail here to latch
+            # not its std (mostly bias), and a portal's multipath ramp must fail here
             thr += (0.0 if fallback else vp.std_factor * math.hypot(ep.std_m, base.std_m)) + dist * (
                 math.tan(min(yaw_std, 1.0)) + scale_std + 0.5 * off_std * (ep.t_s - base.t_s))
         return err, thr
