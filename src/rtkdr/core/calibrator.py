@@ -153,10 +153,9 @@ class Calibrator:
         if self.params.scale.enabled and not self.scale.settled(self.params.scale.settled_flips):
             return  # a wheel-scale error reads as latency while accelerating: wait until the scale has settled
         d = lp.speed_window_s  # wheel speed over [t - d, t + d], the one before over [t - 3d, t - d]
-        poses = [odometry.at(h.t_s + k * d) for k in (1, -1, -3)]
-        if None in poses:
+        after, mid, before = (odometry.at(h.t_s + k * d) for k in (1, -1, -3))
+        if after is None or mid is None or before is None:
             return
-        after, mid, before = poses
         # horizontal speeds (the GNSS speed is horizontal): chords of the 2D odometry
         v_wheel = math.hypot(after.east_m - mid.east_m, after.north_m - mid.north_m) / (2 * d)
         v_before = math.hypot(mid.east_m - before.east_m, mid.north_m - before.north_m) / (2 * d)

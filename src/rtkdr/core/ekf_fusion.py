@@ -39,7 +39,7 @@ class EkfFusion(FusedPose):
         p, deg = self.params, math.radians
         kp = p.ekf
         self.clockmon = clockmon
-        self.P: list[list[float]] | None = None
+        self.P: list[list[float]] = []  # the error covariance (core/ekf.py); empty until initialised
         self._q_pos = kp.pos_noise_m2_per_m
         self._q_yaw = deg(kp.yaw_noise_dps) ** 2
         # drift.enabled / scale.enabled / latency.enabled = false freeze the state (no variance: never learned)
@@ -99,15 +99,16 @@ class EkfFusion(FusedPose):
         if (self._drift_on and standstill and still_s >= self.params.drift.standstill_tau_s
                 and P[ekf.OFFSET][ekf.OFFSET] > self._still_offset_var):
             ekf.set_variance(P, ekf.OFFSET, self._still_offset_var)
-        before = [row[:] for row in P] if self.recorder is not None else None
+        rec = self.recorder
+        before = [row[:] for row in P] if rec is not None else None
         decay, q_bias = self.gnss.advance(dt_s)
         ekf.predict(P, d_east, d_north, dt_s if turning else 0.0, self._q_pos * abs(dist_2d_m),
                     self._q_yaw * dt_s if turning else 0.0, self._q_offset * dt_s, self._q_scale * dt_s, self._q_latency * dt_s,
                     decay, q_bias)
         if not yaw_fresh:  # turning unobserved: the heading may be off by up to this rate
             ekf.grow_std(P, ekf.YAW, self._stale_yaw_rps * dt_s)
-        if before is not None:
-            self.recorder.predicted(d_east, d_north, dt_s if turning else 0.0, decay, before, [row[:] for row in P],
+        if rec is not None and before is not None:
+            rec.predicted(d_east, d_north, dt_s if turning else 0.0, decay, before, [row[:] for row in P],
                                     self.nominal(), self.n_updates)
 
     def nominal(self) -> tuple[float, ...]:
@@ -139,7 +140,7 @@ class EkfFusion(FusedPose):
         allows it, so a cold start with a large offset can still be validated (and the offset then learned).
         """
         P = self.P
-        if P is None:
+        if not P:
             kp = self.params.ekf
             learned = self.cal.learned
             return (math.radians(kp.calibrated_offset_std_dps if learned else kp.initial_offset_std_dps),
@@ -336,7 +337,7 @@ class EkfFusion(FusedPose):
         """
         P, resid = self.P, self.clockmon.offset_s
         cfg = self.params.monitor
-        if P is None or not self.params.latency.enabled or not math.isfinite(resid) or t_s - self._latency_t < cfg.clock_window_s:
+        if not P or not self.params.latency.enabled or not math.isfinite(resid) or t_s - self._latency_t < cfg.clock_window_s:
             return
         self._latency_t = t_s  # once per window: the regression's estimates overlap by clock_tau_s / clock_window_s
         band = self.params.latency.deadband_s

@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import math
 from collections import Counter, deque
+from collections.abc import Callable
+from typing import Any
 
 from rtkdr.core.angles import TWO_PI
 from rtkdr.core.calibrator import Calibration, Calibrator
@@ -79,18 +81,20 @@ class Engine:
         ekf_on = p.fusion.method == "ekf"
         self.epochs = EpochBuffer(p, self.limits, widened=ekf_on, calibration_std=lambda: self.fusion.calibration_std())
         parts = (p, self.calibrator, self.odometry, self.epochs, self.limits, self.rejections)
-        self.fusion: Fusion = EkfFusion(*parts, clockmon=self.inputs.clockmon) if ekf_on else PaperBlend(*parts)
+        kalman = EkfFusion(*parts, clockmon=self.inputs.clockmon) if ekf_on else None
+        self.fusion: Fusion = kalman if kalman is not None else PaperBlend(*parts)
         self._record: SmootherRecord | None = None
         if smoother:
-            if not ekf_on:
+            if kalman is None:
                 raise ValueError("the smoother needs the Kalman fusion (fusion.method = ekf), not fusion.method = paper")
-            self._record = self.fusion.recorder = SmootherRecord()
+            self._record = kalman.recorder = SmootherRecord()
         self._lat_s = p.gnss.latency_s
         self._lever = (p.gnss.lever_arm_x_m, p.gnss.lever_arm_y_m)
         self._pos_fixes = frozenset(p.gnss.position_fixes)
         self._ss_gyro_rps = math.radians(p.standstill.max_gyro_dps)
         # --- time and motion ---
-        self._t: float | None = None
+        self._t = NAN  # the last step's time [s]; nan before the first
+        self._started = False
         self._speed = 0.0
         self._reverse = False
         self._still_s = 0.0  # how long the car has been quiet
@@ -103,7 +107,7 @@ class Engine:
         self._settled = False  # calibration_settled(), once true
         self._blending = False  # the output is converging to a correction (mode blend), with hysteresis
         self._pending: deque[GnssPosition] = deque(maxlen=MAX_PENDING_FIXES)  # fixes waiting for the speed sensor
-        self._dispatch = {
+        self._dispatch: dict[type, Callable[[Any], StepOutput | None]] = {
             GnssPosition: self.add_gnss,
             WheelSpeed: self.add_wheel_speed,
             WheelSpeeds: self.add_wheel_speeds,
@@ -145,11 +149,11 @@ class Engine:
 
     def add_gnss(self, g: GnssPosition) -> None:
         """Queue a fix; it is processed once the speed sensor has passed its time of validity."""
-        g = self.inputs.gnss_sample(g, self._speed, self._gnss_latency_s())
-        if g is BAD_FIX:
+        checked = self.inputs.gnss_sample(g, self._speed, self._gnss_latency_s())
+        if checked is BAD_FIX:
             self.fusion.reject(Reason.NAN)
-        elif g is not None:
-            self._pending.append(g)
+        elif checked is not None:
+            self._pending.append(checked)
 
     def add_wheel_speed(self, s: WheelSpeed) -> StepOutput | None:
         inputs = self.inputs
@@ -191,7 +195,7 @@ class Engine:
         """
         inputs = self.inputs
         inputs.before_step(t, bridged, silent, self.calibrator.drift.value)
-        dt = t - self._t if self._t is not None else 0.0
+        dt = t - self._t if self._started else 0.0
         if self._init and dt > 0.0:
             d_heading, d_pos = inputs.extra_growth(t, dt, bridged)
             if d_heading or d_pos:
@@ -210,7 +214,8 @@ class Engine:
     def _speed_step(self, t: float, v: float, reverse: bool, dist_m: float | None) -> bool:
         """One real-time DR step (3.2) at a speed-sensor sample; then pending GNSS fixes. False: no step."""
         p = self.params
-        if self._t is None:
+        if not self._started:
+            self._started = True
             self._t, self._speed, self._reverse = t, v, reverse
             self.inputs.t_engine = t
             self.odometry.start(t)
@@ -344,7 +349,7 @@ class Engine:
 
     def state(self) -> StepOutput:
         """The output and diagnostics after the last step (see :class:`StepOutput`)."""
-        t = self._t if self._t is not None else NAN
+        t = self._t
         fusion, cal, epochs = self.fusion, self.calibrator, self.epochs
         corr = math.hypot(fusion.corr_east_m, fusion.corr_north_m)
         offset_std, scale_std = fusion.calibration_std()
@@ -385,7 +390,9 @@ class Engine:
         heading yet); with no course yet, shown only while the car has hardly moved (a held position would jump
         when the next fix comes). (east_m, north_m, h_std_m), nan when there is none."""
         pre = self._pre_fix
-        moved = self.odometry.dist_m - pre.odo.dist_m if pre is not None else math.inf
+        if pre is None:
+            return NAN, NAN, NAN
+        moved = self.odometry.dist_m - pre.odo.dist_m
         course = self._pre_course
         if not ((math.isfinite(course) or moved <= PRE_INIT_MAX_HELD_M) and t - pre.t_s <= self.limits.gnss_timeout_s):
             return NAN, NAN, NAN

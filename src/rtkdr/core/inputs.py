@@ -41,7 +41,7 @@ FLAG_REFRESH_S = 0.05  # time-out fault flags are re-evaluated at least this oft
 SLOPE_FROZEN = -INF  # imu_sample's acceleration when the slope must not use the sample (saturation)
 TICK_SPEED_WINDOW_S = 0.2  # wheel-tick speed (not distance) over this long: a tick is centimetres
 REGULAR_STREAMS = frozenset((Stream.WHEELS, Stream.YAW_RATE, Stream.IMU))  # fixed-rate sensors: a gap is a time jump
-DROP_REASON = {  # the rejection text of a sample dropped by its stream's time guard
+DROP_REASON: dict[str, str] = {  # the rejection text of a sample dropped by its stream's time guard
     Flag.NAN_INPUT: "nan/inf or implausible time stamp",
     Flag.DUPLICATE: "time not increasing",  # the same stamp again: the reason the engine always gave
     Flag.OUT_OF_ORDER: "out of order (older than the last sample)",
@@ -106,7 +106,8 @@ class InputMonitor:
         self._clock_base: deque = deque(maxlen=MAX_PENDING_FIXES)  # (t stamp, east, north, odometry pose)
         self._bridged_since = math.inf  # first step of the current bridged stretch (dropout or silence)
         self._wheel_clock_suspect_s = 0.0  # the speed stream jumped forwards this much and has not jumped back
-        self._faults, self._faults_n, self._faults_reason, self._faults_t = "", -1, None, -math.inf  # faults() cache
+        self._faults, self._faults_n, self._faults_t = "", -1, -math.inf
+        self._faults_reason: str | None = None  # faults() cache
 
     # ------------------------------------------------------------------ admission
     def now(self) -> float:
