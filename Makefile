@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench install clean
+.PHONY: demo test bench install fast clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -20,10 +20,15 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest tests
 
+# optional: the hot core modules compiled with mypyc (1.6 x, bit-identical; docs/architecture.md)
+fast: $(STAMP)
+	$(PY) -m pip install --quiet 'mypy>=1.10'
+	$(PY) -m rtkdr.compiled build
+
 bench: $(STAMP)
 	$(PY) benchmarks/throughput.py
 	$(PY) benchmarks/accuracy.py
 	$(PY) benchmarks/robustness.py --jobs 2
 
 clean:
-	rm -rf $(VENV) rtkdr-demo
+	rm -rf $(VENV) rtkdr-demo src/rtkdr/_compiled src/*__mypyc.*

@@ -8,7 +8,8 @@ In one run on the same machine, side by side:
 1. ``rtkdr run`` as a process on a 26-minute drive (wheel speed, yaw rate and IMU at 50 Hz, RTK GNSS at
    1 Hz: 235,560 samples), written as CSVs into a temp folder by :func:`write_bench_drive`; its split
    into load / engine / write (in-process, no profiler);
-2. the core alone (``Engine.add`` over the same drive's merged samples);
+2. the core alone (``Engine.add`` over the same drive's merged samples), pure and, when built (``make fast``),
+   compiled (:mod:`rtkdr.compiled`); ``rtkdr run`` and the 1-hour stream use the compiled one when it is built;
 3. a reference EKF written here (:func:`reference_ekf`): pure Python, the csv module, a unicycle model
    with yaw-rate bias and wheel-scale states and a Mahalanobis gate, run as a process on the same CSVs;
 4. the 1-hour 100 Hz synthetic stream through the core: samples/s, step latency p50/p99, memory;
@@ -38,7 +39,10 @@ from pathlib import Path
 
 import numpy as np
 
+from rtkdr.compiled import engine_class, status as compiled_status
 from rtkdr.core import Engine, GnssPosition, Imu, Params, WheelSpeed, YawRate
+
+FAST = engine_class()  # the compiled engine when built (make fast) and current, else the pure one
 
 RATE_HZ = 100.0
 GNSS_EVERY = 10  # 10 Hz GNSS
@@ -287,15 +291,20 @@ def end_to_end(folder: Path, work: Path, repeats: int) -> dict[str, float]:
     # the core alone: Engine.add over the merged samples, nothing kept
     params = params_for_drive(drive)
     samples = list(merged_samples(drive, plane_for(drive, params), []))
-    walls = []
-    for _ in range(repeats):
-        add = Engine(params).add
-        gc.collect()
-        t0 = time.perf_counter()
-        for smp in samples:
-            add(smp)
-        walls.append(time.perf_counter() - t0)
-    return {"e2e_s": e2e, "ref_s": ref, "load_s": load_s, "run_s": run_s, "write_s": write_s, "core_s": min(walls),
+    core = {}
+    for name, cls in (("core_s", Engine), ("core_fast_s", FAST)):
+        if cls is Engine and name == "core_fast_s":
+            break  # no compiled engine: the pure one was timed
+        walls = []
+        for _ in range(repeats):
+            add = cls(params).add
+            gc.collect()
+            t0 = time.perf_counter()
+            for smp in samples:
+                add(smp)
+            walls.append(time.perf_counter() - t0)
+        core[name] = min(walls)
+    return {"e2e_s": e2e, "ref_s": ref, "load_s": load_s, "run_s": run_s, "write_s": write_s, **core,
             "n": len(samples), "rows": len(result.track)}
 
 
@@ -305,20 +314,20 @@ def core_hour(minutes: float, repeats: int) -> dict[str, float]:
     n = len(samples)
     walls = []
     for _ in range(repeats):
-        add = Engine(Params()).add
+        add = FAST(Params()).add
         gc.collect()
         t0 = time.perf_counter()
         for s in samples:
             add(s)
         walls.append(time.perf_counter() - t0)
-    add = Engine(Params()).add
+    add = FAST(Params()).add
     lat_ns = np.empty(n, dtype=np.int64)
     clock = time.perf_counter_ns
     for i, s in enumerate(samples):
         a = clock()
         add(s)
         lat_ns[i] = clock() - a
-    add = Engine(Params()).add
+    add = FAST(Params()).add
     mark = n // 6
     tracemalloc.start()
     for s in samples[: mark + 1]:
@@ -407,11 +416,16 @@ def main() -> int:
         rate = e["n"] / e["e2e_s"]
         ratio = e["e2e_s"] / e["ref_s"]
         ok &= rate >= TARGET_E2E_SAMPLES_PER_S and ratio <= TARGET_E2E_VS_REFERENCE
+        engine = "compiled (mypyc)" if FAST is not Engine else f"pure Python (compiled engine {compiled_status()}: make fast)"
         rows += [
+            ("engine (rtkdr run, core hour)", engine, "rtkdr.compiled: the hot core modules compiled, bit-identical"),
             ("drive: samples / track rows", f"{e['n']:,} / {e['rows']:,}", f"{args.e2e_minutes:g} min, 50 Hz wheels/yaw rate/IMU, 1 Hz RTK"),
             ("rtkdr run (process)", f"{e['e2e_s']:.2f} s", f"{rate:,.0f} samples/s, target >= {TARGET_E2E_SAMPLES_PER_S:,}: {_verdict(rate >= TARGET_E2E_SAMPLES_PER_S)}"),
             ("  load / run / write", f"{e['load_s']:.2f} / {e['run_s']:.2f} / {e['write_s']:.2f} s", "in-process split (the rest is start-up and the summary)"),
-            ("core alone (Engine.add)", f"{e['core_s']:.2f} s", f"{e['n'] / e['core_s']:,.0f} samples/s"),
+            ("core alone (Engine.add)", f"{e['core_s']:.2f} s", f"{e['n'] / e['core_s']:,.0f} samples/s, pure Python"),
+            *([("  compiled (make fast)", f"{e['core_fast_s']:.2f} s",
+                f"{e['n'] / e['core_fast_s']:,.0f} samples/s, {e['core_s'] / e['core_fast_s']:.2f} x the pure engine")]
+              if "core_fast_s" in e else []),
             ("reference EKF (process)", f"{e['ref_s']:.2f} s", f"pure Python + csv; learned bias {ref_info['bias_dps']:+.3f} deg/s, scale {ref_info['scale']:.4f}, {ref_info['rejected']} fixes gated"),
             ("rtkdr / reference time", f"{ratio:.2f} x", f"target <= {TARGET_E2E_VS_REFERENCE}: {_verdict(ratio <= TARGET_E2E_VS_REFERENCE)}"),
         ]

@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from rtkdr.core.calibration import BinaryIController, drift_sign, mount_sign, scale_sign
 from rtkdr.core.angles import wrap_pi
 from rtkdr.core.config import Params
+from rtkdr.core.types import Calibration  # noqa: F401  (a record: rtkdr.core.types; re-exported here)
 
 if TYPE_CHECKING:
     from rtkdr.core.epochs import Epoch
@@ -23,17 +23,6 @@ if TYPE_CHECKING:
 
 WARM_START_STEPS = 4  # a carried-over calibration restarts with this many minimum steps
 MAX_DRIFT_BASES = 512  # bounds the drift baseline buffer whatever the GNSS rate
-
-
-@dataclass(frozen=True)
-class Calibration:
-    """Learned sensor errors (SI): what ``--save-calib`` persists between drives."""
-
-    yaw_offset_rps: float = 0.0
-    mount_pitch_rad: float = 0.0
-    wheel_scale: float = 1.0
-    gnss_latency_s: float = 0.0  # receiver latency estimated on top of gnss.latency_s
-    learned: bool = False  # True when carried over from a previous drive: learning starts with fine steps
 
 
 class Calibrator:

@@ -9,6 +9,7 @@ a 1-hour 100 Hz drive is ~1e6 records). All values are SI; a missing value is
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from enum import IntEnum, StrEnum
 from typing import NamedTuple
 
@@ -208,3 +209,14 @@ class StepOutput(NamedTuple):
 
 
 STEP_FIELDS: tuple[str, ...] = StepOutput._fields
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Learned sensor errors (SI): what ``--save-calib`` persists between drives."""
+
+    yaw_offset_rps: float = 0.0
+    mount_pitch_rad: float = 0.0
+    wheel_scale: float = 1.0
+    gnss_latency_s: float = 0.0  # receiver latency estimated on top of gnss.latency_s
+    learned: bool = False  # True when carried over from a previous drive: learning starts with fine steps

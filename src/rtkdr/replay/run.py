@@ -17,7 +17,8 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from rtkdr.core import Calibration, Engine, Params
+from rtkdr.compiled import engine_class, engine_note
+from rtkdr.core import Calibration, Params
 from rtkdr.core.types import STEP_FIELDS, GnssPosition, StepOutput, YawRate
 from rtkdr.io import schema
 from rtkdr.io.drive import Drive
@@ -173,7 +174,10 @@ def run_drive(
         raise RunError(missing_stream_message(drive, "gnss" if not drive.gnss else "wheels"))
     plane = plane_for(drive, params)
     notes: list[str] = []
-    engine = Engine(params, calibration, smoother=smooth)
+    engine = engine_class()(params, calibration, smoother=smooth)  # compiled when built (make fast), same results
+    note = engine_note()
+    if note:
+        notes.append(note)
     cal0 = engine.calibration()
     n_total = len(drive.gnss) + len(drive.wheels) + len(drive.yaw_rate) + len(drive.imu)
     steps = []
