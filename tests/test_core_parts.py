@@ -354,3 +354,38 @@ def test_one_units_module():
     local = [f"{p.relative_to(src)}:{i}" for p in sorted(src.rglob("*.py")) if p.name != "units.py"
              for i, line in enumerate(p.read_text().splitlines(), 1) if any(x in line for x in pattern)]
     assert not local, local
+
+
+def test_state_puts_every_value_in_its_field():
+    """Engine.state() builds StepOutput positionally (speed): each field must hold the value its name says."""
+    import typing
+
+    from rtkdr.core import Engine, StepOutput
+    from rtkdr.core.types import Imu, Mode, Status, WheelSpeed
+
+    e = Engine(Params())
+    out = None
+    for k in range(1500):  # 15 s at 100 Hz, a fix every 0.1 s, driving east at 10 m/s with a slight turn
+        t = 0.01 * k
+        e.add(YawRate(t_s=t, yaw_rate_rps=0.01))
+        e.add(Imu(t_s=t, acc_x_mps2=0.0, acc_z_mps2=9.80665, gyro_y_rps=0.0))
+        out = e.add(WheelSpeed(t_s=t, speed_mps=10.0))
+        if k % 10 == 0:
+            e.add(GnssPosition(t_s=t, east_m=10.0 * t, north_m=0.0, fix=4, h_std_m=0.02))
+    assert out is not None and out.mode != Mode.INIT
+    hints = typing.get_type_hints(StepOutput)
+    for name in StepOutput._fields:
+        kind = {"float": float, "bool": bool, "str": str}[getattr(hints[name], "__name__", str(hints[name]))]
+        assert isinstance(getattr(out, name), kind), name
+    fusion, cal = e.fusion, e.calibrator
+    assert out.t_s == e._t and out.speed_mps == 10.0 and out.east_m == fusion.east_m and out.north_m == fusion.north_m
+    assert out.mode in set(Mode) and out.status in set(Status) and out.status != out.mode
+    assert out.yaw_offset_rps == cal.drift.value and out.mount_pitch_rad == cal.mount.value
+    assert out.wheel_scale == cal.scale.value and out.slope_rad == e.road.slope_rad
+    assert out.validation_error_m == e.epochs.error_m and out.validation_threshold_m == e.epochs.threshold_m
+    assert out.gnss_trusted is e.epochs.trusted and out.gnss_reject_reason == fusion.reason
+    assert out.heading_std_rad == fusion.heading_std_rad and out.gnss_latency_s == e._gnss_latency_s()
+    assert (out.yaw_offset_std_rps, out.wheel_scale_std) == fusion.calibration_std()
+    assert out.standstill is False and out.reverse is False and out.faults == ""
+    assert out.correction_m == math.hypot(fusion.corr_east_m, fusion.corr_north_m)
+    assert out.h_std_m >= out.correction_m and out.h_std_m < 1.0

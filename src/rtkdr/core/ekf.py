@@ -107,9 +107,11 @@ def _symmetrise(p: list[list[float]]) -> None:
     for i in range(N_STATES):
         row = p[i]
         for j in range(i + 1, N_STATES):
-            m = 0.5 * (row[j] + p[j][i])
-            row[j] = m
-            p[j][i] = m
+            a, b = row[j], p[j][i]
+            if a != b:  # most pairs already are (the untouched blocks): their mean is the same value, not rewritten
+                m = 0.5 * (a + b)
+                row[j] = m
+                p[j][i] = m
 
 
 def position_h(j_yaw_east: float, j_yaw_north: float) -> tuple[list[float], list[float]]:

@@ -62,6 +62,7 @@ NAN = math.nan
 MAX_SENSOR_RATE_HZ = 200.0  # sizes the pose history ring: history_s x this many poses
 PRE_INIT_MIN_CHORD_M = 0.05  # fixes closer than this give no course before initialisation
 PRE_INIT_MAX_HELD_M = 0.3  # before any course, the first fix is shown while the car moved less than this
+_new_step = tuple.__new__  # StepOutput from its values in field order (see Engine.state)
 BLEND_START_FACTOR = 4.0  # mode blend starts when the remaining correction exceeds this x fusion.converged_m
 
 
@@ -363,16 +364,15 @@ class Engine:
             h_std0, heading_std = fusion.errors(t)
             h_std = math.hypot(h_std0, corr)
             mode, status = self._mode(t, corr)
-        return StepOutput(
-            t_s=t, east_m=e, north_m=n, yaw_rad=yaw, speed_mps=self._speed, h_std_m=h_std, mode=mode, status=status,
-            slope_rad=self.road.slope_rad, yaw_offset_rps=cal.drift.value, mount_pitch_rad=cal.mount.value,
-            wheel_scale=cal.scale.value, validation_error_m=epochs.error_m, gnss_trusted=epochs.trusted,
-            gnss_reject_reason=fusion.reason, heading_std_rad=heading_std, correction_m=corr,
-            standstill=self._standstill, reverse=self._reverse,
-            faults=self.inputs.faults(t, self._init, fusion.reason, self.road.imu_seen),
-            validation_threshold_m=epochs.threshold_m, gnss_latency_s=self._gnss_latency_s(),
-            yaw_offset_std_rps=offset_std, wheel_scale_std=scale_std,
-        )
+        # positional, in StepOutput's field order (names in the comments): the keyword constructor of a
+        # NamedTuple is a Python-level function, a fifth of a compiled step (tests/test_core_parts.py checks the order)
+        return _new_step(StepOutput, (
+            t, e, n, yaw, self._speed, h_std, mode, status,  # t_s east_m north_m yaw_rad speed_mps h_std_m mode status
+            self.road.slope_rad, cal.drift.value, cal.mount.value, cal.scale.value,  # slope offset mount scale
+            epochs.error_m, epochs.trusted, fusion.reason, heading_std, corr,  # validation trusted reason heading corr
+            self._standstill, self._reverse, self.inputs.faults(t, self._init, fusion.reason, self.road.imu_seen),
+            epochs.threshold_m, self._gnss_latency_s(), offset_std, scale_std,  # threshold latency offset_std scale_std
+        ))
 
     def _mode(self, t: float, corr_m: float) -> tuple[Mode, Status]:
         """What the output rests on now (an initialised engine)."""
