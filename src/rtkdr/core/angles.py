@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import math
+from typing import Final
 
-TWO_PI = 2.0 * math.pi
-HALF_PI = 0.5 * math.pi
+TWO_PI: Final = 2.0 * math.pi
+HALF_PI: Final = 0.5 * math.pi
 
 
 def wrap_pi(angle_rad: float) -> float:

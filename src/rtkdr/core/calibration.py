@@ -10,8 +10,9 @@ says how settled the estimate is.
 
 from __future__ import annotations
 
-STEP_GROW = 1.2  # step factor while the sign repeats (Rprop's eta+)
-STEP_SHRINK = 0.5  # step factor at a sign reversal (Rprop's eta-)
+from typing import Final
+STEP_GROW: Final = 1.2  # step factor while the sign repeats (Rprop's eta+)
+STEP_SHRINK: Final = 0.5  # step factor at a sign reversal (Rprop's eta-)
 
 
 class BinaryIController:

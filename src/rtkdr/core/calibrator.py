@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Final
 
 from rtkdr.core.calibration import BinaryIController, drift_sign, mount_sign, scale_sign
 from rtkdr.core.angles import wrap_pi
@@ -21,8 +21,8 @@ if TYPE_CHECKING:
     from rtkdr.core.epochs import Epoch
     from rtkdr.core.odometry import Odometry
 
-WARM_START_STEPS = 4  # a carried-over calibration restarts with this many minimum steps
-MAX_DRIFT_BASES = 512  # bounds the drift baseline buffer whatever the GNSS rate
+WARM_START_STEPS: Final = 4  # a carried-over calibration restarts with this many minimum steps
+MAX_DRIFT_BASES: Final = 512  # bounds the drift baseline buffer whatever the GNSS rate
 
 
 class Calibrator:

@@ -35,9 +35,18 @@ the Jacobian's known structure.
 from __future__ import annotations
 
 import math
+from typing import Final
 
-N_STATES = 8
-E, N, YAW, OFFSET, SCALE, LATENCY, BIAS_E, BIAS_N = range(N_STATES)
+N_STATES: Final = 8
+# the error state's indices (Final: mypyc inlines them, rtkdr.compiled)
+E: Final = 0
+N: Final = 1
+YAW: Final = 2
+OFFSET: Final = 3
+SCALE: Final = 4
+LATENCY: Final = 5
+BIAS_E: Final = 6
+BIAS_N: Final = 7
 
 
 def zeros() -> list[list[float]]:

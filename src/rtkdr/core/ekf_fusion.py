@@ -13,6 +13,7 @@ regression of the input monitor a third (the latency).
 from __future__ import annotations
 
 import math
+from typing import Final
 
 from rtkdr.core import ekf
 from rtkdr.core.angles import wrap_pi
@@ -24,11 +25,11 @@ from rtkdr.core.monitor import ClockOffsetMonitor
 from rtkdr.core.smoother import SmootherRecord
 from rtkdr.core.types import Reason
 
-DISAGREEMENT_SHARE = 0.5  # h_std >= this x the recent disagreement of self-consistent fixes with the output
-DISAGREEMENT_TAU_S = 10.0  # ... which decays with this time constant once they agree again
-CLOCK_PAIR_STD_S = 0.05  # 1-sigma of one clock-offset regression estimate, before its pairs' overlap is counted
-REANCHORED = "way back: GNSS self-consistent but far from DR, re-anchored"
-CONFIDENCE_RESET = "way back: fixes refused too long, filter confidence reset"
+DISAGREEMENT_SHARE: Final = 0.5  # h_std >= this x the recent disagreement of self-consistent fixes with the output
+DISAGREEMENT_TAU_S: Final = 10.0  # ... which decays with this time constant once they agree again
+CLOCK_PAIR_STD_S: Final = 0.05  # 1-sigma of one clock-offset regression estimate, before its pairs' overlap is counted
+REANCHORED: Final = "way back: GNSS self-consistent but far from DR, re-anchored"
+CONFIDENCE_RESET: Final = "way back: fixes refused too long, filter confidence reset"
 
 
 class EkfFusion(FusedPose):

@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 from collections import Counter, deque
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Final
 
 from rtkdr.core.angles import TWO_PI
 from rtkdr.core.calibrator import Calibration, Calibrator
@@ -58,12 +58,12 @@ from rtkdr.core.types import (
 
 __all__ = ["Calibration", "Engine"]
 
-NAN = math.nan
-MAX_SENSOR_RATE_HZ = 200.0  # sizes the pose history ring: history_s x this many poses
-PRE_INIT_MIN_CHORD_M = 0.05  # fixes closer than this give no course before initialisation
-PRE_INIT_MAX_HELD_M = 0.3  # before any course, the first fix is shown while the car moved less than this
+NAN: Final = math.nan
+MAX_SENSOR_RATE_HZ: Final = 200.0  # sizes the pose history ring: history_s x this many poses
+PRE_INIT_MIN_CHORD_M: Final = 0.05  # fixes closer than this give no course before initialisation
+PRE_INIT_MAX_HELD_M: Final = 0.3  # before any course, the first fix is shown while the car moved less than this
 _new_step = tuple.__new__  # StepOutput from its values in field order (see Engine.state)
-BLEND_START_FACTOR = 4.0  # mode blend starts when the remaining correction exceeds this x fusion.converged_m
+BLEND_START_FACTOR: Final = 4.0  # mode blend starts when the remaining correction exceeds this x fusion.converged_m
 
 
 class Engine:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Callable
+from typing import Callable, Final
 
 from rtkdr.core.angles import wrap_pi
 from rtkdr.core.config import Params
@@ -19,8 +19,8 @@ from rtkdr.core.dr import Increment, OdoPose, relative_increment
 from rtkdr.core.inputs import RateLimits
 from rtkdr.core.validation import HeadingFit, fit_heading, interval_dr_error_m, trusted
 
-NAN = math.nan
-STILL_DISTANCE_M = 0.01  # driven less than this since an epoch: it validates without a heading
+NAN: Final = math.nan
+STILL_DISTANCE_M: Final = 0.01  # driven less than this since an epoch: it validates without a heading
 
 
 class Epoch:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter, deque
-from typing import Protocol
+from typing import Final, Protocol
 
 from rtkdr.core.angles import wrap_pi
 from rtkdr.core.calibrator import Calibrator
@@ -26,7 +26,7 @@ from rtkdr.core.inputs import RateLimits
 from rtkdr.core.odometry import Odometry
 from rtkdr.core.types import Reason
 
-NAN = math.nan
+NAN: Final = math.nan
 
 
 class Fusion(Protocol):

@@ -10,12 +10,13 @@ the inflations) and changes the bias rows of the filter's covariance ``P`` (8 x 
 from __future__ import annotations
 
 import math
+from typing import Final
 
 from rtkdr.core import ekf
 from rtkdr.core.config import Params
 from rtkdr.core.epochs import Epoch
 
-EKF_FIX_CLASS = {4: "fixed", 5: "float"}  # others: "other" (single, DGNSS, ...)
+EKF_FIX_CLASS: Final = {4: "fixed", 5: "float"}  # others: "other" (single, DGNSS, ...)
 
 
 def fix_class(fix: int) -> str:

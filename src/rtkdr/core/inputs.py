@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter, deque
-from typing import Callable
+from typing import Callable, Final
 
 from rtkdr.core.config import Params
 from rtkdr.core.monitor import (
@@ -31,16 +31,16 @@ from rtkdr.core.monitor import (
 from rtkdr.core.odometry import Odometry
 from rtkdr.core.types import GNSS_BENIGN_REASONS, GnssPosition, Imu, Stream, WheelSpeeds, WheelTicks, YawRate
 
-NAN = math.nan
-INF = math.inf
-MAX_PENDING_FIXES = 32  # fixes waiting for the speed sensor to pass their time
-PERIODS_FOR_TIMEOUT = 2.5  # a stream is stale after this many of its own periods (or its configured time-out, if longer)
-PERIODS_FOR_JUMP = 4.0  # a fixed-rate stream silent this many periods (or monitor.time_jump_s) has a gap
-LIMITS_REFRESH_GAPS = 16  # a stream's period-derived limits are refreshed every this many samples
-FLAG_REFRESH_S = 0.05  # time-out fault flags are re-evaluated at least this often [s]
-SLOPE_FROZEN = -INF  # imu_sample's acceleration when the slope must not use the sample (saturation)
-TICK_SPEED_WINDOW_S = 0.2  # wheel-tick speed (not distance) over this long: a tick is centimetres
-REGULAR_STREAMS = frozenset((Stream.WHEELS, Stream.YAW_RATE, Stream.IMU))  # fixed-rate sensors: a gap is a time jump
+NAN: Final = math.nan
+INF: Final = math.inf
+MAX_PENDING_FIXES: Final = 32  # fixes waiting for the speed sensor to pass their time
+PERIODS_FOR_TIMEOUT: Final = 2.5  # a stream is stale after this many of its own periods (or its configured time-out, if longer)
+PERIODS_FOR_JUMP: Final = 4.0  # a fixed-rate stream silent this many periods (or monitor.time_jump_s) has a gap
+LIMITS_REFRESH_GAPS: Final = 16  # a stream's period-derived limits are refreshed every this many samples
+FLAG_REFRESH_S: Final = 0.05  # time-out fault flags are re-evaluated at least this often [s]
+SLOPE_FROZEN: Final = -INF  # imu_sample's acceleration when the slope must not use the sample (saturation)
+TICK_SPEED_WINDOW_S: Final = 0.2  # wheel-tick speed (not distance) over this long: a tick is centimetres
+REGULAR_STREAMS: Final = frozenset((Stream.WHEELS, Stream.YAW_RATE, Stream.IMU))  # fixed-rate sensors: a gap is a time jump
 DROP_REASON: dict[str, str] = {  # the rejection text of a sample dropped by its stream's time guard
     Flag.NAN_INPUT: "nan/inf or implausible time stamp",
     Flag.DUPLICATE: "time not increasing",  # the same stamp again: the reason the engine always gave
@@ -485,7 +485,7 @@ class InputMonitor:
         return FLAG_SEPARATOR.join(sorted(flags))
 
 
-BAD_FIX = GnssPosition(NAN, NAN, NAN)  # gnss_sample's answer for a fix with nan/inf or off the plane
+BAD_FIX: Final = GnssPosition(NAN, NAN, NAN)  # gnss_sample's answer for a fix with nan/inf or off the plane
 
 
 def _finite_number(x) -> bool:

@@ -14,11 +14,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import Final
 
 from rtkdr.core.config import MonitorConfig
 
-NAN = math.nan
-FLAG_SEPARATOR = ";"  # StepOutput.faults joins flags with this (the track CSV itself is comma-separated)
+NAN: Final = math.nan
+FLAG_SEPARATOR: Final = ";"  # StepOutput.faults joins flags with this (the track CSV itself is comma-separated)
 
 
 class Flag(StrEnum):
@@ -61,8 +62,8 @@ class Limits:
                    deg(cfg.yaw_stuck_min_dps), deg(cfg.substitute_heading_dps), deg(cfg.imu_gyro_rail_dps))
 
 
-PERIOD_WARMUP = 5  # gaps averaged plainly before the clipped average takes over
-PERIOD_GAIN = 0.05  # weight of a new gap in a stream's period estimate
+PERIOD_WARMUP: Final = 5  # gaps averaged plainly before the clipped average takes over
+PERIOD_GAIN: Final = 0.05  # weight of a new gap in a stream's period estimate
 
 
 class StreamClock:
@@ -251,9 +252,9 @@ def wheel_outliers(wheels: tuple[float, float, float, float], yaw_rps: float, tr
     return [i for i, w in enumerate(wheels) if not (math.isfinite(w) and abs(w - med) <= tol)]
 
 
-PARTNER = (1, 0, 3, 2)  # the other wheel on the same axle
-SAME_SIDE = (2, 3, 0, 1)  # the wheel on the same side of the other axle
-RIGHT = (False, True, False, True)
+PARTNER: Final = (1, 0, 3, 2)  # the other wheel on the same axle
+SAME_SIDE: Final = (2, 3, 0, 1)  # the wheel on the same side of the other axle
+RIGHT: Final = (False, True, False, True)
 
 
 def repair_wheels(wheels: tuple[float, float, float, float], bad: list[int],
