@@ -56,7 +56,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from rtkdr.core import Calibration, Engine, Params
+from rtkdr.compiled import engine_class
+from rtkdr.core import Calibration, Params
 from rtkdr.core.types import GnssFix, GnssPosition, Mode, StepOutput, WheelSpeed, WheelSpeeds, WheelTicks
 from rtkdr.io.errors import ReadReport
 from rtkdr.io.projection import Plane, crs_for_drive
@@ -232,7 +233,7 @@ class LiveLoop:
         self._events: Counter = Counter()
         self._lock = threading.Lock()  # guards drops/events/snapshot fields read by status()
         self.queue = InputQueue(cfg.queue_max, self._drops, self._lock)
-        self.engine = Engine(cfg.params, cfg.calibration)
+        self.engine = engine_class()(cfg.params, cfg.calibration)  # compiled when built (make fast), same outputs
         self.calibration_start = self.engine.calibration()
         self.plane: Plane | None = None
         self._plane_srs: str | None = None
