@@ -20,7 +20,7 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest tests
 
-# optional: the hot core modules compiled with mypyc (1.6 x, bit-identical; docs/architecture.md)
+# optional: the hot core modules compiled with mypyc (about 3.5 x, bit-identical; docs/architecture.md)
 fast: $(STAMP)
 	$(PY) -m pip install --quiet 'mypy>=1.10'
 	$(PY) -m rtkdr.compiled build

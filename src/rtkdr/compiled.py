@@ -13,7 +13,8 @@ smoother (``core/smoother.py``), so a compiled run returns the very same StepOut
 
 mypyc compiles the typed Python as it is (``mypy src/rtkdr/core`` must pass): no second implementation
 to keep in step, and the float arithmetic is the same IEEE double arithmetic in the same order, so the
-tracks are bit-identical (``tests/test_compiled.py``). Measured: 1.6 x the pure engine's samples/s.
+tracks are bit-identical (``tests/test_compiled.py``). Measured (benchmarks/throughput.py, the 26-minute
+50 Hz drive): 3.6 x the pure engine's samples/s (42k -> 152k).
 
 A build writes a stamp: the sha256 of the compiled sources. Once any of them changes the build is stale
 and not used (the pure engine runs, and ``rtkdr run`` says so) until ``make fast`` again.
