@@ -291,35 +291,31 @@ def end_to_end(folder: Path, work: Path, repeats: int) -> dict[str, float]:
     # the core alone: Engine.add over the merged samples, nothing kept
     params = params_for_drive(drive)
     samples = list(merged_samples(drive, plane_for(drive, params), []))
-    core = {}
-    for name, cls in (("core_s", Engine), ("core_fast_s", FAST)):
-        if cls is Engine and name == "core_fast_s":
-            break  # no compiled engine: the pure one was timed
-        walls = []
-        for _ in range(repeats):
-            add = cls(params).add
-            gc.collect()
-            t0 = time.perf_counter()
-            for smp in samples:
-                add(smp)
-            walls.append(time.perf_counter() - t0)
-        core[name] = min(walls)
+    core = {"core_s": min(_core_walls(Engine, params, samples, repeats))}
+    if FAST is not Engine:
+        core["core_fast_s"] = min(_core_walls(FAST, params, samples, repeats))
     return {"e2e_s": e2e, "ref_s": ref, "load_s": load_s, "run_s": run_s, "write_s": write_s, **core,
             "n": len(samples), "rows": len(result.track)}
+
+
+def _core_walls(engine_cls, params: Params, samples: list, repeats: int) -> list[float]:
+    """Wall times [s] of ``repeats`` fresh engines each fed every sample (Engine.add, nothing kept)."""
+    walls = []
+    for _ in range(repeats):
+        add = engine_cls(params).add
+        gc.collect()
+        t0 = time.perf_counter()
+        for smp in samples:
+            add(smp)
+        walls.append(time.perf_counter() - t0)
+    return walls
 
 
 def core_hour(minutes: float, repeats: int) -> dict[str, float]:
     """The 1-hour 100 Hz synthetic stream: throughput, per-call latency, traced memory at 1/6 and at the end."""
     samples = synthetic_stream(minutes)
     n = len(samples)
-    walls = []
-    for _ in range(repeats):
-        add = FAST(Params()).add
-        gc.collect()
-        t0 = time.perf_counter()
-        for s in samples:
-            add(s)
-        walls.append(time.perf_counter() - t0)
+    walls = _core_walls(FAST, Params(), samples, repeats)
     add = FAST(Params()).add
     lat_ns = np.empty(n, dtype=np.int64)
     clock = time.perf_counter_ns

@@ -63,11 +63,13 @@ def test_a_build_is_stale_once_a_compiled_source_changes(tmp_path):
 def test_a_stale_build_is_not_used_and_the_run_says_so(monkeypatch):
     monkeypatch.delenv(C.PURE_ENV, raising=False)
     monkeypatch.setattr(C, "status", lambda *a: C.STALE)
-    assert C.engine_class() is Engine
-    assert "stale" in C.engine_note()
+    cls, note = C.select_engine()
+    assert cls is Engine and "stale" in note
+    monkeypatch.setattr(C, "status", lambda *a: C.ABSENT)
+    assert C.select_engine() == (Engine, None)
     monkeypatch.setenv(C.PURE_ENV, "1")
     monkeypatch.setattr(C, "status", lambda *a: C.CURRENT)
-    assert C.engine_class() is Engine and C.engine_note() is None
+    assert C.select_engine() == (Engine, None)
 
 
 def _steps(engine_cls, drive, params):

@@ -31,6 +31,7 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import Final
 
 from rtkdr.core.engine import Engine
 
@@ -73,24 +74,27 @@ def status(core_dir: Path = _CORE_DIR, out_dir: Path = _OUT_DIR) -> str:
     return CURRENT if stamp.read_text().strip() == source_stamp(core_dir) else STALE
 
 
-def engine_class() -> type[Engine]:
-    """The compiled Engine when it is built and current (and ``RTKDR_PURE`` is not set), else the pure one."""
-    if os.environ.get(PURE_ENV) or status() != CURRENT:
-        return Engine
-    try:
-        return importlib.import_module(f"{PACKAGE}.core.engine").Engine
-    except ImportError:  # built for another Python: the pure engine, as if absent
-        return Engine
+STALE_NOTE: Final = "compiled engine is stale (a core source changed since `make fast`): the pure-Python engine ran"
 
 
-def engine_note() -> str | None:
-    """A line for the run summary when a compiled build exists but is not used (else None)."""
+def select_engine() -> tuple[type[Engine], str | None]:
+    """(the Engine class to run, a note for the run summary or None), from one look at the build: the compiled
+    Engine when it is built and current (and ``RTKDR_PURE`` is not set), else the pure one; the note says when a
+    build exists but is stale."""
     if os.environ.get(PURE_ENV):
-        return None
+        return Engine, None
     s = status()
-    if s == STALE:
-        return "compiled engine is stale (a core source changed since `make fast`): the pure-Python engine ran"
-    return None
+    if s != CURRENT:
+        return Engine, STALE_NOTE if s == STALE else None
+    try:
+        return importlib.import_module(f"{PACKAGE}.core.engine").Engine, None
+    except ImportError:  # built for another Python: the pure engine, as if absent
+        return Engine, None
+
+
+def engine_class() -> type[Engine]:
+    """The Engine class :func:`select_engine` picks."""
+    return select_engine()[0]
 
 
 def build(out_dir: Path = _OUT_DIR, core_dir: Path = _CORE_DIR) -> Path:

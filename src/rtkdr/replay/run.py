@@ -17,7 +17,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from rtkdr.compiled import engine_class, engine_note
+from rtkdr.compiled import select_engine
 from rtkdr.core import Calibration, Params
 from rtkdr.core.types import STEP_FIELDS, GnssPosition, StepOutput, YawRate
 from rtkdr.io import schema
@@ -174,10 +174,10 @@ def run_drive(
         raise RunError(missing_stream_message(drive, "gnss" if not drive.gnss else "wheels"))
     plane = plane_for(drive, params)
     notes: list[str] = []
-    engine = engine_class()(params, calibration, smoother=smooth)  # compiled when built (make fast), same results
-    note = engine_note()
+    engine_cls, note = select_engine()  # compiled when built (make fast), same results
     if note:
         notes.append(note)
+    engine = engine_cls(params, calibration, smoother=smooth)
     cal0 = engine.calibration()
     n_total = len(drive.gnss) + len(drive.wheels) + len(drive.yaw_rate) + len(drive.imu)
     steps = []
