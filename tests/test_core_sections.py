@@ -9,7 +9,7 @@ from synth import G_MPS2, make_truth, run, sensor_samples
 from rtkdr.core import Engine, Params
 from rtkdr.core.angles import compass_deg_from_yaw, wrap_pi, yaw_from_compass_deg
 from rtkdr.core.calibration import BinaryIController
-from rtkdr.core.dr import compose, dr_step, relative_increment, replay_increments
+from rtkdr.core.dr import YawRateIntegral, compose, dr_step, relative_increment, replay_increments
 from rtkdr.core.fusion import correction_speed_mps, correction_step, grow_h_std_m, heading_blend_ratio
 from rtkdr.core.slope import accel_weight, displacement_2d_m, slope_from_accel_rad
 from rtkdr.core.types import Imu, Mode, WheelSpeed, YawRate
@@ -102,6 +102,33 @@ def test_dr_on_a_circle_of_known_radius():
     assert radius.mean() == pytest.approx(v / w, abs=1e-3)
     assert radius.std() < 1e-3
     assert math.hypot(e, n_) < 1e-3
+
+
+def test_yaw_rate_integral_is_the_trapezoid_of_the_samples():
+    """Known answers [rad]: linear between samples, held past the newest one and across a gap."""
+    yi = YawRateIntegral()
+    assert yi.at(5.0) == 0.0  # no sample yet
+    for t, r in ((0.0, 0.0), (0.2, 1.0), (0.4, 2.0)):
+        yi.add(t, r, max_gap_s=0.5)
+    assert yi.at(0.4) == pytest.approx(0.5 * 1.0 * 0.2 + 0.5 * 3.0 * 0.2, abs=1e-12)  # 0.4
+    assert yi.at(0.5) == pytest.approx(0.4 + 2.0 * 0.1, abs=1e-12)  # held at 2 rad/s
+    yi.add(1.5, 5.0, max_gap_s=0.5)  # a 1.1 s gap: held at the older rate, not a trapezoid to 5
+    assert yi.at(1.5) == pytest.approx(0.4 + 2.0 * 1.1, abs=1e-12)
+
+
+@pytest.mark.parametrize("rate_hz", [5.0, 50.0])
+def test_dr_heading_through_a_curve_entry_at_can_rates(rate_hz):
+    """Yaw rate ramped 0 -> 5 deg/s over 5 s at 10 m/s, wheels and yaw rate on the same CAN stamps: the odometry
+    heading is the exact integral (0.5 x 5 deg/s x 5 s = 12.5 deg) within 0.005 deg. The newest rate x dt
+    (the paper's formula as written) leads by dt/2 x 5 deg/s: 0.5 deg at 5 Hz."""
+    ramp_dps = 1.0  # deg/s per s
+    eng = Engine(Params())
+    n = int(5.0 * rate_hz)
+    for k in range(n + 1):
+        t = 1000.0 + k / rate_hz
+        eng.add(YawRate(t, math.radians(ramp_dps * (t - 1000.0))))
+        eng.add(WheelSpeed(t, 10.0))
+    assert math.degrees(eng.odometry.yaw_rad) == pytest.approx(0.5 * ramp_dps * 5.0**2, abs=0.005)
 
 
 def test_interval_increments_compose_from_any_heading():

@@ -126,6 +126,11 @@ def test_the_set_example_has_a_visible_effect(comma_drive, comma_drive_path, tmp
     # what the README says: the track moves back along the road by about the lever arm (signed along-track error)
     shift = np.nanmedian(s1.longitudinal_m - s0.longitudinal_m)
     assert -1.9 < shift < -1.1
+    # ... from the first fused row on: the epochs before the first heading are moved too (they were not, and the
+    # filter crept to the lever arm over a minute: 0.0 m at the first row, -0.8 m after 4 s)
+    both = np.flatnonzero(np.isfinite(s0.longitudinal_m) & np.isfinite(s1.longitudinal_m))
+    first = both[s0.t_s[both] < s0.t_s[both[0]] + 5.0]
+    assert np.all(np.abs(s1.longitudinal_m[first] - s0.longitudinal_m[first] + 1.5) < 0.3)
     assert abs(np.nanmedian(s1.lateral_m - s0.lateral_m)) < 0.2
 
 

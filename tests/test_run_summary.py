@@ -72,6 +72,9 @@ def test_mode_shares_and_the_dr_warning():
     # the same dr rows during an outage (gnss-stale) are expected: no warning
     outage = mode_shares(_track(["gnss"] * 70 + ["dr"] * 30, [""] * 70 + ["gnss-stale;yaw-spike"] * 30))
     assert outage.dr_only == pytest.approx(0.3) and outage.warning is None
+    # parked with GNSS present: the position is held on purpose, no warning (a simulated parking drive: 46 % of its rows)
+    parked = mode_shares(dataclasses.replace(_track(["gnss"] * 50 + ["dr"] * 50, [""] * 100), standstill=np.arange(100) >= 50))
+    assert parked.dr_only == pytest.approx(0.5) and parked.dr_with_gnss == 0.0 and parked.warning is None
 
 
 def test_run_prints_shares_and_finds_kmh_given_as_mps(comma_drive, tmp_path):

@@ -23,6 +23,44 @@ def dr_step(east_m: float, north_m: float, yaw_rad: float, dist_2d_m: float, dya
     return east_m + dist_2d_m * math.cos(yaw_mid), north_m + dist_2d_m * math.sin(yaw_mid), yaw_rad + dyaw_rad
 
 
+class YawRateIntegral:
+    """The running integral of the yaw rate [rad] from asynchronous samples: 3.2's heading sum, trapezoidal.
+
+    Between two samples the rate is linear (the trapezoid); past the newest sample it is held. A DR step's
+    heading change is the difference of :meth:`at` at its two ends, so the steps add up to exactly the
+    integral of the samples: a step taken before the sample closing it arrived (held rate) is made good by
+    the next one. A gap longer than ``max_gap_s`` is held at the older rate, not bridged by a trapezoid.
+
+    Why beyond the paper (docs/algorithm.md, 3.2): ``(yawRate_k - offset) * dt`` with the newest rate is a
+    rectangle that leads the heading by half a sample period times the change of rate. At 5 Hz CAN that is
+    0.5 deg on entering a 5 deg/s curve, metres of lateral error by the curve's end; at 50 Hz a tenth of it.
+    """
+
+    __slots__ = ("area_rad", "t_s", "rate_rps")
+
+    def __init__(self) -> None:
+        self.area_rad = 0.0  # the integral up to t_s
+        self.t_s = math.nan  # time of the newest sample (nan: none yet)
+        self.rate_rps = 0.0  # the newest sample's rate
+
+    def add(self, t_s: float, rate_rps: float, max_gap_s: float) -> None:
+        """A yaw-rate sample [rad/s] at ``t_s`` [s], newer than the previous one."""
+        if self.t_s == self.t_s:  # not nan: there is a previous sample
+            dt = t_s - self.t_s
+            if 0.0 < dt <= max_gap_s:
+                self.area_rad += 0.5 * (self.rate_rps + rate_rps) * dt
+            else:
+                self.area_rad += self.rate_rps * dt
+        self.t_s = t_s
+        self.rate_rps = rate_rps
+
+    def at(self, t_s: float) -> float:
+        """The integral [rad] up to ``t_s`` (the newest rate held past its sample; 0 before any sample)."""
+        if self.t_s != self.t_s:
+            return 0.0
+        return self.area_rad + self.rate_rps * (t_s - self.t_s)
+
+
 class Increment(NamedTuple):
     """Interval-DR increment between two GNSS epochs, in the start pose's vehicle frame."""
 

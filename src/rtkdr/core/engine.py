@@ -96,6 +96,7 @@ class Engine:
         # --- time and motion ---
         self._t = NAN  # the last step's time [s]; nan before the first
         self._started = False
+        self._yaw_area_rad = 0.0  # inputs.yaw_area at the last step [rad]
         self._speed = 0.0
         self._reverse = False
         self._still_s = 0.0  # how long the car has been quiet
@@ -219,6 +220,7 @@ class Engine:
             self._started = True
             self._t, self._speed, self._reverse = t, v, reverse
             self.inputs.t_engine = t
+            self._yaw_area_rad = self.inputs.yaw_area.at(t)
             self.odometry.start(t)
             self._process_pending()
             return True
@@ -242,7 +244,10 @@ class Engine:
         self._standstill = self._still_s >= p.standstill.min_duration_s
         # distance: pulses, or the trapezoid of the speeds; scaled by the learned wheel scale
         dist = (dist_m if dist_m is not None else 0.5 * (v_prev + v) * dt) * cal.scale.value
-        # yaw rate minus drift offset (3.2, 3.4.1)
+        # yaw rate minus drift offset (3.2, 3.4.1): the samples' integral over the step, not the newest rate x dt
+        yaw_area = self.inputs.yaw_area.at(t)
+        d_yaw_raw = yaw_area - self._yaw_area_rad
+        self._yaw_area_rad = yaw_area
         yaw_fresh = t - self.inputs.yaw_t_s <= self.limits.yaw_timeout_s
         if not yaw_fresh:
             self.rejections["yaw_rate: stale, heading held"] += 1
@@ -252,7 +257,7 @@ class Engine:
             cal.observe_offset_at_rest(self.inputs.yaw_raw_rps, dt / p.drift.standstill_tau_s)
             dyaw = 0.0
         else:
-            dyaw = (self.inputs.yaw_raw_rps - cal.drift.value) * dt
+            dyaw = d_yaw_raw - cal.drift.value * dt
         dist_2d = displacement_2d_m(dist, road.slope_rad)  # eq. (2)
         self.odometry.step(t, dist, dist_2d, road.slope_rad, dyaw)
         if self._standstill:
@@ -284,12 +289,8 @@ class Engine:
         std = g.h_std_m if math.isfinite(g.h_std_m) else p.gnss.default_std_m(g.fix)
         std = max(std, p.gnss.min_std_m)
         east, north = g.east_m, g.north_m
-        lx, ly = self._lever
-        if (lx or ly) and self._init:  # antenna -> reference point, with the heading at t_fix
-            yaw_fix = odometry.yaw_at_epoch(fusion.yaw_rad, odo)
-            c, s = math.cos(yaw_fix), math.sin(yaw_fix)
-            east -= c * lx - s * ly
-            north -= s * lx + c * ly
+        if self._init:  # antenna -> reference point, with the heading at t_fix (before: see _try_initialise)
+            east, north = self._reference_point(east, north, odometry.yaw_at_epoch(fusion.yaw_rad, odo))
         ep = Epoch(t_fix, east, north, g.up_m, int(g.fix), std, odo, self._reverse)
         ep.reported_std = math.isfinite(g.h_std_m)
         if not self.epochs.append(ep):
@@ -323,8 +324,21 @@ class Engine:
         if heading_epoch is None or ep.fix not in self._pos_fixes:
             self.fusion.reject(Reason.NO_HEADING)
             return
+        if self._lever != (0.0, 0.0):
+            # the epochs so far are antenna positions (no heading to turn the lever arm by): moved to the reference
+            # point with the heading the fusion starts from, carried to each by the odometry
+            odometry = self.odometry
+            yaw_now = odometry.yaw_now(heading_epoch.gps_yaw, heading_epoch.odo)
+            for e in self.epochs.epochs:
+                e.east_m, e.north_m = self._reference_point(e.east_m, e.north_m, odometry.yaw_at_epoch(yaw_now, e.odo))
         self.fusion.initialise(ep, heading_epoch, self._t, self._still_total_s)
         self._init = True
+
+    def _reference_point(self, east_m: float, north_m: float, yaw_rad: float) -> tuple[float, float]:
+        """An antenna position [m] moved to the reference point by the lever arm, turned by the vehicle's grid yaw."""
+        lx, ly = self._lever
+        c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+        return east_m - (c * lx - s * ly), north_m - (s * lx + c * ly)
 
     # ------------------------------------------------------------------ outputs
     def smoothed(self) -> Smoothed:
@@ -397,7 +411,9 @@ class Engine:
         if not ((math.isfinite(course) or moved <= PRE_INIT_MAX_HELD_M) and t - pre.t_s <= self.limits.gnss_timeout_s):
             return NAN, NAN, NAN
         e, n = pre.east_m, pre.north_m
-        if moved > 0.0 and math.isfinite(course):
+        if math.isfinite(course):
             e += moved * math.cos(course)
             n += moved * math.sin(course)
+            if self._lever != (0.0, 0.0):  # the course is the heading (reversed when backing)
+                e, n = self._reference_point(e, n, course + (math.pi if self._reverse else 0.0))
         return e, n, pre.std_m + moved

@@ -16,6 +16,7 @@ from collections import Counter, deque
 from typing import Callable, Final
 
 from rtkdr.core.config import Params
+from rtkdr.core.dr import YawRateIntegral
 from rtkdr.core.monitor import (
     FLAG_SEPARATOR,
     ClockOffsetMonitor,
@@ -85,6 +86,7 @@ class InputMonitor:
         # --- the cleaned inputs ---
         self.yaw_raw_rps = NAN  # the latest yaw rate to use (raw: the offset included)
         self.yaw_t_s = -math.inf
+        self.yaw_area = YawRateIntegral()  # of yaw_raw_rps: the DR steps' heading changes (3.2)
         self.imu_last_t = -math.inf  # last IMU sample the slope used
         self._ticks: tuple[float, float, float, float] | None = None
         self._tick_window: deque[tuple[float, float]] = deque()  # (t, cumulative signed tick distance) for the speed
@@ -195,9 +197,14 @@ class InputMonitor:
             self._yaw_subst_t = t
         elif stuck:
             self.drop("yaw_rate: stuck, no wheels/gyro to replace it", Flag.YAW_STUCK)
+        self.set_yaw(t, r)
+        return t
+
+    def set_yaw(self, t: float, r: float) -> None:
+        """The yaw rate to use from ``t`` [s] on: ``r`` [rad/s], raw (the offset included); it joins the integral."""
         self.yaw_raw_rps = r
         self.yaw_t_s = t
-        return t
+        self.yaw_area.add(t, r, self.limits.yaw_timeout_s)
 
     def imu_sample(self, s: Imu, tilt_rad: float, offset_rps: float) -> tuple[float, float] | None:
         """IMU checks. Returns None (not admitted) or (its time, the acceleration along the road the
@@ -437,7 +444,8 @@ class InputMonitor:
         if self.t_engine is not None and t - self.yaw_t_s > self.limits.yaw_timeout_s:
             alt = self.yawmon.alternative(t, self.lim)
             if math.isfinite(alt):  # no yaw-rate sensor: the wheel difference / gyro keeps the heading going
-                self.yaw_raw_rps, self.yaw_t_s, self._yaw_subst_t = alt + offset_rps, t, t
+                self.set_yaw(t, alt + offset_rps)
+                self._yaw_subst_t = t
                 self.rejections["yaw_rate: stale, taken from the wheels/gyro"] += 1
 
     def extra_growth(self, t: float, dt: float, bridged: bool) -> tuple[float, float]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import dataclass, field
+from itertools import repeat
 from pathlib import Path
 from typing import Any
 
@@ -112,8 +113,13 @@ def _si_columns(tab, columns: tuple[schema.Column, ...]) -> dict[str, np.ndarray
 
 
 def records(cls, fields: dict[str, np.ndarray | list]) -> list:
-    """One ``cls`` NamedTuple per row, each field taken by its name from ``fields`` (columns of equal length)."""
-    return list(map(cls._make, zip(*[fields[f].tolist() if isinstance(fields[f], np.ndarray) else fields[f] for f in cls._fields])))
+    """One ``cls`` NamedTuple per row, each field taken by its name from ``fields`` (columns of equal length).
+
+    ``tuple.__new__`` over the zipped rows is ``cls._make`` without its per-row Python call (the rows have
+    every field by construction): a fifth of the time ``rtkdr run`` spends reading a 26-minute drive.
+    """
+    columns = [fields[f].tolist() if isinstance(fields[f], np.ndarray) else fields[f] for f in cls._fields]
+    return list(map(tuple.__new__, repeat(cls), zip(*columns)))
 
 
 def read_gnss_csv(path: Path, report: ReadReport) -> list[GnssFix]:

@@ -1,7 +1,8 @@
 """What a run's track rests on: the shares of fused / dr-only / init rows, and when dr-only is suspicious.
 
 Dead reckoning while GNSS is present (the row's fault flags lack
-``gnss-stale``) means the fixes were rejected: a few per cent is normal (a
+``gnss-stale``) and the car moving (a parked car holds its position on
+purpose) means the fixes were rejected: a few per cent is normal (a
 validation disagreeing, a jump), a fifth of the drive points at a wrong
 setting (wheel units, lever arm, latency) or a receiver the validation does
 not believe.
@@ -22,7 +23,8 @@ DR_WITH_GNSS_WARN = 0.20  # share of GNSS-present rows in dr mode above which th
 
 @dataclass(frozen=True)
 class ModeShares:
-    """Shares of the track's rows (0..1): fused = gnss + blend; dr_with_gnss: dr rows among rows with GNSS present."""
+    """Shares of the track's rows (0..1): fused = gnss + blend; dr_with_gnss: dr rows among the rows with GNSS
+    present and the car moving."""
 
     n_rows: int
     fused: float
@@ -44,7 +46,9 @@ def mode_shares(track: Track, warn_above: float = DR_WITH_GNSS_WARN) -> ModeShar
     dr = mode == Mode.DR
     init = mode == Mode.INIT
     gnss_present = np.array([Flag.GNSS_STALE not in str(f).split(FLAG_SEPARATOR) for f in track.faults], bool)
-    present = gnss_present & ~init
+    # parked, the position is held on purpose (dr with "standstill: position held"): not fixes being rejected
+    parked = np.asarray(track.standstill, dtype=bool)
+    present = gnss_present & ~init & ~parked
     dr_with = float(dr[present].mean()) if present.any() else 0.0
     warning = None
     if dr_with > warn_above:
