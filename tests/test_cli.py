@@ -2,6 +2,7 @@
 
 import json
 
+import pytest
 from typer.testing import CliRunner
 
 from rtkdr.cli.main import app
@@ -72,3 +73,38 @@ def test_demo_writes_its_report(tmp_path):
     forward = json.loads((out / "track_outage_metrics.json").read_text())
     assert smoothed["fused"]["lateral"]["max_m"] < 0.5 * forward["fused"]["lateral"]["max_m"]  # the outage closes from both ends
     assert (out / "drift.png").stat().st_size > 10000
+    # the README's figures for this demo are the ones it writes (they had gone stale: 5.5 -> 0.95 m against 2.84 -> 0.92)
+    import re
+
+    from test_readme import README
+
+    said = re.search(r"largest error through the outage\s+falls from ([\d.]+) m to ([\d.]+) m", README)
+    rows = re.findall(r"\[outage 512 m\] max error \[m\] / drift \[%\] \| no position for 512 m \| ([\d.]+) / ", summary)
+    assert said and len(rows) == 2, (said, rows)
+    assert float(said.group(1)) == pytest.approx(float(rows[0]), abs=0.1) and float(said.group(2)) == pytest.approx(float(rows[1]), abs=0.1)
+
+
+def test_run_and_eval_print_what_their_readers_ignored(tmp_path, comma_drive_path):
+    """A renamed column (acc_x for acc_x_mps2) is named by `rtkdr run`, and a track's unreadable row by `rtkdr eval`."""
+    import shutil
+
+    drive = tmp_path / "drive"
+    shutil.copytree(comma_drive_path, drive)
+    imu = drive / "imu.csv"
+    imu.write_text(imu.read_text().replace("t_s,acc_x_mps2,", "t_s,acc_x,", 1))
+    track = tmp_path / "track.csv"
+    res = runner.invoke(app, ["run", str(drive), "-o", str(track)])
+    assert res.exit_code == 0, res.output
+    assert "note: imu.csv: ignored columns acc_x" in res.output
+    track.write_text(track.read_text() + "garbage,,,\n")
+    res = runner.invoke(app, ["eval", str(track), str(drive)])
+    assert res.exit_code == 0, res.output
+    assert "track.csv: read" in res.output and "skipped 1 x track.csv: wrong number of fields" in res.output
+
+
+def test_a_wrong_fusion_name_is_the_fusion_options_error(tmp_path, comma_drive_path):
+    res = runner.invoke(app, ["run", str(comma_drive_path), "-o", str(tmp_path / "t.csv"), "--fusion", "kalman"])
+    assert res.exit_code == 2 and "--fusion" in res.output and "'kalman' is not one of ekf | paper" in res.output
+    assert "--set" not in res.output and "Traceback" not in res.output
+    res = runner.invoke(app, ["run", str(comma_drive_path / "gnss.csv"), "-o", str(tmp_path / "t.csv")])
+    assert res.exit_code == 2 and "not a drive folder (a file; give the folder that holds it)" in res.output

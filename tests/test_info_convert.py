@@ -175,3 +175,23 @@ def test_convert_refuses_to_mix_with_an_existing_folder(tmp_path, csv_drive):
     res = runner.invoke(app, ["convert", str(csv_drive), "-o", str(tmp_path / "x"), "--format", "hdf5"])
     assert res.exit_code == 2 and "unknown format 'hdf5'" in res.output
     assert not (tmp_path / "x").exists()  # nothing written before the format was checked
+
+
+def test_a_parquet_folder_from_convert_reads_back_as_the_csv_one(tmp_path, comma_drive_path):
+    """`rtkdr convert --format parquet`: info and run read the folder it writes, and the track is the same bytes."""
+    pytest.importorskip("pyarrow")
+    out = tmp_path / "pq"
+    res = runner.invoke(app, ["convert", str(comma_drive_path), "-o", str(out), "--format", "parquet"])
+    assert res.exit_code == 0, res.output
+    assert (out / "gnss.parquet").exists() and not (out / "gnss.csv").exists()
+    res = runner.invoke(app, ["info", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "gnss.parquet" in res.output or "579" in res.output
+    tracks = []
+    for folder in (comma_drive_path, out):
+        track = tmp_path / f"{Path(folder).name}.csv"
+        res = runner.invoke(app, ["run", str(folder), "-o", str(track)])
+        assert res.exit_code == 0, res.output
+        tracks.append(track.read_bytes())
+    assert tracks[0] == tracks[1]
+    assert "gnss.parquet: read gnss 579" in res.output

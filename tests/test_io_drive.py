@@ -153,3 +153,47 @@ def test_projection_from_drive_toml(tmp_path, comma_drive_path):
         f.write('\n[projection]\ncrs = "utm"\n')
     p = params_for_drive(load_drive(folder))
     assert p.projection.crs == "utm"
+
+
+def test_parquet_tables_read_like_the_csvs(tmp_path):
+    """gnss.parquet / wheels.parquet (rtkdr convert --format parquet): the same skips, counts and fatal errors, by row."""
+    pa = pytest.importorskip("pyarrow")
+    import pyarrow.parquet as pq
+
+    def table(name: str, **cols) -> Path:
+        path = tmp_path / name
+        pq.write_table(pa.table(cols), path)
+        return path
+
+    table("gnss.parquet", t_s=[1.0, 1.1], lat_deg=[37.4, 37.40001], lon_deg=[127.1, 127.1], fix=[4, 4], h_std_m=[0.02, 0.02])
+    table("wheels.parquet", t_s=[1.0, 1.0, 1.01, 1.03, 1.03, 1.04], speed_mps=[5.0, 5.0, math.nan, 5.1, 5.2, 5.3],
+          speed_kmh=[1.0] * 6)
+    d = load_drive(tmp_path)
+    assert [w.t_s for w in d.wheels] == [1.0, 1.03, 1.04] and len(d.gnss) == 2
+    rep = next(r for r in d.reports if r.source == "wheels.parquet")
+    assert rep.rejected["wheels.parquet: duplicate row"] == 1
+    assert rep.rejected["wheels.parquet: empty or nan/inf required field 'speed_mps'"] == 1
+    assert rep.rejected["wheels.parquet: repeated time stamp"] == 1
+    assert rep.examples["wheels.parquet: duplicate row"] == ["row 2"]
+    assert rep.records["wheels"] == 3 and "ignored columns speed_kmh" in rep.notes[0]
+    table("wheels.parquet", t_s=[1.0, 2.0, 1.5], speed_mps=[5.0, 5.0, 5.0])
+    with pytest.raises(DriveFormatError, match=r"wheels.parquet, column 't_s': time goes backwards at row 3"):
+        load_drive(tmp_path)
+    table("wheels.parquet", t_s=[1.0, 2.0], speed_mps=["5", "6"])
+    with pytest.raises(DriveFormatError, match=r"column 'speed_mps' is not numeric"):
+        load_drive(tmp_path)
+    table("gnss.parquet", t_s=[1.0], lat_deg=[37.4])
+    with pytest.raises(DriveFormatError, match=r"gnss.parquet, column 'lon_deg': missing required column"):
+        load_drive(tmp_path)
+    (tmp_path / "gnss.parquet").write_bytes(b"t_s,lat_deg\n1,2\n")
+    with pytest.raises(DriveFormatError, match=r"gnss.parquet: not a parquet table"):
+        load_drive(tmp_path)
+
+
+def test_a_byte_order_mark_is_not_text_and_a_bad_byte_is_located(tmp_path):
+    write(tmp_path, "wheels.csv", "t_s,speed_mps\n1.0,5.0\n")
+    (tmp_path / "gnss.csv").write_bytes(b"\xef\xbb\xbf# Excel's CSV UTF-8\n" + GNSS_OK.encode())
+    assert len(load_drive(tmp_path).gnss) == 2
+    (tmp_path / "gnss.csv").write_bytes(GNSS_OK.encode() + b"1.2,37.4\xff,127.1,4,0.02\n")
+    with pytest.raises(DriveFormatError, match=r"gnss.csv, line 4: not UTF-8 text: invalid start byte \(byte 0xff"):
+        load_drive(tmp_path)

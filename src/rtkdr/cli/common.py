@@ -46,8 +46,15 @@ FusionOption = typer.Option(
 
 
 def with_fusion(sets: list[str] | None, fusion: str | None) -> list[str] | None:
-    """--fusion as the --set it stands for (after the user's own --set, so it wins)."""
-    return [*(sets or []), f"fusion.method={fusion}"] if fusion else sets
+    """--fusion as the --set it stands for (after the user's own --set, so it wins); a wrong name is the option's error."""
+    if not fusion:
+        return sets
+    from rtkdr.core.ranges import RANGES
+
+    choices = [c.strip() for c in RANGES["fusion.method"].split("|")]
+    if fusion not in choices:
+        raise typer.BadParameter(f"{fusion!r} is not one of {' | '.join(choices)}", param_hint="--fusion")
+    return [*(sets or []), f"fusion.method={fusion}"]
 
 
 def user_errors(fn: Callable) -> Callable:
@@ -92,10 +99,13 @@ def progress_bar() -> Progress:
 
 
 def print_reports(reports: list[ReadReport], engine_rejections: dict[str, int] | None = None) -> None:
-    """What was read and what was skipped (nothing is dropped silently)."""
+    """What was read and what was skipped, and the readers' notes (an ignored column is often a misspelled one):
+    nothing is dropped silently."""
     for rep in reports:
         style = "yellow" if rep.rejected else "dim"
         console.print(f"[{style}]{escape(rep.summary())}[/]")
+        for note in rep.notes:
+            console.print(f"[yellow]note:[/] {escape(note)}", soft_wrap=True)
     if engine_rejections:
         from rich.table import Table as RichTable
 
@@ -130,3 +140,15 @@ def escape_all_help(app: typer.Typer) -> None:
             info = param.default
             if isinstance(info, (typer.models.OptionInfo, typer.models.ArgumentInfo)) and info.help:
                 info.help = markup_safe(info.help)
+
+
+def read_track(path: Path):
+    """A track CSV for a command that reads one (eval, export): its skipped rows and notes are printed, not lost."""
+    from rtkdr.io.errors import ReadReport
+    from rtkdr.io.track import read_track_csv
+
+    report = ReadReport(Path(path).name)
+    track = read_track_csv(path, report)
+    if report.rejected or report.notes:
+        print_reports([report])
+    return track

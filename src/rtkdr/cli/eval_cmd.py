@@ -8,7 +8,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table as RichTable
 
-from rtkdr.cli.common import console, err_console, user_errors
+from rtkdr.cli.common import console, err_console, read_track, user_errors
 
 
 def print_evaluation(ev) -> None:
@@ -47,13 +47,12 @@ def register(app: typer.Typer) -> None:
         from rtkdr.eval.report import plot_lateral, write_json
         from rtkdr.io.drive import load_drive
         from rtkdr.io.outputs import output_file
-        from rtkdr.io.track import read_track_csv
 
         for path, what in ((json_out, "metrics JSON"), (plot, "plot PNG")):
             if path is not None:
                 output_file(path, what)  # before the work: the table is not printed and then lost
         d = load_drive(drive)
-        t = read_track_csv(track)
+        t = read_track(track)
         ev = evaluate_drive(t, d, apply_track_faults=not unfaulted_baseline)
         print_evaluation(ev)
         if json_out:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from rtkdr.cli.common import console, user_errors
+from rtkdr.cli.common import console, read_track, user_errors
 
 
 def register(app: typer.Typer) -> None:
@@ -24,7 +24,6 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Write a track for other tools: GPX, Google Earth KML (coloured by mode), GeoJSON for QGIS, TUM for evo."""
         from rtkdr.export import ExportOptions, export_track, exporter_for
-        from rtkdr.io.track import read_track_csv
 
         exporter_for(output)  # an unknown suffix fails before the track is read
         plane = None
@@ -35,7 +34,7 @@ def register(app: typer.Typer) -> None:
 
             d = load_drive(drive)
             plane = plane_for(d, params_for_drive(d))
-        t = read_track_csv(track)
+        t = read_track(track)
         res = export_track(t, output, ExportOptions(plane=plane, points=points))
         skipped = f", {res.n_skipped} rows without a position skipped" if res.n_skipped else ""
         console.print(f"[green]wrote[/] {res.path} ({res.format_name}): {res.n_written} points{skipped}", soft_wrap=True)

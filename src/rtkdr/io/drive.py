@@ -20,6 +20,7 @@ import numpy as np
 from rtkdr.core.types import GnssFix, Imu, WheelSpeed, WheelSpeeds, WheelTicks, YawRate
 from rtkdr.io import schema
 from rtkdr.io.errors import DriveFormatError, ReadReport
+from rtkdr.io.parquet_tables import PARQUET_SUFFIX
 from rtkdr.io.tables import paused_gc, read_header, read_table
 
 DEG = schema.DEG
@@ -167,7 +168,11 @@ def read_imu_csv(path: Path, report: ReadReport) -> list[Imu]:
 
 
 def read_reference_csv(path: Path, report: ReadReport) -> Reference:
-    tab = read_table(path, schema.required_names(schema.REFERENCE), schema.optional_names(schema.REFERENCE), report, kind="reference")
+    # the columns a simulated reference adds (reverse, slope, yaw rate, lane) are read and dropped, not noted as unknown
+    unread = [c for c in schema.REFERENCE if not c.read]
+    tab = read_table(path, schema.required_names(schema.REFERENCE),
+                     schema.optional_names(schema.REFERENCE) + tuple(c.name for c in unread if c.kind != schema.Kind.TEXT),
+                     report, text=tuple(c.name for c in unread if c.kind == schema.Kind.TEXT), kind="reference")
     fields = _si_columns(tab, tuple(c for c in schema.REFERENCE if c.read))
     return Reference(**fields)
 
@@ -184,6 +189,15 @@ def read_segments_csv(path: Path, report: ReadReport) -> list[Segment]:
     return out
 
 
+def table_file(folder: Path, name: str) -> Path | None:
+    """The folder's table ``name`` (e.g. ``gnss.csv``), else the same table as parquet (``gnss.parquet``, what
+    ``rtkdr convert --format parquet`` writes), else None."""
+    for path in (folder / name, (folder / name).with_suffix(PARQUET_SUFFIX)):
+        if path.exists():
+            return path
+    return None
+
+
 def load_drive(folder: str | Path) -> Drive:
     """Read every table of a drive folder; raw logs fill the streams that have no CSV table."""
     with paused_gc():
@@ -192,15 +206,17 @@ def load_drive(folder: str | Path) -> Drive:
 
 def _load_drive(folder: Path) -> Drive:
     if not folder.is_dir():
-        raise DriveFormatError(folder, "not a drive folder (no such directory)")
+        what = "a file; give the folder that holds it" if folder.is_file() else "no such directory"
+        raise DriveFormatError(folder, f"not a drive folder ({what})")
     config = read_drive_toml(folder)
     reports: list[ReadReport] = []
     sources: list[str] = []
 
     def table(name: str, reader):
-        path = folder / name
-        if not path.exists():
+        path = table_file(folder, name)
+        if path is None:
             return None
+        name = path.name
         rep = ReadReport(name)
         reports.append(rep)
         sources.append(name)

@@ -27,12 +27,14 @@ from typing import Any
 import numpy as np
 
 from rtkdr.core.types import Fix, WheelSpeed, WheelSpeeds, WheelTicks
-from rtkdr.io.drive import Drive, load_drive
+from rtkdr.io.drive import Drive, load_drive, table_file
+from rtkdr.io.parquet_tables import PARQUET_SUFFIX
 from rtkdr.io.errors import ReadReport
 from rtkdr.io.readers.streamcheck import StreamStats, check_stream
 
 STREAMS: tuple[str, ...] = ("gnss", "wheels", "yaw_rate", "imu", "reference")
 CSV_TABLE = {name: f"{name}.csv" for name in STREAMS}
+TABLE_FILES = frozenset(f"{name}{suffix}" for name in (*STREAMS, "segments") for suffix in (".csv", PARQUET_SUFFIX))
 RAW_STREAMS: tuple[str, ...] = ("gnss", "wheels", "yaw_rate", "imu")  # reference is never taken from raw logs
 RAW_SUMMARY_SOURCE = "streams"  # the rawlogs report that sums up sorting/de-duplication, not a file
 WHEEL_FORM_OF: dict[type, str] = {WheelSpeed: "speed", WheelSpeeds: "four", WheelTicks: "ticks"}
@@ -174,7 +176,7 @@ def inventory(folder: str | Path) -> DriveInventory:
     """Read the drive folder as a run would and describe it (fatal read problems raise DriveFormatError)."""
     folder = Path(folder)
     drive = load_drive(folder)
-    raw_named = [n for n in RAW_STREAMS if not (folder / CSV_TABLE[n]).exists() and getattr(drive, n)]
+    raw_named = [n for n in RAW_STREAMS if table_file(folder, CSV_TABLE[n]) is None and getattr(drive, n)]
     recorded: dict[str, StreamStats] = {}
     if raw_named:
         # load_drive keeps the raw streams sorted and de-duplicated only; the recorded-order checks
@@ -194,8 +196,9 @@ def inventory_of(drive: Drive, recorded: dict[str, StreamStats] | None = None) -
         t = _times(drive, name)
         if t.size == 0:
             continue
-        from_csv = name == "reference" or (folder / CSV_TABLE[name]).exists()
-        sources = (CSV_TABLE[name],) if from_csv else _raw_sources(drive.reports, name)
+        table = table_file(folder, CSV_TABLE[name])
+        from_csv = name == "reference" or table is not None
+        sources = (table.name if table is not None else CSV_TABLE[name],) if from_csv else _raw_sources(drive.reports, name)
         streams.append(_stream_inventory(name, sources, t, None if from_csv else recorded.get(name)))
     return DriveInventory(
         name=drive.name,
@@ -310,9 +313,9 @@ def _notes(drive: Drive, folder: Path) -> list[str]:
         notes.append("no reference.csv: a run can be made, but not evaluated")
     # raw logs read (load_drive reads them all once any stream lacks a table) whose records were not used
     for r in drive.reports:
-        if r.source == RAW_SUMMARY_SOURCE or r.source in CSV_TABLE.values() or r.source == "segments.csv":
+        if r.source == RAW_SUMMARY_SOURCE or r.source in TABLE_FILES:
             continue
-        unused = [k for k in RAW_STREAMS if r.records.get(k, 0) > 0 and (folder / CSV_TABLE[k]).exists()]
+        unused = [k for k in RAW_STREAMS if r.records.get(k, 0) > 0 and table_file(folder, CSV_TABLE[k]) is not None]
         if unused:
             notes.append(f"{r.source}: its {', '.join(unused)} records are not used ({', '.join(CSV_TABLE[k] for k in unused)} present)")
     return notes

@@ -14,7 +14,9 @@ the fast path cannot vouch for -- and every file when pyarrow is not installed,
 or a small one (under ``FAST_MIN_BYTES``) while pyarrow is not loaded yet --
 goes through the row-by-row reader, which finds the bad line exactly and
 raises or counts as described above. Both give bit-identical columns (both
-parse decimal text with correct rounding; tests/test_columnar_io.py).
+parse decimal text with correct rounding; tests/test_columnar_io.py). A
+``.parquet`` table (``rtkdr convert --format parquet``) is read by
+:mod:`rtkdr.io.parquet_tables` under the same contract.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from rtkdr.io.errors import DriveFormatError, ReadReport
+from rtkdr.io.parquet_tables import PARQUET_SUFFIX, read_parquet_header, read_parquet_table
 
 TIME_COLUMN = "t_s"
 
@@ -89,6 +92,8 @@ def read_table(
     """
     path = Path(path)
     report = report if report is not None else ReadReport(path.name)
+    if path.suffix == PARQUET_SUFFIX:
+        return read_parquet_table(path, required, optional, report, text, time_column, kind)
     fast = _read_fast(path, required, optional, text, time_column) if _worth_pyarrow(path) else None
     if fast is not None:
         table, unknown = fast
@@ -102,7 +107,7 @@ def read_table(
 def _open_csv(path: Path):
     """The table opened for the csv module; a file that cannot be opened is a DriveFormatError naming it."""
     try:
-        return path.open(newline="", encoding="utf-8")
+        return path.open(newline="", encoding="utf-8-sig")  # -sig: a byte-order mark (Excel's "CSV UTF-8") is not text
     except OSError as exc:
         raise DriveFormatError(path, f"cannot open: {exc.strerror}") from exc
 
@@ -110,6 +115,8 @@ def _open_csv(path: Path):
 def read_header(path: str | Path) -> tuple[list[str], int]:
     """The stripped header row of a CSV table (comment and blank lines before it skipped) and its line."""
     path = Path(path)
+    if path.suffix == PARQUET_SUFFIX:
+        return read_parquet_header(path), 1
     handle = _open_csv(path)
     with handle:
         rows = csv.reader(handle)
@@ -121,8 +128,22 @@ def read_header(path: str | Path) -> tuple[list[str], int]:
         except csv.Error as exc:
             raise DriveFormatError(path, f"CSV syntax: {exc}", line=rows.line_num) from exc
         except UnicodeDecodeError as exc:
-            raise DriveFormatError(path, f"not UTF-8 text: {exc.reason}") from exc
+            raise _not_utf8(path, exc) from exc
     raise DriveFormatError(path, "empty file: no header row")
+
+
+def _not_utf8(path: Path, exc: UnicodeDecodeError) -> DriveFormatError:
+    """The error naming the line of the first byte that is not UTF-8 (the decoder reads ahead in blocks, so
+    the csv reader's line count is not it)."""
+    try:
+        data = path.read_bytes()
+        data.decode("utf-8")
+    except UnicodeDecodeError as first:
+        line = data.count(b"\n", 0, first.start) + 1
+        return DriveFormatError(path, f"not UTF-8 text: {first.reason} (byte 0x{data[first.start]:02x}; save it as UTF-8)", line=line)
+    except OSError:
+        pass
+    return DriveFormatError(path, f"not UTF-8 text: {exc.reason}")
 
 
 # Importing pyarrow.csv costs ~45 ms (after numpy), the row reader ~4 us a row: below ~10,000 rows
@@ -283,7 +304,7 @@ def _read_rows(path: Path, required, optional, report: ReadReport, text, time_co
         except csv.Error as exc:
             raise DriveFormatError(path, f"CSV syntax: {exc}", line=rows.line_num) from exc
         except UnicodeDecodeError as exc:
-            raise DriveFormatError(path, f"not UTF-8 text: {exc.reason}") from exc
+            raise _not_utf8(path, exc) from exc
     if header is None:
         raise DriveFormatError(path, "empty file: no header row")
     report.accept(kind, len(lines))
