@@ -71,6 +71,18 @@ def test_time_guard_drops_duplicates_and_older_samples_and_counts_them():
     assert set(m.events.last) == {Flag.DUPLICATE, Flag.OUT_OF_ORDER, Flag.NAN_INPUT}
 
 
+def test_the_first_fix_after_a_tunnel_is_not_a_time_jump():
+    """A fix 30 s after the last one (monitor.time_outlier_s 10 s) is a silence ending when the engine's clock
+    (the wheels) is there too; a stamp 30 s ahead of the engine is still held until the next one confirms it."""
+    m = monitor()
+    assert m.admit(Stream.GNSS, 100.0)
+    m.t_engine = 130.0  # the wheels drove on through the tunnel
+    assert m.admit(Stream.GNSS, 130.05)
+    assert not m.rejections
+    assert not m.admit(Stream.GNSS, 160.1)  # garbage 30 s ahead of everything
+    assert Flag.TIME_JUMP in m.events.last
+
+
 def test_limits_follow_the_measured_rate():
     """A 4 Hz speed stream: stale after 2.5 periods (0.625 s), not after the configured 0.2 s."""
     m = monitor()

@@ -89,8 +89,12 @@ def test_three_wheel_forms(tmp_path, header, row, cls):
 
 
 def test_wheels_without_known_columns(tmp_path):
-    write(tmp_path, "wheels.csv", "t_s,v\n1.0,3\n")
-    with pytest.raises(DriveFormatError, match="no wheel columns"):
+    write(tmp_path, "wheels.csv", "# CAN export\nt_s,v\n1.0,3\n")
+    with pytest.raises(DriveFormatError, match=r"wheels.csv, line 2: no wheel columns.*\(header: t_s, v\)"):
+        load_drive(tmp_path)
+    (tmp_path / "wheels.csv").unlink()
+    write(tmp_path, "imu.csv", "# phone\nt_s,ax\n1.0,3\n")
+    with pytest.raises(DriveFormatError, match=r"imu.csv, line 2: no IMU columns.*header: t_s, ax"):
         load_drive(tmp_path)
 
 

@@ -124,7 +124,7 @@ class InputMonitor:
     def admit(self, stream: Stream, t_s: float) -> bool:
         """The stream's time guard: nan, duplicate, out-of-order and backwards-jumped samples are dropped and counted."""
         clock = self.clocks[stream]
-        flag = clock.check(t_s, *self._time_guard)
+        flag = clock.check(t_s, *self._time_guard, self.t_engine if self.t_engine is not None else -math.inf)
         if flag is None:
             if clock.n_gaps % LIMITS_REFRESH_GAPS == 0:
                 self._refresh_limits(stream, clock.period_s)

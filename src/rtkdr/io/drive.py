@@ -144,7 +144,8 @@ def read_wheels_csv(path: Path, report: ReadReport) -> list[WheelSpeed | WheelSp
         raise DriveFormatError(path, f"missing required column 't_s' (header: {', '.join(header)})", line=header_line, column="t_s")
     forms = [name for name, cols in WHEEL_FORMS.items() if all(c in header for c in cols)]
     if not forms:
-        raise DriveFormatError(path, "no wheel columns: need speed_mps, or fl/fr/rl/rr_mps, or fl/fr/rl/rr_ticks", line=1)
+        raise DriveFormatError(path, f"no wheel columns: need speed_mps, or fl/fr/rl/rr_mps, or fl/fr/rl/rr_ticks (header: {', '.join(header)})",
+                               line=header_line)
     form = "ticks" if "ticks" in forms else "four" if "four" in forms else "speed"
     columns = schema.WHEEL_FORMS[form]
     tab = read_table(path, schema.required_names(columns), (schema.REVERSE.name,), report, kind="wheels")
@@ -163,7 +164,8 @@ def read_imu_csv(path: Path, report: ReadReport) -> list[Imu]:
     tab = read_table(path, ("t_s",), IMU_COLUMNS, report, kind="imu")
     present = [c for c in IMU_COLUMNS if c in tab.columns]
     if not present:
-        raise DriveFormatError(path, f"no IMU columns (any of {', '.join(IMU_COLUMNS)})", line=1)
+        header, header_line = read_header(path)
+        raise DriveFormatError(path, f"no IMU columns (any of {', '.join(IMU_COLUMNS)}; header: {', '.join(header)})", line=header_line)
     return records(Imu, _si_columns(tab, schema.IMU))
 
 
