@@ -108,3 +108,21 @@ def test_a_wrong_fusion_name_is_the_fusion_options_error(tmp_path, comma_drive_p
     assert "--set" not in res.output and "Traceback" not in res.output
     res = runner.invoke(app, ["run", str(comma_drive_path / "gnss.csv"), "-o", str(tmp_path / "t.csv")])
     assert res.exit_code == 2 and "not a drive folder (a file; give the folder that holds it)" in res.output
+
+
+def test_a_misnamed_table_and_a_missing_yaw_rate_are_said(tmp_path, comma_drive_path):
+    import shutil
+
+    drive = tmp_path / "typo"
+    shutil.copytree(comma_drive_path, drive, ignore=shutil.ignore_patterns("can.log", "*.dbc"))
+    (drive / "yaw_rate.csv").rename(drive / "yawrate.csv")
+    (drive / "imu.csv").rename(drive / "IMU.csv")
+    toml = drive / "drive.toml"
+    toml.write_text(toml.read_text().split("[can]")[0], encoding="utf-8")  # the CAN mapping without its log
+    res = runner.invoke(app, ["run", str(drive), "-o", str(tmp_path / "t.csv")])
+    assert res.exit_code == 0, res.output
+    assert "yawrate.csv is not read: the yaw_rate table must be named yaw_rate.csv" in res.output
+    assert "IMU.csv is not read: the imu table must be named imu.csv" in res.output
+    assert "no yaw-rate sensor and no IMU gyro_z" in res.output
+    res = runner.invoke(app, ["info", str(drive)])
+    assert res.exit_code == 0 and "yawrate.csv is not read" in res.output, res.output

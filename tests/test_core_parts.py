@@ -71,16 +71,20 @@ def test_time_guard_drops_duplicates_and_older_samples_and_counts_them():
     assert set(m.events.last) == {Flag.DUPLICATE, Flag.OUT_OF_ORDER, Flag.NAN_INPUT}
 
 
-def test_the_first_fix_after_a_tunnel_is_not_a_time_jump():
-    """A fix 30 s after the last one (monitor.time_outlier_s 10 s) is a silence ending when the engine's clock
-    (the wheels) is there too; a stamp 30 s ahead of the engine is still held until the next one confirms it."""
-    m = monitor()
-    assert m.admit(Stream.GNSS, 100.0)
-    m.t_engine = 130.0  # the wheels drove on through the tunnel
-    assert m.admit(Stream.GNSS, 130.05)
-    assert not m.rejections
-    assert not m.admit(Stream.GNSS, 160.1)  # garbage 30 s ahead of everything
-    assert Flag.TIME_JUMP in m.events.last
+def test_regular_5hz_can_is_not_silent_while_its_rate_is_first_measured():
+    """Wheels and yaw rate at 5 Hz on the same stamps (yaw first, as the merge orders ties) from the first sample:
+    the configured 0.2 s time-out is a guess until the period is measured; no bridged step, no wheel sample
+    dropped as 'time not increasing' (13 of each on a simulated deep-urban drive before)."""
+    from rtkdr.core import Engine
+    from rtkdr.core.types import WheelSpeed
+
+    eng = Engine(Params())
+    for k in range(50):
+        t = 1000.0 + k * 0.2 + 1e-7 * (k % 3)  # logger jitter: some gaps a hair over 0.2 s
+        eng.add(YawRate(t, 0.0))
+        eng.add(WheelSpeed(t, 10.0))
+    assert eng.rejections["wheels: silent, bridged step"] == 0
+    assert eng.rejections["wheels: time not increasing"] == 0
 
 
 def test_limits_follow_the_measured_rate():
@@ -133,7 +137,9 @@ def test_bridge_speed_only_once_the_speed_sensor_is_silent():
     m = monitor()
     m.t_engine = 100.0
     m.before_step(100.0, False, False, 0.0)
-    assert m.bridge_speed(100.1, 12.0, False) is None  # 0.1 s: not silent yet (wheel_timeout_s 0.2)
+    assert m.bridge_speed(100.3, 12.0, False) is None  # the wheels' period not measured yet: the time-out is a guess
+    assert m.admit(Stream.WHEELS, 99.95) and m.admit(Stream.WHEELS, 100.0)  # 20 Hz: wheel_timeout_s stays 0.2
+    assert m.bridge_speed(100.1, 12.0, False) is None  # 0.1 s: not silent yet
     assert m.bridge_speed(100.3, 12.0, False) == 12.0  # no GNSS speed: the last speed
     assert m.rejections["wheels: silent, bridged step"] == 1
 

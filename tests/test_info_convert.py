@@ -195,3 +195,15 @@ def test_a_parquet_folder_from_convert_reads_back_as_the_csv_one(tmp_path, comma
         tracks.append(track.read_bytes())
     assert tracks[0] == tracks[1]
     assert "gnss.parquet: read gnss 579" in res.output
+
+
+def test_a_converted_folder_still_loads_once_a_raw_log_is_added(tmp_path, comma_drive_path):
+    """convert does not copy can.log, so drive.toml's [can] log = "can.log" is kept as a comment: adding an NMEA log
+    later (an extra receiver) must not make the folder unreadable."""
+    out = tmp_path / "conv"
+    assert runner.invoke(app, ["convert", str(comma_drive_path), "-o", str(out)]).exit_code == 0
+    (out / "imu.csv").unlink()  # a stream without a table: the raw logs are looked at
+    (out / "extra.nmea").write_bytes((Path(__file__).parent / "fixtures" / "nmea" / "ublox7_gp_nmea.nmea").read_bytes())
+    res = runner.invoke(app, ["info", str(out)])
+    assert res.exit_code == 0, res.output
+    assert '# not copied by rtkdr convert: log = "can.log"' in (out / "drive.toml").read_text(encoding="utf-8")

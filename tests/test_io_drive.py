@@ -201,3 +201,33 @@ def test_a_byte_order_mark_is_not_text_and_a_bad_byte_is_located(tmp_path):
     (tmp_path / "gnss.csv").write_bytes(GNSS_OK.encode() + b"1.2,37.4\xff,127.1,4,0.02\n")
     with pytest.raises(DriveFormatError, match=r"gnss.csv, line 4: not UTF-8 text: invalid start byte \(byte 0xff"):
         load_drive(tmp_path)
+
+
+def test_the_folder_looks_for_every_raw_log_suffix_the_log_readers_read():
+    """An NMEA log saved as .txt (GnssLogger, many Android apps) was never looked at when it was the only log."""
+    from rtkdr.io import rawlogs
+    from rtkdr.io.drive import RAW_LOG_SUFFIXES
+
+    assert set(RAW_LOG_SUFFIXES) == set(rawlogs.GNSS_SUFFIXES + rawlogs.CAN_SUFFIXES + rawlogs.BAG_SUFFIXES + rawlogs.SNIFFED_SUFFIXES)
+
+
+def test_an_nmea_log_saved_as_txt_is_the_folders_gnss(tmp_path):
+    fixture = Path(__file__).parent / "fixtures" / "nmea" / "pixel6_gnsslogger.txt"
+    shutil.copy(fixture, tmp_path / "pixel6_gnsslogger.txt")
+    (tmp_path / "drive.toml").write_text('name = "pixel"\n', encoding="utf-8")
+    d = load_drive(tmp_path)
+    assert len(d.gnss) > 0 and "pixel6_gnsslogger.txt" in d.sources
+
+
+def test_nmea_in_a_ubx_file_without_nav_fixes_is_read(tmp_path):
+    """A u-blox log of CFG/ACK frames and NMEA (no NAV-PVT): its NMEA are the fixes, as the same bytes in a .nmea."""
+    fixtures = Path(__file__).parent / "fixtures" / "nmea"
+    (tmp_path / "rx.ubx").write_bytes((fixtures / "ublox_nofix_mixed.ubx").read_bytes() + (fixtures / "ublox7_gp_nmea.nmea").read_bytes())
+    (tmp_path / "drive.toml").write_text('name = "mixed"\n', encoding="utf-8")
+    d = load_drive(tmp_path)
+    plain = tmp_path / "plain"
+    plain.mkdir()
+    shutil.copy(fixtures / "ublox7_gp_nmea.nmea", plain / "rx.nmea")
+    (plain / "drive.toml").write_text('name = "plain"\n', encoding="utf-8")
+    assert len(d.gnss) == len(load_drive(plain).gnss) == 2
+    assert any("no UBX NAV fix in it" in n for r in d.reports for n in r.notes)

@@ -210,3 +210,22 @@ def test_missing_wheel_is_an_error(tmp_path) -> None:
 def test_can_log_without_map_is_fatal() -> None:
     with pytest.raises(DriveFormatError, match=r"\[can\] map"):
         list(open_reader(COMMA / "can.log", report=ReadReport("x")))
+
+
+def test_a_wrong_channel_names_the_bus_the_messages_are_on(tmp_path) -> None:
+    """drive.toml [can] channel = "can5" on a log whose mapped messages are all on can0: said, with the count."""
+    import shutil
+
+    from rtkdr.io.drive import load_drive
+    from rtkdr.io.missing import missing_stream_message
+
+    src = Path(__file__).parent / "data" / "comma2k19-rav4-highway"
+    for name in ("can.log", "toyota_new_mc_pt_generated.dbc", "gnss.csv"):
+        shutil.copy(src / name, tmp_path / name)
+    toml = (src / "drive.toml").read_text(encoding="utf-8")
+    assert 'channel = "can0"' in toml
+    (tmp_path / "drive.toml").write_text(toml.replace('channel = "can0"', 'channel = "can5"'), encoding="utf-8")
+    d = load_drive(tmp_path)
+    assert not d.wheels
+    msg = missing_stream_message(d, "wheels")
+    assert "WHEEL_SPEEDS: no frame on channel 'can5' (drive.toml [can]); 4974 on can0" in msg

@@ -75,6 +75,7 @@ def test_mode_shares_and_the_dr_warning():
     # parked with GNSS present: the position is held on purpose, no warning (a simulated parking drive: 46 % of its rows)
     parked = mode_shares(dataclasses.replace(_track(["gnss"] * 50 + ["dr"] * 50, [""] * 100), standstill=np.arange(100) >= 50))
     assert parked.dr_only == pytest.approx(0.5) and parked.dr_with_gnss == 0.0 and parked.warning is None
+    assert parked.line().endswith("; 50.0 % parked (position held)") and "parked" not in ok.line()
 
 
 def test_run_prints_shares_and_finds_kmh_given_as_mps(comma_drive, tmp_path):

@@ -23,6 +23,7 @@ from rtkdr.core.monitor import (
     DropoutMonitor,
     EventFlags,
     Flag,
+    PERIOD_WARMUP,
     Limits,
     StreamClock,
     YawMonitor,
@@ -124,9 +125,12 @@ class InputMonitor:
     def admit(self, stream: Stream, t_s: float) -> bool:
         """The stream's time guard: nan, duplicate, out-of-order and backwards-jumped samples are dropped and counted."""
         clock = self.clocks[stream]
-        flag = clock.check(t_s, *self._time_guard, self.t_engine if self.t_engine is not None else -math.inf)
+        flag = clock.check(t_s, *self._time_guard)
         if flag is None:
-            if clock.n_gaps % LIMITS_REFRESH_GAPS == 0:
+            n = clock.n_gaps
+            if n % LIMITS_REFRESH_GAPS == 0 or 0 < n <= PERIOD_WARMUP:
+                # at every gap while the rate is first measured: a 5 Hz stream is not "silent" for its first 3 s
+                # because the configured time-outs (0.2 s) are a guess until then
                 self._refresh_limits(stream, clock.period_s)
             if clock.gap_s <= self._gap_limit[stream]:
                 return True  # the common case: on time, no gap
@@ -426,7 +430,8 @@ class InputMonitor:
         """The speed sensor is silent: the speed to step on at this yaw/IMU sample (the GNSS chord speed, else the
         last speed), or None while it is not silent."""
         t_engine = self.t_engine
-        if t_engine is None or t - self._wheel_t <= self.limits.wheel_timeout_s or t - t_engine < self._bridge_period_s:
+        if (t_engine is None or t - self._wheel_t <= self.limits.wheel_timeout_s or t - t_engine < self._bridge_period_s
+                or self.clocks[Stream.WHEELS].n_gaps == 0):  # no period measured yet: the time-out is only a guess
             return None
         v_gnss = self._fresh_gnss_speed(t)
         v = math.copysign(v_gnss, -1.0 if reverse else 1.0) if math.isfinite(v_gnss) else speed_mps

@@ -79,18 +79,16 @@ class StreamClock:
         self.period_s = 0.0  # the stream's measured sample period (0 until two samples) [s]
         self.n_gaps = 0
 
-    def check(self, t_s: float, max_abs_time_s: float, jump_s: float, outlier_s: float = math.inf,
-              now_s: float = -math.inf) -> str | None:
+    def check(self, t_s: float, max_abs_time_s: float, jump_s: float, outlier_s: float = math.inf) -> str | None:
         """None if the sample is accepted (its time becomes the stream's last), else the flag to raise.
 
-        A stamp more than ``outlier_s`` ahead of the stream's last one and of ``now_s`` (the engine's
-        time, from the speed sensor) is dropped unless the next sample confirms it (a real clock
-        jump): one garbage stamp in the future must not block the stream until that time. Not
-        ahead of ``now_s``, it ends a silence of the stream (GNSS after a tunnel), not a jump.
+        A stamp more than ``outlier_s`` ahead of the stream's last one is dropped unless the next
+        sample confirms it (a real clock jump): one garbage stamp in the future must not block
+        the stream until that time.
         """
         if not (math.isfinite(t_s) and abs(t_s) <= max_abs_time_s):
             return Flag.NAN_INPUT
-        if math.isfinite(self.last_t) and t_s - max(self.last_t, now_s) > outlier_s:
+        if math.isfinite(self.last_t) and t_s - self.last_t > outlier_s:
             confirmed = math.isfinite(self.ahead_t) and 0.0 <= t_s - self.ahead_t <= outlier_s
             if not confirmed:
                 self.ahead_t = t_s

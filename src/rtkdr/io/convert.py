@@ -25,6 +25,7 @@ from __future__ import annotations
 import csv
 import datetime as dt
 import math
+import re
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -248,6 +249,9 @@ def _toml_text(drive: Drive, source: Path, fmt: str) -> str:
     )
     path = source / "drive.toml"
     body = path.read_text(encoding="utf-8") if path.exists() else ""
+    # a [can] log = "..." names a file that was not copied: kept as a comment, or the folder stops loading the
+    # moment a raw log is added to it (drive.toml's log must exist)
+    body = re.sub(r"(?m)^(\s*log\s*=.*)$", r"# not copied by rtkdr convert: \1", body)
     if "name" not in drive.config:
         # the drive's name came from its folder name; keep it, as the output folder has another name
         header += tomli_w.dumps({"name": drive.name})

@@ -200,6 +200,29 @@ def table_file(folder: Path, name: str) -> Path | None:
     return None
 
 
+TABLE_STEMS = ("gnss", "wheels", "yaw_rate", "imu", "reference", "segments")
+
+
+def misnamed_tables(folder: str | Path) -> list[str]:
+    """Notes for files that look like a table under a name the reader does not look for (``yawrate.csv``,
+    ``IMU.csv``): they are not read, and without a word the run would just lack that stream."""
+    import difflib
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    notes = []
+    for path in sorted(folder.iterdir()):
+        suffix = path.suffix.lower()
+        if suffix not in (".csv", PARQUET_SUFFIX) or path.stem in TABLE_STEMS:
+            continue
+        stem = path.stem.lower().replace("-", "_").replace(" ", "_")
+        match = difflib.get_close_matches(stem, TABLE_STEMS, n=1, cutoff=0.8)
+        if match and table_file(folder, f"{match[0]}.csv") is None:
+            notes.append(f"{path.name} is not read: the {match[0]} table must be named {match[0]}{suffix} (docs/drive_format.md)")
+    return notes
+
+
 def load_drive(folder: str | Path) -> Drive:
     """Read every table of a drive folder; raw logs fill the streams that have no CSV table."""
     with paused_gc():
@@ -254,7 +277,9 @@ def _load_drive(folder: Path) -> Drive:
     )
 
 
-RAW_LOG_SUFFIXES = (".nmea", ".ubx", ".pos", ".log", ".asc", ".blf", ".trc", ".bag", ".db3", ".mcap")
+# every suffix rtkdr.io.rawlogs reads (spelled here so a folder of CSVs never imports the log readers;
+# tests/test_io_drive.py checks the two lists agree)
+RAW_LOG_SUFFIXES = (".nmea", ".nma", ".ubx", ".pos", ".log", ".txt", ".gps", ".asc", ".blf", ".trc", ".bag", ".db3", ".mcap")
 
 
 def _raw_streams(folder: Path, config: dict[str, Any]):

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from rtkdr.core.types import Fix, WheelSpeed, WheelSpeeds, WheelTicks
-from rtkdr.io.drive import Drive, load_drive, table_file
+from rtkdr.io.drive import Drive, load_drive, misnamed_tables, table_file
 from rtkdr.io.parquet_tables import PARQUET_SUFFIX
 from rtkdr.io.errors import ReadReport
 from rtkdr.io.readers.streamcheck import StreamStats, check_stream
@@ -299,6 +299,7 @@ def _notes(drive: Drive, folder: Path) -> list[str]:
             notes.append("no yaw-rate sensor and no IMU gyro_z: no yaw-rate source")
     if not drive.imu:
         notes.append("no IMU: level road assumed (3.1 slope = 0, no mount-angle learning)")
+    notes.extend(misnamed_tables(folder))
     if drive.gnss and not any(math.isfinite(g.h_std_m) for g in drive.gnss):
         notes.append("GNSS gives no h_std_m: the per-fix default std of the parameters (gnss.std_*_m) is used")
     if drive.wheels:

@@ -26,6 +26,8 @@ def _file_note(folder: Path, rep: ReadReport) -> str:
         text += f"; {rep.n_rejected} lines/records skipped ({top})"
         if size is not None and rep.n_rejected and not rep.records:
             text += ": not a readable log of this kind (binary, or another format?)"
+    if rep.notes:  # e.g. the mapped CAN messages all on another bus than drive.toml's channel
+        text += " (" + "; ".join(rep.notes) + ")"
     return text
 
 
@@ -35,7 +37,7 @@ def missing_stream_message(drive: Drive, stream: str) -> str:
     tried = [
         rep for rep in drive.reports
         if rep.source != SUMMARY_SOURCE and rep.records.get(stream, 0) == 0
-        and (rep.source == f"{stream}.csv" or not rep.source.endswith(".csv"))
+        and (Path(rep.source).stem == stream or not rep.source.endswith((".csv", ".parquet")))
     ]
     msg = f"{drive.folder}: no {WHAT.get(stream, stream)}"
     if tried:

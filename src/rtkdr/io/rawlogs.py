@@ -131,6 +131,20 @@ def _sort_dedup(records: list[Any], name: str, summary: ReadReport) -> tuple[lis
     return out, n_ooo, n_dup
 
 
+def _nmea_if_no_nav(path: Path, rel: str, records: list, report: ReadReport, context: ReaderContext) -> tuple[list, ReadReport]:
+    """A u-blox log's UBX side wins over its NMEA only when it has NAV fixes (docs/readers.md); without one (CFG/ACK
+    frames only) the NMEA sentences in it are the fixes, not something to skip."""
+    from rtkdr.io.readers.ubx import NMEA_IN_UBX
+
+    n_nmea = report.rejected.get(NMEA_IN_UBX, 0)
+    if not n_nmea or any(isinstance(r, GnssFix) for r in records):
+        return records, report
+    nmea = ReadReport(rel)
+    records = list(open_reader(path, kind="nmea", report=nmea, context=context))
+    nmea.note(f"{rel}: no UBX NAV fix in it: its {n_nmea} NMEA sentences read instead")
+    return records, nmea
+
+
 def load_raw_streams(folder: Path, drive_toml: dict[str, Any], *, date: dt.date | None = None) -> RawStreams:
     """Read all raw logs of a drive folder (see module docstring); fatal problems raise DriveFormatError."""
     folder = Path(folder)
@@ -155,7 +169,10 @@ def load_raw_streams(folder: Path, drive_toml: dict[str, Any], *, date: dt.date 
             report.note(f"{rel}: CAN log skipped: drive.toml [can] log names {can_map.log.name}")
             reports.append(report)
             continue
-        for rec in open_reader(path, kind=kind, report=report, context=context):
+        records = list(open_reader(path, kind=kind, report=report, context=context))
+        if kind == "ubx" or (kind is None and path.suffix.lower() == ".ubx"):
+            records, report = _nmea_if_no_nav(path, rel, records, report, context)
+        for rec in records:
             if isinstance(rec, GnssFix):
                 streams["gnss"].append(rec)
             elif isinstance(rec, (WheelSpeed, WheelSpeeds, WheelTicks)):

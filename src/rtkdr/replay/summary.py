@@ -32,9 +32,11 @@ class ModeShares:
     init: float
     dr_with_gnss: float
     warning: str | None
+    parked: float = 0.0  # rows at standstill (position held on purpose), whatever their mode
 
     def line(self) -> str:
-        return f"rows: {100 * self.fused:.1f} % fused (gnss/blend), {100 * self.dr_only:.1f} % dr-only, {100 * self.init:.1f} % init"
+        text = f"rows: {100 * self.fused:.1f} % fused (gnss/blend), {100 * self.dr_only:.1f} % dr-only, {100 * self.init:.1f} % init"
+        return text + (f"; {100 * self.parked:.1f} % parked (position held)" if self.parked > 0.0 else "")
 
 
 def mode_shares(track: Track, warn_above: float = DR_WITH_GNSS_WARN) -> ModeShares:
@@ -54,4 +56,4 @@ def mode_shares(track: Track, warn_above: float = DR_WITH_GNSS_WARN) -> ModeShar
     if dr_with > warn_above:
         warning = (f"dead reckoning on {100 * dr_with:.1f} % of the rows where GNSS is present (more than {100 * warn_above:.0f} %): "
                    "the fixes are being rejected; see the estimator's rejection table, the wheel-speed check and docs/faults.md")
-    return ModeShares(n, float(fused.mean()), float(dr.mean()), float(init.mean()), dr_with, warning)
+    return ModeShares(n, float(fused.mean()), float(dr.mean()), float(init.mean()), dr_with, warning, float(parked.mean()))

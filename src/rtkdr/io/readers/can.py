@@ -29,6 +29,7 @@ import io
 import math
 import struct
 import zlib
+from collections import Counter
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -163,14 +164,30 @@ class CanDecoder:
         imu_keys = tuple(k for k in IMU_KEYS if k in keys)
         self.imu = _Group(imu_keys) if imu_keys else None
         self.reverse = False
+        self._decoded: Counter[str] = Counter()  # message name -> frames decoded
+        self._off_channel: Counter[tuple[str, str]] = Counter()  # (message, bus seen) -> frames skipped for the channel
+
+    def finish(self) -> None:
+        """After the log: a mapped message never decoded because every frame of it was on another bus is said,
+        with the buses it was on (a wrong ``channel`` in drive.toml, else silent: no records, no rejections)."""
+        for plan in (p for plans in self.plans.values() for p in plans):
+            name = plan.message.name
+            seen = sorted({bus for (msg, bus), n in self._off_channel.items() if msg == name})
+            if not self._decoded[name] and seen:
+                n = sum(n for (msg, _), n in self._off_channel.items() if msg == name)
+                self.report.note(f"{name}: no frame on channel {plan.channel!r} (drive.toml [can]); {n} on {', '.join(seen)}")
 
     def decode(self, t_s: float, frame_id: int, is_extended: bool, channel: object, data: bytes,
                where: str) -> list[Record]:
         """Records from one frame (already known to have a mapped id)."""
         out: list[Record] = []
         for plan in self.plans[frame_id]:
-            if bool(plan.message.is_extended_frame) != is_extended or not plan.channel_ok(channel):
+            if bool(plan.message.is_extended_frame) != is_extended:
                 continue
+            if not plan.channel_ok(channel):
+                self._off_channel[(plan.message.name, str(channel))] += 1
+                continue
+            self._decoded[plan.message.name] += 1
             try:
                 values = plan.message.decode(data, decode_choices=plan.decode_choices)
             except _DECODE_ERRORS as exc:
@@ -300,6 +317,7 @@ def read_candump(stream: IO[bytes], *, name: str, report: ReadReport, context: R
             yield from dec.decode(t, fid, ext, parts[1].decode("ascii", "replace"), data, f"line {line_no}")
     finally:
         report.accept("can frames", n_frames)
+        dec.finish()
 
 
 # -- python-can formats ----------------------------------------------------------
@@ -346,6 +364,7 @@ def _read_pycan(messages: Iterable[Any], name: str, report: ReadReport, context:
                                   bytes(msg.data), where)
     finally:
         report.accept("can frames", n)
+        dec.finish()
 
 
 def read_asc(stream: IO[bytes], *, name: str, report: ReadReport, context: ReaderContext) -> Iterator[Record]:

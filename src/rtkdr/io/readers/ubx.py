@@ -53,6 +53,7 @@ from rtkdr.io.readers.timebase import (
 )
 
 CHUNK_BYTES = 1 << 20
+NMEA_IN_UBX = "NMEA sentence in UBX stream (read with kind='nmea')"  # the skip reason (rawlogs reads them when no NAV fix)
 HALF_WEEK_MS = 302_400_000
 MIN_COURSE_SPEED_MPS = 0.3
 
@@ -114,7 +115,7 @@ def _frames(stream: IO[bytes], report: ReadReport) -> Iterator[tuple[int, int, b
             return
         data = bytes(junk)
         for m in _NMEA_RE.finditer(data):
-            report.reject("NMEA sentence in UBX stream (read with kind='nmea')", f"byte {junk_at + m.start()}")
+            report.reject(NMEA_IN_UBX, f"byte {junk_at + m.start()}")
         rest = _NMEA_RE.sub(b"", data)
         if rest.strip(b"\r\n\x00 "):
             report.reject("non-UBX bytes", f"byte {junk_at} ({len(rest)} bytes)")
