@@ -173,7 +173,9 @@ def test_convert_csv_round_trip(which, raw_comma, comma_raw, tmp_path):
     # everything came from the tables written: no raw log in the output to stand in for them
     assert set(back.sources) <= {"gnss.csv", "wheels.csv", "yaw_rate.csv", "imu.csv", "reference.csv", "segments.csv"}
     toml = (out / "drive.toml").read_text()
-    assert toml.startswith("# converted by rtkdr") and (folder / "drive.toml").read_text() in toml
+    # the source's drive.toml, with a [can] log = "..." it did not copy kept as a comment
+    original = re.sub(r"(?m)^(\s*log\s*=.*)$", r"# not copied by rtkdr convert: \1", (folder / "drive.toml").read_text())
+    assert toml.startswith("# converted by rtkdr") and original in toml
     assert (out / "LICENSE").read_bytes() == (folder / "LICENSE").read_bytes()
     header = [l for l in (out / "yaw_rate.csv" if which == "comma-raw" else out / "imu.csv").read_text().splitlines() if not l.startswith("#")][0]
     assert header.endswith("_dps")  # edge units in the names

@@ -123,3 +123,12 @@ def test_bad_lines_counted() -> None:
     assert rep.rejected["non-finite value"] == 1
     assert rep.rejected["wrong number of fields"] == 2
     assert rep.rejected["no solution (Q=0)"] == 1
+
+
+def test_pos_time_system_in_drive_toml_is_case_blind(tmp_path):
+    from rtkdr.io.errors import DriveFormatError
+
+    ctx = ReaderContext.from_drive_toml({"gnss": {"pos_time_system": "gpst"}}, tmp_path)
+    assert ctx.pos_time_system == "GPST"
+    with pytest.raises(DriveFormatError, match=r"must be one of \('GPST', 'UTC'\), not 'tai'"):
+        ReaderContext.from_drive_toml({"gnss": {"pos_time_system": "tai"}}, tmp_path)

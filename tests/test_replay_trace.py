@@ -85,3 +85,9 @@ def test_replay_cli_bad_override_is_a_friendly_error(tmp_path):
     assert res.exit_code == 2
     assert "unknown parameter" in res.output
     assert "Traceback" not in res.output
+
+
+def test_replay_refuses_a_trace_suffix_it_would_not_honour(tmp_path):
+    """trace.txt was written as parquet without a word."""
+    res = CliRunner().invoke(app, ["replay", str(COMMA2K19_DRIVE), "--trace", str(tmp_path / "trace.txt")])
+    assert res.exit_code == 2 and "a trace is .parquet or .csv" in res.output and not (tmp_path / "trace.txt").exists()

@@ -61,6 +61,9 @@ def register(app: typer.Typer) -> None:
         for row in comparison_rows(c):
             table.add_row(*(escape(x) for x in row))
         console.print(table)
+        console.print("each column is scored on every epoch it has a position for (as the sweep ranks runs); "
+                      "`rtkdr eval` scores a track and the GNSS baseline on the epochs both have, so its figures can "
+                      "differ a little", style="dim", soft_wrap=True)
         if json_out:
             from rtkdr.io.outputs import output_file
 

@@ -35,6 +35,8 @@ def register(app: typer.Typer) -> None:
         from rtkdr.replay.trace import trace_drive, write_trace
 
         require_pyarrow("--trace")
+        if trace.suffix.lower() not in (".parquet", ".csv"):
+            raise typer.BadParameter(f"{trace.name}: a trace is .parquet or .csv (the suffix picks the format)", param_hint="--trace")
         from rtkdr.io.outputs import output_file
 
         output_file(trace, "trace file")  # checked before the work

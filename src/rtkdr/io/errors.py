@@ -28,7 +28,8 @@ class DriveFormatError(ValueError):
         if line is not None:
             where += f", line {line}"
         if column is not None:
-            where += f", column '{column}'"
+            # in drive.toml (or another TOML file) the "column" is a key
+            where += f", {'key' if self.path.lower().endswith('.toml') else 'column'} '{column}'"
         super().__init__(f"{where}: {message}")
 
 

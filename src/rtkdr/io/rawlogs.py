@@ -79,7 +79,7 @@ def find_raw_logs(folder: Path, drive_toml: dict[str, Any]) -> list[tuple[Path, 
             if s in GNSS_SUFFIXES or s in CAN_SUFFIXES or s in BAG_SUFFIXES or s in SNIFFED_SUFFIXES:
                 found.append((p, None))
     if can_log is not None and not any(p == can_log for p, _ in found):
-        raise DriveFormatError(can_log, "drive.toml [can] log names a file that does not exist", column="log")
+        raise DriveFormatError(can_log, "drive.toml [can] log names a file that does not exist")
     return found
 
 

@@ -66,8 +66,11 @@ class ReaderContext:
         if leap is not None and not isinstance(leap, int):
             raise DriveFormatError(source, f"[gnss] leap_seconds must be an integer, not {leap!r}", column="leap_seconds")
         pts = gnss.get("pos_time_system")
+        if isinstance(pts, str):
+            pts = pts.strip().upper()  # "gpst" is GPST (the names are case-blind everywhere else too)
         if pts is not None and pts not in TIME_SYSTEMS:
-            raise DriveFormatError(source, f"[gnss] pos_time_system must be one of {TIME_SYSTEMS}", column="pos_time_system")
+            raise DriveFormatError(source, f"[gnss] pos_time_system must be one of {TIME_SYSTEMS}, not {gnss.get('pos_time_system')!r}",
+                                   column="pos_time_system")
         can_table = drive_toml.get("can")
         can_map = parse_can_map(can_table, folder, source=source) if can_table else None
         return cls(date=date, leap_seconds=leap, pos_time_system=pts, can_map=can_map)
