@@ -111,3 +111,14 @@ def test_run_into_a_directory_is_one_clear_line(comma_drive_path, tmp_path):
     assert r.exit_code == 2 and "is a directory" in r.output and "Traceback" not in r.output
     r = CliRunner().invoke(app, ["run", str(comma_drive_path), "-o", str(tmp_path / "a" / "b" / "t.csv")])
     assert r.exit_code == 0 and (tmp_path / "a" / "b" / "t.csv").is_file()
+
+
+def test_two_outages_of_one_kind_get_rows_that_can_be_told_apart(outage):
+    """deep-urban has two 40 s outages (two rows '[outage 320 m]' with different values and no way to tell which)."""
+    d, result, ev = outage
+    one = ev.fused.drift[0]
+    twice = dataclasses.replace(ev, fused=dataclasses.replace(ev.fused, drift=[one, dataclasses.replace(one, t_start_s=one.t_start_s + 100.0)]))
+    names = [r[0] for r in metric_rows(twice) if "drift [%]" in r[0]]
+    assert names == [f"[outage 1 of 2, {one.length_m:.0f} m] max error [m] / drift [%]",
+                     f"[outage 2 of 2, {one.length_m:.0f} m] max error [m] / drift [%]"]
+    assert [r[0] for r in metric_rows(ev) if "drift [%]" in r[0]] == [f"[outage {one.length_m:.0f} m] max error [m] / drift [%]"]

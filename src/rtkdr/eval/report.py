@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -101,13 +102,18 @@ def metric_rows(ev: Evaluation) -> list[tuple[str, str, str]]:
         if own_f.coverage < 1.0:
             f_cell += f" ({_no_position(own_f.coverage)} % no position)"
         rows.append((name, b, f_cell))
+    n_of = Counter(d.label for d in ev.fused.drift)
+    k_of: Counter[str] = Counter()
     for d in ev.fused.drift:
+        k_of[d.label] += 1
+        # two tunnels (or an outage inside a tunnel and another) would give two rows of the same name
+        which = f" {k_of[d.label]} of {n_of[d.label]}," if n_of[d.label] > 1 else ""
         bd = next((x for x in ev.rtk_only.drift if x.label == d.label and x.t_start_s == d.t_start_s), None)
         if bd is None or bd.coverage == 0:
             b = f"no position for {d.length_m:.0f} m"
         else:
             b = f"{fmt(bd.max_error_m, '{:.2f}')} / {fmt(bd.drift_pct, '{:.2f}')} ({_no_position(bd.coverage)} % no position)"
-        rows.append((f"[{d.label} {d.length_m:.0f} m] max error [m] / drift [%]", b, f"{fmt(d.max_error_m, '{:.2f}')} / {fmt(d.drift_pct, '{:.2f}')}"))
+        rows.append((f"[{d.label}{which} {d.length_m:.0f} m] max error [m] / drift [%]", b, f"{fmt(d.max_error_m, '{:.2f}')} / {fmt(d.drift_pct, '{:.2f}')}"))
     return rows
 
 
