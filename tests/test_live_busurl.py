@@ -82,3 +82,41 @@ def test_udp_multicast_in_and_out_in_a_network_namespace(tmp_path):
     assert 5.0 < sum(speeds) / len(speeds) < 35.0  # the RAV4 joining the highway, m/s
     rec = load_drive(tmp_path / "rec")
     assert len(rec.wheels) == res["wheel_frames"]
+
+
+def test_a_drive_table_is_not_a_gnss_stream():
+    """--gnss file://gnss.csv sat in init for ever (every line 'non-NMEA'), and its record had no GNSS to replay."""
+    from rtkdr.live.sources import parse_gnss_url
+
+    with pytest.raises(SourceUrlError, match=r"a csv table is a drive folder's, not a receiver log"):
+        parse_gnss_url("file:///data/drive/gnss.csv")
+    assert parse_gnss_url("file:///data/drive/gnss.nmea").kind == "file"
+
+
+def test_a_paced_gnss_file_is_not_silent_while_it_hands_on_fixes(tmp_path):
+    """A file is read in one chunk and its fixes handed on at their pace: the source is receiving all along
+    (a --speed 1 replay showed 'gnss silent' on 24 of 30 status lines)."""
+    import threading
+    import time
+
+    from test_live_common import DATA
+
+    from rtkdr.io.drive import load_drive
+    from rtkdr.io.readers import ReaderContext
+    from rtkdr.live.clock import Pacer, RealClock
+    from rtkdr.live.feed import fix_sentences
+    from rtkdr.live.sources import GnssSource, SourceTiming
+    from rtkdr.live.status import SourceState
+
+    nmea = tmp_path / "gnss.nmea"
+    nmea.write_bytes(b"".join(fix_sentences(g) for g in load_drive(DATA).gnss[:40]))  # 4 s at 10 Hz
+    got = []
+    clock = RealClock()
+    src = GnssSource(f"file://{nmea}", lambda r, t: got.append(r), clock, SourceTiming(), ReaderContext(), Pacer(clock, 1.0))
+    thread = threading.Thread(target=src.run, daemon=True)
+    thread.start()
+    time.sleep(2.0)
+    state = src.snapshot(silence_timeout_s=0.5).state
+    src.stop_event.set()
+    thread.join(timeout=10)
+    assert 5 < len(got) < 40 and state != SourceState.SILENT, (len(got), state)

@@ -66,6 +66,12 @@ def test_sigint_flushes_the_record_and_it_replays(tmp_path):
     assert 500 < len(rows) - 1 < 4974  # stopped mid-drive, everything up to the stop flushed
     assert (rec / "drive.toml").read_text().count("+proj=tmerc") == 1
     assert (rec / "calib_start.json").read_bytes() == cal_in.read_bytes()
+    arrival_rows = len(_rows(rec / "arrival.csv")) - 1
+    assert f"arrival.csv {arrival_rows}" in (rec / "README.md").read_text()  # it said 0
+    # a second session into the same folder is refused: the record is not truncated
+    again = subprocess.run(cmd, capture_output=True, timeout=60)
+    assert again.returncode == 2 and b"the folder is not empty" in again.stderr + again.stdout
+    assert len(_rows(rec / "track.csv")) == len(rows)
     # the record replays to the same track, row for row (same start calibration, same parameters)
     drive = load_drive(rec)
     replay = run_drive(drive, params_for_drive(drive), calibration=load_calibration(rec / "calib_start.json"))

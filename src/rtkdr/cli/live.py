@@ -111,6 +111,14 @@ def register(app: typer.Typer) -> None:
             raise typer.BadParameter("give at least --gnss or --can")
         if record is not None and "%" in str(record):
             record = Path(time.strftime(str(record)))  # one folder per start (a service restarts with the same command)
+        if record is not None:
+            from rtkdr.io.outputs import OutputPathError, output_folder
+
+            if record.is_dir() and any(record.iterdir()):
+                # a record is never overwritten: its tables are truncated at the start, and a session is gone
+                raise OutputPathError(f"--record {record}: the folder is not empty (a previous record?); give a new one, "
+                                      "e.g. with strftime codes: --record drives/%Y%m%d-%H%M%S")
+            output_folder(record, "record folder")
         base, overrides = load_params(params, with_fusion(set_, fusion))
         can_map = None
         table: dict = {}

@@ -232,6 +232,8 @@ class Recorder:
                 # after them too (rtkdr run reads it), so the record replays row for row
                 arrival.pending.append(ARRIVAL_STREAMS[name] + "\n")
         self.rows[name] += 1
+        if name in ARRIVAL_STREAMS:
+            self.rows[ARRIVAL_FILE] += 1  # the README's row count (it said 0 while the file held every row)
 
     def _deg(self, x: float) -> str:
         text, exact = exact_degrees(x)

@@ -111,6 +111,10 @@ def parse_gnss_url(url: str) -> GnssUrl:
         host, _, port = target.rpartition(":")
         if not host or not port.isdigit():
             raise SourceUrlError(f"--gnss {url!r}: expected tcp://HOST:PORT")
+    if kind == "file" and target.lower().endswith((".csv", ".parquet")):
+        # a drive table, not a receiver's stream: every line was rejected as "non-NMEA" and the session sat in init
+        raise SourceUrlError(f"--gnss {url!r}: a {target.rsplit('.', 1)[-1]} table is a drive folder's, not a receiver log: "
+                             "`rtkdr run` its folder, or give an NMEA/UBX log (file://gnss.nmea)")
     return GnssUrl(kind, target, baud, proto)
 
 
@@ -479,6 +483,10 @@ class GnssSource(_Source):
                 if isinstance(r, GnssFix):
                     self.c.items += 1
                     self.c.last_item_rx = self.clock.monotonic()
+                if self.pacer is not None:
+                    # a paced file is read in large chunks and handed on fix by fix: it is "receiving" as it hands
+                    # on (it read as "gnss silent" on 24 of 30 status lines of a --speed 1 replay)
+                    self.c.last_rx = self.clock.monotonic()
 
     def run(self) -> None:
         if self.spec.kind == "file":
