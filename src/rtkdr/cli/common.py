@@ -49,11 +49,10 @@ def with_fusion(sets: list[str] | None, fusion: str | None) -> list[str] | None:
     """--fusion as the --set it stands for (after the user's own --set, so it wins); a wrong name is the option's error."""
     if not fusion:
         return sets
-    from rtkdr.core.ranges import RANGES
+    from rtkdr.core.ranges import RANGES, range_error
 
-    choices = [c.strip() for c in RANGES["fusion.method"].split("|")]
-    if fusion not in choices:
-        raise typer.BadParameter(f"{fusion!r} is not one of {' | '.join(choices)}", param_hint="--fusion")
+    if range_error("fusion.method", fusion):  # the parameter's own check, worded for the option
+        raise typer.BadParameter(f"{fusion!r} is not one of {RANGES['fusion.method']}", param_hint="--fusion")
     return [*(sets or []), f"fusion.method={fusion}"]
 
 

@@ -36,7 +36,8 @@ from rtkdr.core.config import Params
 from rtkdr.core.ekf_fusion import EkfFusion
 from rtkdr.core.epochs import Epoch, EpochBuffer
 from rtkdr.core.fusion_api import Fusion
-from rtkdr.core.inputs import BAD_FIX, MAX_PENDING_FIXES, SLOPE_FROZEN, InputMonitor
+from rtkdr.core.gnss_chords import MAX_PENDING_FIXES
+from rtkdr.core.inputs import BAD_FIX, SLOPE_FROZEN, InputMonitor
 from rtkdr.core.monitor import Flag
 from rtkdr.core.odometry import Odometry
 from rtkdr.core.paper_blend import PaperBlend
@@ -204,7 +205,7 @@ class Engine:
                 self.fusion.grow(d_heading, d_pos)
         if not self._speed_step(t, v, reverse, dist_m):
             return None
-        inputs.clock_check(self._t, self.odometry, self._gnss_latency_s(), self._on_clock_pair)
+        inputs.chords.clock_check(self._t, self.odometry, self._gnss_latency_s(), self._on_clock_pair)
         if self._init:
             self.fusion.end_step(self._t)
         return self.state()
@@ -324,19 +325,21 @@ class Engine:
         if heading_epoch is None or ep.fix not in self._pos_fixes:
             self.fusion.reject(Reason.NO_HEADING)
             return
-        if self._lever != (0.0, 0.0):
-            # the epochs so far are antenna positions (no heading to turn the lever arm by): moved to the reference
-            # point with the heading the fusion starts from, carried to each by the odometry
-            odometry = self.odometry
-            yaw_now = odometry.yaw_now(heading_epoch.gps_yaw, heading_epoch.odo)
-            for e in self.epochs.epochs:
-                e.east_m, e.north_m = self._reference_point(e.east_m, e.north_m, odometry.yaw_at_epoch(yaw_now, e.odo))
+        # the epochs so far are antenna positions (no heading to turn the lever arm by): moved to the reference
+        # point with the heading the fusion starts from, carried to each by the odometry
+        odometry = self.odometry
+        yaw_now = odometry.yaw_now(heading_epoch.gps_yaw, heading_epoch.odo)
+        for e in self.epochs.epochs:
+            e.east_m, e.north_m = self._reference_point(e.east_m, e.north_m, odometry.yaw_at_epoch(yaw_now, e.odo))
         self.fusion.initialise(ep, heading_epoch, self._t, self._still_total_s)
         self._init = True
 
     def _reference_point(self, east_m: float, north_m: float, yaw_rad: float) -> tuple[float, float]:
-        """An antenna position [m] moved to the reference point by the lever arm, turned by the vehicle's grid yaw."""
+        """An antenna position [m] moved to the reference point by the lever arm, turned by the vehicle's grid yaw
+        (unchanged without a lever arm: no trigonometry per fix)."""
         lx, ly = self._lever
+        if lx == 0.0 and ly == 0.0:
+            return east_m, north_m
         c, s = math.cos(yaw_rad), math.sin(yaw_rad)
         return east_m - (c * lx - s * ly), north_m - (s * lx + c * ly)
 
@@ -414,6 +417,5 @@ class Engine:
         if math.isfinite(course):
             e += moved * math.cos(course)
             n += moved * math.sin(course)
-            if self._lever != (0.0, 0.0):  # the course is the heading (reversed when backing)
-                e, n = self._reference_point(e, n, course + (math.pi if self._reverse else 0.0))
+            e, n = self._reference_point(e, n, course + (math.pi if self._reverse else 0.0))  # the course: the heading, reversed when backing
         return e, n, pre.std_m + moved

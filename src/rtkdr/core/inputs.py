@@ -2,9 +2,10 @@
 
 Admission (each stream's time guard), the physical checks (yaw-rate spikes and
 stuck values, single-wheel glitches, wheel dropouts, IMU saturation, frozen
-GNSS), the bridging of a silent speed sensor, the rate-following limits, the
-GNSS clock-offset regression and the fault flags (docs/faults.md) all live
-here; the checks themselves are :mod:`rtkdr.core.monitor`'s. Each ``*_sample``
+GNSS), the bridging of a silent speed sensor, the rate-following limits and
+the fault flags (docs/faults.md) all live here; the checks themselves are
+:mod:`rtkdr.core.monitor`'s, the GNSS chords (the bridged speed's reference,
+the clock-offset pairs) :mod:`rtkdr.core.gnss_chords`'s. Each ``*_sample``
 method takes one sample and returns what the estimator should use (or None:
 dropped), counting what it drops or replaces in the shared ``rejections``.
 """
@@ -13,10 +14,11 @@ from __future__ import annotations
 
 import math
 from collections import Counter, deque
-from typing import Callable, Final
+from typing import Final
 
 from rtkdr.core.config import Params
 from rtkdr.core.dr import YawRateIntegral
+from rtkdr.core.gnss_chords import GnssChords
 from rtkdr.core.monitor import (
     FLAG_SEPARATOR,
     ClockOffsetMonitor,
@@ -30,12 +32,10 @@ from rtkdr.core.monitor import (
     repair_wheels,
     wheel_outliers,
 )
-from rtkdr.core.odometry import Odometry
 from rtkdr.core.types import GNSS_BENIGN_REASONS, GnssPosition, Imu, Stream, WheelSpeeds, WheelTicks, YawRate
 
 NAN: Final = math.nan
 INF: Final = math.inf
-MAX_PENDING_FIXES: Final = 32  # fixes waiting for the speed sensor to pass their time
 PERIODS_FOR_TIMEOUT: Final = 2.5  # a stream is stale after this many of its own periods (or its configured time-out, if longer)
 PERIODS_FOR_JUMP: Final = 4.0  # a fixed-rate stream silent this many periods (or monitor.time_jump_s) has a gap
 LIMITS_REFRESH_GAPS: Final = 16  # a stream's period-derived limits are refreshed every this many samples
@@ -83,6 +83,7 @@ class InputMonitor:
         self.yawmon = YawMonitor()
         self.dropout = DropoutMonitor()
         self.clockmon = ClockOffsetMonitor()
+        self.chords = GnssChords(self.lim, self.clockmon, self._pos_fixes)  # chord speeds, clock-offset pairs
         self.events = EventFlags()
         # --- the cleaned inputs ---
         self.yaw_raw_rps = NAN  # the latest yaw rate to use (raw: the offset included)
@@ -100,13 +101,6 @@ class InputMonitor:
         self._imu_acc = NAN  # longitudinal acceleration the IMU saw last (inf at a rail) [m/s^2]
         self._imu_acc_t = -math.inf
         self._gnss_t = -math.inf  # last accepted fix (time of validity)
-        self._gnss_recent: deque[tuple[float, float, float]] = deque(maxlen=MAX_PENDING_FIXES)  # (t, e, n): chord speeds
-        self._gnss_speed = NAN  # GNSS chord speed over ~monitor.clock_window_s [m/s]
-        self._gnss_speed_t = -math.inf
-        self._gnss_step_speed = NAN  # fix-to-fix GNSS speed (the dropout check's witness) [m/s]
-        self._gnss_step_t = -math.inf
-        self._clock_queue: deque[GnssPosition] = deque(maxlen=MAX_PENDING_FIXES)  # fixes waiting for the clock check
-        self._clock_base: deque = deque(maxlen=MAX_PENDING_FIXES)  # (t stamp, east, north, odometry pose)
         self._bridged_since = math.inf  # first step of the current bridged stretch (dropout or silence)
         self._wheel_clock_suspect_s = 0.0  # the speed stream jumped forwards this much and has not jumped back
         self._faults, self._faults_n, self._faults_t = "", -1, -math.inf
@@ -272,69 +266,14 @@ class InputMonitor:
             g = g._replace(up_m=g.up_m if math.isfinite(g.up_m) else NAN, h_std_m=g.h_std_m if std_ok else NAN)
         if g.t_s < self.clocks[Stream.GNSS].last_t:  # an older fix: only the epoch logic sees it (and counts it)
             return g
-        recent = self._gnss_recent
-        if recent and (g.east_m, g.north_m) == recent[-1][1:] and abs(speed_mps) > cfg.gnss_frozen_speed_mps:
+        if (g.east_m, g.north_m) == self.chords.last_position() and abs(speed_mps) > cfg.gnss_frozen_speed_mps:
             # a receiver never repeats a position to the last digit while the car moves: a frozen solution
             self.drop("gnss: frozen position while moving", Flag.GNSS_FROZEN)
             return None
         t_fix = g.t_s - latency_s
         self._gnss_t = t_fix
-        if g.fix in self._pos_fixes:
-            self._gnss_chord_speed(t_fix, g.east_m, g.north_m)
-        self._clock_queue.append(g)
+        self.chords.add(g, t_fix, self.limits.max_epoch_gap_s)
         return g
-
-    def _gnss_chord_speed(self, t_fix: float, east_m: float, north_m: float) -> None:
-        """GNSS speed over about monitor.clock_window_s (the chord of the fixes): the bridged speed's reference."""
-        recent = self._gnss_recent
-        window = self.lim.cfg.clock_window_s
-        while recent and t_fix - recent[0][0] > 2.0 * window:
-            recent.popleft()
-        base = None
-        for item in recent:
-            if t_fix - item[0] >= window:
-                base = item
-        if recent and 0 < t_fix - recent[-1][0] <= self.limits.max_epoch_gap_s:
-            last = recent[-1]
-            self._gnss_step_speed = math.hypot(east_m - last[1], north_m - last[2]) / (t_fix - last[0])
-            self._gnss_step_t = t_fix
-        recent.append((t_fix, east_m, north_m))
-        if base is not None:
-            self._gnss_speed = math.hypot(east_m - base[1], north_m - base[2]) / (t_fix - base[0])
-            self._gnss_speed_t = t_fix
-
-    def _fresh_gnss_speed(self, t: float) -> float:
-        return self._gnss_speed if t - self._gnss_speed_t <= self.limits.gnss_timeout_s else NAN
-
-    def clock_check(self, t_now: float, odometry: Odometry, latency_s: float, on_pair: Callable[[], None]) -> None:
-        """Fixes the speed sensor has passed: GNSS chord speed vs odometry chord speed -> clock-offset regression.
-        ``on_pair`` is called after each pair the regression takes."""
-        cfg = self.lim.cfg
-        queue, bases = self._clock_queue, self._clock_base
-        while queue and queue[0].t_s - latency_s <= t_now:
-            g = queue.popleft()
-            odo = odometry.at(g.t_s - latency_s)
-            if odo is None or g.fix not in self._pos_fixes:
-                continue
-            while bases and g.t_s - bases[0][0] > 2.0 * cfg.clock_window_s:
-                bases.popleft()
-            base = None
-            for item in bases:
-                if g.t_s - item[0] >= cfg.clock_window_s:
-                    base = item
-            bases.append((g.t_s, g.east_m, g.north_m, odo))
-            if base is None:
-                continue
-            # both ends of the chord at the latency in use now (it may have changed since the base was stored)
-            b = odometry.at(base[0] - latency_s)
-            if b is None:
-                continue
-            dt = g.t_s - base[0]
-            v_wheel = math.hypot(odo.east_m - b.east_m, odo.north_m - b.north_m) / dt
-            v_gnss = math.hypot(g.east_m - base[1], g.north_m - base[2]) / dt
-            if v_wheel >= cfg.alt_min_speed_mps and abs(v_wheel - v_gnss) <= cfg.clock_max_residual_mps:
-                self.clockmon.add(0.5 * (g.t_s + base[0]) - latency_s, v_wheel, v_gnss, self.lim)
-                on_pair()
 
     # ------------------------------------------------------------------ speed sensor
     def wheel_speeds_sample(self, s: WheelSpeeds, offset_rps: float) -> tuple[float, float] | None:
@@ -419,7 +358,7 @@ class InputMonitor:
         imu_fresh = t - self._imu_acc_t <= cfg.imu_timeout_s
         # the IMU, where there is one, must not see the braking the wheels claim (a real hard stop it does see)
         imu_calm = not imu_fresh or abs(self._imu_acc) < 0.5 * cfg.max_decel_mps2
-        v_ref = self._gnss_step_speed if t - self._gnss_step_t <= self.limits.gnss_timeout_s else NAN
+        v_ref = self.chords.step_speed(t, self.limits.gnss_timeout_s)
         v_use, bridged = self.dropout.check(t, v, v_ref, imu_calm, self.lim)
         if bridged:
             self.drop("wheels: dropout bridged at the last speed", Flag.WHEEL_DROPOUT)
@@ -433,7 +372,7 @@ class InputMonitor:
         if (t_engine is None or t - self._wheel_t <= self.limits.wheel_timeout_s or t - t_engine < self._bridge_period_s
                 or self.clocks[Stream.WHEELS].n_gaps == 0):  # no period measured yet: the time-out is only a guess
             return None
-        v_gnss = self._fresh_gnss_speed(t)
+        v_gnss = self.chords.speed(t, self.limits.gnss_timeout_s)
         v = math.copysign(v_gnss, -1.0 if reverse else 1.0) if math.isfinite(v_gnss) else speed_mps
         self.drop("wheels: silent, bridged step", Flag.WHEELS_STALE)
         return v

@@ -223,6 +223,26 @@ def misnamed_tables(folder: str | Path) -> list[str]:
     return notes
 
 
+GYRO_Z_PROBE = 100  # gyro_z stands in for a missing yaw-rate sensor if finite in the first this many IMU samples
+
+
+def gyro_z_as_yaw_rate(drive: Drive) -> bool:
+    """No yaw-rate sensor, but an IMU with gyro_z: its gyro is the yaw rate (rtkdr.replay.run.merged_samples)."""
+    return not drive.yaw_rate and any(math.isfinite(s.gyro_z_rps) for s in drive.imu[:GYRO_Z_PROBE])
+
+
+def source_notes(drive: Drive) -> list[str]:
+    """What a run of the drive assumes about its sources (the same lines in `rtkdr run` and `rtkdr info`)."""
+    notes = []
+    if gyro_z_as_yaw_rate(drive):
+        notes.append("no yaw-rate sensor: the IMU's gyro_z is used as the yaw rate")
+    elif not drive.yaw_rate:
+        notes.append("no yaw-rate sensor and no IMU gyro_z: the heading is held between GNSS headings (turns are not followed)")
+    if not drive.imu:
+        notes.append("no IMU: level road assumed (3.1 slope = 0, no mount-angle learning)")
+    return notes + misnamed_tables(drive.folder)
+
+
 def load_drive(folder: str | Path) -> Drive:
     """Read every table of a drive folder; raw logs fill the streams that have no CSV table."""
     with paused_gc():

@@ -27,18 +27,17 @@ from typing import Any
 import numpy as np
 
 from rtkdr.core.types import Fix, WheelSpeed, WheelSpeeds, WheelTicks
-from rtkdr.io.drive import Drive, load_drive, misnamed_tables, table_file
-from rtkdr.io.parquet_tables import PARQUET_SUFFIX
+from rtkdr.io.drive import TABLE_STEMS, Drive, load_drive, source_notes, table_file
 from rtkdr.io.errors import ReadReport
+from rtkdr.io.parquet_tables import PARQUET_SUFFIX
 from rtkdr.io.readers.streamcheck import StreamStats, check_stream
 
 STREAMS: tuple[str, ...] = ("gnss", "wheels", "yaw_rate", "imu", "reference")
 CSV_TABLE = {name: f"{name}.csv" for name in STREAMS}
-TABLE_FILES = frozenset(f"{name}{suffix}" for name in (*STREAMS, "segments") for suffix in (".csv", PARQUET_SUFFIX))
+TABLE_FILES = frozenset(f"{name}{suffix}" for name in TABLE_STEMS for suffix in (".csv", PARQUET_SUFFIX))
 RAW_STREAMS: tuple[str, ...] = ("gnss", "wheels", "yaw_rate", "imu")  # reference is never taken from raw logs
 RAW_SUMMARY_SOURCE = "streams"  # the rawlogs report that sums up sorting/de-duplication, not a file
 WHEEL_FORM_OF: dict[type, str] = {WheelSpeed: "speed", WheelSpeeds: "four", WheelTicks: "ticks"}
-GYRO_Z_PROBE = 100  # as rtkdr.replay.run.merged_samples: gyro_z stands in if finite in the first 100 IMU samples
 
 
 @dataclass(frozen=True)
@@ -291,15 +290,7 @@ def _notes(drive: Drive, folder: Path) -> list[str]:
     for stream in ("gnss", "wheels"):
         if not getattr(drive, stream):
             notes.append(missing_stream_message(drive, stream).removeprefix(f"{drive.folder}: ") + ": `rtkdr run` cannot run this drive")
-    gyro_z = any(math.isfinite(s.gyro_z_rps) for s in drive.imu[:GYRO_Z_PROBE])
-    if not drive.yaw_rate:
-        if gyro_z:
-            notes.append("no yaw-rate sensor: the IMU's gyro_z is used as the yaw rate")
-        else:
-            notes.append("no yaw-rate sensor and no IMU gyro_z: no yaw-rate source")
-    if not drive.imu:
-        notes.append("no IMU: level road assumed (3.1 slope = 0, no mount-angle learning)")
-    notes.extend(misnamed_tables(folder))
+    notes.extend(source_notes(drive))
     if drive.gnss and not any(math.isfinite(g.h_std_m) for g in drive.gnss):
         notes.append("GNSS gives no h_std_m: the per-fix default std of the parameters (gnss.std_*_m) is used")
     if drive.wheels:

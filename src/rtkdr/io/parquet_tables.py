@@ -97,7 +97,9 @@ def read_parquet_table(path: Path, required: tuple[str, ...], optional: tuple[st
             dropped = same | repeated
         keep[rows[1:][dropped]] = False
     kept = np.flatnonzero(keep)
-    text_columns = {c: [str(v).strip() if v is not None else "" for v in tab.column(c).to_pylist()] for c in texts}
-    text_columns = {c: [v[i] for i in kept.tolist()] for c, v in text_columns.items()}
+    text_columns = {}
+    for c in texts:
+        values = tab.column(c).to_pylist()
+        text_columns[c] = [str(values[i]).strip() if values[i] is not None else "" for i in kept.tolist()]
     report.accept(kind, len(kept))
     return Table(path, {c: v[kept] for c, v in columns.items()}, kept + 1, text_columns)

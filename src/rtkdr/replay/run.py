@@ -21,7 +21,7 @@ from rtkdr.compiled import select_engine
 from rtkdr.core import Calibration, Params
 from rtkdr.core.types import STEP_FIELDS, GnssPosition, StepOutput, YawRate
 from rtkdr.io import schema
-from rtkdr.io.drive import Drive, misnamed_tables
+from rtkdr.io.drive import Drive, gyro_z_as_yaw_rate, source_notes
 from rtkdr.io.errors import ReadReport
 from rtkdr.io.projection import Plane
 from rtkdr.io.tables import paused_gc
@@ -91,14 +91,9 @@ def plane_for(drive: Drive, params: Params) -> Plane:
 def merged_samples(drive: Drive, plane: Plane, notes: list[str]) -> Iterable:
     """All input samples in time order; yaw rate from the IMU's gyro_z when there is no yaw-rate sensor."""
     yaw = drive.yaw_rate
-    if not yaw and drive.imu and any(math.isfinite(s.gyro_z_rps) for s in drive.imu[:100]):
+    if gyro_z_as_yaw_rate(drive):
         yaw = [YawRate(t_s=s.t_s, yaw_rate_rps=s.gyro_z_rps) for s in drive.imu if math.isfinite(s.gyro_z_rps)]
-        notes.append("no yaw-rate sensor: the IMU's gyro_z is used as the yaw rate")
-    elif not yaw:
-        notes.append("no yaw-rate sensor and no IMU gyro_z: the heading is held between GNSS headings (turns are not followed)")
-    if not drive.imu:
-        notes.append("no IMU: level road assumed (3.1 slope = 0, no mount-angle learning)")
-    notes.extend(misnamed_tables(drive.folder))
+    notes.extend(source_notes(drive))
     gnss = gnss_positions(drive, plane)
     order = arrival_order(drive, notes) if yaw is drive.yaw_rate else None
     if order is not None:
