@@ -213,7 +213,8 @@ def test_simulator_writes_at_most_the_formats_decimals(tmp_path):
 
 
 def test_reading_running_and_writing_a_drive_never_imports_pandas(tmp_path):
-    """pa.array()/ChunkedArray.to_numpy() would import pandas (~0.27 s) where it is installed."""
+    """pa.array()/ChunkedArray.to_numpy() would import pandas (~0.27 s) where it is installed; importing
+    pyarrow.compute builds its 300 wrappers (60-80 ms): the writer calls the functions by name (io/arrow.call)."""
     import json
     import subprocess
     import sys
@@ -230,9 +231,9 @@ try:
     main()
 except SystemExit:
     pass
-print(json.dumps(["pyarrow.csv" in sys.modules, "pandas" in sys.modules]))
+print(json.dumps(["pyarrow.csv" in sys.modules, "pandas" in sys.modules, "pyarrow.compute" in sys.modules]))
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
-    used_pyarrow, used_pandas = json.loads(out.stdout.strip().splitlines()[-1])
-    assert used_pyarrow and not used_pandas
+    used_pyarrow, used_pandas, used_compute = json.loads(out.stdout.strip().splitlines()[-1])
+    assert used_pyarrow and not used_pandas and not used_compute
     assert (tmp_path / "t.csv").stat().st_size > 100_000

@@ -94,36 +94,41 @@ def write_track_csv(track: Track, path: str | Path) -> None:
     path = Path(path)
     factors = {name: (attr, f) for name, attr, f in NUMERIC_COLUMNS}
     try:
-        import pyarrow as pa
-        import pyarrow.compute as pc
+        import pyarrow  # noqa: F401  (optional: without it, Python's % below)
     except ImportError:
-        pa = None
+        arrow_on = False
+    else:
+        arrow_on = True
     cols: list = []
     for name in CSV_ORDER:
         if name in factors:
             attr, f = factors[name]
             values = np.asarray(getattr(track, attr), dtype=float) * f
             fmt = FLOAT_FORMAT.get(name, DEFAULT_FLOAT_FORMAT)
-            cols.append(format_fixed_arrow(values, fmt) if pa is not None else format_column(values, fmt))
+            cols.append(format_fixed_arrow(values, fmt) if arrow_on else format_column(values, fmt))
         elif name in FLAG_COLUMNS:
             flags = np.asarray(getattr(track, name), dtype=bool)
-            cols.append(pc.if_else(arrow.bool_array(flags), arrow.string_scalar("1"), arrow.string_scalar("0"))
-                        if pa is not None else np.where(flags, "1", "0").tolist())
+            cols.append(arrow.call("if_else", arrow.bool_array(flags), arrow.string_scalar("1"), arrow.string_scalar("0"))
+                        if arrow_on else np.where(flags, "1", "0").tolist())
         else:
             text = list(map(str, getattr(track, name).tolist()))
-            cols.append(arrow.string_array(text) if pa is not None else text)
-    if pa is not None:
-        rows = pc.binary_join_element_wise(*cols, arrow.string_scalar(",")).to_pylist() if len(track) else []
-    else:
-        rows = list(map(",".join, zip(*cols)))
+            cols.append(arrow.string_array(text) if arrow_on else text)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", encoding="utf-8", newline="") as f:
-        f.write("# rtkdr fused track; heading_deg true compass [0, 360); h_std_m 1-sigma horizontal; mode: init|gnss|blend|dr\n")
+    with path.open("wb") as f:
+        f.write(b"# rtkdr fused track; heading_deg true compass [0, 360); h_std_m 1-sigma horizontal; mode: init|gnss|blend|dr\n")
         if track.injected_faults:
-            f.write(INJECTED_FAULTS_PREFIX + FAULT_SEPARATOR.join(track.injected_faults) + "\n")
-        f.write(",".join(CSV_ORDER) + "\n")
-        if rows:
-            f.write("\n".join(rows) + "\n")
+            f.write((INJECTED_FAULTS_PREFIX + FAULT_SEPARATOR.join(track.injected_faults) + "\n").encode("utf-8"))
+        f.write((",".join(CSV_ORDER) + "\n").encode("utf-8"))
+        if not len(track):
+            return
+        if arrow_on:
+            # each row's fields joined by ",", then the row and "" by "\n": the string array's data buffer is
+            # then the file's body as it stands (no Python string per row)
+            rows = arrow.call("binary_join_element_wise", *cols, arrow.string_scalar(","))
+            lines = arrow.call("binary_join_element_wise", rows, arrow.string_scalar(""), arrow.string_scalar("\n"))
+            f.write(arrow.string_data(lines))
+        else:
+            f.write(("\n".join(map(",".join, zip(*cols))) + "\n").encode("utf-8"))
 
 
 def format_column(values: np.ndarray, fmt: str) -> list[str]:
@@ -146,9 +151,6 @@ def format_fixed_arrow(values: np.ndarray, fmt: str):
     scaled fraction within two ulps of a rounding boundary (where the scaling's own rounding could
     tip it) and an integer part beyond 2**52 are formatted by Python instead.
     """
-    import pyarrow as pa
-    import pyarrow.compute as pc
-
     values = np.asarray(values, dtype=float)
     m = _FIXED_FORMAT.fullmatch(fmt)
     if m is None:
@@ -163,16 +165,16 @@ def format_fixed_arrow(values: np.ndarray, fmt: str):
     rounded = np.rint(scaled)
     python = finite & (huge | (np.abs(scaled - np.floor(scaled) - 0.5) <= 2.0 * np.spacing(scaled)))
     carry = rounded >= 10.0**nd
-    string = pa.string()
-    whole = pc.cast(arrow.int_array(ip.astype(np.int64) + carry), string)
+    whole = arrow.to_strings(arrow.int_array(ip.astype(np.int64) + carry))
     if nd:
-        frac = pc.utf8_lpad(pc.cast(arrow.int_array(np.where(carry, 0.0, rounded).astype(np.int64)), string), nd, "0")
-        body = pc.binary_join_element_wise(whole, frac, arrow.string_scalar("."))
+        frac = arrow.left_pad(arrow.to_strings(arrow.int_array(np.where(carry, 0.0, rounded).astype(np.int64))), nd, "0")
+        body = arrow.call("binary_join_element_wise", whole, frac, arrow.string_scalar("."))
     else:
         body = whole
     empty = arrow.string_scalar("")
-    body = pc.if_else(arrow.bool_array(np.signbit(values)), pc.binary_join_element_wise(arrow.string_scalar("-"), body, empty), body)
-    body = pc.if_else(arrow.bool_array(finite), body, empty)
+    minus = arrow.call("binary_join_element_wise", arrow.string_scalar("-"), body, empty)
+    body = arrow.call("if_else", arrow.bool_array(np.signbit(values)), minus, body)
+    body = arrow.call("if_else", arrow.bool_array(finite), body, empty)
     if python.any():
         out = body.to_pylist()
         for i in np.flatnonzero(python).tolist():
