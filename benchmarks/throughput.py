@@ -16,7 +16,9 @@ In one run on the same machine, side by side:
 5. with ``--sweep``: ``rtkdr sweep``'s engine (Dask LocalCluster) with 1 and with 2 single-threaded
    workers over N drives x M parameter sets; the speed-up and whether the results are identical.
 
-Targets: end to end >= 250,000 samples/s and <= 0.5 x the reference EKF's time; core on the 1-hour
+Also the start every call pays: ``rtkdr run --help`` and ``rtkdr run`` on a 12-second drive, as processes.
+
+Targets: start-up < 0.3 s each; end to end >= 250,000 samples/s and <= 0.5 x the reference EKF's time; core on the 1-hour
 stream >= 300,000 samples/s, p99 < 0.2 ms, memory flat; sweep 2 workers >= 1.7 x faster than 1.
 Prints a PASS/FAIL table; exit 1 on any FAIL. The machines are shared: each time is the best of
 ``--repeats`` runs.
@@ -52,6 +54,8 @@ TARGET_E2E_VS_REFERENCE = 0.5
 TARGET_CORE_SAMPLES_PER_S = 300_000
 TARGET_P99_MS = 0.2
 TARGET_SWEEP_SPEEDUP = 1.7
+TARGET_START_S = 0.3
+START_DRIVE_MINUTES = 0.2  # "a run start": rtkdr run on a 12-second drive is start-up, imports and summary
 REPEATS = 3
 
 E2E_RATE_HZ = 50.0
@@ -298,6 +302,15 @@ def end_to_end(folder: Path, work: Path, repeats: int) -> dict[str, float]:
             "n": len(samples), "rows": len(result.track)}
 
 
+def start_up(work: Path, repeats: int) -> dict[str, float]:
+    """``rtkdr run --help`` and ``rtkdr run`` on a 12-second drive, as processes: what every call pays [s]."""
+    drive = work / "start_drive"
+    write_bench_drive(drive, minutes=START_DRIVE_MINUTES)
+    cmd = _rtkdr_command()
+    return {"help_s": _best_wall([*cmd, "run", "--help"], max(repeats, 3)),
+            "start_s": _best_wall([*cmd, "run", str(drive), "-o", str(work / "start_track.csv")], max(repeats, 3))}
+
+
 def _core_walls(engine_cls, params: Params, samples: list, repeats: int) -> list[float]:
     """Wall times [s] of ``repeats`` fresh engines each fed every sample (Engine.add, nothing kept)."""
     walls = []
@@ -424,6 +437,12 @@ def main() -> int:
               if "core_fast_s" in e else []),
             ("reference EKF (process)", f"{e['ref_s']:.2f} s", f"pure Python + csv; learned bias {ref_info['bias_dps']:+.3f} deg/s, scale {ref_info['scale']:.4f}, {ref_info['rejected']} fixes gated"),
             ("rtkdr / reference time", f"{ratio:.2f} x", f"target <= {TARGET_E2E_VS_REFERENCE}: {_verdict(ratio <= TARGET_E2E_VS_REFERENCE)}"),
+        ]
+        st = start_up(work, args.repeats)
+        ok &= st["help_s"] < TARGET_START_S and st["start_s"] < TARGET_START_S
+        rows += [
+            ("rtkdr run --help (process)", f"{st['help_s']:.2f} s", f"target < {TARGET_START_S} s: {_verdict(st['help_s'] < TARGET_START_S)}"),
+            ("rtkdr run, 12-s drive (process)", f"{st['start_s']:.2f} s", f"a run's start (imports, parse, summary); target < {TARGET_START_S} s: {_verdict(st['start_s'] < TARGET_START_S)}"),
         ]
         print(f"core: the {args.minutes:g}-minute 100 Hz stream ...", flush=True)
         c = core_hour(args.minutes, args.repeats)

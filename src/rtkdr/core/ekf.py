@@ -29,7 +29,10 @@ innovation correct heading, offset and scale through their correlations, is what
 
 Everything here is plain Python on lists (the predict runs at every speed
 step, where numpy's call overhead costs more than the arithmetic), sparse in
-the Jacobian's known structure.
+the Jacobian's known structure. A list element is updated as ``x[i] = x[i] + y``,
+never ``x[i] += y``: compiled (rtkdr.compiled), the augmented form goes through
+Python's generic number protocol, the plain one is C double arithmetic (the same
+IEEE result either way).
 """
 
 from __future__ import annotations
@@ -89,26 +92,26 @@ def predict(p: list[list[float]], d_east_m: float, d_north_m: float, dt_s: float
         r[1] = r[1] + b * x2 + d_north_m * x4
         r[2] = x2 + c * x3
     p[0], p[1], p[2] = r0, r1, r2  # rows 3-5 were updated in place
-    p[0][0] += q_pos_m2
-    p[1][1] += q_pos_m2
-    p[2][2] += q_yaw_rad2
-    p[3][3] += q_offset
-    p[4][4] += q_scale
-    p[5][5] += q_latency
+    p[0][0] = p[0][0] + q_pos_m2
+    p[1][1] = p[1][1] + q_pos_m2
+    p[2][2] = p[2][2] + q_yaw_rad2
+    p[3][3] = p[3][3] + q_offset
+    p[4][4] = p[4][4] + q_scale
+    p[5][5] = p[5][5] + q_latency
     if bias_decay != 1.0:
         for i in range(BIAS_E):
             row = p[i]
-            row[BIAS_E] *= bias_decay
-            row[BIAS_N] *= bias_decay
+            row[BIAS_E] = row[BIAS_E] * bias_decay
+            row[BIAS_N] = row[BIAS_N] * bias_decay
         d2 = bias_decay * bias_decay
-        for i in (BIAS_E, BIAS_N):
+        for i in range(BIAS_E, BIAS_N + 1):
             row = p[i]
             for j in range(BIAS_E):
-                row[j] *= bias_decay
-            row[BIAS_E] *= d2
-            row[BIAS_N] *= d2
-    p[BIAS_E][BIAS_E] += q_bias_m2
-    p[BIAS_N][BIAS_N] += q_bias_m2
+                row[j] = row[j] * bias_decay
+            row[BIAS_E] = row[BIAS_E] * d2
+            row[BIAS_N] = row[BIAS_N] * d2
+    p[BIAS_E][BIAS_E] = p[BIAS_E][BIAS_E] + q_bias_m2
+    p[BIAS_N][BIAS_N] = p[BIAS_N][BIAS_N] + q_bias_m2
     _symmetrise(p)
 
 
@@ -166,11 +169,11 @@ def scalar_update(p: list[list[float]], h: list[float], r: float, innov: float, 
     resid = innov - sum(h[i] * dx[i] for i in range(N_STATES))
     k = [x / s for x in ph]
     for i in range(N_STATES):
-        dx[i] += k[i] * resid
+        dx[i] = dx[i] + k[i] * resid
         ki = k[i]
         row = p[i]
         for j in range(N_STATES):
-            row[j] -= ki * ph[j]
+            row[j] = row[j] - ki * ph[j]
     _symmetrise(p)
     for i in range(N_STATES):
         if p[i][i] < 0.0:
@@ -184,8 +187,8 @@ def position_std_m(p: list[list[float]]) -> float:
 
 def inflate_position(p: list[list[float]], var_m2: float) -> None:
     """Add var_m2 to both position variances (a re-anchor: the pose is less certain than the filter thought)."""
-    p[0][0] += var_m2
-    p[1][1] += var_m2
+    p[0][0] = p[0][0] + var_m2
+    p[1][1] = p[1][1] + var_m2
 
 
 def set_variance(p: list[list[float]], i: int, var: float) -> None:

@@ -11,7 +11,7 @@ The engine is a short orchestrator over its parts (docs/architecture.md):
 - :class:`~rtkdr.core.slope.RoadSlope` (3.1) and :class:`~rtkdr.core.odometry.Odometry` (3.2);
 - :class:`~rtkdr.core.epochs.EpochBuffer`: the GNSS epochs, the GPS heading and the validation (3.2-3.3);
 - :class:`~rtkdr.core.calibrator.Calibrator`: the online calibrations (3.4);
-- a :class:`~rtkdr.core.fusion_api.Fusion` (3.5): :class:`~rtkdr.core.ekf_fusion.EkfFusion` (default) or
+- a :class:`~rtkdr.core.fusion_api.FusedPose` (3.5): :class:`~rtkdr.core.ekf_fusion.EkfFusion` (default) or
   :class:`~rtkdr.core.paper_blend.PaperBlend`.
 
 Every speed-sensor sample is one step (3.2): the wheel distance, scaled and
@@ -35,7 +35,7 @@ from rtkdr.core.calibrator import Calibration, Calibrator
 from rtkdr.core.config import Params
 from rtkdr.core.ekf_fusion import EkfFusion
 from rtkdr.core.epochs import Epoch, EpochBuffer
-from rtkdr.core.fusion_api import Fusion
+from rtkdr.core.fusion_api import FusedPose
 from rtkdr.core.gnss_chords import MAX_PENDING_FIXES
 from rtkdr.core.inputs import BAD_FIX, SLOPE_FROZEN, InputMonitor
 from rtkdr.core.monitor import Flag
@@ -84,7 +84,7 @@ class Engine:
         self.epochs = EpochBuffer(p, self.limits, widened=ekf_on, calibration_std=lambda: self.fusion.calibration_std())
         parts = (p, self.calibrator, self.odometry, self.epochs, self.limits, self.rejections)
         kalman = EkfFusion(*parts, clockmon=self.inputs.clockmon) if ekf_on else None
-        self.fusion: Fusion = kalman if kalman is not None else PaperBlend(*parts)
+        self.fusion: FusedPose = kalman if kalman is not None else PaperBlend(*parts)
         self._record: SmootherRecord | None = None
         if smoother:
             if kalman is None:
@@ -127,7 +127,18 @@ class Engine:
     # ------------------------------------------------------------------ inputs
     def add(self, sample) -> StepOutput | None:
         """Feed any sample type; returns the new state after a speed-sensor sample, else None."""
-        return self._dispatch[type(sample)](sample)
+        kind = type(sample)
+        # the replay's types called directly: compiled, a C call rather than a bound method found in a dict
+        if kind is WheelSpeed:
+            return self.add_wheel_speed(sample)
+        if kind is YawRate:
+            return self.add_yaw_rate(sample)
+        if kind is Imu:
+            return self.add_imu(sample)
+        if kind is GnssPosition:
+            self.add_gnss(sample)
+            return None
+        return self._dispatch[kind](sample)
 
     def add_yaw_rate(self, s: YawRate) -> StepOutput | None:
         """Yaw rate after the input checks; returns a bridged step while the speed sensor is silent."""

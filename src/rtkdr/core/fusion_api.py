@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter, deque
-from typing import Final, Protocol
+from typing import Final
 
 from rtkdr.core.angles import wrap_pi
 from rtkdr.core.calibrator import Calibrator
@@ -29,33 +29,13 @@ from rtkdr.core.types import Reason
 NAN: Final = math.nan
 
 
-class Fusion(Protocol):
-    """What the engine needs from a fusion (see the module docstring)."""
-
-    east_m: float
-    north_m: float
-    yaw_rad: float
-    corr_east_m: float
-    corr_north_m: float
-    t_applied_s: float  # last time a fix was applied
-    heading_std_rad: float  # the heading error estimate (before initialisation: its prior)
-    reason: Reason  # the verdict on the last fix (NONE: applied)
-
-    def reject(self, reason: Reason) -> None: ...
-
-    def initialise(self, ep: Epoch, heading_epoch: Epoch, t_s: float, still_total_s: float) -> None: ...
-    def predict(self, dt_s: float, dist_2d_m: float, dyaw_rad: float, yaw_fresh: bool, standstill: bool, still_s: float) -> None: ...
-    def grow(self, d_heading_rad: float, d_pos_m: float) -> None: ...
-    def update(self, ep: Epoch, heading_epoch: Epoch | None, t_s: float, standstill: bool, imu_seen: bool) -> None: ...
-    def latency_measurement(self, t_s: float) -> None: ...
-    def calibration_std(self) -> tuple[float, float]: ...
-    def errors(self, t_s: float) -> tuple[float, float]: ...
-    def settled(self) -> bool: ...
-    def end_step(self, t_s: float) -> None: ...
-
-
 class FusedPose:
-    """The state both fusions share: the output pose, the correction being blended in, the verdict."""
+    """What the engine needs from a fusion, and the state both share: the output pose, the correction being
+    blended in, the verdict (see the module docstring).
+
+    A base class, not a Protocol: compiled (rtkdr.compiled), the engine then reads the pose as C fields and
+    calls the methods through the class's vtable; through a Protocol each was a Python attribute lookup.
+    """
 
     def __init__(self, params: Params, calibrator: Calibrator, odometry: Odometry, epochs: EpochBuffer,
                  limits: RateLimits, rejections: Counter):
@@ -140,3 +120,28 @@ class FusedPose:
 
     def end_step(self, t_s: float) -> None:
         """An output step is complete (the Kalman fusion's smoother record takes it)."""
+
+    # ------------------------------------------------------------------ what each fusion implements
+    def initialise(self, ep: Epoch, heading_epoch: Epoch, t_s: float, still_total_s: float) -> None:
+        raise NotImplementedError
+
+    def predict(self, dt_s: float, dist_2d_m: float, dyaw_rad: float, yaw_fresh: bool, standstill: bool, still_s: float) -> None:
+        raise NotImplementedError
+
+    def grow(self, d_heading_rad: float, d_pos_m: float) -> None:
+        raise NotImplementedError
+
+    def update(self, ep: Epoch, heading_epoch: Epoch | None, t_s: float, standstill: bool, imu_seen: bool) -> None:
+        raise NotImplementedError
+
+    def calibration_std(self) -> tuple[float, float]:
+        """1-sigma of the yaw-rate offset [rad/s] and of the wheel scale [1]."""
+        raise NotImplementedError
+
+    def errors(self, t_s: float) -> tuple[float, float]:
+        """(horizontal 1-sigma without the correction still to blend in [m], heading 1-sigma [rad]) at t_s."""
+        raise NotImplementedError
+
+    def settled(self) -> bool:
+        """The online calibrations have converged."""
+        raise NotImplementedError

@@ -111,8 +111,8 @@ class GnssErrorModel:
                 if P[b][b] > bias > 0.0:
                     f = math.sqrt(bias / P[b][b])
                     for j in range(ekf.N_STATES):
-                        P[b][j] *= f
-                        P[j][b] *= f
+                        P[b][j] = P[b][j] * f
+                        P[j][b] = P[j][b] * f
         self.var_m2 = bias
         return white
 
