@@ -36,7 +36,7 @@ from typing import Final
 from rtkdr.core.engine import Engine
 
 # the hot path: every module the engine steps through on a speed sample, and what they import from each other
-COMPILED = ("angles", "calibration", "calibrator", "dr", "ekf", "ekf_fusion", "engine", "epochs", "fusion", "fusion_api", "gnss_chords", "gnss_error",
+COMPILED = ("angles", "calibration", "calibrator", "dr", "ekf", "ekf_fusion", "engine", "epochs", "fmath", "fusion", "fusion_api", "gnss_chords", "gnss_error",
             "inputs", "monitor", "odometry", "paper_blend", "slope", "validation")
 PURE_ENV = "RTKDR_PURE"
 PACKAGE = "rtkdr._compiled"

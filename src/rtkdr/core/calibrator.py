@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Final
 from rtkdr.core.calibration import BinaryIController, drift_sign, mount_sign, scale_sign
 from rtkdr.core.angles import wrap_pi
 from rtkdr.core.config import Params
+from rtkdr.core.fmath import isfinite
 from rtkdr.core.types import Calibration  # noqa: F401  (a record: rtkdr.core.types; re-exported here)
 
 if TYPE_CHECKING:
@@ -159,7 +160,7 @@ class Calibrator:
         mp = self.params.mount
         if not (mp.enabled and imu_seen and self.params.slope.enabled):
             return
-        if ep.fix not in mp.fixes or not math.isfinite(ep.up_m):
+        if ep.fix not in mp.fixes or not isfinite(ep.up_m):
             self._mount_base = None
             return
         self.mount_fix_seen = True

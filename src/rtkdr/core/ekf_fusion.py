@@ -18,6 +18,7 @@ from typing import Final
 from rtkdr.core import ekf
 from rtkdr.core.angles import wrap_pi
 from rtkdr.core.epochs import Epoch
+from rtkdr.core.fmath import isfinite
 from rtkdr.core.fusion import correction_speed_mps
 from rtkdr.core.fusion_api import FusedPose
 from rtkdr.core.gnss_error import EKF_FIX_CLASS, GnssErrorModel, fix_class
@@ -75,7 +76,7 @@ class EkfFusion(FusedPose):
         scale_std = (kp.calibrated_scale_std_frac if learned else kp.initial_scale_std_frac) if p.scale.enabled else 0.0
         latency_std = (kp.calibrated_latency_std_s if learned else kp.initial_latency_std_s) if p.latency.enabled else 0.0
         since_s = max(t_s - heading_epoch.t_s, 0.0)
-        yaw_std = math.hypot(heading_epoch.gps_yaw_std if math.isfinite(heading_epoch.gps_yaw_std) else self.heading_std_rad,
+        yaw_std = math.hypot(heading_epoch.gps_yaw_std if isfinite(heading_epoch.gps_yaw_std) else self.heading_std_rad,
                              offset_std * since_s)
         self.heading_std_rad = yaw_std
         white_m2, bias_m2 = self.gnss.start(ep)
@@ -338,7 +339,7 @@ class EkfFusion(FusedPose):
         """
         P, resid = self.P, self.clockmon.offset_s
         cfg = self.params.monitor
-        if not P or not self.params.latency.enabled or not math.isfinite(resid) or t_s - self._latency_t < cfg.clock_window_s:
+        if not P or not self.params.latency.enabled or not isfinite(resid) or t_s - self._latency_t < cfg.clock_window_s:
             return
         self._latency_t = t_s  # once per window: the regression's estimates overlap by clock_tau_s / clock_window_s
         band = self.params.latency.deadband_s

@@ -35,6 +35,7 @@ from rtkdr.core.calibrator import Calibration, Calibrator
 from rtkdr.core.config import Params
 from rtkdr.core.ekf_fusion import EkfFusion
 from rtkdr.core.epochs import Epoch, EpochBuffer
+from rtkdr.core.fmath import isfinite
 from rtkdr.core.fusion_api import FusedPose
 from rtkdr.core.gnss_chords import MAX_PENDING_FIXES
 from rtkdr.core.inputs import BAD_FIX, SLOPE_FROZEN, InputMonitor
@@ -91,9 +92,14 @@ class Engine:
                 raise ValueError("the smoother needs the Kalman fusion (fusion.method = ekf), not fusion.method = paper")
             self._record = kalman.recorder = SmootherRecord()
         self._lat_s = p.gnss.latency_s
+        self._wheel_latency_s = p.dr.wheel_latency_s
         self._lever = (p.gnss.lever_arm_x_m, p.gnss.lever_arm_y_m)
         self._pos_fixes = frozenset(p.gnss.position_fixes)
         self._ss_gyro_rps = math.radians(p.standstill.max_gyro_dps)
+        # read at every step: kept as attributes (compiled, a Params field is a Python attribute lookup)
+        self._ss_speed_mps = p.standstill.speed_mps
+        self._ss_min_s = p.standstill.min_duration_s
+        self._converged_m = p.fusion.converged_m
         # --- time and motion ---
         self._t = NAN  # the last step's time [s]; nan before the first
         self._started = False
@@ -153,9 +159,10 @@ class Engine:
             return None
         t, acc_seen = checked
         if acc_seen != SLOPE_FROZEN:
-            if not (math.isfinite(s.gyro_y_rps) or math.isfinite(s.acc_x_mps2) and math.isfinite(s.acc_z_mps2)):
+            t_s, ax, _, az, _, gy, _ = s  # the fields in order (compiled: no attribute lookups)
+            if not (isfinite(gy) or isfinite(ax) and isfinite(az)):
                 self.inputs.drop("imu: nan/inf", Flag.NAN_INPUT)
-            elif road.update(s.t_s, s.acc_x_mps2, s.acc_z_mps2, s.gyro_y_rps, acc_seen, self._standstill, cal.mount.value):
+            elif road.update(t_s, ax, az, gy, acc_seen, self._standstill, cal.mount.value):
                 self.inputs.imu_last_t = t
             else:
                 self.rejections["imu: time not increasing"] += 1
@@ -171,12 +178,13 @@ class Engine:
 
     def add_wheel_speed(self, s: WheelSpeed) -> StepOutput | None:
         inputs = self.inputs
-        if not inputs.admit(Stream.WHEELS, s.t_s):
+        t_s, speed_mps, reverse = s  # the fields in order (compiled: no attribute lookups)
+        if not inputs.admit(Stream.WHEELS, t_s):
             return None
-        if not math.isfinite(s.speed_mps):
+        if not isfinite(speed_mps):
             inputs.drop("wheels: nan/inf speed", Flag.NAN_INPUT)
             return None
-        return self._wheel_step(s.t_s - self.params.dr.wheel_latency_s, s.speed_mps, s.reverse)
+        return self._wheel_step(t_s - self._wheel_latency_s, speed_mps, reverse)
 
     def add_wheel_speeds(self, s: WheelSpeeds) -> StepOutput | None:
         """Four wheels: a single-wheel glitch is rebuilt from its axle partner (the input monitor)."""
@@ -248,12 +256,12 @@ class Engine:
         road, cal = self.road, self.calibrator
         road.wheel_accel(v, v_prev, dt)
         # standstill: wheels (and the pitch gyro where there is one) quiet for a while
-        still_v = p.standstill.speed_mps
+        still_v = self._ss_speed_mps
         if abs(v) < still_v and abs(v_prev) < still_v and abs(road.pitch_rate_rps) < self._ss_gyro_rps:
             self._still_s += dt
         else:
             self._still_s = 0.0
-        self._standstill = self._still_s >= p.standstill.min_duration_s
+        self._standstill = self._still_s >= self._ss_min_s
         # distance: pulses, or the trapezoid of the speeds; scaled by the learned wheel scale
         dist = (dist_m if dist_m is not None else 0.5 * (v_prev + v) * dt) * cal.scale.value
         # yaw rate minus drift offset (3.2, 3.4.1): the samples' integral over the step, not the newest rate x dt
@@ -298,13 +306,13 @@ class Engine:
         if odo is None:
             fusion.reject(Reason.TOO_OLD)
             return
-        std = g.h_std_m if math.isfinite(g.h_std_m) else p.gnss.default_std_m(g.fix)
+        std = g.h_std_m if isfinite(g.h_std_m) else p.gnss.default_std_m(g.fix)
         std = max(std, p.gnss.min_std_m)
         east, north = g.east_m, g.north_m
         if self._init:  # antenna -> reference point, with the heading at t_fix (before: see _try_initialise)
             east, north = self._reference_point(east, north, odometry.yaw_at_epoch(fusion.yaw_rad, odo))
         ep = Epoch(t_fix, east, north, g.up_m, int(g.fix), std, odo, self._reverse)
-        ep.reported_std = math.isfinite(g.h_std_m)
+        ep.reported_std = isfinite(g.h_std_m)
         if not self.epochs.append(ep):
             self.rejections["gnss: time not increasing"] += 1
             return
@@ -408,7 +416,7 @@ class Engine:
             return Mode.DR, Status.DR_ONLY
         # hysteresis: a blend starts above BLEND_START_FACTOR x converged_m and ends below converged_m (the
         # filter's small correction at every fix made the mode flip several times a second)
-        converged = self.params.fusion.converged_m
+        converged = self._converged_m
         self._blending = corr_m > (converged if self._blending else BLEND_START_FACTOR * converged)
         status = Status.FUSED if self.calibration_settled() else Status.CALIBRATING
         return (Mode.BLEND if self._blending else Mode.GNSS), status
@@ -422,10 +430,10 @@ class Engine:
             return NAN, NAN, NAN
         moved = self.odometry.dist_m - pre.odo.dist_m
         course = self._pre_course
-        if not ((math.isfinite(course) or moved <= PRE_INIT_MAX_HELD_M) and t - pre.t_s <= self.limits.gnss_timeout_s):
+        if not ((isfinite(course) or moved <= PRE_INIT_MAX_HELD_M) and t - pre.t_s <= self.limits.gnss_timeout_s):
             return NAN, NAN, NAN
         e, n = pre.east_m, pre.north_m
-        if math.isfinite(course):
+        if isfinite(course):
             e += moved * math.cos(course)
             n += moved * math.sin(course)
             e, n = self._reference_point(e, n, course + (math.pi if self._reverse else 0.0))  # the course: the heading, reversed when backing

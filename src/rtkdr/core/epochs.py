@@ -16,6 +16,7 @@ from typing import Callable, Final
 from rtkdr.core.angles import wrap_pi
 from rtkdr.core.config import Params
 from rtkdr.core.dr import Increment, OdoPose, relative_increment
+from rtkdr.core.fmath import isfinite
 from rtkdr.core.inputs import RateLimits
 from rtkdr.core.validation import HeadingFit, fit_heading, interval_dr_error_m, trusted
 
@@ -163,7 +164,7 @@ class EpochBuffer:
         """3.3.1's quadratic fit through the window; None when the car is too slow or the span too short."""
         vp = self.params.validation
         fit = fit_heading([e.t_s for e in window], [e.east_m for e in window], [e.north_m for e in window])
-        if not (fit.speed_mps >= vp.min_speed_mps and fit.span_m >= vp.min_baseline_m and math.isfinite(fit.course_rad)):
+        if not (fit.speed_mps >= vp.min_speed_mps and fit.span_m >= vp.min_baseline_m and isfinite(fit.course_rad)):
             return None
         return fit
 
@@ -213,11 +214,11 @@ class EpochBuffer:
             # a base needs a heading to replay from: a GPS one, the held DR one of a standstill epoch, or none
             # at all when the car has not moved since
             if age >= vp.lookback_s and (
-                old.usable_heading or (old.standing and math.isfinite(old.dr_yaw)) or ep.odo.dist_m - old.odo.dist_m < STILL_DISTANCE_M
+                old.usable_heading or (old.standing and isfinite(old.dr_yaw)) or ep.odo.dist_m - old.odo.dist_m < STILL_DISTANCE_M
             ):
                 base = old
                 break
-            if may_fall_back and fallback is None and age >= vp.lookback_s and math.isfinite(old.dr_yaw_std):
+            if may_fall_back and fallback is None and age >= vp.lookback_s and isfinite(old.dr_yaw_std):
                 fallback, n_fallback = old, len(increments)
             increments.append(old.inc)
         is_fallback = base is None and fallback is not None
@@ -233,12 +234,12 @@ class EpochBuffer:
         vp = self.params.validation
         if base.usable_heading:
             yaws = [base.gps_yaw]
-            if (not self._widened or vp.replay_fused_heading) and math.isfinite(base.dr_yaw):
+            if (not self._widened or vp.replay_fused_heading) and isfinite(base.dr_yaw):
                 # paper fusion, optional: the fused heading too, keeping the worse (catches a ramp that tilts
                 # the GPS heading with it, but a wrong fused heading then refuses good GNSS for good)
                 yaws.append(base.dr_yaw)
         else:
-            yaws = [base.dr_yaw if math.isfinite(base.dr_yaw) else 0.0]  # 0.0: no motion since, no rotation
+            yaws = [base.dr_yaw if isfinite(base.dr_yaw) else 0.0]  # 0.0: no motion since, no rotation
         err = max(interval_dr_error_m(base.east_m, base.north_m, y, increments, ep.east_m, ep.north_m) for y in yaws)
         dist = ep.odo.dist_m - base.odo.dist_m
         thr = vp.max_error_m + vp.error_per_m * dist
@@ -246,7 +247,7 @@ class EpochBuffer:
             # beyond the paper (issue 11): what the fixes' own errors allow, so metre-level fixes can agree
             # (their std, and the base heading's std over the replayed distance); RTK fixed keeps the paper's gate
             yaw_std = base.gps_yaw_std if base.usable_heading else base.dr_yaw_std
-            if not math.isfinite(yaw_std):
+            if not isfinite(yaw_std):
                 yaw_std = 0.0
             off_std, scale_std = self._calibration_std()
             # the fixes' std, except from the fallback base: over its lookback_s a fix moves by its white noise,

@@ -15,6 +15,7 @@ from typing import Final
 from rtkdr.core import ekf
 from rtkdr.core.config import Params
 from rtkdr.core.epochs import Epoch
+from rtkdr.core.fmath import isfinite
 
 EKF_FIX_CLASS: Final = {4: "fixed", 5: "float"}  # others: "other" (single, DGNSS, ...)
 
@@ -149,7 +150,7 @@ class GnssErrorModel:
         The same fixes also correct the heading through the position updates, where the bias state accounts for
         this; without it, the heading followed the bias's slow drift (synthetic 1 Hz DGPS, 1.5 m across the
         road over 40 s, 3 seeds: fused lateral error 1.00 x the fixes' own on average, 0.93 x with it)."""
-        span_s = h.fit_span_s if math.isfinite(h.fit_span_s) else 0.0
+        span_s = h.fit_span_s if isfinite(h.fit_span_s) else 0.0
         return ekf.bias_heading_variance(self.var_m2, self.tau_s, span_s, h.fit_span_m)
 
     # ------------------------------------------------------------------ the filter's changes

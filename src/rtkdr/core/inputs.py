@@ -18,6 +18,7 @@ from typing import Final
 
 from rtkdr.core.config import Params
 from rtkdr.core.dr import YawRateIntegral
+from rtkdr.core.fmath import isfinite
 from rtkdr.core.gnss_chords import GnssChords
 from rtkdr.core.monitor import (
     FLAG_SEPARATOR,
@@ -73,7 +74,8 @@ class InputMonitor:
         self.limits = RateLimits(p)
         self.lim = Limits.of(p.monitor)
         self.t_engine: float | None = None  # the engine's time (its last step), for event flags
-        self._time_guard = (p.monitor.max_abs_time_s, p.monitor.time_jump_s, p.monitor.time_outlier_s)
+        # the time guard's limits [s], as attributes: compiled, a call with *args goes through Python
+        self._max_abs_time_s, self._time_jump_s, self._time_outlier_s = p.monitor.max_abs_time_s, p.monitor.time_jump_s, p.monitor.time_outlier_s
         self._gap_limit = {name: p.monitor.time_jump_s for name in Stream}  # a fixed-rate stream's gap [s]
         self._bridge_period_s = 1.0 / p.monitor.bridge_rate_hz
         self._lat = (p.dr.wheel_latency_s, p.dr.yaw_rate_latency_s, p.dr.imu_latency_s)  # stamps minus these
@@ -119,7 +121,7 @@ class InputMonitor:
     def admit(self, stream: Stream, t_s: float) -> bool:
         """The stream's time guard: nan, duplicate, out-of-order and backwards-jumped samples are dropped and counted."""
         clock = self.clocks[stream]
-        flag = clock.check(t_s, *self._time_guard)
+        flag = clock.check(t_s, self._max_abs_time_s, self._time_jump_s, self._time_outlier_s)
         if flag is None:
             n = clock.n_gaps
             if n % LIMITS_REFRESH_GAPS == 0 or 0 < n <= PERIOD_WARMUP:
@@ -170,25 +172,25 @@ class InputMonitor:
 
     def yaw_rate_sample(self, s: YawRate, offset_rps: float) -> float | None:
         """The yaw rate after the spike and stuck checks becomes ``yaw_raw_rps``; returns its time (None: not admitted)."""
-        if not self.admit(Stream.YAW_RATE, s.t_s):
+        t_s, r = s  # the fields in order: compiled, reading a NamedTuple's field by name is a Python attribute lookup
+        if not self.admit(Stream.YAW_RATE, t_s):
             return None
-        t = s.t_s - self._lat[1]
-        r = s.yaw_rate_rps
-        if not math.isfinite(r):
+        t = t_s - self._lat[1]
+        if not isfinite(r):
             self.drop("yaw_rate: nan/inf", Flag.NAN_INPUT)
             return t
         ym, lim = self.yawmon, self.lim
         stuck = ym.update_stuck(t, r, r - offset_rps, lim)
         if ym.is_spike(t, r, lim):
             self.drop("yaw_rate: spike replaced by the last good value", Flag.YAW_SPIKE)
-            if not math.isfinite(ym.good):
+            if not isfinite(ym.good):
                 return t  # nothing good yet to replace it with
             r = ym.good
         else:
             ym.accept(t, r)
         self._yaw_sensor_t = t
         alt = ym.alternative(t, lim) if stuck else NAN
-        if math.isfinite(alt):
+        if isfinite(alt):
             # frozen raw values while the wheels/gyro turn: take the yaw rate from them (offset-free + the offset DR removes)
             self.drop("yaw_rate: stuck, taken from the wheels/gyro", Flag.YAW_STUCK)
             r = alt + offset_rps
@@ -210,12 +212,12 @@ class InputMonitor:
 
         tilt_rad: the road slope plus the mount pitch now (the accelerometers' own tilt).
         """
-        if not self.admit(Stream.IMU, s.t_s):
+        t_s, ax, ay, az, gx, gy, gz = s  # the fields in order (see yaw_rate_sample)
+        if not self.admit(Stream.IMU, t_s):
             return None
-        t = s.t_s - self._lat[2]
+        t = t_s - self._lat[2]
         cfg = self.lim.cfg
-        ax, az, gy = s.acc_x_mps2, s.acc_z_mps2, s.gyro_y_rps
-        ax_ok, az_ok, gy_ok = math.isfinite(ax), math.isfinite(az), math.isfinite(gy)
+        ax_ok, az_ok, gy_ok = isfinite(ax), isfinite(az), isfinite(gy)
         acc_ok = ax_ok and az_ok
         acc_seen = NAN
         rail, gyro_rail = cfg.imu_acc_rail_mps2, self.lim.imu_gyro_rail_rps
@@ -226,8 +228,8 @@ class InputMonitor:
             self._imu_acc = math.inf if (abs(ax) >= rail or abs(az) >= rail) else acc_seen
             self._imu_acc_t = t
         # a finite axis at a rail (non-finite axes are counted below, not taken as a rail)
-        if (rail <= abs(ax) < INF or rail <= abs(s.acc_y_mps2) < INF or rail <= abs(az) < INF
-                or gyro_rail <= abs(s.gyro_x_rps) < INF or gyro_rail <= abs(gy) < INF or gyro_rail <= abs(s.gyro_z_rps) < INF):
+        if (rail <= abs(ax) < INF or rail <= abs(ay) < INF or rail <= abs(az) < INF
+                or gyro_rail <= abs(gx) < INF or gyro_rail <= abs(gy) < INF or gyro_rail <= abs(gz) < INF):
             # clipped at a rail: the samples around it are clipped vibration too, so the slope is frozen for a while
             self._imu_sat_until = t + cfg.imu_saturation_hold_s
             self.drop("imu: saturated (slope update frozen)", Flag.IMU_SATURATED)
@@ -235,9 +237,9 @@ class InputMonitor:
         if t < self._imu_sat_until:
             self.drop("imu: after a saturation (slope update frozen)", Flag.IMU_SATURATED)
             return t, SLOPE_FROZEN
-        if math.isfinite(s.gyro_z_rps):
+        if isfinite(gz):
             dt = t - self.yawmon.gyro_t
-            self.yawmon.gyro_rate(t, s.gyro_z_rps, dt if 0 < dt <= cfg.imu_timeout_s else 0.0,
+            self.yawmon.gyro_rate(t, gz, dt if 0 < dt <= cfg.imu_timeout_s else 0.0,
                                   self.yaw_raw_rps - offset_rps, self._yaw_ok(t), self.lim)
         if not (acc_ok and gy_ok) and (ax_ok or az_ok or gy_ok):
             # the slope filter falls back on what is left (gyro only, or accelerometers only): counted, not silent
@@ -253,17 +255,17 @@ class InputMonitor:
             return None
         cfg = self.lim.cfg
         lim_m = cfg.max_plane_coord_m
-        if not (math.isfinite(g.east_m) and math.isfinite(g.north_m) and abs(g.east_m) <= lim_m and abs(g.north_m) <= lim_m
+        if not (isfinite(g.east_m) and isfinite(g.north_m) and abs(g.east_m) <= lim_m and abs(g.north_m) <= lim_m
                 and _finite_number(g.fix)):
             self.events.raise_(Flag.NAN_INPUT, self.now())
             return BAD_FIX
         std_ok = 0.0 <= g.h_std_m <= lim_m  # False for nan too; a std beyond any plane's range is no std either
-        if not (math.isfinite(g.up_m) and std_ok):
+        if not (isfinite(g.up_m) and std_ok):
             # an unusable height or std is unknown, not an error in the position (the fix type's default std is used:
             # an absurd std squared overflowed the filter's variances)
-            if not std_ok and math.isfinite(g.h_std_m):
+            if not std_ok and isfinite(g.h_std_m):
                 self.rejections["gnss: implausible std (the fix type's default used)"] += 1
-            g = g._replace(up_m=g.up_m if math.isfinite(g.up_m) else NAN, h_std_m=g.h_std_m if std_ok else NAN)
+            g = g._replace(up_m=g.up_m if isfinite(g.up_m) else NAN, h_std_m=g.h_std_m if std_ok else NAN)
         if g.t_s < self.clocks[Stream.GNSS].last_t:  # an older fix: only the epoch logic sees it (and counts it)
             return g
         if (g.east_m, g.north_m) == self.chords.last_position() and abs(speed_mps) > cfg.gnss_frozen_speed_mps:
@@ -291,7 +293,7 @@ class InputMonitor:
             if fixed is None:
                 self.drop("wheels: nan/inf wheel speeds", Flag.NAN_INPUT)
                 return None
-            nonfinite = any(not math.isfinite(wheels[i]) for i in bad)
+            nonfinite = any(not isfinite(wheels[i]) for i in bad)
             self.drop("wheels: one wheel rebuilt from its axle partner", Flag.NAN_INPUT if nonfinite else Flag.WHEEL_GLITCH)
             wheels = fixed
         else:
@@ -313,7 +315,7 @@ class InputMonitor:
             return None
         vp = self.params.vehicle
         ticks = (s.fl_ticks, s.fr_ticks, s.rl_ticks, s.rr_ticks)
-        if not all(math.isfinite(x) for x in ticks):
+        if not all(isfinite(x) for x in ticks):
             self.drop("wheels: nan/inf tick counters", Flag.NAN_INPUT)
             return None
         if vp.ticks_per_rev <= 0 or vp.wheel_circumference_m <= 0:
@@ -373,7 +375,7 @@ class InputMonitor:
                 or self.clocks[Stream.WHEELS].n_gaps == 0):  # no period measured yet: the time-out is only a guess
             return None
         v_gnss = self.chords.speed(t, self.limits.gnss_timeout_s)
-        v = math.copysign(v_gnss, -1.0 if reverse else 1.0) if math.isfinite(v_gnss) else speed_mps
+        v = math.copysign(v_gnss, -1.0 if reverse else 1.0) if isfinite(v_gnss) else speed_mps
         self.drop("wheels: silent, bridged step", Flag.WHEELS_STALE)
         return v
 
@@ -387,7 +389,7 @@ class InputMonitor:
             self._bridged_since = t
         if self.t_engine is not None and t - self.yaw_t_s > self.limits.yaw_timeout_s:
             alt = self.yawmon.alternative(t, self.lim)
-            if math.isfinite(alt):  # no yaw-rate sensor: the wheel difference / gyro keeps the heading going
+            if isfinite(alt):  # no yaw-rate sensor: the wheel difference / gyro keeps the heading going
                 self.set_yaw(t, alt + offset_rps)
                 self._yaw_subst_t = t
                 self.rejections["yaw_rate: stale, taken from the wheels/gyro"] += 1
@@ -443,6 +445,6 @@ BAD_FIX: Final = GnssPosition(NAN, NAN, NAN)  # gnss_sample's answer for a fix w
 def _finite_number(x) -> bool:
     """A usable number (fix codes arrive as ints, or floats from a reader that saw a blank)."""
     try:
-        return math.isfinite(x)
+        return isfinite(x)
     except TypeError:
         return False

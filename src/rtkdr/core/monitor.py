@@ -17,6 +17,7 @@ from enum import StrEnum
 from typing import Final
 
 from rtkdr.core.config import MonitorConfig
+from rtkdr.core.fmath import isfinite
 
 NAN: Final = math.nan
 FLAG_SEPARATOR: Final = ";"  # StepOutput.faults joins flags with this (the track CSV itself is comma-separated)
@@ -86,10 +87,10 @@ class StreamClock:
         sample confirms it (a real clock jump): one garbage stamp in the future must not block
         the stream until that time.
         """
-        if not (math.isfinite(t_s) and abs(t_s) <= max_abs_time_s):
+        if not (isfinite(t_s) and abs(t_s) <= max_abs_time_s):
             return Flag.NAN_INPUT
-        if math.isfinite(self.last_t) and t_s - self.last_t > outlier_s:
-            confirmed = math.isfinite(self.ahead_t) and 0.0 <= t_s - self.ahead_t <= outlier_s
+        if isfinite(self.last_t) and t_s - self.last_t > outlier_s:
+            confirmed = isfinite(self.ahead_t) and 0.0 <= t_s - self.ahead_t <= outlier_s
             if not confirmed:
                 self.ahead_t = t_s
                 return Flag.TIME_JUMP
@@ -124,7 +125,7 @@ class StreamClock:
 
 def learn(prev: float, x: float, dt_s: float, learned_s: float, tau_s: float) -> float:
     """Running mean over the first ``tau_s`` of learning, then an exponential average with that time constant."""
-    if not math.isfinite(prev) or learned_s <= 0.0:
+    if not isfinite(prev) or learned_s <= 0.0:
         return x
     k = max(dt_s / tau_s, dt_s / (learned_s + dt_s)) if tau_s > 0 else 1.0
     return prev + (x - prev) * (1.0 if k > 1.0 else k)
@@ -132,7 +133,7 @@ def learn(prev: float, x: float, dt_s: float, learned_s: float, tau_s: float) ->
 
 def lowpass(prev: float, x: float, dt_s: float, tau_s: float) -> float:
     """First-order low-pass step; the first finite sample (prev nan) is taken as it is."""
-    if not math.isfinite(prev):
+    if not isfinite(prev):
         return x
     k = dt_s / tau_s if tau_s > 0 else 1.0
     return prev + (x - prev) * (1.0 if k > 1.0 else k)
@@ -164,7 +165,7 @@ class YawMonitor:
         """Beyond the physical limit, or changed faster than a car can change its yaw rate."""
         if abs(r_rps) > lim.max_yaw_rate_rps:
             return True
-        if math.isfinite(self.good):
+        if isfinite(self.good):
             allowed = lim.yaw_step_allowance_rps + lim.max_yaw_accel_rps2 * (t_s - self.good_t)
             if abs(r_rps - self.good) > allowed:
                 return True
@@ -187,16 +188,16 @@ class YawMonitor:
         if self.stuck:
             return True
         alt = self.alternative(t_s, lim)
-        if t_s - self.same_since > lim.cfg.yaw_stuck_s and math.isfinite(alt) and abs(alt - yaw_true_rps) > lim.yaw_stuck_min_rps:
+        if t_s - self.same_since > lim.cfg.yaw_stuck_s and isfinite(alt) and abs(alt - yaw_true_rps) > lim.yaw_stuck_min_rps:
             self.stuck = True
         return self.stuck
 
     def alternative(self, t_s: float, lim: Limits) -> float:
         """The best fresh yaw rate not from the yaw-rate sensor (offset-free), or nan."""
         fresh = lim.cfg.wheel_timeout_s
-        if self.alt_learned_s >= lim.cfg.alt_learn_min_s and t_s - self.alt_t <= fresh and math.isfinite(self.alt_lp):
+        if self.alt_learned_s >= lim.cfg.alt_learn_min_s and t_s - self.alt_t <= fresh and isfinite(self.alt_lp):
             return self.alt_lp
-        if self.gyro_learned_s >= lim.cfg.alt_learn_min_s and t_s - self.gyro_t <= lim.cfg.imu_timeout_s and math.isfinite(self.gyro):
+        if self.gyro_learned_s >= lim.cfg.alt_learn_min_s and t_s - self.gyro_t <= lim.cfg.imu_timeout_s and isfinite(self.gyro):
             return self.gyro
         return NAN
 
@@ -206,7 +207,7 @@ class YawMonitor:
 
         Speeds written as magnitudes with a reverse flag flip the difference's sign in reverse.
         """
-        if not (math.isfinite(rl_mps) and math.isfinite(rr_mps)) or track_m <= 0:
+        if not (isfinite(rl_mps) and isfinite(rr_mps)) or track_m <= 0:
             return
         v = 0.5 * (rl_mps + rr_mps)
         sign = -1.0 if reverse and v >= 0.0 else 1.0
@@ -221,9 +222,9 @@ class YawMonitor:
 
     def gyro_rate(self, t_s: float, gyro_z_rps: float, dt_s: float, yaw_true_rps: float, yaw_ok: bool, lim: Limits) -> None:
         """IMU gyro_z -> yaw rate; learns its offset against the yaw rate while that is good."""
-        if not math.isfinite(gyro_z_rps):
+        if not isfinite(gyro_z_rps):
             return
-        if yaw_ok and math.isfinite(yaw_true_rps):
+        if yaw_ok and isfinite(yaw_true_rps):
             self.gyro_off = learn(self.gyro_off, gyro_z_rps - yaw_true_rps, dt_s, self.gyro_learned_s, lim.cfg.alt_learn_tau_s)
             self.gyro_learned_s += dt_s
         self.gyro = gyro_z_rps - self.gyro_off
@@ -243,13 +244,13 @@ def wheel_outliers(wheels: tuple[float, float, float, float], yaw_rps: float, tr
     front wheels' longer path (r L)^2 / 2v stays inside glitch_abs_mps at parking speeds.
     """
     cfg = lim.cfg
-    finite = [w for w in wheels if math.isfinite(w) and abs(w) <= cfg.max_speed_mps]
+    finite = [w for w in wheels if isfinite(w) and abs(w) <= cfg.max_speed_mps]
     if len(finite) < 3:
-        return [i for i, w in enumerate(wheels) if not (math.isfinite(w) and abs(w) <= cfg.max_speed_mps)]
+        return [i for i, w in enumerate(wheels) if not (isfinite(w) and abs(w) <= cfg.max_speed_mps)]
     med = median4(finite)
-    turn = abs(yaw_rps) * track_m if math.isfinite(yaw_rps) else 0.0
+    turn = abs(yaw_rps) * track_m if isfinite(yaw_rps) else 0.0
     tol = cfg.glitch_abs_mps + cfg.glitch_frac * abs(med) + turn
-    return [i for i, w in enumerate(wheels) if not (math.isfinite(w) and abs(w - med) <= tol)]
+    return [i for i, w in enumerate(wheels) if not (isfinite(w) and abs(w - med) <= tol)]
 
 
 PARTNER: Final = (1, 0, 3, 2)  # the other wheel on the same axle
@@ -297,14 +298,14 @@ class DropoutMonitor:
         dropout: the hard stop is then real. A fix-to-fix speed near the wheels' ends it.
         """
         cfg = lim.cfg
-        gnss_moving = not math.isfinite(v_ref_mps) or abs(v_ref_mps) > cfg.dropout_release_mps
+        gnss_moving = not isfinite(v_ref_mps) or abs(v_ref_mps) > cfg.dropout_release_mps
         if self.held:
-            ref = v_ref_mps if math.isfinite(v_ref_mps) else self.held_speed
+            ref = v_ref_mps if isfinite(v_ref_mps) else self.held_speed
             if abs(abs(v_mps) - abs(ref)) <= cfg.dropout_release_mps or t_s - self.held_since > cfg.max_bridge_s:
                 self.held = False
             else:
-                return (math.copysign(abs(ref), self.held_speed) if math.isfinite(v_ref_mps) else self.held_speed), True
-        elif math.isfinite(self.good) and gnss_moving and imu_calm:
+                return (math.copysign(abs(ref), self.held_speed) if isfinite(v_ref_mps) else self.held_speed), True
+        elif isfinite(self.good) and gnss_moving and imu_calm:
             dt = t_s - self.good_t
             if dt > 0 and (abs(self.good) - abs(v_mps)) / dt > cfg.max_decel_mps2 and abs(self.good) - abs(v_mps) > cfg.dropout_release_mps:
                 self.held, self.held_since, self.held_speed = True, t_s, self.good
@@ -330,7 +331,7 @@ class ClockOffsetMonitor:
 
     def add(self, t_mid_s: float, v_wheel_mps: float, v_gnss_mps: float, lim: Limits) -> None:
         cfg = lim.cfg
-        if math.isfinite(self.last_t) and 0 < t_mid_s - self.last_t <= 2 * cfg.clock_window_s:
+        if isfinite(self.last_t) and 0 < t_mid_s - self.last_t <= 2 * cfg.clock_window_s:
             dt = t_mid_s - self.last_t
             a = (v_wheel_mps - self.last_v) / dt
             if abs(a) > cfg.max_decel_mps2:  # beyond what a car does: a speed glitch, no clock information
@@ -357,7 +358,7 @@ class ClockOffsetMonitor:
         residual (y = v_wheel - v_gnss loses a x delta_s; the regression's solution drops by exactly delta_s)."""
         self.s_ay -= delta_s * self.s_aa
         self.s_vy -= delta_s * self.s_va
-        if math.isfinite(self.offset_s):
+        if isfinite(self.offset_s):
             self.offset_s -= delta_s
 
 
@@ -372,14 +373,14 @@ class EventFlags:
 
     def raise_(self, flag: str, t_s: float) -> None:
         self.n_raised += 1
-        if math.isfinite(t_s):
+        if isfinite(t_s):
             prev = self.last.get(flag, -math.inf)
             self.last[flag] = t_s if t_s > prev else prev
         else:  # a sample without a usable time: shown from the engine's current time on
             self.last[flag] = math.inf
 
     def active(self, t_s: float, hold_s: float) -> list[str]:
-        if not math.isfinite(t_s):  # no step yet: everything raised so far
+        if not isfinite(t_s):  # no step yet: everything raised so far
             return list(self.last)
         out = []
         for flag, t_last in self.last.items():

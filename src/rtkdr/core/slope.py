@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import math
 
+from rtkdr.core.fmath import isfinite
+
 
 def slope_from_accel_rad(acc_x_mps2: float, acc_z_mps2: float, whp_acc_mps2: float, mount_pitch_rad: float) -> float:
     """Eq. (1): atan2(accX - whpAcc, accZ) minus the IMU mount pitch [rad], uphill positive.
@@ -77,8 +79,8 @@ class RoadSlope:
         Non-finite axes are not used (at least one of the gyro and the accelerometer pair must be finite);
         acc_seen: the acceleration along the road the accelerometers see, their slope removed [m/s^2].
         """
-        acc_ok = math.isfinite(acc_x_mps2) and math.isfinite(acc_z_mps2)
-        gyro_ok = math.isfinite(gyro_y_rps)
+        acc_ok = isfinite(acc_x_mps2) and isfinite(acc_z_mps2)
+        gyro_ok = isfinite(gyro_y_rps)
         self.imu_seen = True
         pitch_rate = -gyro_y_rps if gyro_ok else 0.0
         self.pitch_rate_rps = pitch_rate
