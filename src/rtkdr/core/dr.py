@@ -9,7 +9,9 @@ change; increments compose exactly, whatever heading they are replayed from.
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from collections import deque
+from operator import itemgetter
 from typing import NamedTuple
 
 
@@ -104,6 +106,9 @@ class OdoPose(NamedTuple):
     climb_m: float
 
 
+_POSE_TIME = itemgetter(0)  # OdoPose.t_s
+
+
 class PoseHistory:
     """Bounded ring of recent odometry poses, to place GNSS fixes in time."""
 
@@ -126,18 +131,14 @@ class PoseHistory:
         poses = self._poses
         if not poses or t_s > poses[-1].t_s or t_s < poses[0].t_s:
             return None
-        for i in range(len(poses) - 1, 0, -1):
-            p0 = poses[i - 1]
-            if p0.t_s <= t_s:
-                p1 = poses[i]
-                span = p1.t_s - p0.t_s
-                w = (t_s - p0.t_s) / span if span > 0 else 1.0
-                return OdoPose(
-                    t_s,
-                    p0.east_m + w * (p1.east_m - p0.east_m),
-                    p0.north_m + w * (p1.north_m - p0.north_m),
-                    p0.yaw_rad + w * (p1.yaw_rad - p0.yaw_rad),
-                    p0.dist_m + w * (p1.dist_m - p0.dist_m),
-                    p0.climb_m + w * (p1.climb_m - p0.climb_m),
-                )
-        return poses[0]
+        # the pair (i - 1, i), i in [1, n - 1], with the last pose at or before t_s as its first; the times strictly
+        # increase (the odometry appends after each positive step), so a bisection finds it (a scan from the end cost
+        # ~40,000 instructions for a fix a second old, compiled)
+        i = min(bisect_right(poses, t_s, key=_POSE_TIME), len(poses) - 1)
+        if i < 1 or math.isnan(t_s):
+            return poses[0]
+        t0, e0, n0, y0, d0, c0 = poses[i - 1]
+        t1, e1, n1, y1, d1, c1 = poses[i]
+        span = t1 - t0
+        w = (t_s - t0) / span if span > 0 else 1.0
+        return OdoPose(t_s, e0 + w * (e1 - e0), n0 + w * (n1 - n0), y0 + w * (y1 - y0), d0 + w * (d1 - d0), c0 + w * (c1 - c0))

@@ -138,18 +138,32 @@ def position_h(j_yaw_east: float, j_yaw_north: float) -> tuple[list[float], list
     return he, hn
 
 
+def _dot(a: list[float], b: list[float]) -> float:
+    """sum(a[i] * b[i]) over the states, added in index order from 0.0: the builtin sum's additions (Python
+    3.11), as C doubles when compiled (mypyc ran the builtin over boxed floats)."""
+    acc = 0.0
+    for i in range(N_STATES):
+        acc = acc + a[i] * b[i]
+    return acc
+
+
+def _times(p: list[list[float]], h: list[float]) -> list[float]:
+    """P h: shape (N_STATES,)."""
+    return [_dot(row, h) for row in p]
+
+
 def variance_along(p: list[list[float]], h: list[float]) -> float:
     """h P h^T: the variance the state gives a scalar measurement with row h (its innovation variance less R)."""
-    return sum(h[i] * sum(p[i][k] * h[k] for k in range(N_STATES)) for i in range(N_STATES))
+    return _dot(h, _times(p, h))
 
 
 def mahalanobis2(p: list[list[float]], he: list[float], hn: list[float], r_m2: float, innov_e: float, innov_n: float) -> float:
     """Squared Mahalanobis distance of a 2D innovation: nu^T (H P H^T + R)^-1 nu (chi-square, 2 dof)."""
-    phe = [sum(p[i][k] * he[k] for k in range(N_STATES)) for i in range(N_STATES)]
-    phn = [sum(p[i][k] * hn[k] for k in range(N_STATES)) for i in range(N_STATES)]
-    s_ee = sum(he[i] * phe[i] for i in range(N_STATES)) + r_m2
-    s_nn = sum(hn[i] * phn[i] for i in range(N_STATES)) + r_m2
-    s_en = sum(he[i] * phn[i] for i in range(N_STATES))
+    phe = _times(p, he)
+    phn = _times(p, hn)
+    s_ee = _dot(he, phe) + r_m2
+    s_nn = _dot(hn, phn) + r_m2
+    s_en = _dot(he, phn)
     det = s_ee * s_nn - s_en * s_en
     if not det > 0.0:
         return math.inf
@@ -162,11 +176,11 @@ def scalar_update(p: list[list[float]], h: list[float], r: float, innov: float, 
     Joseph-free form P - K H P; two sequential scalar updates equal one 2D update when R is diagonal.
     The innovation is reduced by what the earlier updates in dx already explain (sequential form).
     """
-    ph = [sum(p[i][k] * h[k] for k in range(N_STATES)) for i in range(N_STATES)]
-    s = sum(h[i] * ph[i] for i in range(N_STATES)) + r
+    ph = _times(p, h)
+    s = _dot(h, ph) + r
     if not s > 0.0:
         return
-    resid = innov - sum(h[i] * dx[i] for i in range(N_STATES))
+    resid = innov - _dot(h, dx)
     k = [x / s for x in ph]
     for i in range(N_STATES):
         dx[i] = dx[i] + k[i] * resid
