@@ -12,7 +12,7 @@ import math
 from bisect import bisect_right
 from collections import deque
 from operator import itemgetter
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 
 def dr_step(east_m: float, north_m: float, yaw_rad: float, dist_2d_m: float, dyaw_rad: float) -> tuple[float, float, float]:
@@ -106,7 +106,14 @@ class OdoPose(NamedTuple):
     climb_m: float
 
 
-_POSE_TIME = itemgetter(0)  # OdoPose.t_s
+_POSE_TIME: Final = itemgetter(0)  # OdoPose.t_s
+_new_tuple: Final = tuple.__new__
+
+
+def new_pose(t_s: float, east_m: float, north_m: float, yaw_rad: float, dist_m: float, climb_m: float) -> OdoPose:
+    """``OdoPose(...)`` without the NamedTuple's keyword-aware constructor (a Python function: ~2,700
+    instructions of a compiled step); the same tuple."""
+    return _new_tuple(OdoPose, (t_s, east_m, north_m, yaw_rad, dist_m, climb_m))
 
 
 class PoseHistory:
@@ -141,4 +148,4 @@ class PoseHistory:
         t1, e1, n1, y1, d1, c1 = poses[i]
         span = t1 - t0
         w = (t_s - t0) / span if span > 0 else 1.0
-        return OdoPose(t_s, e0 + w * (e1 - e0), n0 + w * (n1 - n0), y0 + w * (y1 - y0), d0 + w * (d1 - d0), c0 + w * (c1 - c0))
+        return new_pose(t_s, e0 + w * (e1 - e0), n0 + w * (n1 - n0), y0 + w * (y1 - y0), d0 + w * (d1 - d0), c0 + w * (c1 - c0))

@@ -65,6 +65,9 @@ MAX_SENSOR_RATE_HZ: Final = 200.0  # sizes the pose history ring: history_s x th
 PRE_INIT_MIN_CHORD_M: Final = 0.05  # fixes closer than this give no course before initialisation
 PRE_INIT_MAX_HELD_M: Final = 0.3  # before any course, the first fix is shown while the car moved less than this
 _new_step = tuple.__new__  # StepOutput from its values in field order (see Engine.state)
+# the output's labels as module constants: compiled, reading an enum member from its class is a Python lookup
+_INIT, _GNSS, _BLEND, _DR = Mode.INIT, Mode.GNSS, Mode.BLEND, Mode.DR
+_INITIALISING, _DR_ONLY, _FUSED, _CALIBRATING = Status.INITIALISING, Status.DR_ONLY, Status.FUSED, Status.CALIBRATING
 BLEND_START_FACTOR: Final = 4.0  # mode blend starts when the remaining correction exceeds this x fusion.converged_m
 
 
@@ -391,7 +394,7 @@ class Engine:
         corr = math.hypot(fusion.corr_east_m, fusion.corr_north_m)
         offset_std, scale_std = fusion.calibration_std()
         if not self._init:
-            mode, status = Mode.INIT, Status.INITIALISING
+            mode, status = _INIT, _INITIALISING
             e, n, h_std = self._pre_init_position(t)
             yaw = NAN
             heading_std = fusion.heading_std_rad
@@ -413,13 +416,13 @@ class Engine:
     def _mode(self, t: float, corr_m: float) -> tuple[Mode, Status]:
         """What the output rests on now (an initialised engine)."""
         if t - self.fusion.t_applied_s > self.limits.gnss_timeout_s:
-            return Mode.DR, Status.DR_ONLY
+            return _DR, _DR_ONLY
         # hysteresis: a blend starts above BLEND_START_FACTOR x converged_m and ends below converged_m (the
         # filter's small correction at every fix made the mode flip several times a second)
         converged = self._converged_m
         self._blending = corr_m > (converged if self._blending else BLEND_START_FACTOR * converged)
-        status = Status.FUSED if self.calibration_settled() else Status.CALIBRATING
-        return (Mode.BLEND if self._blending else Mode.GNSS), status
+        status = _FUSED if self.calibration_settled() else _CALIBRATING
+        return (_BLEND if self._blending else _GNSS), status
 
     def _pre_init_position(self, t: float) -> tuple[float, float, float]:
         """Before initialisation: the last usable fix carried forward along the course of the last two fixes (no
