@@ -79,19 +79,18 @@ def predict(p: list[list[float]], d_east_m: float, d_north_m: float, dt_s: float
     b = d_east_m
     c = -dt_s
     p0, p1, p2, p3, p4 = p[0], p[1], p[2], p[3], p[4]
-    # A = F P (rows 0, 1 and 2 change)
-    r0 = [p0[j] + a * p2[j] + b * p4[j] for j in range(N_STATES)]
-    r1 = [p1[j] + b * p2[j] + d_north_m * p4[j] for j in range(N_STATES)]
-    r2 = [p2[j] + c * p3[j] for j in range(N_STATES)]
-    rows = [r0, r1, r2, p3, p[4], p[5], p[6], p[7]]
-    # P' = A F^T (columns 0, 1 and 2 change the same way)
-    for i in range(N_STATES):
-        r = rows[i]
+    # P' = (F P) F^T. Rows 0-2 of F P change, and F^T then changes columns 0-2 of every row. Rows 0-2 are
+    # built whole from their values (their new lists, unboxed until then); rows 3-7 have columns 0-2 rewritten.
+    r0 = _turned_row(p0, p2, a, p4, b, a, b, c, d_north_m)
+    r1 = _turned_row(p1, p2, b, p4, d_north_m, a, b, c, d_north_m)
+    r2 = _turned_yaw_row(p2, p3, c, a, b, d_north_m)
+    for i in range(3, N_STATES):
+        r = p[i]
         x2, x3, x4 = r[2], r[3], r[4]
         r[0] = r[0] + a * x2 + b * x4
         r[1] = r[1] + b * x2 + d_north_m * x4
         r[2] = x2 + c * x3
-    p[0], p[1], p[2] = r0, r1, r2  # rows 3-5 were updated in place
+    p[0], p[1], p[2] = r0, r1, r2
     p[0][0] = p[0][0] + q_pos_m2
     p[1][1] = p[1][1] + q_pos_m2
     p[2][2] = p[2][2] + q_yaw_rad2
@@ -112,11 +111,42 @@ def predict(p: list[list[float]], d_east_m: float, d_north_m: float, dt_s: float
             row[BIAS_N] = row[BIAS_N] * d2
     p[BIAS_E][BIAS_E] = p[BIAS_E][BIAS_E] + q_bias_m2
     p[BIAS_N][BIAS_N] = p[BIAS_N][BIAS_N] + q_bias_m2
-    _symmetrise(p)
+    # P was symmetric, and apart from rows/columns 0-2 every change above is made to both halves alike: only
+    # the pairs with an index in 0-2 can differ (tests/test_ekf_predict.py: bit for bit the full form)
+    _symmetrise(p, 3)
 
 
-def _symmetrise(p: list[list[float]]) -> None:
-    for i in range(N_STATES):
+def _turned_row(base: list[float], u: list[float], ku: float, w: list[float], kw: float,
+                a: float, b: float, c: float, d: float) -> list[float]:
+    """Row 0 or 1 of F P F^T: the row of F P, ``base + ku u + kw w``, with its columns 0-2 then turned by F^T
+    (``x0 + a x2 + b x4``, ``x1 + b x2 + d x4``, ``x2 + c x3``); the arithmetic of the loop it replaces."""
+    x0 = base[0] + ku * u[0] + kw * w[0]
+    x1 = base[1] + ku * u[1] + kw * w[1]
+    x2 = base[2] + ku * u[2] + kw * w[2]
+    x3 = base[3] + ku * u[3] + kw * w[3]
+    x4 = base[4] + ku * u[4] + kw * w[4]
+    x5 = base[5] + ku * u[5] + kw * w[5]
+    x6 = base[6] + ku * u[6] + kw * w[6]
+    x7 = base[7] + ku * u[7] + kw * w[7]
+    return [x0 + a * x2 + b * x4, x1 + b * x2 + d * x4, x2 + c * x3, x3, x4, x5, x6, x7]
+
+
+def _turned_yaw_row(p2: list[float], p3: list[float], c: float, a: float, b: float, d: float) -> list[float]:
+    """Row 2 (yaw) of F P F^T: ``p2 + c p3``, its columns 0-2 then turned by F^T as in :func:`_turned_row`."""
+    x0 = p2[0] + c * p3[0]
+    x1 = p2[1] + c * p3[1]
+    x2 = p2[2] + c * p3[2]
+    x3 = p2[3] + c * p3[3]
+    x4 = p2[4] + c * p3[4]
+    x5 = p2[5] + c * p3[5]
+    x6 = p2[6] + c * p3[6]
+    x7 = p2[7] + c * p3[7]
+    return [x0 + a * x2 + b * x4, x1 + b * x2 + d * x4, x2 + c * x3, x3, x4, x5, x6, x7]
+
+
+def _symmetrise(p: list[list[float]], rows: int = N_STATES) -> None:
+    """Each pair (i, j), i < rows, made equal to its mean where the two halves differ."""
+    for i in range(rows):
         row = p[i]
         for j in range(i + 1, N_STATES):
             a, b = row[j], p[j][i]
