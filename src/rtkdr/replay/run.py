@@ -11,6 +11,7 @@ import heapq
 import math
 import time
 from dataclasses import dataclass, field
+from itertools import chain
 from operator import attrgetter, itemgetter
 from pathlib import Path
 from typing import Any, Callable, Iterable
@@ -234,12 +235,21 @@ def track_from_steps(steps: list, plane: Plane) -> Track:
         empty = np.zeros(0)
         cols = {f: empty for f in STEP_FIELDS}
     else:
-        # column by column straight into arrays of the schema's kind (a zip(*steps) transpose of
-        # 78,000 tuples costs three times as much); fields the track does not hold (yaw_rad) are floats
+        # straight into arrays of the schema's kind (a zip(*steps) transpose of 78,000 tuples costs three
+        # times as much): the float fields of every step in one pass (a (n, k) block, then its columns), the
+        # flags in another, the text fields one by one; fields the track does not hold (yaw_rad) are floats
         kinds = {c.field: c.kind for c in schema.TRACK}
         n = len(steps)
-        cols = {f: np.fromiter(map(itemgetter(i), steps), dtype=_DTYPES[kinds.get(f, schema.Kind.FLOAT)], count=n)
-                for i, f in enumerate(STEP_FIELDS)}
+        cols = {}
+        for dtype in (float, bool):
+            idx = [i for i, f in enumerate(STEP_FIELDS) if _DTYPES[kinds.get(f, schema.Kind.FLOAT)] is dtype]
+            values = chain.from_iterable(map(itemgetter(*idx), steps)) if len(idx) > 1 else map(itemgetter(*idx), steps)
+            block = np.fromiter(values, dtype=dtype, count=n * len(idx))
+            for i, column in zip(idx, block.reshape(n, len(idx)).T.copy()):
+                cols[STEP_FIELDS[i]] = column
+        for i, f in enumerate(STEP_FIELDS):
+            if f not in cols:
+                cols[f] = np.fromiter(map(itemgetter(i), steps), dtype=object, count=n)
     east = np.asarray(cols["east_m"], dtype=float)
     north = np.asarray(cols["north_m"], dtype=float)
     lat, lon = plane.to_geodetic(east, north) if len(east) else (east, east)
