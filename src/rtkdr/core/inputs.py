@@ -216,7 +216,7 @@ class InputMonitor:
         if not self.admit(Stream.IMU, t_s):
             return None
         t = t_s - self._lat[2]
-        cfg = self.lim.cfg
+        cfg = self.lim  # its copies of the config fields read here (monitor.MIRRORED)
         ax_ok, az_ok, gy_ok = isfinite(ax), isfinite(az), isfinite(gy)
         acc_ok = ax_ok and az_ok
         acc_seen = NAN
@@ -353,7 +353,7 @@ class InputMonitor:
 
     def wheel_speed_check(self, t: float, v: float, reverse: bool) -> tuple[float, bool, bool] | None:
         """A speed after the plausibility and dropout checks: (speed to use, reverse, bridged) or None (dropped)."""
-        cfg = self.lim.cfg
+        cfg = self.lim  # its copies of the config fields read here (monitor.MIRRORED)
         if abs(v) > cfg.max_speed_mps:
             self.drop("wheels: implausible speed", Flag.WHEEL_GLITCH)
             return None
@@ -397,7 +397,7 @@ class InputMonitor:
     def extra_growth(self, t: float, dt: float, bridged: bool) -> tuple[float, float]:
         """3.5.3 on top of the fusion's own growth over a step of ``dt``: what the substitutes do not know.
         Returns (heading std growth [rad], position std growth [m])."""
-        cfg = self.lim.cfg
+        cfg = self.lim  # its copies of the config fields read here (monitor.MIRRORED)
         d_heading = d_pos = 0.0
         if t - self._yaw_subst_t <= self.limits.yaw_timeout_s:
             d_heading = self.lim.substitute_heading_rps * dt
@@ -419,7 +419,7 @@ class InputMonitor:
 
     def _fault_flags(self, t: float, gnss_rejected: bool, imu_seen: bool) -> str:
         """The event flags still held plus the conditions that last."""
-        cfg, lims = self.lim.cfg, self.limits
+        cfg, lims = self.lim, self.limits  # self.lim: its copies of the config fields (monitor.MIRRORED)
         flags = set(self.events.active(t, cfg.flag_hold_s))
         if self.t_engine is not None:
             if t - self._gnss_t > lims.gnss_timeout_s:

@@ -44,6 +44,13 @@ class Flag(StrEnum):
     CLOCK_OFFSET = "clock-offset"  # GNSS time stamps offset from the CAN clock (speed-vs-acceleration regression)
 
 
+MIRRORED: Final = (  # Limits' copies of MonitorConfig fields, see below
+    "imu_acc_rail_mps2", "imu_saturation_hold_s", "imu_timeout_s", "max_speed_mps", "max_decel_mps2",
+    "bridge_accel_mps2", "flag_hold_s", "wheel_timeout_s", "max_clock_offset_s", "dropout_release_mps",
+    "max_bridge_s", "yaw_stuck_s", "alt_learn_min_s", "alt_min_speed_mps", "alt_learn_tau_s", "alt_yaw_tau_s",
+)
+
+
 @dataclass(frozen=True)
 class Limits:
     """MonitorConfig in SI (rad, rad/s)."""
@@ -55,12 +62,31 @@ class Limits:
     yaw_stuck_min_rps: float
     substitute_heading_rps: float
     imu_gyro_rail_rps: float
+    # copies of the MonitorConfig fields the per-sample checks read, same names and units: compiled, these are
+    # C fields, a field of the (pure) config dataclass a Python attribute lookup
+    imu_acc_rail_mps2: float
+    imu_saturation_hold_s: float
+    imu_timeout_s: float
+    max_speed_mps: float
+    max_decel_mps2: float
+    bridge_accel_mps2: float
+    flag_hold_s: float
+    wheel_timeout_s: float
+    max_clock_offset_s: float
+    dropout_release_mps: float
+    max_bridge_s: float
+    yaw_stuck_s: float
+    alt_learn_min_s: float
+    alt_min_speed_mps: float
+    alt_learn_tau_s: float
+    alt_yaw_tau_s: float
 
     @classmethod
     def of(cls, cfg: MonitorConfig) -> "Limits":
         deg = math.radians
         return cls(cfg, deg(cfg.max_yaw_rate_dps), deg(cfg.max_yaw_accel_dps2), deg(cfg.yaw_step_allowance_dps),
-                   deg(cfg.yaw_stuck_min_dps), deg(cfg.substitute_heading_dps), deg(cfg.imu_gyro_rail_dps))
+                   deg(cfg.yaw_stuck_min_dps), deg(cfg.substitute_heading_dps), deg(cfg.imu_gyro_rail_dps),
+                   *(float(getattr(cfg, name)) for name in MIRRORED))
 
 
 PERIOD_WARMUP: Final = 5  # gaps averaged plainly before the clipped average takes over
@@ -297,7 +323,7 @@ class DropoutMonitor:
         A GNSS that says the car stopped, or an IMU that sees the braking (``imu_calm`` False), vetoes a
         dropout: the hard stop is then real. A fix-to-fix speed near the wheels' ends it.
         """
-        cfg = lim.cfg
+        cfg = lim  # its copies of the config fields read here (MIRRORED)
         gnss_moving = not isfinite(v_ref_mps) or abs(v_ref_mps) > cfg.dropout_release_mps
         if self.held:
             ref = v_ref_mps if isfinite(v_ref_mps) else self.held_speed
