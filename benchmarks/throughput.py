@@ -263,11 +263,20 @@ def _rtkdr_command() -> list[str]:
     return [str(script)] if script.exists() else [sys.executable, "-m", "rtkdr.cli.main"]
 
 
+def _process_env() -> dict[str, str]:
+    """The environment of a timed process: as after ``pip install``, Python may cache the modules' bytecode
+    (PYTHONDONTWRITEBYTECODE, set on some CI machines, would recompile every rtkdr module on every call)."""
+    return {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
 def _best_wall(cmd: list[str], repeats: int) -> float:
+    """Best wall time [s] of ``repeats`` runs of ``cmd``, after one untimed run (bytecode and file caches warm)."""
+    env = _process_env()
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     walls = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
         walls.append(time.perf_counter() - t0)
     return min(walls)
 

@@ -15,7 +15,8 @@ from rtkdr.core.types import Imu, WheelSpeed, YawRate
 from rtkdr.io import tables
 from rtkdr.io.drive import load_drive
 from rtkdr.io.errors import DriveFormatError, ReadReport
-from rtkdr.io.track import format_column, format_fixed_arrow, read_track_csv, write_track_csv
+from rtkdr.io import csv_cells
+from rtkdr.io.track import format_column, read_track_csv, write_track_csv
 from rtkdr.replay.run import time_merge
 
 pytest.importorskip("pyarrow")
@@ -144,7 +145,19 @@ def test_fixed_formatting_is_pythons(fmt):
         np.round(rng.normal(0, 100, 20000), 4) + 5e-5,  # right at a rounding boundary
         [0.0, -0.0, 0.5, 1.5, 2.5, -0.5, 0.00005, -0.00005, 0.99999, 9.99995, 1e15, 3e16, -1e300, np.nan, np.inf, -np.inf, 5e-324],
     ])
-    assert format_fixed_arrow(values, fmt).to_pylist() == format_column(values, fmt)
+    assert csv_cells.fixed(values, fmt).strings() == format_column(values, fmt)
+    assert csv_cells.fixed(values[:0], fmt).strings() == []
+    assert csv_cells.fixed(np.full(3, np.nan), fmt).strings() == ["", "", ""]  # a column with no value at all
+
+
+def test_packed_rows_are_the_cells_joined():
+    texts = ["gnss", "", "blend", "dr;ü", "x"]
+    cols = [csv_cells.fixed(np.array([1.5, -0.25, np.nan, 12345.0, -0.0]), "%.3f"), csv_cells.flags(np.array([1, 0, 1, 0, 0], bool)),
+            csv_cells.texts(texts), csv_cells.fixed(np.array([7.0, 8.0, 9.0, 10.0, 11.0]), "%.0f")]
+    expected = "".join(f"{'%.3f' % a if a == a else ''},{b},{c},{d}\n" for a, b, c, d in
+                       zip([1.5, -0.25, float('nan'), 12345.0, -0.0], "10100", texts, ["7", "8", "9", "10", "11"]))
+    assert csv_cells.pack(cols).decode("utf-8") == expected
+    assert csv_cells.pack([]) == b""
 
 
 def test_track_writer_round_trip_is_byte_identical(tmp_path):
@@ -214,7 +227,7 @@ def test_simulator_writes_at_most_the_formats_decimals(tmp_path):
 
 def test_reading_running_and_writing_a_drive_never_imports_pandas(tmp_path):
     """pa.array()/ChunkedArray.to_numpy() would import pandas (~0.27 s) where it is installed; importing
-    pyarrow.compute builds its 300 wrappers (60-80 ms): the writer calls the functions by name (io/arrow.call)."""
+    pyarrow.compute builds its 300 wrappers (60-80 ms): the track writer formats in numpy (io/csv_cells)."""
     import json
     import subprocess
     import sys

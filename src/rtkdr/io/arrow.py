@@ -11,41 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 
-def call(name: str, *args, options=None):
-    """The pyarrow compute function ``name`` on ``args`` (``pyarrow.compute.call_function``).
-
-    Called by name rather than through ``pyarrow.compute``: importing that module wraps its ~300
-    functions with generated signatures and docstrings, 60-80 ms of every ``rtkdr run`` (issue 13.3).
-    ``call_function`` and the options classes live in ``pyarrow._compute``; the public module
-    re-exports them, and is the fallback should a pyarrow release move them.
-    """
-    try:
-        from pyarrow._compute import call_function
-    except ImportError:  # pragma: no cover - depends on the pyarrow release
-        from pyarrow.compute import call_function
-    return call_function(name, list(args), options)
-
-
-def to_strings(array):
-    """An integer (or any castable) pyarrow array as a string array (``pyarrow.compute.cast``, safe)."""
-    import pyarrow as pa
-
-    try:
-        from pyarrow._compute import CastOptions
-    except ImportError:  # pragma: no cover
-        from pyarrow.compute import CastOptions
-    return call("cast", array, options=CastOptions.safe(pa.string()))
-
-
-def left_pad(strings, width: int, padding: str):
-    """``pyarrow.compute.utf8_lpad``: each string left-padded with ``padding`` to ``width`` characters."""
-    try:
-        from pyarrow._compute import PadOptions
-    except ImportError:  # pragma: no cover
-        from pyarrow.compute import PadOptions
-    return call("utf8_lpad", strings, options=PadOptions(width, padding))
-
-
 def floats(column) -> np.ndarray:
     """A float64 (Chunked)Array as a writable numpy array of shape (n,), nulls as nan."""
     chunks = column.chunks if hasattr(column, "chunks") else [column]
@@ -92,18 +57,3 @@ def string_array(texts: list[str]):
     if offsets[-1] >= 2**31:
         return pa.Array.from_buffers(pa.large_string(), len(encoded), [None, pa.py_buffer(offsets), pa.py_buffer(b"".join(encoded))])
     return pa.Array.from_buffers(pa.string(), len(encoded), [None, pa.py_buffer(offsets.astype(np.int32)), pa.py_buffer(b"".join(encoded))])
-
-
-def string_scalar(text: str):
-    """A pyarrow string scalar (compute functions take these where a Python str would be converted via pandas)."""
-    return string_array([text])[0]
-
-
-def string_data(strings) -> memoryview:
-    """The characters of a pyarrow (large) string array end to end, as UTF-8 bytes (its data buffer's used part)."""
-    if strings.null_count:
-        raise ValueError(f"{strings.null_count} null strings: no text to write for them")
-    offsets_type = np.int64 if str(strings.type) == "large_string" else np.int32
-    _, offsets, data = strings.buffers()[:3]
-    ends = np.frombuffer(offsets, dtype=offsets_type, count=len(strings) + 1, offset=strings.offset * np.dtype(offsets_type).itemsize)
-    return memoryview(data)[int(ends[0]):int(ends[-1])]

@@ -8,13 +8,13 @@ the file also uses. The CSV adds the diagnostics in edge units (degrees).
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from rtkdr.io import arrow, schema
+from rtkdr.io import csv_cells, schema
+from rtkdr.io.csv_cells import format_column  # noqa: F401 (the reference formatting, re-exported)
 from rtkdr.io.errors import DriveFormatError, ReadReport
 from rtkdr.io.tables import read_table
 
@@ -88,99 +88,29 @@ class Track:
 def write_track_csv(track: Track, path: str | Path) -> None:
     """Write the track as CSV: required columns first, then the diagnostics (degrees at the edge).
 
-    Column at a time: with pyarrow the numbers are formatted by :func:`format_fixed_arrow` and the
-    rows joined in Arrow; without it by Python's ``%``; the bytes are the same either way.
+    Column at a time into byte cells, the rows packed in numpy (:mod:`rtkdr.io.csv_cells`); the bytes
+    are Python's ``%`` formatting of every cell (tests/test_columnar_io.py).
     """
     path = Path(path)
     factors = {name: (attr, f) for name, attr, f in NUMERIC_COLUMNS}
-    try:
-        import pyarrow  # noqa: F401  (optional: without it, Python's % below)
-    except ImportError:
-        arrow_on = False
-    else:
-        arrow_on = True
-    cols: list = []
+    cols: list[csv_cells.Cells] = []
     for name in CSV_ORDER:
         if name in factors:
             attr, f = factors[name]
             values = np.asarray(getattr(track, attr), dtype=float) * f
-            fmt = FLOAT_FORMAT.get(name, DEFAULT_FLOAT_FORMAT)
-            cols.append(format_fixed_arrow(values, fmt) if arrow_on else format_column(values, fmt))
+            cols.append(csv_cells.fixed(values, FLOAT_FORMAT.get(name, DEFAULT_FLOAT_FORMAT)))
         elif name in FLAG_COLUMNS:
-            flags = np.asarray(getattr(track, name), dtype=bool)
-            cols.append(arrow.call("if_else", arrow.bool_array(flags), arrow.string_scalar("1"), arrow.string_scalar("0"))
-                        if arrow_on else np.where(flags, "1", "0").tolist())
+            cols.append(csv_cells.flags(getattr(track, name)))
         else:
-            text = list(map(str, getattr(track, name).tolist()))
-            cols.append(arrow.string_array(text) if arrow_on else text)
+            cols.append(csv_cells.texts(getattr(track, name).tolist()))
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("wb") as f:
         f.write(b"# rtkdr fused track; heading_deg true compass [0, 360); h_std_m 1-sigma horizontal; mode: init|gnss|blend|dr\n")
         if track.injected_faults:
             f.write((INJECTED_FAULTS_PREFIX + FAULT_SEPARATOR.join(track.injected_faults) + "\n").encode("utf-8"))
         f.write((",".join(CSV_ORDER) + "\n").encode("utf-8"))
-        if not len(track):
-            return
-        if arrow_on:
-            # each row's fields joined by ",", then the row and "" by "\n": the string array's data buffer is
-            # then the file's body as it stands (no Python string per row)
-            rows = arrow.call("binary_join_element_wise", *cols, arrow.string_scalar(","))
-            lines = arrow.call("binary_join_element_wise", rows, arrow.string_scalar(""), arrow.string_scalar("\n"))
-            f.write(arrow.string_data(lines))
-        else:
-            f.write(("\n".join(map(",".join, zip(*cols))) + "\n").encode("utf-8"))
-
-
-def format_column(values: np.ndarray, fmt: str) -> list[str]:
-    """``fmt % v`` for every value of a float column, "" where it is not finite (the reference formatting)."""
-    out = list(map(fmt.__mod__, values.tolist()))
-    for i in np.flatnonzero(~np.isfinite(values)).tolist():
-        out[i] = ""
-    return out
-
-
-_FIXED_FORMAT = re.compile(r"%\.(\d)f")
-_MAX_SPLIT = 2.0**52  # integer parts up to here are exact in int64 arithmetic
-
-
-def format_fixed_arrow(values: np.ndarray, fmt: str):
-    """:func:`format_column` as a pyarrow string array, the same characters, without a Python call per value.
-
-    ``%.Nf`` only (other formats go through Python). The digits are exact: the integer part is split
-    off (exact in binary floating point), the fraction scaled by 10**N and rounded half to even; a
-    scaled fraction within two ulps of a rounding boundary (where the scaling's own rounding could
-    tip it) and an integer part beyond 2**52 are formatted by Python instead.
-    """
-    values = np.asarray(values, dtype=float)
-    m = _FIXED_FORMAT.fullmatch(fmt)
-    if m is None:
-        return arrow.string_array(format_column(values, fmt))
-    nd = int(m.group(1))
-    finite = np.isfinite(values)
-    a = np.abs(np.where(finite, values, 0.0))
-    huge = a >= _MAX_SPLIT
-    a = np.where(huge, 0.0, a)
-    ip = np.floor(a)
-    scaled = (a - ip) * 10.0**nd
-    rounded = np.rint(scaled)
-    python = finite & (huge | (np.abs(scaled - np.floor(scaled) - 0.5) <= 2.0 * np.spacing(scaled)))
-    carry = rounded >= 10.0**nd
-    whole = arrow.to_strings(arrow.int_array(ip.astype(np.int64) + carry))
-    if nd:
-        frac = arrow.left_pad(arrow.to_strings(arrow.int_array(np.where(carry, 0.0, rounded).astype(np.int64))), nd, "0")
-        body = arrow.call("binary_join_element_wise", whole, frac, arrow.string_scalar("."))
-    else:
-        body = whole
-    empty = arrow.string_scalar("")
-    minus = arrow.call("binary_join_element_wise", arrow.string_scalar("-"), body, empty)
-    body = arrow.call("if_else", arrow.bool_array(np.signbit(values)), minus, body)
-    body = arrow.call("if_else", arrow.bool_array(finite), body, empty)
-    if python.any():
-        out = body.to_pylist()
-        for i in np.flatnonzero(python).tolist():
-            out[i] = fmt % values[i]
-        body = arrow.string_array(out)
-    return body
+        if len(track):
+            f.write(csv_cells.pack(cols))
 
 
 def read_track_csv(path: str | Path, report: ReadReport | None = None) -> Track:
