@@ -9,7 +9,9 @@ Korea's central-belt TM).
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from pyproj import CRS, Transformer
@@ -70,7 +72,7 @@ class Plane:
             raise ProjectionError("no finite latitude/longitude to centre the plane on")
         lat0 = 0.5 * (lat[ok].min() + lat[ok].max())
         lon0 = 0.5 * (lon[ok].min() + lon[ok].max())
-        return cls.from_crs(crs_for_drive(spec, float(lat0), float(lon0)))
+        return _plane_for(threading.get_ident(), spec, float(lat0), float(lon0))
 
     @classmethod
     def from_crs(cls, crs: CRS) -> "Plane":
@@ -108,3 +110,11 @@ class Plane:
         """True compass heading [deg] -> grid yaw [rad] (from grid east, counter-clockwise)."""
         grid_heading = np.radians(np.asarray(true_heading_deg, dtype=float)) + self.convergence_rad(lat_deg, lon_deg)
         return np.mod(0.5 * np.pi - grid_heading + np.pi, 2 * np.pi) - np.pi
+
+
+@lru_cache(maxsize=16)
+def _plane_for(thread_id: int, spec: str, lat0_deg: float, lon0_deg: float) -> Plane:
+    """One Plane per thread, CRS and centre: building pyproj's two transformers costs ~35 ms each, and a run
+    asks for the drive's plane more than once (the replay, the wheel-speed check, the evaluation). Per thread:
+    a pyproj Transformer is not to be shared between threads."""
+    return Plane.from_crs(crs_for_drive(spec, lat0_deg, lon0_deg))

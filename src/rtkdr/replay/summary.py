@@ -47,7 +47,9 @@ def mode_shares(track: Track, warn_above: float = DR_WITH_GNSS_WARN) -> ModeShar
     fused = np.isin(mode, (Mode.GNSS, Mode.BLEND))
     dr = mode == Mode.DR
     init = mode == Mode.INIT
-    gnss_present = np.array([Flag.GNSS_STALE not in str(f).split(FLAG_SEPARATOR) for f in track.faults], bool)
+    faults = np.asarray(track.faults, dtype=object).tolist()
+    present_for = {f: Flag.GNSS_STALE not in str(f).split(FLAG_SEPARATOR) for f in set(faults)}  # a few distinct values
+    gnss_present = np.fromiter(map(present_for.__getitem__, faults), dtype=bool, count=n)
     # parked, the position is held on purpose (dr with "standstill: position held"): not fixes being rejected
     parked = np.asarray(track.standstill, dtype=bool)
     present = gnss_present & ~init & ~parked
