@@ -14,7 +14,20 @@ smoother (``core/smoother.py``), so a compiled run returns the very same StepOut
 mypyc compiles the typed Python as it is (``mypy src/rtkdr/core`` must pass): no second implementation
 to keep in step, and the float arithmetic is the same IEEE double arithmetic in the same order, so the
 tracks are bit-identical (``tests/test_compiled.py``). Measured (benchmarks/throughput.py, the 26-minute
-50 Hz drive): 3.6 x the pure engine's samples/s (42k -> 152k).
+50 Hz drive): 5.6 x the pure engine's samples/s (60k -> 341k).
+
+Writing core code that compiles to C, not to calls back into Python (each rule measured with callgrind on
+the core's instruction count, issue 13; together -48 %):
+
+- a list element is updated as ``x[i] = x[i] + y``: ``x[i] += y`` goes through the generic number protocol;
+- ``fmath.isfinite``, not ``math.isfinite`` (mypyc calls the latter through the math module); ``math.isnan``,
+  ``isinf``, ``sqrt``, ``sin``, ``cos``, ``floor`` are C primitives, ``hypot``/``atan2``/``radians`` are not;
+- no ``sum()`` over a generator of floats in a hot loop (an explicit loop from 0.0: the same additions);
+- a NamedTuple sample is unpacked once (``t_s, r = s``): a field read by name is a Python attribute lookup;
+  one is built with ``tuple.__new__`` (its keyword constructor is a Python function);
+- a Params field read at every sample is copied to an attribute at construction (the config dataclasses are
+  pure Python; monitor.Limits mirrors the MonitorConfig fields the checks read);
+- an interface the engine calls is a base class, not a ``Protocol``; no ``*args`` calls.
 
 A build writes a stamp: the sha256 of the compiled sources. Once any of them changes the build is stale
 and not used (the pure engine runs, and ``rtkdr run`` says so) until ``make fast`` again.

@@ -68,6 +68,8 @@ _new_step = tuple.__new__  # StepOutput from its values in field order (see Engi
 # the output's labels as module constants: compiled, reading an enum member from its class is a Python lookup
 _INIT, _GNSS, _BLEND, _DR = Mode.INIT, Mode.GNSS, Mode.BLEND, Mode.DR
 _INITIALISING, _DR_ONLY, _FUSED, _CALIBRATING = Status.INITIALISING, Status.DR_ONLY, Status.FUSED, Status.CALIBRATING
+_WHEELS: Final = Stream.WHEELS
+_hypot: Final = math.hypot  # a static: compiled, math.hypot is looked up in the module at every call
 BLEND_START_FACTOR: Final = 4.0  # mode blend starts when the remaining correction exceeds this x fusion.converged_m
 
 
@@ -182,7 +184,7 @@ class Engine:
     def add_wheel_speed(self, s: WheelSpeed) -> StepOutput | None:
         inputs = self.inputs
         t_s, speed_mps, reverse = s  # the fields in order (compiled: no attribute lookups)
-        if not inputs.admit(Stream.WHEELS, t_s):
+        if not inputs.admit(_WHEELS, t_s):
             return None
         if not isfinite(speed_mps):
             inputs.drop("wheels: nan/inf speed", Flag.NAN_INPUT)
@@ -391,7 +393,7 @@ class Engine:
         """The output and diagnostics after the last step (see :class:`StepOutput`)."""
         t = self._t
         fusion, cal, epochs = self.fusion, self.calibrator, self.epochs
-        corr = math.hypot(fusion.corr_east_m, fusion.corr_north_m)
+        corr = _hypot(fusion.corr_east_m, fusion.corr_north_m)
         offset_std, scale_std = fusion.calibration_std()
         if not self._init:
             mode, status = _INIT, _INITIALISING
@@ -401,7 +403,7 @@ class Engine:
         else:
             e, n, yaw = fusion.east_m, fusion.north_m, (fusion.yaw_rad + math.pi) % TWO_PI - math.pi  # wrap_pi, inlined
             h_std0, heading_std = fusion.errors(t)
-            h_std = math.hypot(h_std0, corr)
+            h_std = _hypot(h_std0, corr)
             mode, status = self._mode(t, corr)
         # positional, in StepOutput's field order (names in the comments): the keyword constructor of a
         # NamedTuple is a Python-level function, a fifth of a compiled step (tests/test_core_parts.py checks the order)

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+from typing import Final
+
+_hypot: Final = math.hypot  # a static: compiled, math.hypot is looked up in the module at every call
 
 
 def heading_blend_ratio(
@@ -20,7 +23,7 @@ def heading_blend_ratio(
 
 def blended_heading_std_rad(dr_std_rad: float, gps_std_rad: float, ratio: float) -> float:
     """Error of (1 - r) * DR heading + r * GPS heading, the two errors independent [rad]."""
-    return math.hypot((1.0 - ratio) * dr_std_rad, ratio * gps_std_rad)
+    return _hypot((1.0 - ratio) * dr_std_rad, ratio * gps_std_rad)
 
 
 def correction_speed_mps(correction_m: float, blend_time_s: float, min_mps: float, max_mps: float) -> float:
@@ -38,7 +41,7 @@ def correction_step(corr_east_m: float, corr_north_m: float, speed_mps: float, d
     """The part of the remaining correction applied in one step of ``dt_s``: (d_east_m, d_north_m).
 
     At most ``max_step_m`` per step, whatever the speed-sensor rate (5 Hz CAN: 0.2 s steps)."""
-    remaining = math.hypot(corr_east_m, corr_north_m)
+    remaining = _hypot(corr_east_m, corr_north_m)
     step = speed_mps * dt_s
     if step > max_step_m:
         step = max_step_m

@@ -50,6 +50,11 @@ DROP_REASON: dict[str, str] = {  # the rejection text of a sample dropped by its
     Flag.OUT_OF_ORDER: "out of order (older than the last sample)",
     Flag.TIME_JUMP: "time jumped (back: dropped until time passes again; far ahead: until a second stamp confirms)",
 }
+# the streams as module constants: compiled, reading an enum member from its class costs ~900 instructions
+_WHEELS: Final = Stream.WHEELS
+_YAW_RATE: Final = Stream.YAW_RATE
+_IMU: Final = Stream.IMU
+_GNSS: Final = Stream.GNSS
 
 
 class RateLimits:
@@ -131,19 +136,19 @@ class InputMonitor:
             if clock.gap_s <= self._gap_limit[stream]:
                 return True  # the common case: on time, no gap
         if flag is not None:
-            if stream == Stream.GNSS and t_s < clock.last_t:
+            if stream == _GNSS and t_s < clock.last_t:
                 # an older fix goes on to the epoch logic, which counts it (fix older than the pose history / time not
                 # increasing): flagged here, counted once there
                 self.events.raise_(flag, self.now())
                 return True
             self.drop(f"{stream}: {DROP_REASON[flag]}", flag)
-            if flag == Flag.TIME_JUMP and stream == Stream.WHEELS:
+            if flag == Flag.TIME_JUMP and stream == _WHEELS:
                 self._wheel_clock_suspect_s = 0.0  # the clock came back: the samples are on time again
             return False
         if stream in REGULAR_STREAMS and clock.gap_s > self._gap_limit[stream] and clock.gap_s != math.inf:
             # a fixed-rate sensor silent this long: its clock jumped forwards (or it restarted); the gap is bridged
             self.drop(f"{stream}: gap (time jumped forwards or the stream restarted)", Flag.TIME_JUMP)
-            if stream == Stream.WHEELS:
+            if stream == _WHEELS:
                 # its samples may now describe the car up to the gap earlier: their speed is suspect until it jumps back
                 self._wheel_clock_suspect_s = clock.gap_s
         return True
@@ -154,12 +159,12 @@ class InputMonitor:
         p, lims = self.params, self.limits
         k = PERIODS_FOR_TIMEOUT * period_s
         self._gap_limit[stream] = max(p.monitor.time_jump_s, PERIODS_FOR_JUMP * period_s)
-        if stream == Stream.WHEELS:
+        if stream == _WHEELS:
             lims.wheel_timeout_s = max(p.monitor.wheel_timeout_s, k)
             lims.max_gap_s = max(p.vehicle.max_gap_s, k)
-        elif stream == Stream.YAW_RATE:
+        elif stream == _YAW_RATE:
             lims.yaw_timeout_s = max(p.dr.yaw_rate_timeout_s, k)
-        elif stream == Stream.GNSS:
+        elif stream == _GNSS:
             lims.gnss_timeout_s = max(p.gnss.timeout_s, k)
             lims.max_epoch_gap_s = max(p.gnss.max_epoch_gap_s, k)
 
@@ -173,7 +178,7 @@ class InputMonitor:
     def yaw_rate_sample(self, s: YawRate, offset_rps: float) -> float | None:
         """The yaw rate after the spike and stuck checks becomes ``yaw_raw_rps``; returns its time (None: not admitted)."""
         t_s, r = s  # the fields in order: compiled, reading a NamedTuple's field by name is a Python attribute lookup
-        if not self.admit(Stream.YAW_RATE, t_s):
+        if not self.admit(_YAW_RATE, t_s):
             return None
         t = t_s - self._lat[1]
         if not isfinite(r):
@@ -213,7 +218,7 @@ class InputMonitor:
         tilt_rad: the road slope plus the mount pitch now (the accelerometers' own tilt).
         """
         t_s, ax, ay, az, gx, gy, gz = s  # the fields in order (see yaw_rate_sample)
-        if not self.admit(Stream.IMU, t_s):
+        if not self.admit(_IMU, t_s):
             return None
         t = t_s - self._lat[2]
         cfg = self.lim  # its copies of the config fields read here (monitor.MIRRORED)
@@ -251,7 +256,7 @@ class InputMonitor:
         """A fix after the time guard and the plausibility checks (None: dropped; ``BAD_FIX``: nan/inf or off the
         plane, for the engine to count as :attr:`Reason.NAN`); an unusable height or std becomes nan. Fixes on
         time also join the clock-offset queue."""
-        if not self.admit(Stream.GNSS, g.t_s):
+        if not self.admit(_GNSS, g.t_s):
             return None
         cfg = self.lim.cfg
         lim_m = cfg.max_plane_coord_m
@@ -266,7 +271,7 @@ class InputMonitor:
             if not std_ok and isfinite(g.h_std_m):
                 self.rejections["gnss: implausible std (the fix type's default used)"] += 1
             g = g._replace(up_m=g.up_m if isfinite(g.up_m) else NAN, h_std_m=g.h_std_m if std_ok else NAN)
-        if g.t_s < self.clocks[Stream.GNSS].last_t:  # an older fix: only the epoch logic sees it (and counts it)
+        if g.t_s < self.clocks[_GNSS].last_t:  # an older fix: only the epoch logic sees it (and counts it)
             return g
         if (g.east_m, g.north_m) == self.chords.last_position() and abs(speed_mps) > cfg.gnss_frozen_speed_mps:
             # a receiver never repeats a position to the last digit while the car moves: a frozen solution
@@ -281,7 +286,7 @@ class InputMonitor:
     def wheel_speeds_sample(self, s: WheelSpeeds, offset_rps: float) -> tuple[float, float] | None:
         """Four wheels: a single-wheel glitch is rebuilt from its axle partner; feeds the wheel-difference yaw rate.
         Returns (time, vehicle speed [m/s]) or None (dropped)."""
-        if not self.admit(Stream.WHEELS, s.t_s):
+        if not self.admit(_WHEELS, s.t_s):
             return None
         t = s.t_s - self._lat[0]
         lim = self.lim
@@ -311,7 +316,7 @@ class InputMonitor:
 
     def wheel_ticks_sample(self, s: WheelTicks) -> tuple[float, float, bool, float] | None:
         """Cumulative pulse counters -> (time, speed [m/s], reverse, distance [m]) (3.1: pulses x metres per pulse)."""
-        if not self.admit(Stream.WHEELS, s.t_s):
+        if not self.admit(_WHEELS, s.t_s):
             return None
         vp = self.params.vehicle
         ticks = (s.fl_ticks, s.fr_ticks, s.rl_ticks, s.rr_ticks)
@@ -372,7 +377,7 @@ class InputMonitor:
         last speed), or None while it is not silent."""
         t_engine = self.t_engine
         if (t_engine is None or t - self._wheel_t <= self.limits.wheel_timeout_s or t - t_engine < self._bridge_period_s
-                or self.clocks[Stream.WHEELS].n_gaps == 0):  # no period measured yet: the time-out is only a guess
+                or self.clocks[_WHEELS].n_gaps == 0):  # no period measured yet: the time-out is only a guess
             return None
         v_gnss = self.chords.speed(t, self.limits.gnss_timeout_s)
         v = math.copysign(v_gnss, -1.0 if reverse else 1.0) if isfinite(v_gnss) else speed_mps

@@ -9,8 +9,11 @@ pitch gyro in a complementary filter whose accelerometer weight falls as
 from __future__ import annotations
 
 import math
+from typing import Final
 
 from rtkdr.core.fmath import isfinite
+
+_atan2: Final = math.atan2  # a static: compiled, math.atan2 is looked up in the module at every call
 
 
 def slope_from_accel_rad(acc_x_mps2: float, acc_z_mps2: float, whp_acc_mps2: float, mount_pitch_rad: float) -> float:
@@ -20,7 +23,7 @@ def slope_from_accel_rad(acc_x_mps2: float, acc_z_mps2: float, whp_acc_mps2: flo
     [m/s^2]; whp_acc: the vehicle's longitudinal acceleration from the wheels
     [m/s^2]; mount_pitch: the IMU's nose-up pitch relative to the vehicle [rad].
     """
-    return math.atan2(acc_x_mps2 - whp_acc_mps2, acc_z_mps2) - mount_pitch_rad
+    return _atan2(acc_x_mps2 - whp_acc_mps2, acc_z_mps2) - mount_pitch_rad
 
 
 def accel_weight(dt_s: float, whp_acc_mps2: float, tau_s: float, accel_ref_mps2: float) -> float:
