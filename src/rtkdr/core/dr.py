@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from bisect import bisect_right
 from collections import deque
-from operator import itemgetter
+from operator import attrgetter
 from typing import Final, NamedTuple
 
 
@@ -91,29 +91,32 @@ def replay_increments(east_m: float, north_m: float, yaw_rad: float, increments:
     return east_m, north_m, yaw_rad
 
 
-class OdoPose(NamedTuple):
+class OdoPose:
     """Pure-DR (odometry) pose at a time: never corrected by GNSS.
 
     dist_m: cumulative |distance| driven; climb_m: cumulative height change
-    from wheel distance x sin(slope).
+    from wheel distance x sin(slope). Built by position, read by name.
+
+    A class with slots, not a NamedTuple: compiled (rtkdr.compiled), its fields are C doubles read in place,
+    where a NamedTuple's constructor and each field read by name were Python calls.
     """
 
-    t_s: float
-    east_m: float
-    north_m: float
-    yaw_rad: float
-    dist_m: float
-    climb_m: float
+    __slots__ = ("t_s", "east_m", "north_m", "yaw_rad", "dist_m", "climb_m")
+
+    def __init__(self, t_s: float, east_m: float, north_m: float, yaw_rad: float, dist_m: float, climb_m: float):
+        self.t_s = t_s
+        self.east_m = east_m
+        self.north_m = north_m
+        self.yaw_rad = yaw_rad
+        self.dist_m = dist_m
+        self.climb_m = climb_m
+
+    def __repr__(self) -> str:
+        return (f"OdoPose(t_s={self.t_s!r}, east_m={self.east_m!r}, north_m={self.north_m!r}, yaw_rad={self.yaw_rad!r}, "
+                f"dist_m={self.dist_m!r}, climb_m={self.climb_m!r})")
 
 
-_POSE_TIME: Final = itemgetter(0)  # OdoPose.t_s
-_new_tuple: Final = tuple.__new__
-
-
-def new_pose(t_s: float, east_m: float, north_m: float, yaw_rad: float, dist_m: float, climb_m: float) -> OdoPose:
-    """``OdoPose(...)`` without the NamedTuple's keyword-aware constructor (a Python function: ~2,700
-    instructions of a compiled step); the same tuple."""
-    return _new_tuple(OdoPose, (t_s, east_m, north_m, yaw_rad, dist_m, climb_m))
+_POSE_TIME: Final = attrgetter("t_s")
 
 
 class PoseHistory:
@@ -144,8 +147,14 @@ class PoseHistory:
         i = min(bisect_right(poses, t_s, key=_POSE_TIME), len(poses) - 1)
         if i < 1 or math.isnan(t_s):
             return poses[0]
-        t0, e0, n0, y0, d0, c0 = poses[i - 1]
-        t1, e1, n1, y1, d1, c1 = poses[i]
-        span = t1 - t0
-        w = (t_s - t0) / span if span > 0 else 1.0
-        return new_pose(t_s, e0 + w * (e1 - e0), n0 + w * (n1 - n0), y0 + w * (y1 - y0), d0 + w * (d1 - d0), c0 + w * (c1 - c0))
+        p0, p1 = poses[i - 1], poses[i]
+        span = p1.t_s - p0.t_s
+        w = (t_s - p0.t_s) / span if span > 0 else 1.0
+        return OdoPose(
+            t_s,
+            p0.east_m + w * (p1.east_m - p0.east_m),
+            p0.north_m + w * (p1.north_m - p0.north_m),
+            p0.yaw_rad + w * (p1.yaw_rad - p0.yaw_rad),
+            p0.dist_m + w * (p1.dist_m - p0.dist_m),
+            p0.climb_m + w * (p1.climb_m - p0.climb_m),
+        )

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from rtkdr.core.dr import OdoPose, PoseHistory, dr_step, new_pose
+from rtkdr.core.dr import OdoPose, PoseHistory, dr_step
 
 
 class Odometry:
@@ -25,14 +25,14 @@ class Odometry:
 
     def start(self, t_s: float) -> None:
         """The first speed-sensor step: the origin of the odometry frame."""
-        self.history.append(new_pose(t_s, 0.0, 0.0, 0.0, 0.0, 0.0))
+        self.history.append(OdoPose(t_s, 0.0, 0.0, 0.0, 0.0, 0.0))
 
     def step(self, t_s: float, dist_m: float, dist_2d_m: float, slope_rad: float, dyaw_rad: float) -> None:
         """Advance by one DR step: ``dist_m`` along the road (signed), ``dist_2d_m`` of it in the plane (eq. 2)."""
         self.climb_m += dist_m * math.sin(slope_rad)
         self.dist_m += abs(dist_m)
         self.east_m, self.north_m, self.yaw_rad = dr_step(self.east_m, self.north_m, self.yaw_rad, dist_2d_m, dyaw_rad)
-        self.history.append(new_pose(t_s, self.east_m, self.north_m, self.yaw_rad, self.dist_m, self.climb_m))
+        self.history.append(OdoPose(t_s, self.east_m, self.north_m, self.yaw_rad, self.dist_m, self.climb_m))
 
     def at(self, t_s: float) -> OdoPose | None:
         """The odometry pose at ``t_s`` (interpolated), None outside the history."""
