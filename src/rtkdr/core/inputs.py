@@ -173,7 +173,7 @@ class InputMonitor:
         """The yaw-rate sensor is fresh, changing and not replaced: good enough to learn the alternative rates from."""
         ym, yaw_timeout = self.yawmon, self.limits.yaw_timeout_s
         return (t - self._yaw_sensor_t <= yaw_timeout and t - self._yaw_subst_t > yaw_timeout and not ym.stuck
-                and t - ym.same_since <= 0.5 * self.lim.cfg.yaw_stuck_s)
+                and t - ym.same_since <= 0.5 * self.lim.yaw_stuck_s)
 
     def yaw_rate_sample(self, s: YawRate, offset_rps: float) -> float | None:
         """The yaw rate after the spike and stuck checks becomes ``yaw_raw_rps``; returns its time (None: not admitted)."""
@@ -221,11 +221,11 @@ class InputMonitor:
         if not self.admit(_IMU, t_s):
             return None
         t = t_s - self._lat[2]
-        cfg = self.lim  # its copies of the config fields read here (monitor.MIRRORED)
+        lim = self.lim  # Limits: its copies of the config fields read here (monitor.MIRRORED)
         ax_ok, az_ok, gy_ok = isfinite(ax), isfinite(az), isfinite(gy)
         acc_ok = ax_ok and az_ok
         acc_seen = NAN
-        rail, gyro_rail = cfg.imu_acc_rail_mps2, self.lim.imu_gyro_rail_rps
+        rail, gyro_rail = lim.imu_acc_rail_mps2, lim.imu_gyro_rail_rps
         if acc_ok:
             # the acceleration the accelerometers see along the road (their slope removed): the slope filter's
             # weight and the dropout check's witness (a rail reads as a violent acceleration)
@@ -236,7 +236,7 @@ class InputMonitor:
         if (rail <= abs(ax) < INF or rail <= abs(ay) < INF or rail <= abs(az) < INF
                 or gyro_rail <= abs(gx) < INF or gyro_rail <= abs(gy) < INF or gyro_rail <= abs(gz) < INF):
             # clipped at a rail: the samples around it are clipped vibration too, so the slope is frozen for a while
-            self._imu_sat_until = t + cfg.imu_saturation_hold_s
+            self._imu_sat_until = t + lim.imu_saturation_hold_s
             self.drop("imu: saturated (slope update frozen)", Flag.IMU_SATURATED)
             return t, SLOPE_FROZEN
         if t < self._imu_sat_until:
@@ -244,7 +244,7 @@ class InputMonitor:
             return t, SLOPE_FROZEN
         if isfinite(gz):
             dt = t - self.yawmon.gyro_t
-            self.yawmon.gyro_rate(t, gz, dt if 0 < dt <= cfg.imu_timeout_s else 0.0,
+            self.yawmon.gyro_rate(t, gz, dt if 0 < dt <= lim.imu_timeout_s else 0.0,
                                   self.yaw_raw_rps - offset_rps, self._yaw_ok(t), self.lim)
         if not (acc_ok and gy_ok) and (ax_ok or az_ok or gy_ok):
             # the slope filter falls back on what is left (gyro only, or accelerometers only): counted, not silent
@@ -305,7 +305,7 @@ class InputMonitor:
             self._axle_diff = (wheels[1] - wheels[0], wheels[3] - wheels[2])
         fl, fr, rl, rr = wheels
         dt = t - self.yawmon.alt_t
-        self.yawmon.wheel_rate(t, rl, rr, s.reverse, self._track_m, dt if 0 < dt <= lim.cfg.wheel_timeout_s else 0.0,
+        self.yawmon.wheel_rate(t, rl, rr, s.reverse, self._track_m, dt if 0 < dt <= lim.wheel_timeout_s else 0.0,
                                yaw_now, self._yaw_ok(t) and not bad, lim)
         src = self.params.vehicle.speed_source
         if src == "rear":
@@ -349,7 +349,7 @@ class InputMonitor:
             window.popleft()
         t0, d0 = window[0]
         speed = (self._tick_dist - d0) / (t - t0) if t > t0 else (dist / dt if dt > 0 else 0.0)
-        if abs(dist / dt if dt > 0 else 0.0) > self.lim.cfg.max_speed_mps:
+        if abs(dist / dt if dt > 0 else 0.0) > self.lim.max_speed_mps:
             self.drop("wheels: implausible tick speed", Flag.WHEEL_GLITCH)
             window.pop()
             self._tick_dist -= dist
@@ -358,13 +358,13 @@ class InputMonitor:
 
     def wheel_speed_check(self, t: float, v: float, reverse: bool) -> tuple[float, bool, bool] | None:
         """A speed after the plausibility and dropout checks: (speed to use, reverse, bridged) or None (dropped)."""
-        cfg = self.lim  # its copies of the config fields read here (monitor.MIRRORED)
-        if abs(v) > cfg.max_speed_mps:
+        lim = self.lim  # Limits: its copies of the config fields read here (monitor.MIRRORED)
+        if abs(v) > lim.max_speed_mps:
             self.drop("wheels: implausible speed", Flag.WHEEL_GLITCH)
             return None
-        imu_fresh = t - self._imu_acc_t <= cfg.imu_timeout_s
+        imu_fresh = t - self._imu_acc_t <= lim.imu_timeout_s
         # the IMU, where there is one, must not see the braking the wheels claim (a real hard stop it does see)
-        imu_calm = not imu_fresh or abs(self._imu_acc) < 0.5 * cfg.max_decel_mps2
+        imu_calm = not imu_fresh or abs(self._imu_acc) < 0.5 * lim.max_decel_mps2
         v_ref = self.chords.step_speed(t, self.limits.gnss_timeout_s)
         v_use, bridged = self.dropout.check(t, v, v_ref, imu_calm, self.lim)
         if bridged:
@@ -402,14 +402,14 @@ class InputMonitor:
     def extra_growth(self, t: float, dt: float, bridged: bool) -> tuple[float, float]:
         """3.5.3 on top of the fusion's own growth over a step of ``dt``: what the substitutes do not know.
         Returns (heading std growth [rad], position std growth [m])."""
-        cfg = self.lim  # its copies of the config fields read here (monitor.MIRRORED)
+        lim = self.lim  # Limits: its copies of the config fields read here (monitor.MIRRORED)
         d_heading = d_pos = 0.0
         if t - self._yaw_subst_t <= self.limits.yaw_timeout_s:
             d_heading = self.lim.substitute_heading_rps * dt
         if bridged:
-            d_pos += cfg.bridge_accel_mps2 * (t - self._bridged_since) * dt
+            d_pos += lim.bridge_accel_mps2 * (t - self._bridged_since) * dt
         if self._wheel_clock_suspect_s > 0.0:  # speeds possibly late by the jump: off by up to accel x jump
-            d_pos += cfg.bridge_accel_mps2 * self._wheel_clock_suspect_s * dt
+            d_pos += lim.bridge_accel_mps2 * self._wheel_clock_suspect_s * dt
         return d_heading, d_pos
 
     # ------------------------------------------------------------------ fault flags
@@ -424,8 +424,8 @@ class InputMonitor:
 
     def _fault_flags(self, t: float, gnss_rejected: bool, imu_seen: bool) -> str:
         """The event flags still held plus the conditions that last."""
-        cfg, lims = self.lim, self.limits  # self.lim: its copies of the config fields (monitor.MIRRORED)
-        flags = set(self.events.active(t, cfg.flag_hold_s))
+        lim, lims = self.lim, self.limits  # lim: its copies of the config fields (monitor.MIRRORED)
+        flags = set(self.events.active(t, lim.flag_hold_s))
         if self.t_engine is not None:
             if t - self._gnss_t > lims.gnss_timeout_s:
                 flags.add(Flag.GNSS_STALE)
@@ -433,13 +433,13 @@ class InputMonitor:
                 flags.add(Flag.YAW_STALE)
             if self.yawmon.stuck:
                 flags.add(Flag.YAW_STUCK)
-            if imu_seen and t - self.imu_last_t > cfg.imu_timeout_s:
-                flags.add(Flag.IMU_SATURATED if t < self._imu_sat_until + cfg.imu_timeout_s else Flag.IMU_STALE)
-            if t - self._wheel_t > cfg.wheel_timeout_s:
+            if imu_seen and t - self.imu_last_t > lim.imu_timeout_s:
+                flags.add(Flag.IMU_SATURATED if t < self._imu_sat_until + lim.imu_timeout_s else Flag.IMU_STALE)
+            if t - self._wheel_t > lim.wheel_timeout_s:
                 flags.add(Flag.WHEEL_DROPOUT if self.dropout.held else Flag.WHEELS_STALE)
         if gnss_rejected:
             flags.add(Flag.GNSS_REJECTED)  # GNSS disagrees with DR (validation, gate, latch: whatever fusion calls it)
-        if abs(self.clockmon.offset_s) > cfg.max_clock_offset_s:
+        if abs(self.clockmon.offset_s) > lim.max_clock_offset_s:
             flags.add(Flag.CLOCK_OFFSET)
         return FLAG_SEPARATOR.join(sorted(flags))
 

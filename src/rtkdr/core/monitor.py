@@ -214,16 +214,16 @@ class YawMonitor:
         if self.stuck:
             return True
         alt = self.alternative(t_s, lim)
-        if t_s - self.same_since > lim.cfg.yaw_stuck_s and isfinite(alt) and abs(alt - yaw_true_rps) > lim.yaw_stuck_min_rps:
+        if t_s - self.same_since > lim.yaw_stuck_s and isfinite(alt) and abs(alt - yaw_true_rps) > lim.yaw_stuck_min_rps:
             self.stuck = True
         return self.stuck
 
     def alternative(self, t_s: float, lim: Limits) -> float:
         """The best fresh yaw rate not from the yaw-rate sensor (offset-free), or nan."""
-        fresh = lim.cfg.wheel_timeout_s
-        if self.alt_learned_s >= lim.cfg.alt_learn_min_s and t_s - self.alt_t <= fresh and isfinite(self.alt_lp):
+        fresh = lim.wheel_timeout_s
+        if self.alt_learned_s >= lim.alt_learn_min_s and t_s - self.alt_t <= fresh and isfinite(self.alt_lp):
             return self.alt_lp
-        if self.gyro_learned_s >= lim.cfg.alt_learn_min_s and t_s - self.gyro_t <= lim.cfg.imu_timeout_s and isfinite(self.gyro):
+        if self.gyro_learned_s >= lim.alt_learn_min_s and t_s - self.gyro_t <= lim.imu_timeout_s and isfinite(self.gyro):
             return self.gyro
         return NAN
 
@@ -237,13 +237,13 @@ class YawMonitor:
             return
         v = 0.5 * (rl_mps + rr_mps)
         sign = -1.0 if reverse and v >= 0.0 else 1.0
-        if yaw_ok and abs(v) >= lim.cfg.alt_min_speed_mps and not reverse:
+        if yaw_ok and abs(v) >= lim.alt_min_speed_mps and not reverse:
             k_obs = (rr_mps - rl_mps - yaw_true_rps * track_m) / v
-            self.alt_k = learn(self.alt_k, k_obs, dt_s, self.alt_learned_s, lim.cfg.alt_learn_tau_s)
+            self.alt_k = learn(self.alt_k, k_obs, dt_s, self.alt_learned_s, lim.alt_learn_tau_s)
             self.alt_learned_s += dt_s
         r = sign * (rr_mps - rl_mps - self.alt_k * abs(v) * (1.0 if v >= 0 else -1.0)) / track_m
         self.alt = r
-        self.alt_lp = lowpass(self.alt_lp if t_s - self.alt_t <= lim.cfg.wheel_timeout_s else NAN, r, dt_s, lim.cfg.alt_yaw_tau_s)
+        self.alt_lp = lowpass(self.alt_lp if t_s - self.alt_t <= lim.wheel_timeout_s else NAN, r, dt_s, lim.alt_yaw_tau_s)
         self.alt_t = t_s
 
     def gyro_rate(self, t_s: float, gyro_z_rps: float, dt_s: float, yaw_true_rps: float, yaw_ok: bool, lim: Limits) -> None:
@@ -251,7 +251,7 @@ class YawMonitor:
         if not isfinite(gyro_z_rps):
             return
         if yaw_ok and isfinite(yaw_true_rps):
-            self.gyro_off = learn(self.gyro_off, gyro_z_rps - yaw_true_rps, dt_s, self.gyro_learned_s, lim.cfg.alt_learn_tau_s)
+            self.gyro_off = learn(self.gyro_off, gyro_z_rps - yaw_true_rps, dt_s, self.gyro_learned_s, lim.alt_learn_tau_s)
             self.gyro_learned_s += dt_s
         self.gyro = gyro_z_rps - self.gyro_off
         self.gyro_t = t_s
@@ -323,17 +323,16 @@ class DropoutMonitor:
         A GNSS that says the car stopped, or an IMU that sees the braking (``imu_calm`` False), vetoes a
         dropout: the hard stop is then real. A fix-to-fix speed near the wheels' ends it.
         """
-        cfg = lim  # its copies of the config fields read here (MIRRORED)
-        gnss_moving = not isfinite(v_ref_mps) or abs(v_ref_mps) > cfg.dropout_release_mps
+        gnss_moving = not isfinite(v_ref_mps) or abs(v_ref_mps) > lim.dropout_release_mps
         if self.held:
             ref = v_ref_mps if isfinite(v_ref_mps) else self.held_speed
-            if abs(abs(v_mps) - abs(ref)) <= cfg.dropout_release_mps or t_s - self.held_since > cfg.max_bridge_s:
+            if abs(abs(v_mps) - abs(ref)) <= lim.dropout_release_mps or t_s - self.held_since > lim.max_bridge_s:
                 self.held = False
             else:
                 return (math.copysign(abs(ref), self.held_speed) if isfinite(v_ref_mps) else self.held_speed), True
         elif isfinite(self.good) and gnss_moving and imu_calm:
             dt = t_s - self.good_t
-            if dt > 0 and (abs(self.good) - abs(v_mps)) / dt > cfg.max_decel_mps2 and abs(self.good) - abs(v_mps) > cfg.dropout_release_mps:
+            if dt > 0 and (abs(self.good) - abs(v_mps)) / dt > lim.max_decel_mps2 and abs(self.good) - abs(v_mps) > lim.dropout_release_mps:
                 self.held, self.held_since, self.held_speed = True, t_s, self.good
                 return self.good, True
         self.good, self.good_t = v_mps, t_s

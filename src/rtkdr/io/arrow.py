@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+
 def floats(column) -> np.ndarray:
     """A float64 (Chunked)Array as a writable numpy array of shape (n,), nulls as nan."""
     chunks = column.chunks if hasattr(column, "chunks") else [column]
