@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import os
 from pathlib import Path
 from typing import Any, Callable
 
@@ -64,12 +65,30 @@ def user_errors(fn: Callable) -> Callable:
         try:
             return fn(*args, **kwargs)
         except Exception as exc:
-            if not isinstance(exc, user_error_types()):
+            if not isinstance(exc, user_error_types()) and not _is_os_user_error(exc):
                 raise
-            err_console.print(f"[bold red]error:[/] {escape(str(exc))}", soft_wrap=True)
+            text = str(exc) if isinstance(exc, user_error_types()) else os_error_text(exc)
+            err_console.print(f"[bold red]error:[/] {escape(text)}", soft_wrap=True)
             raise typer.Exit(2) from None
 
     return wrapper
+
+
+def _is_os_user_error(exc: Exception) -> bool:
+    """Any other OSError is the user's too (a read-only or full disk, no permission): every writer checks its path
+    first (rtkdr.io.outputs), this is what is left. A broken pipe (``| head``) is not an error to report."""
+    return isinstance(exc, OSError) and not isinstance(exc, BrokenPipeError)
+
+
+def os_error_text(exc: OSError) -> str:
+    """One line naming the path and the cause: "cannot write PATH: no space left on device" (an errno only a
+    write gives), else "PATH: permission denied"; without a path, the cause alone."""
+    from rtkdr.io.outputs import WRITE_ERRNOS, cause
+
+    if exc.filename is None:
+        return cause(exc)
+    path = os.fsdecode(exc.filename)
+    return f"cannot write {path}: {cause(exc)}" if exc.errno in WRITE_ERRNOS else f"{path}: {cause(exc)}"
 
 
 def overrides_from(sets: list[str] | None) -> dict[str, Any]:

@@ -45,7 +45,7 @@ def register(app: typer.Typer) -> None:
         """Run the RTK-DR estimator over a drive and write the fused track (with diagnostics)."""
         from rtkdr.io.calib import load_calibration, save_calibration
         from rtkdr.io.drive import load_drive
-        from rtkdr.io.outputs import output_file
+        from rtkdr.io.outputs import output_file, writing
         from rtkdr.io.track import write_track_csv
         from rtkdr.replay import params_for_drive, run_drive
 
@@ -70,7 +70,8 @@ def register(app: typer.Typer) -> None:
             task = bar.add_task(f"running {d.name}", total=1.0)
             result = run_drive(d, p, calibration=start, progress=lambda f: bar.update(task, completed=f), smooth=smooth)
         track = dataclasses.replace(result.track, injected_faults=tuple(faults)) if faults else result.track
-        write_track_csv(track, output)
+        with writing(output, "track CSV"):  # the disk may fill up meanwhile: one line, not a traceback
+            write_track_csv(track, output)
         rate = result.n_samples / result.wall_s if result.wall_s > 0 else float("inf")
         console.print(f"[green]wrote[/] {output}: {len(result.track)} rows from {result.n_samples} samples in {result.wall_s:.2f} s ({rate:,.0f} samples/s)", soft_wrap=True)
         for note in result.notes:
@@ -83,6 +84,7 @@ def register(app: typer.Typer) -> None:
             f"GNSS latency {cal.gnss_latency_s:+.3f} s" + (f" (started from {calib})" if calib else ""), soft_wrap=True,
         )
         if save_calib is not None:
-            save_calibration(cal, save_calib, vehicle=str(d.config.get("vehicle", {}).get("model", "")), drive=d.name)
+            with writing(save_calib, "calibration file"):
+                save_calibration(cal, save_calib, vehicle=str(d.config.get("vehicle", {}).get("model", "")), drive=d.name)
             console.print(f"[green]wrote[/] {save_calib}")
         print_reports(result.read_reports, result.engine_rejections)

@@ -1,21 +1,38 @@
 """Output paths: a file the user names is checked before any work, and its folder is created.
 
 Every writer that takes a user's path goes through :func:`output_file` (or
-:func:`output_folder`), so ``-o /tmp`` (a directory) or ``--plot
-missing/dir/x.png`` give one clear message or just work, never a traceback.
+:func:`output_folder`), so ``-o /tmp`` (a directory), ``--plot
+missing/dir/x.png``, a read-only file system, a folder the user may not write
+or a full disk give one clear message before the work (or just work), never a
+traceback. :func:`writing` wraps the write itself: a disk that fills up while
+the file is written is the same one line, naming the path and the cause.
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import os
+import tempfile
+from collections.abc import Iterator
 from pathlib import Path
+
+# What the probe writes: one block, so a file system with no free block refuses it (ENOSPC at write time on
+# tmpfs and ext4's delayed allocation; an empty file would still be created on a full disk).
+PROBE_BYTES = 4096
+PROBE_PREFIX = ".rtkdr-write-check-"
+# errnos that only a write gives: their message says "cannot write"
+WRITE_ERRNOS = frozenset({errno.EROFS, errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
 
 
 class OutputPathError(ValueError):
-    """A path given for an output cannot be written (a directory where a file is wanted, a file in the way)."""
+    """A path given for an output cannot be written (a directory where a file is wanted, a file in the way,
+    a read-only file system, no permission, no space left)."""
 
 
 def output_file(path: str | Path, what: str = "output") -> Path:
-    """``path`` as a file to write: an error if it is a directory; its parent folders are created."""
+    """``path`` as a file to write: an error if it is a directory; its parent folders are created;
+    the folder (and the file, if it exists) are checked writable with a probe, and the disk for a free block."""
     path = Path(path)
     if path.is_dir():
         raise OutputPathError(f"{path} is a directory; the {what} needs a file name (e.g. {path / _example(what)})")
@@ -23,24 +40,103 @@ def output_file(path: str | Path, what: str = "output") -> Path:
     if parent.exists() and not parent.is_dir():
         raise OutputPathError(f"{path}: {parent} is a file, not a folder, so the {what} cannot be written there")
     _make_folder(parent, f"{path}: cannot create the folder for the {what}")
+    _check_file(path, what)
     return path
 
 
 def output_folder(path: str | Path, what: str = "output folder") -> Path:
-    """``path`` as a folder to write into: an error if it is a file; created with its parents."""
+    """``path`` as a folder to write into: an error if it is a file; created with its parents; checked
+    writable (a probe file is created, written one block and removed)."""
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise OutputPathError(f"{path} is a file; the {what} must be a folder")
     _make_folder(path, f"{path}: cannot create the {what}")
+    problem = _probe_folder(path)
+    if problem is not None:
+        raise OutputPathError(f"cannot write the {what} {path}: {cause(problem)}") from problem
     return path
 
 
+@contextlib.contextmanager
+def writing(path: str | Path, what: str = "output") -> Iterator[Path]:
+    """Around the write itself: an OSError on ``path`` (or a file inside it) becomes an OutputPathError naming
+    the path and the cause (the disk filled up meanwhile; /dev/full). An OSError on another file (an input read
+    on the way) passes unchanged."""
+    path = Path(path)
+    try:
+        yield path
+    except OSError as exc:
+        if exc.filename is not None and not _within(Path(os.fsdecode(exc.filename)), path):
+            raise
+        inner = f" ({os.fsdecode(exc.filename)})" if exc.filename is not None and Path(os.fsdecode(exc.filename)) != path else ""
+        raise OutputPathError(f"cannot write the {what} {path}{inner}: {cause(exc)}") from exc
+
+
+def cause(exc: OSError) -> str:
+    """The errno text, lower case ("read-only file system", "permission denied", "no space left on device")."""
+    if exc.errno is not None:
+        text = os.strerror(exc.errno)
+    else:
+        text = exc.strerror or str(exc)  # pyarrow and others: the text only
+    return text[:1].lower() + text[1:]
+
+
+def _check_file(path: Path, what: str) -> None:
+    """The probe of :func:`output_file`: a problem is an OutputPathError naming ``path`` and the cause."""
+    if path.exists() and not path.is_file():
+        return  # a device (/dev/null, /dev/full) or a pipe: not probed; its write says what is wrong (see writing)
+    if path.exists():
+        try:
+            with open(path, "ab"):  # append: the file is not truncated nor touched
+                pass
+        except OSError as exc:
+            raise OutputPathError(f"cannot write the {what} {path}: {cause(exc)}") from exc
+    problem = _probe_folder(path.parent)
+    if problem is not None and not (path.exists() and isinstance(problem, PermissionError)):
+        # (an existing file that opens for append may be rewritten in place in a folder the user cannot add to)
+        raise OutputPathError(f"cannot write the {what} {path}: {cause(problem)}") from problem
+
+
+def _probe_folder(folder: Path) -> OSError | None:
+    """Create a probe file in ``folder``, write one block, remove it: the error if a step fails, else None.
+
+    ``os.access`` knows nothing of a full disk (nor of ACLs, quotas, network file systems), and as root it
+    says yes to any permission bits; the probe asks the file system itself."""
+    try:
+        fd, name = tempfile.mkstemp(prefix=PROBE_PREFIX, dir=folder)
+    except OSError as exc:
+        return exc
+    try:
+        try:
+            if os.write(fd, b"\0" * PROBE_BYTES) < PROBE_BYTES:  # a short write: less than a block left
+                return OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(folder))
+        finally:
+            os.close(fd)
+    except OSError as exc:
+        return exc
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(name)
+    return None
+
+
+def _within(p: Path, root: Path) -> bool:
+    try:
+        p.resolve().relative_to(root.resolve())
+    except (ValueError, OSError):
+        return False
+    return True
+
+
 def _make_folder(folder: Path, failure: str) -> None:
-    """mkdir -p, a failure (a file on the way) as an OutputPathError starting with ``failure``."""
+    """mkdir -p, a failure (a file on the way, a read-only file system, no permission) as an OutputPathError
+    starting with ``failure``."""
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError) as exc:
         raise OutputPathError(f"{failure}: {exc}") from exc
+    except OSError as exc:
+        raise OutputPathError(f"{failure}: {cause(exc)}") from exc
 
 
 def _example(what: str) -> str:
