@@ -46,7 +46,7 @@ def register(app: typer.Typer) -> None:
         from rtkdr.eval.drive_eval import faulted_baseline_drive
         from rtkdr.eval.report import plot_lateral, write_json
         from rtkdr.io.drive import load_drive
-        from rtkdr.io.outputs import output_file
+        from rtkdr.io.outputs import output_file, writing
 
         for path, what in ((json_out, "metrics JSON"), (plot, "plot PNG")):
             if path is not None:
@@ -56,9 +56,11 @@ def register(app: typer.Typer) -> None:
         ev = evaluate_drive(t, d, apply_track_faults=not unfaulted_baseline)
         print_evaluation(ev)
         if json_out:
-            write_json(ev, json_out)
+            with writing(json_out, "metrics JSON"):
+                write_json(ev, json_out)
             console.print(f"[green]wrote[/] {json_out}", soft_wrap=True)
         if plot:
             scored = faulted_baseline_drive(d, ev.baseline_faults) if ev.baseline_faults else d
-            plot_lateral(t, scored, rtk_only_track(scored), plot, baseline_label=ev.baseline_name)
+            with writing(plot, "plot PNG"):
+                plot_lateral(t, scored, rtk_only_track(scored), plot, baseline_label=ev.baseline_name)
             console.print(f"[green]wrote[/] {plot}", soft_wrap=True)

@@ -25,7 +25,11 @@ def register(app: typer.Typer) -> None:
         """Write a track for other tools: GPX, Google Earth KML (coloured by mode), GeoJSON for QGIS, TUM for evo."""
         from rtkdr.export import ExportOptions, export_track, exporter_for
 
-        exporter_for(output)  # an unknown suffix fails before the track is read
+        from rtkdr.io.outputs import output_file, writing
+
+        exporter = exporter_for(output)  # an unknown suffix fails before the track is read
+        if not output.is_dir():  # (a directory: export_track's own message names the suffix wanted)
+            output_file(output, f"{exporter.name} file")  # writable, before the drive and the track are read
         plane = None
         if drive is not None:
             from rtkdr.io.drive import load_drive
@@ -35,6 +39,7 @@ def register(app: typer.Typer) -> None:
             d = load_drive(drive)
             plane = plane_for(d, params_for_drive(d))
         t = read_track(track)
-        res = export_track(t, output, ExportOptions(plane=plane, points=points))
+        with writing(output, f"{exporter.name} file"):
+            res = export_track(t, output, ExportOptions(plane=plane, points=points))
         skipped = f", {res.n_skipped} rows without a position skipped" if res.n_skipped else ""
         console.print(f"[green]wrote[/] {res.path} ({res.format_name}): {res.n_written} points{skipped}", soft_wrap=True)
