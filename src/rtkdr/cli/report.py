@@ -22,7 +22,7 @@ def register(app: typer.Typer) -> None:
         params_file: Path = ParamsOption,
         sets: list[str] = SetOption,
     ) -> None:
-        """Write a one-file HTML report: drive, GNSS-only vs RTK+DR metrics, skipped records, lateral plot, lane match, viewer."""
+        """Write a one-file HTML report: drive, GNSS-only vs fused (GNSS+DR) metrics, skipped records, lateral plot, lane match, viewer."""
         from rtkdr.cli.common import load_params
         from rtkdr.io.drive import load_drive
         from rtkdr.io.errors import ReadReport
@@ -30,7 +30,7 @@ def register(app: typer.Typer) -> None:
         from rtkdr.viewer.report import write_report
         from rtkdr.viewer.tracks import track_from_csv
 
-        from rtkdr.io.outputs import output_file
+        from rtkdr.io.outputs import output_file, writing
 
         output_file(out, "report HTML")  # checked before the work
         d = load_drive(drive)
@@ -48,5 +48,6 @@ def register(app: typer.Typer) -> None:
                 raise typer.BadParameter("--params/--set only apply when the report runs the estimator (no TRACK given)")
             view_track = track_from_csv(track, track.stem, "fused", ReadReport(track.name))
             t = view_track.track
-        write_report(d, t, out, lane_map=lane_map, run=run, track_view=view_track)
+        with writing(out, "report HTML"):
+            write_report(d, t, out, lane_map=lane_map, run=run, track_view=view_track)
         console.print(f"[green]wrote[/] {out} ({out.stat().st_size / 1e6:.1f} MB, works offline)")

@@ -30,11 +30,14 @@ def parse_sets(items: list[str]) -> dict[str, object]:
 def register(app: typer.Typer) -> None:
     """Add the ``simulate`` command to ``app``."""
 
+    from rtkdr.cli.common import user_errors
+
     @app.command("simulate")
+    @user_errors
     def simulate_cmd(
         scenario: str = typer.Argument(None, help="Preset name (see --list), or 'suite' for all of them."),
         out: Path = typer.Option(None, "-o", "--out", help="Drive folder to write (suite: one subfolder per preset)."),
-        seed: int = typer.Option(0, "--seed", help="Random seed: same seed, same files."),
+        seed: int = typer.Option(0, "--seed", min=0, help="Random seed (0 or more): same seed, same files."),
         sets: list[str] = typer.Option([], "--set", help="Override a parameter: --set gnss.rate_hz=5 (TOML literal values)."),
         gnss_name: str = typer.Option(DEFAULT_GNSS_PROFILE, "--gnss-profile",
                                       help="GNSS receiver profile (see --list); NAME@0.5hz for another rate, NAME+nostd for no std columns."),
@@ -76,6 +79,9 @@ def register(app: typer.Typer) -> None:
         except ParamError as exc:
             raise typer.BadParameter(str(exc), param_hint="--vehicle-profile") from exc
         overrides = parse_sets(sets)
+        from rtkdr.io.outputs import output_folder, writing
+
+        output_folder(out, "simulated drive folder")  # writable, before the simulation
         profiles = {"gnss_profile": gnss_name, "vehicle_profile": vehicle_name}
         names = list(PRESETS) if scenario == SUITE else [scenario]
         try:
@@ -87,13 +93,15 @@ def register(app: typer.Typer) -> None:
                     for name in names:
                         progress.update(task, description=f"simulating {name}")
                         sim = simulate(name, seed, overrides, **profiles)
-                        write_drive(sim, out / name)
+                        with writing(out, "simulated drive folder"):
+                            write_drive(sim, out / name)
                         progress.advance(task)
                 for name in names:
                     console.print(f"wrote {out / name}", highlight=False)
             else:
                 sim = simulate(scenario, seed, overrides, **profiles)
-                write_drive(sim, out)
+                with writing(out, "simulated drive folder"):
+                    write_drive(sim, out)
                 console.print(f"wrote {out}: {sim.scenario}, seed {seed}, {sim.duration_s / 60.0:.1f} min, "
                               f"GNSS {sim.gnss_profile.name}, vehicle {sim.vehicle_profile.name}", highlight=False)
                 if faults:
@@ -104,7 +112,9 @@ def register(app: typer.Typer) -> None:
                         parsed = [parse_fault(f, sim.duration_s) for f in faults]
                     except ValueError as exc:
                         raise typer.BadParameter(str(exc), param_hint="--fault") from exc
-                    write_fault_tables(apply_faults(load_drive(out), parsed, seed), out)
+                    faulted = apply_faults(load_drive(out), parsed, seed)
+                    with writing(out, "simulated drive folder"):
+                        write_fault_tables(faulted, out)
                     console.print(f"faults: {', '.join(faults)} (segments fault:<name>)", highlight=False)
         except ParamError as exc:
             raise typer.BadParameter(str(exc), param_hint="--set") from exc
