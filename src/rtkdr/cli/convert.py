@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import typer
@@ -23,12 +24,21 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Write a drive's streams as DRIVE_FORMAT tables (gnss, wheels, yaw_rate, imu, reference, segments)."""
         from rtkdr.io.convert import ConvertError, convert_drive
+        from rtkdr.io.outputs import output_folder, writing
 
+        existed = output.exists()
+        output_folder(output, "converted drive folder")  # writable, before the drive is read
         try:
-            result = convert_drive(drive, output, fmt.lower(), overwrite=force)
-        except ConvertError as exc:
-            err_console.print(f"[bold red]error:[/] {escape(str(exc))}", soft_wrap=True)
-            raise typer.Exit(2) from None
+            with writing(output, "converted drive folder"):
+                result = convert_drive(drive, output, fmt.lower(), overwrite=force)
+        except BaseException as exc:
+            if not existed:
+                with contextlib.suppress(OSError):
+                    output.rmdir()  # made for the check above; not left behind empty when the conversion fails
+            if isinstance(exc, ConvertError):
+                err_console.print(f"[bold red]error:[/] {escape(str(exc))}", soft_wrap=True)
+                raise typer.Exit(2) from None
+            raise
         t = Table(title=f"wrote {escape(str(result.out))} ({result.fmt})", title_justify="left", box=box.SIMPLE_HEAD)
         t.add_column("file")
         t.add_column("rows", justify="right")

@@ -80,7 +80,7 @@ def register(app: typer.Typer) -> None:
         from rtkdr.sweep import EngineError, SweepInterrupted, execute_sweep, plan_sweep
 
         require_pyarrow("sweep")
-        from rtkdr.io.outputs import output_folder
+        from rtkdr.io.outputs import output_folder, writing
 
         output_folder(out, "sweep output folder")  # a file in the way is one clear line, before any job runs
         engine = engine_from_options(workers, dask_local, scheduler)
@@ -116,7 +116,8 @@ def register(app: typer.Typer) -> None:
                 bar.update(task, advance=1, description=escape(progress.line()))
 
             try:
-                report = execute_sweep(plan, engine, out, retry_failed=retry_failed, on_start=on_start, on_result=on_result)
+                with writing(out, "sweep output folder"):  # the journal and the tables: a disk full meanwhile is one line
+                    report = execute_sweep(plan, engine, out, retry_failed=retry_failed, on_start=on_start, on_result=on_result)
             except SweepInterrupted as exc:
                 err_console.print(f"[bold yellow]{escape(str(exc))}[/]")
                 raise typer.Exit(130) from None

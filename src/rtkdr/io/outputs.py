@@ -59,14 +59,16 @@ def output_folder(path: str | Path, what: str = "output folder") -> Path:
 
 @contextlib.contextmanager
 def writing(path: str | Path, what: str = "output") -> Iterator[Path]:
-    """Around the write itself: an OSError on ``path`` (or a file inside it) becomes an OutputPathError naming
-    the path and the cause (the disk filled up meanwhile; /dev/full). An OSError on another file (an input read
-    on the way) passes unchanged."""
+    """Around the write itself: an OSError on ``path`` (or a file inside it), or one only a write gives (a
+    write() or close() names no file: disk full meanwhile, /dev/full), becomes an OutputPathError naming the path
+    and the cause. Any other OSError (an input read on the way, a network error) passes unchanged."""
     path = Path(path)
     try:
         yield path
     except OSError as exc:
         if exc.filename is not None and not _within(Path(os.fsdecode(exc.filename)), path):
+            raise
+        if exc.filename is None and exc.errno not in WRITE_ERRNOS:
             raise
         inner = f" ({os.fsdecode(exc.filename)})" if exc.filename is not None and Path(os.fsdecode(exc.filename)) != path else ""
         raise OutputPathError(f"cannot write the {what} {path}{inner}: {cause(exc)}") from exc
