@@ -117,11 +117,13 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Show what a drive folder holds: streams, rates, gaps, GNSS fix quality, rejected records."""
         from rtkdr.io.inventory import inventory
+        from rtkdr.io.outputs import output_file, writing
 
+        if json_out is not None:
+            output_file(json_out, "inventory JSON")  # writable, before the drive is read
         inv = inventory(drive)
         print_inventory(inv)
         if json_out is not None:
-            from rtkdr.io.outputs import output_file
-
-            output_file(json_out, "inventory JSON").write_text(json.dumps(inv.to_json(), indent=2) + "\n", encoding="utf-8")
+            with writing(json_out, "inventory JSON"):
+                output_file(json_out, "inventory JSON").write_text(json.dumps(inv.to_json(), indent=2) + "\n", encoding="utf-8")
             console.print(f"[green]wrote[/] {escape(str(json_out))}")
