@@ -89,6 +89,10 @@ def register(app: typer.Typer) -> None:
             typer.echo("\n".join(c.name for c in cells))
             return
         chosen_seeds = tuple(seeds) if seeds else SEEDS
+        if json_file is not None:
+            from rtkdr.io.outputs import output_file
+
+            output_file(json_file, "benchmark JSON")  # writable, before the matrix runs
         if fusions:
             from rtkdr.bench.fusions import robustness_cases
 
@@ -105,7 +109,11 @@ def register(app: typer.Typer) -> None:
         wall = time.perf_counter() - t0
         typer.echo(format_table(results, wall))
         if json_file is not None:
-            err_console.print(f"wrote {write_json(results, json_file, wall)}", highlight=False, markup=False)
+            from rtkdr.io.outputs import writing
+
+            with writing(json_file, "benchmark JSON"):
+                written = write_json(results, json_file, wall)
+            err_console.print(f"wrote {written}", highlight=False, markup=False)
         if not all(r.passed for r in results):
             raise typer.Exit(FAIL_EXIT)
 

@@ -32,6 +32,10 @@ def register(app: typer.Typer) -> None:
         from rtkdr.replay import params_for_drive
         from rtkdr.sweep.compare import compare_on_drive, comparison_json, comparison_rows
 
+        from rtkdr.io.outputs import output_file, writing
+
+        if json_out and json_out != "-":
+            output_file(json_out, "comparison JSON")  # writable, before the two runs
         base_a, over_a = load_params(a, set_a)
         base_b, over_b = load_params(b, set_b)
         d = load_drive(drive)
@@ -65,7 +69,6 @@ def register(app: typer.Typer) -> None:
                       "`rtkdr eval` scores a track and the GNSS baseline on the epochs both have, so its figures can "
                       "differ a little", style="dim", soft_wrap=True)
         if json_out:
-            from rtkdr.io.outputs import output_file
-
-            output_file(json_out, "comparison JSON").write_text(json.dumps(comparison_json(c), indent=2) + "\n")
+            with writing(json_out, "comparison JSON"):
+                output_file(json_out, "comparison JSON").write_text(json.dumps(comparison_json(c), indent=2) + "\n")
             console.print(f"[green]wrote[/] {json_out}")

@@ -119,6 +119,10 @@ def register(app: typer.Typer) -> None:
                 raise OutputPathError(f"--record {record}: the folder is not empty (a previous record?); give a new one, "
                                       "e.g. with strftime codes: --record drives/%Y%m%d-%H%M%S")
             output_folder(record, "record folder")
+        if save_calib is not None:
+            from rtkdr.io.outputs import output_file
+
+            output_file(save_calib, "calibration file")  # writable now, not found out at the end of the session
         base, overrides = load_params(params, with_fusion(set_, fusion))
         can_map = None
         table: dict = {}
@@ -189,7 +193,10 @@ def register(app: typer.Typer) -> None:
         if record is not None:
             console.print(f"[green]recorded[/] {record} ({loop.steps} steps)")
         if save_calib is not None:
-            save_calibration(loop.calibration(), save_calib, drive=str(record or "live"))
+            from rtkdr.io.outputs import writing
+
+            with writing(save_calib, "calibration file"):
+                save_calibration(loop.calibration(), save_calib, drive=str(record or "live"))
             console.print(f"[green]wrote[/] {save_calib}")
         if final.error:
             err_console.print(f"[bold red]error:[/] the estimator stopped: {final.error}")
