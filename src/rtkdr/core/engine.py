@@ -76,8 +76,10 @@ BLEND_START_FACTOR: Final = 4.0  # mode blend starts when the remaining correcti
 class Engine:
     """Streaming RTK + DR estimator. All inputs SI, plane coordinates (see ``rtkdr``)."""
 
-    def __init__(self, params: Params | None = None, calibration: Calibration | None = None, smoother: bool = False):
-        """smoother: store what the RTS smoother's backward pass needs (offline runs; :meth:`smoothed`)."""
+    def __init__(self, params: Params | None = None, calibration: Calibration | None = None, smoother: bool = False,
+                 record_odometry: bool = False):
+        """smoother: store what the RTS smoother's backward pass needs (offline runs; :meth:`smoothed`).
+        record_odometry: keep every step's raw increments (:meth:`odometry_record`; the factor graph's input)."""
         self.params = p = params or Params()
         self.rejections: Counter[str] = Counter()  # counted per reason: samples ignored, fixes not applied
         self.inputs = InputMonitor(p, self.rejections)
@@ -96,6 +98,9 @@ class Engine:
             if kalman is None:
                 raise ValueError("the smoother needs the Kalman fusion (fusion.method = ekf), not fusion.method = paper")
             self._record = kalman.recorder = SmootherRecord()
+        # per step, before any calibration: (t_s, dt_s, 2D distance / wheel scale [m], yaw-rate integral [rad],
+        # turning time [s]: dt where the heading advances (yaw fresh, not at rest), else 0; standstill 1/0)
+        self._odo_record: list[tuple[float, float, float, float, float, float]] | None = [] if record_odometry else None
         self._lat_s = p.gnss.latency_s
         self._wheel_latency_s = p.dr.wheel_latency_s
         self._lever = (p.gnss.lever_arm_x_m, p.gnss.lever_arm_y_m)
@@ -285,6 +290,10 @@ class Engine:
             dyaw = d_yaw_raw - cal.drift.value * dt
         dist_2d = displacement_2d_m(dist, road.slope_rad)  # eq. (2)
         self.odometry.step(t, dist, dist_2d, road.slope_rad, dyaw)
+        if self._odo_record is not None:
+            turning = dt if yaw_fresh and not self._standstill else 0.0
+            self._odo_record.append((t, dt, dist_2d / cal.scale.value, d_yaw_raw if yaw_fresh else 0.0, turning,
+                                     1.0 if self._standstill else 0.0))
         if self._standstill:
             self._still_total_s += dt
         if self._init:
@@ -374,6 +383,14 @@ class Engine:
         if self._record is None:
             raise ValueError("this engine stores nothing for the smoother: build it with Engine(..., smoother=True)")
         return smooth(self._record)
+
+    def odometry_record(self) -> list[tuple[float, float, float, float, float, float]]:
+        """Every speed step's raw increments so far (``Engine(..., record_odometry=True)``): rows of (t_s, dt_s,
+        2D distance before the wheel scale [m], yaw-rate integral before the offset [rad], turning time [s],
+        standstill 1/0). The factor graph (rtkdr.graph) preintegrates them between its nodes."""
+        if self._odo_record is None:
+            raise ValueError("this engine records no odometry: build it with Engine(..., record_odometry=True)")
+        return self._odo_record
 
     def calibration(self) -> Calibration:
         """The learned sensor errors now."""

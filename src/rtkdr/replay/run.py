@@ -176,7 +176,8 @@ def run_drive(
     engine_cls, note = select_engine()  # compiled when built (make fast), same results
     if note:
         notes.append(note)
-    engine = engine_cls(params, calibration, smoother=smooth)
+    graph = smooth and params.graph.smoother == "graph"
+    engine = engine_cls(params, calibration, smoother=smooth and not graph, record_odometry=graph)
     cal0 = engine.calibration()
     n_total = len(drive.gnss) + len(drive.wheels) + len(drive.yaw_rate) + len(drive.imu)
     steps = []
@@ -206,7 +207,14 @@ def run_drive(
     if progress is not None:
         progress(1.0)
     notes.extend(engine.calibration_notes())
-    if smooth:
+    cal_end = engine.calibration()
+    if graph:
+        from rtkdr.graph.smooth import smooth_steps
+
+        steps, cal_end, graph_notes, _ = smooth_steps(steps, engine.odometry_record(), drive.gnss, gnss_positions(drive, plane),
+                                                      params, cal0, calibration is not None)
+        notes.extend(graph_notes)
+    elif smooth:
         from rtkdr.core.smoother import apply
 
         steps = apply(steps, engine.smoothed())
@@ -217,7 +225,7 @@ def run_drive(
         plane=plane,
         params=params,
         calibration_start=cal0,
-        calibration_end=engine.calibration(),
+        calibration_end=cal_end,
         engine_rejections=dict(engine.rejections),
         read_reports=drive.reports,
         notes=notes,

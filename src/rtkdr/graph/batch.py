@@ -1,0 +1,226 @@
+"""The batch factor graph over a whole drive (``rtkdr run --smooth``, ``graph.smoother = graph``).
+
+Built in bulk from arrays (the odometry record preintegrated with numpy, one factor per segment / fix), solved
+by Gauss-Newton twice: least squares from the DR laid onto the fixes (:mod:`rtkdr.graph.initial`), then with
+the robust kernel from that solution (robust kernels from a cold start fail); h_std from the marginal
+covariances. GTSAM linearises and eliminates (COLAMD ordering, multifrontal Cholesky); the loop is ours, a
+plain function, so each pass is visible (:class:`GraphSolution`.passes).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rtkdr.core.types import Calibration
+from rtkdr.graph.factors.gnss_bias import gauss_markov_factor
+from rtkdr.graph.factors.gnss_position import gnss_position_factor
+from rtkdr.graph.factors.odometry import odometry_factor
+from rtkdr.graph.factors.priors import bias_prior_factor, bias_walk_factor, gnss_bias_prior_factor, latency_prior_factor
+from rtkdr.graph.factors.standstill import offset_at_rest_factor
+from rtkdr.graph.fixes import FixArrays
+from rtkdr.graph.initial import initial_poses
+from rtkdr.graph.preintegration import OdometryRecord, along_steps, dead_reckon, node_steps, preintegrate, segment_sigmas
+
+MAX_FIX_LAG_S = 0.5  # a fix further than this before the next speed step falls in a gap of the speed sensor: not used
+REL_TOL = 1e-6  # Gauss-Newton stops when the error falls by less than this share
+
+
+@dataclass(frozen=True)
+class GraphSolution:
+    """Per record step (K,): pose (K, 3) [east_m, north_m, yaw_rad], h_std_m (horizontal 1-sigma, hypot of the
+    axes), heading_std_rad, yaw_offset_rps, wheel_scale; the latency [s] (total); per used fix (F,): its record
+    index into the fixes given (fix_index), whitened residual norm and robust weight at the solution; passes:
+    (name, iterations, error before, error after)."""
+
+    t_s: np.ndarray
+    pose: np.ndarray
+    h_std_m: np.ndarray
+    heading_std_rad: np.ndarray
+    yaw_offset_rps: np.ndarray
+    wheel_scale: np.ndarray
+    latency_s: float
+    fix_index: np.ndarray
+    fix_residual_sigma: np.ndarray
+    fix_weight: np.ndarray
+    passes: list[tuple[str, int, float, float]] = field(default_factory=list)
+    n_nodes: int = 0
+
+
+def _keys(gtsam):
+    x = lambda i: gtsam.symbol("x", int(i))  # noqa: E731
+    b = lambda i: gtsam.symbol("b", int(i))  # noqa: E731
+    g = lambda i: gtsam.symbol("g", int(i))  # noqa: E731
+    return x, b, g, gtsam.symbol("l", 0)
+
+
+def gauss_newton(gtsam, graph, values, max_iterations: int) -> tuple[object, int, float, float]:
+    """Gauss-Newton with step halving (an error that grows takes half the step, up to 5 times)."""
+    err0 = err = graph.error(values)
+    ordering = None
+    it = 0
+    for it in range(1, max_iterations + 1):
+        lin = graph.linearize(values)
+        if ordering is None:
+            ordering = gtsam.Ordering.ColamdGaussianFactorGraph(lin)
+        delta = lin.optimize(ordering)
+        new = values.retract(delta)
+        e_new = graph.error(new)
+        halvings = 0
+        while e_new > err and halvings < 5:
+            delta = delta.scale(0.5)
+            new = values.retract(delta)
+            e_new = graph.error(new)
+            halvings += 1
+        if e_new > err:
+            break
+        done = err - e_new <= REL_TOL * max(err, 1e-12)
+        values, err = new, e_new
+        if done:
+            break
+    return values, it, err0, err
+
+
+def _robust(gtsam, name: str, k: float):
+    m = gtsam.noiseModel.mEstimator
+    return {"cauchy": m.Cauchy.Create, "huber": m.Huber.Create}[name](k) if name != "none" else None
+
+
+def solve(rec: OdometryRecord, fixes: FixArrays, params, start: Calibration, calibrated: bool) -> GraphSolution:
+    """The batch graph over the record and fixes (see the module docstring)."""
+    import gtsam
+
+    p, gp, ep = params, params.graph, params.ekf
+    x_key, b_key, g_key, l_key = _keys(gtsam)
+    latency0 = p.gnss.latency_s + start.gnss_latency_s
+    dr = dead_reckon(rec, start.yaw_offset_rps)
+    nodes, fix_node = node_steps(rec.t_s, fixes.t_s - latency0, gp.node_spacing_s, MAX_FIX_LAG_S)
+    used = np.flatnonzero(fix_node >= 0)
+    fx = fixes.take(used)
+    fix_node = fix_node[used]
+    pre = preintegrate(dr, rec, nodes)
+    sig = segment_sigmas(pre, ep.pos_noise_m2_per_m, math.radians(ep.yaw_noise_dps))
+    t_node = rec.t_s[nodes]
+    t0 = rec.t_s[0]
+    # odometry bias nodes: one per bias_spacing_s of time, numbered 0..
+    b_of_node = np.unique(np.floor((t_node - t0) / gp.bias_spacing_s), return_inverse=True)[1]
+    n_b = int(b_of_node.max()) + 1
+    b_time = np.array([t_node[b_of_node == j][0] for j in range(n_b)])
+    # GNSS bias nodes
+    g_of_fix = np.unique(np.floor((fx.t_s - t0) / gp.gnss_bias_spacing_s), return_inverse=True)[1] if len(fx) else np.zeros(0, int)
+    n_g = int(g_of_fix.max()) + 1 if len(fx) else 0
+
+    shares = np.array([gp.budget(k)[0] for k in fx.fix]) if len(fx) else np.zeros(0)
+    taus = np.array([gp.budget(k)[1] for k in fx.fix]) if len(fx) else np.zeros(0)
+    white_e = fx.std_east_m * np.sqrt(1.0 - shares)
+    white_n = fx.std_north_m * np.sqrt(1.0 - shares)
+    bias_sigma = np.hypot(fx.std_east_m, fx.std_north_m) / math.sqrt(2.0) * np.sqrt(shares)
+
+    speed = np.where(rec.dt_s > 0, rec.dist_m / np.where(rec.dt_s > 0, rec.dt_s, 1.0), 0.0) * start.wheel_scale
+    lever = (p.gnss.lever_arm_x_m, p.gnss.lever_arm_y_m)
+
+    def build(robust) -> object:
+        graph = gtsam.NonlinearFactorGraph()
+        for m in range(len(nodes) - 1):
+            graph.add(odometry_factor(gtsam, x_key(m), x_key(m + 1), b_key(b_of_node[m]), pre.delta[m],
+                                      pre.d_delta_d_offset[m], dr.offset0_rps, sig[m]))
+        off_std = math.radians(ep.calibrated_offset_std_dps if calibrated else ep.initial_offset_std_dps)
+        sc_std = ep.calibrated_scale_std_frac if calibrated else ep.initial_scale_std_frac
+        graph.add(bias_prior_factor(gtsam, b_key(0), start.yaw_offset_rps, off_std, start.wheel_scale, sc_std))
+        for j in range(n_b - 1):
+            graph.add(bias_walk_factor(gtsam, b_key(j), b_key(j + 1), b_time[j + 1] - b_time[j],
+                                       math.radians(ep.offset_walk_dps), ep.scale_walk_frac))
+        lat_std = ep.calibrated_latency_std_s if calibrated else ep.initial_latency_std_s
+        graph.add(latency_prior_factor(gtsam, l_key, latency0, lat_std))
+        _add_rest(graph, gtsam, rec, b_of_node, nodes, b_key, p)
+        if n_g:
+            g_sig = np.array([np.median(bias_sigma[g_of_fix == j]) for j in range(n_g)])
+            g_tau = np.array([np.median(taus[g_of_fix == j]) for j in range(n_g)])
+            g_t = np.array([fx.t_s[g_of_fix == j][0] for j in range(n_g)])
+            graph.add(gnss_bias_prior_factor(gtsam, g_key(0), g_sig[0]))
+            for j in range(n_g - 1):
+                graph.add(gauss_markov_factor(gtsam, g_key(j), g_key(j + 1), g_t[j + 1] - g_t[j], g_tau[j + 1],
+                                              max(g_sig[j + 1], 1e-4)))
+        for i in range(len(fx)):
+            k = nodes[fix_node[i]]
+            graph.add(gnss_position_factor(gtsam, x_key(fix_node[i]), g_key(g_of_fix[i]), l_key,
+                                           (fx.east_m[i], fx.north_m[i]), (white_e[i], white_n[i]), lever,
+                                           speed[k], rec.t_s[k] - fx.t_s[i], robust))
+        return graph
+
+    # the start: DR laid onto the fixes
+    node_dr = np.column_stack([dr.east_m[nodes], dr.north_m[nodes], dr.theta_rad[nodes]])
+    path = np.cumsum(np.abs(rec.dist_m))[nodes]
+    start_pose = initial_poses(t_node, node_dr, path, fix_node, np.column_stack([fx.east_m, fx.north_m]),
+                               np.hypot(fx.std_east_m, fx.std_north_m))
+    values = gtsam.Values()
+    for m, (e, n, y) in enumerate(start_pose):
+        values.insert(x_key(m), gtsam.Pose2(float(e), float(n), float(y)))
+    for j in range(n_b):
+        values.insert(b_key(j), np.array([start.yaw_offset_rps, start.wheel_scale]))
+    for j in range(n_g):
+        values.insert(g_key(j), np.zeros(2))
+    values.insert(l_key, np.array([latency0]))
+
+    passes = []
+    values, it, e0, e1 = gauss_newton(gtsam, build(None), values, gp.max_iterations)
+    passes.append(("least squares", it, e0, e1))
+    graph = build(_robust(gtsam, gp.robust, gp.robust_k))
+    if gp.robust != "none":
+        values, it, e0, e1 = gauss_newton(gtsam, graph, values, gp.max_iterations)
+        passes.append((gp.robust, it, e0, e1))
+
+    node_pose = np.array([[values.atPose2(x_key(m)).x(), values.atPose2(x_key(m)).y(), values.atPose2(x_key(m)).theta()]
+                          for m in range(len(nodes))])
+    bias = np.array([values.atVector(b_key(j)) for j in range(n_b)])
+    marg = gtsam.Marginals(graph, values)
+    cov = [marg.marginalCovariance(x_key(m)) for m in range(len(nodes))]
+    node_h = np.array([math.sqrt(max(c[0, 0] + c[1, 1], 0.0)) for c in cov])
+    node_hd = np.array([math.sqrt(max(c[2, 2], 0.0)) for c in cov])
+    off_node, sc_node = bias[b_of_node, 0], bias[b_of_node, 1]
+    pose = along_steps(dr, nodes, node_pose, off_node, sc_node)
+    a = np.searchsorted(nodes, np.arange(len(rec)), side="right") - 1
+    b = np.minimum(a + 1, len(nodes) - 1)
+    # between nodes the std grows along the segment and falls to the next node's: the larger of the two ends
+    h_std = np.maximum(node_h[a], node_h[b])
+    resid, weight = _fix_diagnostics(graph, values, len(nodes) - 1, n_b, n_g, len(fx))
+    return GraphSolution(
+        t_s=rec.t_s, pose=pose, h_std_m=h_std, heading_std_rad=np.maximum(node_hd[a], node_hd[b]),
+        yaw_offset_rps=off_node[a], wheel_scale=sc_node[a], latency_s=float(values.atVector(l_key)[0]),
+        fix_index=used, fix_residual_sigma=resid, fix_weight=weight, passes=passes, n_nodes=len(nodes),
+    )
+
+
+def _add_rest(graph, gtsam, rec: OdometryRecord, b_of_node, nodes, b_key, p) -> None:
+    """standstill: per bias node, the mean raw yaw rate over its time at rest (at least standstill.min_duration_s)."""
+    b_of_step = b_of_node[np.searchsorted(nodes, np.arange(len(rec)), side="right") - 1]
+    still = rec.still & (rec.dt_s > 0)
+    if not still.any():
+        return
+    t_still = np.bincount(b_of_step[still], weights=rec.dt_s[still], minlength=int(b_of_node.max()) + 1)
+    r_still = np.bincount(b_of_step[still], weights=rec.yaw_int_rad[still], minlength=len(t_still))
+    q = math.radians(p.ekf.yaw_noise_dps)
+    for j in np.flatnonzero(t_still >= p.standstill.min_duration_s):
+        graph.add(offset_at_rest_factor(gtsam, b_key(j), r_still[j] / t_still[j], t_still[j], q))
+
+
+def _fix_diagnostics(graph, values, first: int, n_b: int, n_g: int, n_fix: int) -> tuple[np.ndarray, np.ndarray]:
+    """Whitened residual norm [sigmas] and robust weight [0-1] of every GNSS factor (the graph's last n_fix)."""
+    resid = np.zeros(n_fix)
+    weight = np.ones(n_fix)
+    start = graph.size() - n_fix
+    for i in range(n_fix):
+        f = graph.at(start + i)
+        noise = f.noiseModel()
+        r = f.unwhitenedError(values)
+        if hasattr(noise, "robust"):
+            base = noise.noise()
+            w = base.whiten(r)
+            d = float(np.linalg.norm(w))
+            resid[i] = d
+            weight[i] = float(noise.robust().weight(d))
+        else:
+            resid[i] = float(np.linalg.norm(noise.whiten(r)))
+    return resid, weight

@@ -1,0 +1,67 @@
+"""GNSS position factor (3.3's fixes, weighted as the receiver reports them; robust kernel beyond the paper).
+
+A fix stamped ``t_fix`` is the antenna's position at ``t_fix - L`` (L: the receiver's latency, one state for the
+drive) plus the receiver's slowly varying error ``g`` (the GNSS bias node) plus white noise. The node sits at the
+first speed step at or after that time, ``dt_s = t_node - t_fix`` ahead, so with the antenna's velocity
+``v = speed (cos theta, sin theta)`` (a car moves along its heading; the lever arm's own rotation speed is
+second order at 0.1 s):
+
+    residual = t + R(theta) l - v (dt_s + L) + g - z       [east_m, north_m]
+
+l: the lever arm (antenna in the vehicle frame, x forward, y left).
+"""
+
+from __future__ import annotations
+
+import math
+from functools import partial
+
+import numpy as np
+
+from rtkdr.graph.factors import pose2_tangent, pose_xyt
+
+
+def gnss_position_residual(
+    pose: tuple[float, float, float], bias_m: tuple[float, float], latency_s: float, fix_en_m: tuple[float, float],
+    lever_m: tuple[float, float], speed_mps: float, dt_s: float,
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Residual (2,) [m] and world-frame Jacobians w.r.t. pose (2x3), bias (2x2), latency (2x1)."""
+    x, y, th = pose
+    c, s = math.cos(th), math.sin(th)
+    lx, ly = lever_m
+    lag = dt_s + latency_s
+    r = np.array([
+        x + c * lx - s * ly - speed_mps * c * lag + bias_m[0] - fix_en_m[0],
+        y + s * lx + c * ly - speed_mps * s * lag + bias_m[1] - fix_en_m[1],
+    ])
+    h_pose = np.array([
+        [1.0, 0.0, -s * lx - c * ly + speed_mps * s * lag],
+        [0.0, 1.0, c * lx - s * ly - speed_mps * c * lag],
+    ])
+    h_lat = np.array([[-speed_mps * c], [-speed_mps * s]])
+    return r, [h_pose, np.eye(2), h_lat]
+
+
+def _error(fix_en_m, lever_m, speed_mps, dt_s, this, values, jacobians):
+    keys = this.keys()
+    pose = values.atPose2(keys[0])
+    g = values.atVector(keys[1])
+    lat = values.atVector(keys[2])
+    r, (h_pose, h_g, h_lat) = gnss_position_residual(pose_xyt(pose), (g[0], g[1]), lat[0], fix_en_m, lever_m, speed_mps, dt_s)
+    if jacobians is not None:
+        jacobians[0] = h_pose @ pose2_tangent(pose.theta())
+        jacobians[1] = h_g
+        jacobians[2] = h_lat
+    return r
+
+
+def gnss_position_factor(gtsam, key_pose: int, key_bias: int, key_latency: int, fix_en_m, sigmas_m, lever_m,
+                         speed_mps: float, dt_s: float, robust):
+    """The GTSAM factor of one fix; sigmas_m (2,) the white part's east/north 1-sigma [m]; robust: an
+    m-estimator (gtsam.noiseModel.mEstimator.*) or None for least squares."""
+    noise = gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigmas_m, dtype=float))
+    if robust is not None:
+        noise = gtsam.noiseModel.Robust.Create(robust, noise)
+    fn = partial(_error, (float(fix_en_m[0]), float(fix_en_m[1])), (float(lever_m[0]), float(lever_m[1])),
+                 float(speed_mps), float(dt_s))
+    return gtsam.CustomFactor(noise, [key_pose, key_bias, key_latency], fn)

@@ -1,0 +1,76 @@
+"""Odometry factor (3.1, 3.2): the wheel distance and the yaw-rate integral preintegrated between two nodes.
+
+The measurement (:class:`rtkdr.graph.preintegration.Preintegrated`, one row) is the motion from node i to
+node j in node i's frame, integrated at a yaw-rate offset ``o0`` and unit wheel scale, with its first-order
+change per offset (as IMU preintegration corrects for its biases, so the graph is not rebuilt when the
+offset moves):
+
+    predicted dx, dy = s (delta_xy + J_o (o - o0)),   predicted dtheta = delta_theta + J_theta (o - o0)
+    residual = [R(theta_i)^T (t_j - t_i) - predicted dx, dy ;  wrap(theta_j - theta_i - predicted dtheta)]
+
+with (o, s) the bias node B = (yaw-rate offset [rad/s], wheel scale [1]) that covers node i.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import partial
+
+import numpy as np
+
+from rtkdr.graph.factors import pose2_tangent, pose_xyt
+
+
+def odometry_residual(
+    pose_i: tuple[float, float, float], pose_j: tuple[float, float, float], bias: tuple[float, float],
+    delta: tuple[float, float, float], d_delta_d_offset: tuple[float, float, float], offset0_rps: float,
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Residual (3,) [m, m, rad] and world-frame Jacobians w.r.t. pose_i (3x3), pose_j (3x3), bias (3x2).
+
+    pose_*: (east_m, north_m, yaw_rad); bias: (yaw-rate offset [rad/s], wheel scale [1]); delta: preintegrated
+    (dx_m, dy_m, dtheta_rad) in node i's frame at offset0_rps and unit scale; d_delta_d_offset: its derivative
+    per rad/s of offset.
+    """
+    xi, yi, ti = pose_i
+    xj, yj, tj = pose_j
+    o, s = bias
+    do = o - offset0_rps
+    c, sn = math.cos(ti), math.sin(ti)
+    dxw, dyw = xj - xi, yj - yi
+    lx, ly = c * dxw + sn * dyw, -sn * dxw + c * dyw  # R_i^T (t_j - t_i)
+    px = delta[0] + d_delta_d_offset[0] * do
+    py = delta[1] + d_delta_d_offset[1] * do
+    pt = delta[2] + d_delta_d_offset[2] * do
+    e_t = tj - ti - pt
+    e_t = (e_t + math.pi) % (2.0 * math.pi) - math.pi
+    r = np.array([lx - s * px, ly - s * py, e_t])
+    rt = np.array([[c, sn], [-sn, c]])
+    drt = np.array([[-sn, c], [-c, -sn]]) @ np.array([dxw, dyw])  # d(R_i^T (t_j - t_i)) / d theta_i
+    h_i = np.zeros((3, 3))
+    h_i[:2, :2] = -rt
+    h_i[:2, 2] = drt
+    h_i[2, 2] = -1.0
+    h_j = np.zeros((3, 3))
+    h_j[:2, :2] = rt
+    h_j[2, 2] = 1.0
+    h_b = np.array([[-s * d_delta_d_offset[0], -px], [-s * d_delta_d_offset[1], -py], [-d_delta_d_offset[2], 0.0]])
+    return r, [h_i, h_j, h_b]
+
+
+def _error(delta, d_delta_d_offset, offset0_rps, this, values, jacobians):
+    keys = this.keys()
+    pi, pj = values.atPose2(keys[0]), values.atPose2(keys[1])
+    b = values.atVector(keys[2])
+    r, (h_i, h_j, h_b) = odometry_residual(pose_xyt(pi), pose_xyt(pj), (b[0], b[1]), delta, d_delta_d_offset, offset0_rps)
+    if jacobians is not None:
+        jacobians[0] = h_i @ pose2_tangent(pi.theta())
+        jacobians[1] = h_j @ pose2_tangent(pj.theta())
+        jacobians[2] = h_b
+    return r
+
+
+def odometry_factor(gtsam, key_i: int, key_j: int, key_bias: int, delta, d_delta_d_offset, offset0_rps: float, sigmas):
+    """The GTSAM factor between two poses and the bias node; sigmas (3,) [m, m, rad] in node i's frame."""
+    noise = gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigmas, dtype=float))
+    fn = partial(_error, tuple(map(float, delta)), tuple(map(float, d_delta_d_offset)), float(offset0_rps))
+    return gtsam.CustomFactor(noise, [key_i, key_j, key_bias], fn)

@@ -1,0 +1,56 @@
+"""The fixes the graph uses, as arrays: positions in the plane, per-axis std in the receiver's convention."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+SQRT2 = math.sqrt(2.0)
+
+
+@dataclass(frozen=True)
+class FixArrays:
+    """(F,) arrays: t_s (receiver stamp), east_m, north_m (antenna), fix (GGA code), std_east_m, std_north_m
+    (1-sigma per axis, reported or the fix type's default), std_reported (the receiver gave one)."""
+
+    t_s: np.ndarray
+    east_m: np.ndarray
+    north_m: np.ndarray
+    fix: np.ndarray
+    std_east_m: np.ndarray
+    std_north_m: np.ndarray
+    std_reported: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+    def take(self, keep: np.ndarray) -> "FixArrays":
+        return FixArrays(**{k: getattr(self, k)[keep] for k in self.__dataclass_fields__})
+
+
+def fix_arrays(gnss_fixes, positions, params) -> FixArrays:
+    """From the drive's fixes (``rtkdr.core.types.GnssFix``) and their plane positions (``GnssPosition``, same order).
+
+    The std convention (docs/drive_format.md): ``h_std_m`` is the horizontal 1-sigma, hypot of the two axes,
+    so an axis without its own std gets h_std / sqrt(2); ``std_east_m`` / ``std_north_m`` are used where the
+    receiver gives them (RTKLIB sde/sdn, UBX, GST). Fixes of a type not in ``gnss.position_fixes`` or not
+    finite are left out; every std is floored at ``gnss.min_std_m`` (receivers under-report)."""
+    g = params.gnss
+    t = np.array([f.t_s for f in positions], dtype=float)
+    east = np.array([f.east_m for f in positions], dtype=float)
+    north = np.array([f.north_m for f in positions], dtype=float)
+    fix = np.array([int(f.fix) for f in positions], dtype=int)
+    h = np.array([f.h_std_m for f in gnss_fixes], dtype=float)
+    se = np.array([f.std_east_m for f in gnss_fixes], dtype=float)
+    sn = np.array([f.std_north_m for f in gnss_fixes], dtype=float)
+    default_axis = np.array([g.default_std_m(k) for k in fix], dtype=float) / SQRT2
+    per_axis = np.where(np.isfinite(h) & (h > 0), h / SQRT2, default_axis)
+    se = np.where(np.isfinite(se) & (se > 0), se, per_axis)
+    sn = np.where(np.isfinite(sn) & (sn > 0), sn, per_axis)
+    reported = np.isfinite(h) | np.isfinite(se)
+    keep = np.isin(fix, list(g.position_fixes)) & np.isfinite(east) & np.isfinite(north) & np.isfinite(t)
+    arr = FixArrays(t_s=t, east_m=east, north_m=north, fix=fix, std_east_m=np.maximum(se, g.min_std_m),
+                    std_north_m=np.maximum(sn, g.min_std_m), std_reported=reported)
+    return arr.take(keep)
