@@ -32,6 +32,7 @@ from rtkdr.core.sections import (  # noqa: F401  (re-exported: the sections are 
     ErrorConfig,
     FusionConfig,
     GnssConfig,
+    GraphConfig,
     LatencyConfig,
     MonitorConfig,
     MountConfig,
@@ -62,6 +63,7 @@ class Params:
     latency: LatencyConfig = field(default_factory=LatencyConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)
     ekf: EkfConfig = field(default_factory=EkfConfig)
+    graph: GraphConfig = field(default_factory=GraphConfig)
     error: ErrorConfig = field(default_factory=ErrorConfig)
     standstill: StandstillConfig = field(default_factory=StandstillConfig)
     monitor: MonitorConfig = field(default_factory=MonitorConfig)
@@ -139,7 +141,8 @@ class Params:
         for section in SECTIONS:
             obj = getattr(self, section)
             for f in dataclasses.fields(obj):
-                out.append((f"{section}.{f.name}", getattr(obj, f.name), unit_of(f.name), f.metadata.get("doc", "")))
+                unit = f.metadata.get("unit") or unit_of(f.name)  # a density's or random walk's own unit, else the suffix's
+                out.append((f"{section}.{f.name}", getattr(obj, f.name), unit, f.metadata.get("doc", "")))
         return out
 
     def describe(self) -> str:

@@ -49,12 +49,18 @@ class _Section:
             raise ConfigError("; ".join(problems) + " (rtkdr params lists every range)")
 
 
-def _p(default: Any, doc: str) -> Any:
-    """A config field with its documentation (read by ``Params.describe``)."""
+def _p(default: Any, doc: str, unit: str = "") -> Any:
+    """A config field with its documentation (read by ``Params.describe``).
+
+    ``unit``: where the name's suffix does not say the true unit (densities,
+    random walks, per-metre rates: ``_dps`` of a random walk is deg/s/sqrt(s));
+    else the suffix's unit (:func:`unit_of`).
+    """
+    meta = {"doc": doc, "unit": unit} if unit else {"doc": doc}
     if isinstance(default, (list, tuple)):
         value = tuple(default)
-        return field(default=value, metadata={"doc": doc})
-    return field(default=default, metadata={"doc": doc})
+        return field(default=value, metadata=meta)
+    return field(default=default, metadata=meta)
 
 
 @dataclass(frozen=True)
@@ -75,7 +81,7 @@ class SlopeConfig(_Section):
     tau_s: float = _p(1.0, "complementary-filter time constant at zero acceleration (accelerometer weight a = dt/tau)")
     accel_ref_mps2: float = _p(0.5, "acceleration at which the accelerometer weight halves (a ~ 1/|acc|, acc = max of whpAcc and the IMU-seen acceleration)")
     whp_acc_tau_s: float = _p(0.05, "low-pass time constant of the wheel-derived acceleration whpAcc")
-    disagreement_gain: float = _p(3.0, "extra weight drop per m/s^2 that whpAcc and the IMU-seen acceleration disagree")
+    disagreement_gain: float = _p(3.0, "extra weight drop per m/s^2 that whpAcc and the IMU-seen acceleration disagree", unit="1/(m/s^2)")
 
 
 @dataclass(frozen=True)
@@ -118,7 +124,7 @@ class ValidationConfig(_Section):
     max_heading_noise_deg: float = _p(1.0, "the heading fit reaches back until sqrt(2) x std / fitted span is below this (or max_fit_s, max_fit_points)")
     lookback_s: float = _p(1.0, "interval DR is replayed from the newest epoch at least this old")
     max_error_m: float = _p(0.5, "interval-DR vs GNSS error below which an epoch agrees")
-    error_per_m: float = _p(0.01, "allowed error growth per metre of replayed distance")
+    error_per_m: float = _p(0.01, "allowed error growth per metre of replayed distance", unit="m/m")
     consecutive_epochs: int = _p(3, "epochs in a row that must agree before GNSS is trusted")
     std_factor: float = _p(1.5, "the agreement threshold also allows this x hypot(std now, std at the base) (metre-level fixes)")
     max_heading_std_deg: float = _p(10.0, "a GPS heading whose std (sqrt(2) x std / fitted span) exceeds this is not used")
@@ -221,11 +227,11 @@ class FusionConfig(_Section):
 class EkfConfig(_Section):
     """The error-state Kalman filter that weights each fix against DR (core/ekf.py; beyond the paper)."""
 
-    pos_noise_m2_per_m: float = _p(0.0004, "position random-walk variance per metre driven (wheel slip, lateral slip, road bumps)")
-    yaw_noise_dps: float = _p(0.05, "yaw-rate white noise, as heading random walk [deg per sqrt(s)]")
-    offset_walk_dps: float = _p(0.001, "yaw-rate offset random walk [deg/s per sqrt(s)]")
-    scale_walk_frac: float = _p(0.00002, "wheel-scale random walk [per sqrt(s)]")
-    latency_walk_s: float = _p(0.0002, "GNSS latency random walk [s per sqrt(s)]")
+    pos_noise_m2_per_m: float = _p(0.0004, "position random-walk variance per metre driven (wheel slip, lateral slip, road bumps)", unit="m^2/m")
+    yaw_noise_dps: float = _p(0.05, "yaw-rate white noise density, i.e. a heading random walk [deg/sqrt(s)]", unit="deg/s/sqrt(Hz)")
+    offset_walk_dps: float = _p(0.001, "yaw-rate offset random walk", unit="deg/s/sqrt(s)")
+    scale_walk_frac: float = _p(0.00002, "wheel-scale random walk", unit="1/sqrt(s)")
+    latency_walk_s: float = _p(0.0002, "GNSS latency random walk", unit="s/sqrt(s)")
     initial_offset_std_dps: float = _p(1.0, "yaw-rate offset std at a cold start (offsets of +/-1.5 deg/s are common)")
     initial_scale_std_frac: float = _p(0.03, "wheel-scale std at a cold start")
     initial_latency_std_s: float = _p(0.1, "GNSS latency std at a cold start (receiver-to-CAN clock offsets of 0-0.3 s)")
@@ -247,6 +253,40 @@ class EkfConfig(_Section):
     reanchor_s: float = _p(45.0, "GNSS self-consistent (3.3 trusted) but gated this long in a row: DR is judged wrong, the covariance opens")
     max_correction_mps: float = _p(10.0, "fastest convergence of a correction (a 100 m re-anchor closes in 10 s; fusion.max_correction_step_m bounds each step)")
     reset_s: float = _p(120.0, "usable fixes refused this long for any reason: heading and offset variances back to their cold priors")
+
+
+@dataclass(frozen=True)
+class GraphConfig(_Section):
+    """The factor graph on GTSAM (rtkdr.graph: rtkdr run --smooth; beyond the paper, docs/algorithm.md).
+
+    The receiver error budgets split a fix's reported variance into a slow bias (Gauss-Markov, time constant
+    tau) and white noise. Their sources, not fitted to any benchmark: single point and DGNSS errors are
+    dominated by ionosphere/troposphere residuals and orbit/clock errors that change over minutes (Misra &
+    Enge, GPS, ch. 5; Kaplan & Hegarty, ch. 7: correlation times of several minutes), with multipath that
+    holds for tens of seconds in a street; RTK float is an ambiguity still settling (tens of seconds); RTK
+    fixed is left with carrier multipath, correlated over seconds."""
+
+    smoother: str = _p("graph", "rtkdr run --smooth: graph (the batch factor graph) | rts (the Kalman filter's RTS backward pass)")
+    node_spacing_s: float = _p(0.2, "longest time between two pose nodes (nodes also at every fix)")
+    bias_spacing_s: float = _p(5.0, "time each yaw-rate offset / wheel scale node covers")
+    gnss_bias_spacing_s: float = _p(1.0, "time each GNSS error bias node covers")
+    robust: str = _p("cauchy", "robust kernel on the fixes after the first least-squares pass: cauchy | huber | none")
+    robust_k: float = _p(3.0, "kernel width in sigmas of a fix's white error (Cauchy: a fix this far out weighs half)")
+    max_iterations: int = _p(30, "Gauss-Newton iterations per pass at most")
+    bias_share_metre: float = _p(0.7, "share of a single/DGNSS fix's variance that is slow bias (the rest white)")
+    bias_tau_metre_s: float = _p(120.0, "time constant of a single/DGNSS fix's bias")
+    bias_share_float: float = _p(0.6, "... of an RTK float fix's variance")
+    bias_tau_float_s: float = _p(30.0, "... of an RTK float fix's bias")
+    bias_share_fixed: float = _p(0.3, "... of an RTK fixed fix's variance")
+    bias_tau_fixed_s: float = _p(5.0, "... of an RTK fixed fix's bias")
+
+    def budget(self, fix: int) -> tuple[float, float]:
+        """(bias share of the variance [1], bias time constant [s]) for a GGA fix code."""
+        if int(fix) == 4:
+            return self.bias_share_fixed, self.bias_tau_fixed_s
+        if int(fix) == 5:
+            return self.bias_share_float, self.bias_tau_float_s
+        return self.bias_share_metre, self.bias_tau_metre_s
 
 
 @dataclass(frozen=True)
@@ -327,6 +367,7 @@ SECTIONS: dict[str, type] = {
     "latency": LatencyConfig,
     "fusion": FusionConfig,
     "ekf": EkfConfig,
+    "graph": GraphConfig,
     "error": ErrorConfig,
     "standstill": StandstillConfig,
     "monitor": MonitorConfig,
@@ -342,6 +383,7 @@ UNIT_SUFFIXES: tuple[tuple[str, str], ...] = (
     ("_dps", "deg/s"),
     ("_deg", "deg"),
     ("_frac", "1"),
+    ("_hz", "Hz"),
     ("_m", "m"),
     ("_s", "s"),
 )
