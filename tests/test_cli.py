@@ -22,7 +22,9 @@ def test_run_then_eval(tmp_path, comma_drive_path):
     png = tmp_path / "lat.png"
     res = runner.invoke(app, ["eval", str(track), str(comma_drive_path), "--json", str(out_json), "--plot", str(png)])
     assert res.exit_code == 0, res.output
-    assert "GNSS only (single point)" in res.output and "RTK+DR" in res.output and "lateral RMS" in res.output
+    # a single-point drive: the fused track is GNSS+DR, not RTK+DR (issue 26)
+    assert "GNSS only (single point)" in res.output and "GNSS+DR" in res.output and "lateral RMS" in res.output
+    assert "RTK" not in res.output
     m = json.loads(out_json.read_text())
     assert 0.1 < m["fused"]["lateral"]["rms_m"] < 0.45
     assert png.read_bytes()[:4] == b"\x89PNG"
@@ -68,7 +70,8 @@ def test_demo_writes_its_report(tmp_path):
     page = (out / "report.html").read_text()
     assert page.index('id="drift-png"') < page.index('id="run-0"') < page.index('id="run-1"') < page.index('id="run-2"')
     # the viewer shows 4 positions at most: reference, GNSS only and the outage run beside its smoothed version
-    assert "RTK+DR (30 s GNSS outage mid-drive)" in page and "RTK+DR (30 s GNSS outage, smoothed offline" in page
+    assert "GNSS+DR (30 s GNSS outage mid-drive)" in page and "GNSS+DR (30 s GNSS outage, smoothed offline" in page
+    assert "RTK+DR" not in page and "RTK only" not in page
     smoothed = json.loads((out / "track_outage_smoothed_metrics.json").read_text())
     forward = json.loads((out / "track_outage_metrics.json").read_text())
     assert smoothed["fused"]["lateral"]["max_m"] < 0.5 * forward["fused"]["lateral"]["max_m"]  # the outage closes from both ends

@@ -26,7 +26,7 @@ def outage(comma_drive):
 def test_baseline_named_after_its_fixes(comma_drive):
     assert baseline_name(comma_drive) == "GNSS only (single point)"
     rtk = comma_drive.replace_streams(gnss=[g._replace(fix=Fix.RTK_FIXED) if i % 2 else g for i, g in enumerate(comma_drive.gnss)])
-    assert baseline_name(rtk) == "RTK only"
+    assert baseline_name(rtk) == "GNSS only (single point + RTK fixed)"
     dgnss = comma_drive.replace_streams(gnss=[g._replace(fix=Fix.DGNSS) for g in comma_drive.gnss])
     assert baseline_name(dgnss) == "GNSS only (DGNSS)"
 
@@ -42,7 +42,7 @@ def test_both_scored_on_the_same_epochs(outage):
     no_pos = rows["no position [% of epochs]"]
     assert float(no_pos[1]) == pytest.approx(100 * (1 - ev.rtk_only.coverage), abs=0.06)
     assert float(rows["lateral mean [m]"][2]) == pytest.approx(ev.fused_common.lateral.mean_m, abs=5e-4)
-    assert header(ev) == ("metric", "GNSS only (single point)", "RTK+DR")
+    assert header(ev) == ("metric", "GNSS only (single point)", "GNSS+DR")
 
 
 def test_outage_row_says_what_gnss_only_does(outage):

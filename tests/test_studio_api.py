@@ -73,9 +73,11 @@ def test_params_listing_is_the_typed_config(client):
     rows = Params().rows()
     assert set(keys) == {k for k, *_ in rows}  # every parameter, no second list
     for key, value, unit, doc in rows:
-        assert keys[key]["unit"] == unit == unit_of(key.split(".", 1)[1])
+        assert keys[key]["unit"] == unit  # rtkdr params' unit: a density's or random walk's own, else the suffix's
+        assert unit == unit_of(key.split(".", 1)[1]) or "sqrt" in unit or "/" in unit
         assert keys[key]["range"] == RANGES.get(key, "")
         assert keys[key]["doc"] == doc and doc
+    assert keys["ekf.offset_walk_dps"]["unit"] == "deg/s/sqrt(s)"  # issue 26: a random walk is not in deg/s
     m = keys["validation.max_error_m"]
     assert (m["unit"], m["range"], m["value"], m["default"]) == ("m", "(0, 10000]", "0.5", "0.5")
 

@@ -19,7 +19,7 @@ from rtkdr.replay import run_drive  # noqa: E402
 from rtkdr.viewer.html import build_view, write_view  # noqa: E402
 from rtkdr.viewer.tracks import default_tracks, run_track  # noqa: E402
 
-TRACKS = ("reference", "GNSS only (single point)", "RTK+DR", "outage run")
+TRACKS = ("reference", "GNSS only (single point)", "GNSS+DR", "outage run")
 
 MARKERS_JS = """() => {
   const plan = document.getElementById('plan');
@@ -65,7 +65,7 @@ def test_viewer_in_chromium(view_html, tmp_path):
         line = page.evaluate("(() => { const s = document.getElementById('internals').layout.shapes; return s[s.length - 1].x0; })()")
         assert line == pytest.approx(50.0)
         assert "50.00 s" in page.locator("#cursor-time").inner_text()
-        assert "RTK+DR" in page.locator("#readout").inner_text()
+        assert "GNSS+DR" in page.locator("#readout").inner_text()
 
         shot = tmp_path / "viewer.png"
         page.screenshot(path=str(shot), full_page=True)

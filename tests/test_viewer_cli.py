@@ -100,7 +100,8 @@ def test_report_with_simulated_lanes(tmp_path):
     res = runner.invoke(app, ["report", str(folder), "-o", str(out)])  # finds DRIVE/lanes.geojson itself
     assert res.exit_code == 0, res.output
     html = out.read_text()
-    m = re.search(r'id="lane-match-rate">(?:RTK only|GNSS only [^:]*): ([\d.]+) %.*?RTK\+DR: ([\d.]+) %', html)
+    # an RTK drive: the fused track keeps the RTK class in its name (issue 26), the baseline lists its fix classes
+    m = re.search(r'id="lane-match-rate">GNSS only \(single point \+ RTK fixed \+ RTK float\): ([\d.]+) %.*?RTK\+DR: ([\d.]+) %', html)
     assert m, "no lane-match line"
     assert float(m.group(2)) > 90.0  # RTK+DR keeps its lane through the tunnel ...
     assert float(m.group(2)) > float(m.group(1))  # ... where RTK alone has no position

@@ -65,14 +65,14 @@ def test_page_structure_and_offline(drive, runs):
     assert "Plotly.newPlot" in html and len(html) > 3_000_000  # plotly.js is inlined
     figs = figures(html)
     names = [t.get("name") for t in figs["plan"]["data"]]
-    for name in ("reference", "GNSS only (single point)", "RTK+DR", "outage run"):
+    for name in ("reference", "GNSS only (single point)", "GNSS+DR", "outage run"):
         assert name in names and f"cursor:{name}" in names
     assert any(n and n.startswith("GNSS fix 1") for n in names)
-    assert "GNSS trusted (RTK+DR)" in names and "GNSS not trusted (RTK+DR)" in names
+    assert "GNSS trusted (GNSS+DR)" in names and "GNSS not trusted (GNSS+DR)" in names
     assert figs["plan"]["layout"]["yaxis"]["scaleanchor"] == "x"
-    assert [t["name"] for t in figs["lateral"]["data"]] == ["GNSS only (single point)", "RTK+DR", "outage run"]
+    assert [t["name"] for t in figs["lateral"]["data"]] == ["GNSS only (single point)", "GNSS+DR", "outage run"]
     internal_names = {t["name"] for t in figs["internals"]["data"]}
-    assert {"RTK+DR: mode", "RTK+DR: slope [deg]", "RTK+DR: DR error estimate h_std [m]", "outage run: mode"} <= internal_names
+    assert {"GNSS+DR: mode", "GNSS+DR: slope [deg]", "GNSS+DR: DR error estimate h_std [m]", "outage run: mode"} <= internal_names
     assert view.trace_counts == {k: len(v["data"]) for k, v in figs.items()}
 
 
@@ -87,9 +87,9 @@ def test_tracks_without_diagnostics_draw_no_internals_and_no_trust(drive, runs):
 
 def test_decimation_is_said_and_bounded(drive, runs):
     view = build_view(drive, default_tracks(drive, [run_track(runs[0].track)]), max_points=500)
-    assert any("RTK+DR: 4974 samples drawn as 500" in n for n in view.notes)
+    assert any("GNSS+DR: 4974 samples drawn as 500" in n for n in view.notes)
     html = view.body_html
-    assert "at most 500 points per trace" in html and "RTK+DR: 4974 samples drawn as 500" in html
+    assert "at most 500 points per trace" in html and "GNSS+DR: 4974 samples drawn as 500" in html
     for fig in figures(html).values():
         for tr in fig["data"]:
             assert len(tr.get("x") or []) <= 502  # + the nan gaps between runs
@@ -100,9 +100,9 @@ def test_lane_panel_and_match(drive, runs):
     view = build_view(drive, default_tracks(drive, [run_track(runs[0].track)]), lanes)
     assert "lanes" in view.trace_counts and '<div id="lanes"' in view.body_html and 'id="lane-match"' in view.body_html
     rates = {m.track_name: m for m in view.lane_matches}
-    assert set(rates) == {"GNSS only (single point)", "RTK+DR"}
+    assert set(rates) == {"GNSS only (single point)", "GNSS+DR"}
     # the drive's lateral errors are ~0.3-0.5 m, well inside a 3.7 m lane
-    assert rates["RTK+DR"].rate > 0.97 and set(rates["RTK+DR"].reference_lane) == {"i280/1"}
+    assert rates["GNSS+DR"].rate > 0.97 and set(rates["GNSS+DR"].reference_lane) == {"i280/1"}
     names = [t["name"] for t in figures(view.body_html)["plan"]["data"]]
     assert "lanes" in names and "lane ids" in names
 

@@ -18,7 +18,7 @@ def register(app: typer.Typer) -> None:
         """Run the estimator on the bundled comma2k19 drive with and without a GNSS outage (and the outage smoothed offline); evaluate each; write the report."""
         from rtkdr.cli.eval_cmd import print_evaluation
         from rtkdr.data import COMMA2K19_DRIVE
-        from rtkdr.eval import evaluate_drive, rtk_only_track
+        from rtkdr.eval import evaluate_drive, fused_name, rtk_only_track
         from rtkdr.eval.report import header, metric_rows, plot_lateral, plot_outage_drift, table_caption, write_json
         from rtkdr.faults import mid_gnss_outage
         from rtkdr.io.drive import load_drive
@@ -52,7 +52,7 @@ def register(app: typer.Typer) -> None:
                             f"| {h[0]} | {h[1]} | {h[2]} |\n|---|---:|---:|\n{rows}\n")
         drift = "## Dead-reckoning drift through the outage\n\n![horizontal error, both runs](drift.png)\n"
         with writing(out, "demo folder"):
-            plot_outage_drift([(f"RTK+DR ({label})", r.track) for label, _, r in runs], outage, out / "drift.png")
+            plot_outage_drift([(f"{fused_name(d)} ({label})", r.track) for label, d, r in runs], outage, out / "drift.png")
             (out / "summary.md").write_text(f"# rtkdr demo: {drive.name}\n\n{drive.config.get('description', '')}\n\n{drift}\n" + "\n".join(sections))
             (out / "report.html").write_text(comparison_report_html(runs), encoding="utf-8")
         console.print(f"[green]wrote[/] {out}/: track_outage.csv, track.csv, track_outage_smoothed.csv, *_metrics.json, *_lateral.png, drift.png, summary.md, report.html", soft_wrap=True)

@@ -1,4 +1,4 @@
-"""``rtkdr eval track.csv DRIVE``: errors against the reference, the GNSS-only baseline beside RTK+DR on the same epochs."""
+"""``rtkdr eval track.csv DRIVE``: errors against the reference, the GNSS-only baseline beside the fused track on the same epochs."""
 
 from __future__ import annotations
 

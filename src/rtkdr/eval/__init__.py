@@ -11,7 +11,8 @@ from rtkdr.eval.metrics import (
     error_series,
     evaluate_track,
 )
-from rtkdr.eval.drive_eval import EvalError, baseline_name, evaluate_drive, evaluation_plane, rtk_only_track, time_overlap_note
+from rtkdr.eval.drive_eval import EvalError, baseline_name, evaluate_drive, evaluation_plane, fused_name, rtk_only_track, time_overlap_note
+from rtkdr.eval.labels import baseline_label, fused_label
 
 __all__ = [
     "DriftStats",
@@ -27,6 +28,9 @@ __all__ = [
     "evaluation_plane",
     "rtk_only_track",
     "baseline_name",
+    "fused_name",
+    "baseline_label",
+    "fused_label",
     "time_overlap_note",
     "GapStats",
 ]

@@ -6,29 +6,24 @@ from __future__ import annotations
 import numpy as np
 
 from rtkdr.core.types import Fix
+from rtkdr.eval.labels import baseline_label, fused_label
 from rtkdr.eval.metrics import Evaluation, error_series, evaluate_track
 from rtkdr.io.drive import Drive
 from rtkdr.io.projection import Plane
 from rtkdr.io.track import Track
-
-RTK_FIXES = (Fix.RTK_FIXED, Fix.RTK_FLOAT)
-FUSED_NAME = "RTK+DR"
-
 
 class EvalError(ValueError):
     pass
 
 
 def baseline_name(drive: Drive) -> str:
-    """What the drive's own fixes are: "RTK only" only when it has RTK fixed/float fixes.
+    """The drive's own fixes named after their classes: "GNSS only (single point)", "GNSS only (RTK fixed + RTK float)" (eval.labels)."""
+    return baseline_label(g.fix for g in drive.gnss)
 
-    Otherwise "GNSS only (single point)", "GNSS only (DGNSS)" or "GNSS only (single point + DGNSS)".
-    """
-    fixes = {g.fix for g in drive.gnss if g.fix != Fix.NONE}
-    if fixes & set(RTK_FIXES):
-        return "RTK only"
-    kinds = [label for code, label in ((Fix.SINGLE, "single point"), (Fix.DGNSS, "DGNSS")) if code in fixes]
-    return f"GNSS only ({' + '.join(kinds)})" if kinds else "GNSS only"
+
+def fused_name(drive: Drive) -> str:
+    """A track fused on this drive: "RTK+DR" when most of its fixes are RTK fixed/float, else "GNSS+DR" (eval.labels)."""
+    return fused_label(g.fix for g in drive.gnss)
 
 
 def rtk_only_track(drive: Drive) -> Track:
@@ -104,17 +99,17 @@ def evaluate_drive(track: Track, drive: Drive, apply_track_faults: bool = True) 
     assert ref is not None
     params = params_for_drive(drive)
     baseline = rtk_only_track(drive)
-    name = baseline_name(drive)
+    base_name, track_name = baseline_name(drive), fused_name(drive)
     fused_gap, base_gap = params.vehicle.max_gap_s, params.gnss.max_epoch_gap_s
     common = np.isfinite(error_series(track, ref, plane).horizontal_m) & np.isfinite(error_series(baseline, ref, plane).horizontal_m)
     if not common.any():
         notes.append("no reference epoch where both the track and the baseline have a position: the same-epoch comparison is empty")
     return Evaluation(
         drive=drive.name,
-        fused=evaluate_track(FUSED_NAME, track, ref, drive.segments, plane, fused_gap),
-        rtk_only=evaluate_track(name, baseline, ref, drive.segments, plane, base_gap),
-        fused_common=evaluate_track(FUSED_NAME, track, ref, drive.segments, plane, fused_gap, epochs=common),
-        baseline_common=evaluate_track(name, baseline, ref, drive.segments, plane, base_gap, epochs=common),
+        fused=evaluate_track(track_name, track, ref, drive.segments, plane, fused_gap),
+        rtk_only=evaluate_track(base_name, baseline, ref, drive.segments, plane, base_gap),
+        fused_common=evaluate_track(track_name, track, ref, drive.segments, plane, fused_gap, epochs=common),
+        baseline_common=evaluate_track(base_name, baseline, ref, drive.segments, plane, base_gap, epochs=common),
         n_common=int(common.sum()),
         baseline_faults=faults,
         notes=tuple(notes),

@@ -107,8 +107,10 @@ class Evaluation:
     ``fused`` / ``rtk_only`` are scored on every epoch each covers;
     ``fused_common`` / ``baseline_common`` only on the epochs where both have a
     position (``n_common``), which is the fair comparison the tables show.
-    ``rtk_only.name`` says what the baseline is ("RTK only" or "GNSS only
-    (single point)"); ``baseline_faults`` the --fault specs applied to it.
+    ``rtk_only.name`` says what the baseline is (named after the drive's fix
+    classes, e.g. "GNSS only (single point)"), ``fused.name`` what the track
+    fused ("GNSS+DR", or "RTK+DR" on an RTK drive; ``rtkdr.eval.labels``);
+    ``baseline_faults`` the --fault specs applied to the baseline.
     """
 
     drive: str
@@ -123,6 +125,10 @@ class Evaluation:
     @property
     def baseline_name(self) -> str:
         return self.rtk_only.name
+
+    @property
+    def fused_name(self) -> str:
+        return self.fused.name
 
 
 @dataclass(frozen=True)

@@ -61,13 +61,13 @@ def _gaps(m: TrackMetrics) -> str:
 
 
 def header(ev: Evaluation) -> tuple[str, str, str]:
-    """The table's column names: the baseline is named after its fixes."""
+    """The table's column names: both named after the drive's fixes (``rtkdr.eval.labels``)."""
     base = ev.baseline_name + (" (same faults)" if ev.baseline_faults else "")
-    return ("metric", base, "RTK+DR")
+    return ("metric", base, ev.fused_name)
 
 
 def metric_rows(ev: Evaluation) -> list[tuple[str, str, str]]:
-    """(metric, baseline, RTK+DR) rows, the paper's side-by-side table, scored fairly.
+    """(metric, baseline, fused) rows, the paper's side-by-side table, scored fairly.
 
     Error statistics are on the same epochs for both columns (where both have a
     position); the share of reference epochs without a position is in its own
@@ -121,10 +121,10 @@ def table_caption(ev: Evaluation) -> str:
     """One line under the table: on which epochs it is scored, what the baseline is."""
     share = 100.0 * ev.n_common / ev.fused.n_reference if ev.fused.n_reference else math.nan
     text = (f"{ev.fused.n_reference} reference epochs; errors on the {ev.n_common} ({fmt(share, '{:.0f}')} %) where both have a position. "
-            f"{ev.baseline_name} = the drive's own fixes; RTK+DR = the fused track.")
+            f"{ev.baseline_name} = the drive's own fixes; {ev.fused_name} = the fused track.")
     gaps = [m.gaps.gap_limit_s for m in (ev.rtk_only, ev.fused) if m.gaps is not None]
     if len(gaps) == 2:
-        text += (f" Steps are between positions at most {gaps[0]:g} s ({ev.baseline_name}) / {gaps[1]:g} s (RTK+DR) apart;"
+        text += (f" Steps are between positions at most {gaps[0]:g} s ({ev.baseline_name}) / {gaps[1]:g} s ({ev.fused_name}) apart;"
                  " longer breaks are gaps.")
     if ev.baseline_faults:
         text += f" The baseline has the track's faults: {', '.join(ev.baseline_faults)}."
@@ -143,6 +143,7 @@ def evaluation_json(ev: Evaluation) -> dict:
 
     out = clean(dataclasses.asdict(ev))
     out["baseline_name"] = ev.baseline_name
+    out["fused_name"] = ev.fused_name
     return out
 
 
@@ -153,14 +154,17 @@ def write_json(ev: Evaluation, path: str | Path) -> None:
 
 
 def plot_lateral(track: Track, drive: Drive, baseline: Track, path: str | Path, title: str | None = None,
-                 baseline_label: str | None = None) -> None:
-    """PNG: lateral error against cumulative distance, the GNSS-only baseline and RTK+DR, segments shaded."""
+                 baseline_label: str | None = None, fused_label: str | None = None) -> None:
+    """PNG: lateral error against cumulative distance, the GNSS-only baseline and the fused track, segments shaded.
+
+    Both are named after the drive's fixes unless ``baseline_label`` / ``fused_label`` say otherwise.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from rtkdr.eval.drive_eval import baseline_name, evaluation_plane
+    from rtkdr.eval.drive_eval import baseline_name, evaluation_plane, fused_name
     from rtkdr.io.outputs import output_file
 
     output_file(path, "plot PNG")
@@ -176,7 +180,7 @@ def plot_lateral(track: Track, drive: Drive, baseline: Track, path: str | Path, 
             if m.any():
                 ax.axvspan(fused.distance_m[m].min(), fused.distance_m[m].max(), color={"tunnel": "0.85", "outage": "0.9"}.get(seg.label, "#fde2c8"), zorder=0)
     ax.plot(base.distance_m, base.lateral_m, ".", ms=2.5, color="tab:red", label=baseline_label or baseline_name(drive))
-    ax.plot(fused.distance_m, fused.lateral_m, "-", lw=1.2, color="tab:blue", label="RTK+DR")
+    ax.plot(fused.distance_m, fused.lateral_m, "-", lw=1.2, color="tab:blue", label=fused_label or fused_name(drive))
     ax.set_xlabel("cumulative distance [m]")
     ax.set_ylabel("lateral error [m] (+ left)")
     ax.set_title(title or f"{drive.name}: lateral error")
@@ -192,7 +196,7 @@ def plot_outage_drift(runs: list[tuple[str, Track]], drive: Drive, path: str | P
 
     ``runs``: (label, track) pairs scored against ``drive`` (the drive with the
     outage, whose fixes are the baseline). The dead-reckoning drift through the
-    outage shows as the RTK+DR error growing where the baseline has no points;
+    outage shows as the fused track's error growing where the baseline has no points;
     the first run's largest error inside each outage is annotated.
     """
     import matplotlib

@@ -108,7 +108,7 @@ def match_lanes(
     reference: Reference,
     lanes: PlaneLanes,
     plane: Plane,
-    track_name: str = "RTK+DR",
+    track_name: str = "GNSS+DR",
     max_gap_s: float = MAX_GAP_S,
 ) -> LaneMatch:
     """Lane of ``reference`` and of ``track`` (interpolated in time, as the evaluation does) at every reference epoch."""

@@ -1,7 +1,7 @@
 """The HTML report of one drive: one standalone, offline file.
 
 Sections: the drive (description, sources, streams, segments); metrics (the
-GNSS-only baseline beside RTK+DR on the same epochs, from
+GNSS-only baseline beside the fused track on the same epochs, both named after the drive's fixes, from
 :func:`rtkdr.eval.report.metric_rows`, and per segment); what was read and skipped (the drive's ReadReports, the
 estimator's rejections); the lateral-error PNG (embedded as a data URI); the
 lane match with a lane map; and the viewer (:mod:`rtkdr.viewer.html`) in the
@@ -18,7 +18,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from rtkdr import __version__
-from rtkdr.eval import evaluate_drive, rtk_only_track
+from rtkdr.eval import evaluate_drive, fused_name, rtk_only_track
 from rtkdr.eval.metrics import SegmentMetrics
 from rtkdr.eval.report import fmt, header, metric_rows, plot_lateral, plot_outage_drift, table_caption
 from rtkdr.io.drive import Drive
@@ -71,10 +71,10 @@ sources: {esc(", ".join(drive.sources) or "none")}</p>
 </section>"""
 
 
-def _segment_rows(rtk: dict[str, SegmentMetrics], fused: dict[str, SegmentMetrics], baseline: str = "RTK only") -> list[list[str]]:
+def _segment_rows(rtk: dict[str, SegmentMetrics], fused: dict[str, SegmentMetrics], baseline: str, fused_as: str) -> list[list[str]]:
     rows = []
     for label in sorted(set(rtk) | set(fused)):
-        for name, m in ((baseline, rtk.get(label)), ("RTK+DR", fused.get(label))):
+        for name, m in ((baseline, rtk.get(label)), (fused_as, fused.get(label))):
             if m is None:
                 rows.append([label, name, "-", "-", "-", "-", "-", "-"])
                 continue
@@ -166,8 +166,8 @@ def comparison_report_html(runs: list[tuple[str, Drive, RunResult]], lane_map: L
     """
     first_label, first_drive, first_run = runs[0]
     blocks = "\n".join(_metrics_block(label, d, r.track, f"run-{k}") for k, (label, d, r) in enumerate(runs))
-    drift = drift_png_data_uri([(f"RTK+DR ({label})", r.track) for label, _, r in runs], first_drive)
-    tracks = [run_track(r.track, f"RTK+DR ({label})", "fused" if k == 0 else "other") for k, (label, _, r) in enumerate(runs)]
+    drift = drift_png_data_uri([(f"{fused_name(d)} ({label})", r.track) for label, d, r in runs], first_drive)
+    tracks = [run_track(r.track, f"{fused_name(d)} ({label})", "fused" if k == 0 else "other") for k, (label, d, r) in enumerate(runs)]
     shown = default_tracks(first_drive, tracks)
     while len(shown) > MAX_TRACKS and len(tracks) > 1:  # the viewer shows 4 positions at once: the first runs
         tracks = tracks[:-1]
@@ -204,11 +204,11 @@ def report_html(
     if track is None:
         run = run if run is not None else run_drive(drive)
         track = run.track
-    fused = track_view if track_view is not None else run_track(track)
+    fused = track_view if track_view is not None else run_track(track, fused_name(drive))
     ev = evaluate_drive(track, drive)
     view = build_view(drive, default_tracks(drive, [fused]), lane_map, max_points)
     metrics = _table(list(header(ev)), [list(r) for r in metric_rows(ev)], table_id="metrics")
-    seg_rows = _segment_rows(ev.rtk_only.segments, ev.fused.segments, ev.baseline_name)
+    seg_rows = _segment_rows(ev.rtk_only.segments, ev.fused.segments, ev.baseline_name, ev.fused_name)
     segments = (_table(["segment", "track", "epochs", "coverage [%]", "lateral mean [m]", "lateral RMS [m]", "lateral max [m]",
                         "horizontal RMS [m]"], seg_rows, numeric_from=2, table_id="segment-metrics") if seg_rows else "<p>no segments</p>")
     lanes = ""

@@ -59,8 +59,11 @@ def track_from_csv(path: str | Path, name: str, role: str = "fused", report: Rea
                      has_diagnostics=any(c in cols for c in DIAGNOSTIC_COLUMNS if c != "mode"))
 
 
-def run_track(track: Track, name: str = "RTK+DR", role: str = "fused") -> ViewTrack:
-    """A track straight from the estimator (``run_drive``): it has every diagnostics column."""
+def run_track(track: Track, name: str = "GNSS+DR", role: str = "fused") -> ViewTrack:
+    """A track straight from the estimator (``run_drive``): it has every diagnostics column.
+
+    ``name``: what it fused, ``rtkdr.eval.fused_name(drive)`` ("RTK+DR" on an RTK drive); the default is true of any fused track.
+    """
     return ViewTrack(name, track, role, has_trust=True, has_diagnostics=True)
 
 
