@@ -170,3 +170,24 @@ def read_track(path: Path):
     if report.rejected or report.notes:
         print_reports([report])
     return track
+
+
+# Exit codes (README "Exit codes"): 0 a result, 1 a failed benchmark, 2 an input or parameter the user must fix,
+# 3 a result that cannot be right (no position, GNSS and wheels from different times, a track far from the GNSS
+# or from the reference), and any warning under --strict.
+RESULT_EXIT_CODE = 3
+StrictOption = typer.Option(False, "--strict", help="treat every warning as an error (exit 3): for CI pipelines")
+
+
+def fail_result(message: str) -> None:
+    """A result that cannot be right: one red line on stderr, exit code 3 (never returns)."""
+    err_console.print(f"[bold red]error:[/] {escape(message)}", soft_wrap=True)
+    raise typer.Exit(RESULT_EXIT_CODE)
+
+
+def settle(errors: list[str], warnings: list[str], strict: bool) -> None:
+    """Exit 3 on the first error, or under ``--strict`` on any warning (the warnings were printed already)."""
+    if errors:
+        fail_result(errors[0])
+    if strict and warnings:
+        fail_result(f"--strict: {len(warnings)} warning(s), the first: {warnings[0]}")

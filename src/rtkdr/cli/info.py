@@ -21,14 +21,16 @@ def _num(v: float, fmt: str) -> str:
 def _print_streams(inv) -> None:
     from rtkdr.io.inventory import STREAMS
 
-    # one UTC date for the whole drive (the usual case): it goes in the title, the columns keep the time of day
+    # one UTC date for the whole drive (the usual case): it goes in the title, the columns keep the time of day;
+    # streams of different days (GNSS from another day) show date and time, which may wrap at the space between
+    # them: no_wrap would cut every column short exactly when the dates are what the reader must see
     dates = {x[:10] for st in inv.streams for x in (st.start_utc, st.end_utc)}
     one_day = len(dates) == 1
-    clock = (lambda iso: iso[11:]) if one_day else (lambda iso: iso)
+    clock = (lambda iso: iso[11:]) if one_day else (lambda iso: iso.replace("T", " ").removesuffix("Z"))
     t = Table(title="streams" + (f" (UTC, {dates.pop()})" if one_day else " (UTC)"), title_justify="left", box=box.SIMPLE_HEAD)
     for col, just in (("stream", "left"), ("records", "right"), ("rate Hz", "right"), ("duration s", "right"),
                       ("start", "left"), ("end", "left")):
-        t.add_column(col, justify=just, no_wrap=True)
+        t.add_column(col, justify=just, no_wrap=one_day or col not in ("start", "end"))
     for st in inv.streams:
         t.add_row(st.name, str(st.n), _num(st.rate_hz, ".2f"), _num(st.duration_s, ".2f"), clock(st.start_utc), clock(st.end_utc))
     absent = [n for n in STREAMS if inv.stream(n) is None]
@@ -106,6 +108,21 @@ def print_inventory(inv) -> None:
             console.print(f"[dim]read note:[/] {escape(note)}", soft_wrap=True)
     for note in inv.notes:
         console.print(f"[yellow]note:[/] {escape(note)}", soft_wrap=True)
+    for text in input_warnings(inv):
+        console.print(f"[yellow]warning:[/] {escape(text)}", soft_wrap=True)
+
+
+def input_warnings(inv) -> list[str]:
+    """What `rtkdr run` would stop on or warn about, from the inventory (rtkdr.replay.sanity): every fix fix=0,
+    GNSS and the wheels without a common time, a stream starting or ending long before the others."""
+    from rtkdr.core.types import Fix
+    from rtkdr.replay.sanity import input_findings, inventory_spans
+
+    q = inv.gnss_quality
+    n_fixes = sum(f.count for f in q.fixes) if q is not None else 0
+    n_no_fix = sum(f.count for f in q.fixes if f.code == Fix.NONE) if q is not None else 0
+    return [f.message + (" (`rtkdr run` stops on this, exit 3)" if f.is_error else "")
+            for f in input_findings(inventory_spans(inv), n_fixes=n_fixes, n_no_fix=n_no_fix)]
 
 
 def register(app: typer.Typer) -> None:
@@ -124,6 +141,7 @@ def register(app: typer.Typer) -> None:
         inv = inventory(drive)
         print_inventory(inv)
         if json_out is not None:
+            data = {**inv.to_json(), "warnings": input_warnings(inv)}
             with writing(json_out, "inventory JSON"):
-                output_file(json_out, "inventory JSON").write_text(json.dumps(inv.to_json(), indent=2) + "\n", encoding="utf-8")
+                output_file(json_out, "inventory JSON").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
             console.print(f"[green]wrote[/] {escape(str(json_out))}")

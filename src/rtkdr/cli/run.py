@@ -9,23 +9,28 @@ from pathlib import Path
 import typer
 from rich.markup import escape
 
-from rtkdr.cli.common import FusionOption, ParamsOption, SetOption, console, load_params, print_reports, progress_bar, user_errors, with_fusion
+from rtkdr.cli.common import (FusionOption, ParamsOption, SetOption, StrictOption, console, load_params, print_reports, progress_bar, settle,
+                              user_errors, with_fusion)
 
 
-def print_run_summary(result, drive) -> None:
-    """Mode shares, the dr-while-GNSS warning and the wheel-speed plausibility check (issue 11 point 7)."""
+def print_run_summary(result, drive, warnings: tuple[str, ...] = ()) -> list[str]:
+    """Mode shares, the dr-while-GNSS warning and the wheel-speed plausibility check (issue 11 point 7), then
+    ``warnings`` (the input checks', rtkdr.replay.sanity); returns every warning printed (--strict fails on them)."""
     from rtkdr.eval.plausibility import drive_speed_check
     from rtkdr.replay.summary import mode_shares
 
     shares = mode_shares(result.track)
     console.print(shares.line(), soft_wrap=True)
-    if shares.warning:
-        console.print(f"[yellow]warning:[/] {escape(shares.warning)}", soft_wrap=True)
+    printed = [shares.warning] if shares.warning else []
     check = drive_speed_check(drive, result.track)
     if check.message:
-        console.print(f"[yellow]warning:[/] {check.name}: {escape(check.message)}", soft_wrap=True)
+        printed.append(f"{check.name}: {check.message}")
     elif math.isfinite(check.factor):
         console.print(f"{check.name}: factor {check.factor:.3f} over {check.n_chords} chords (plausible)", soft_wrap=True)
+    printed.extend(warnings)
+    for text in printed:
+        console.print(f"[yellow]warning:[/] {escape(text)}", soft_wrap=True)
+    return printed
 
 
 def register(app: typer.Typer) -> None:
@@ -41,6 +46,7 @@ def register(app: typer.Typer) -> None:
         save_calib: Path = typer.Option(None, "--save-calib", help="write the calibration learned on this drive"),
         faults: list[str] = typer.Option([], "--fault", help="inject a fault first: NAME[@t0:t1][,key=value] (docs/faults.md)"),
         smooth: bool = typer.Option(False, "--smooth", help="offline: the Kalman filter forward, then the RTS smoother backward (the track holds the smoothed pose and std)"),
+        strict: bool = StrictOption,
     ) -> None:
         """Run the RTK-DR estimator over a drive and write the fused track (with diagnostics)."""
         from rtkdr.io.calib import load_calibration, save_calibration
@@ -48,6 +54,7 @@ def register(app: typer.Typer) -> None:
         from rtkdr.io.outputs import output_file, writing
         from rtkdr.io.track import write_track_csv
         from rtkdr.replay import params_for_drive, run_drive
+        from rtkdr.replay import sanity
 
         output_file(output, "track CSV")  # before any work: a directory or a file in the way is one clear line
         if save_calib is not None:
@@ -55,14 +62,23 @@ def register(app: typer.Typer) -> None:
         base, overrides = load_params(params, with_fusion(set_, fusion))
         start = load_calibration(calib) if calib is not None else None
         d = load_drive(drive)
+        # issue 26.2: an input whose result cannot be right is exit 3 before the work (the drive as loaded, before faults)
+        found = sanity.drive_findings(d)
+        settle([f.message for f in sanity.errors(found)], [f.message for f in sanity.warnings(found)], strict)
         if faults:
             from rtkdr.faults import apply_faults, parse_fault
 
             t0, t1 = d.t_range_s
             try:
-                d = apply_faults(d, [parse_fault(f, t1 - t0) for f in faults])
+                parsed = [parse_fault(f, t1 - t0) for f in faults]
+                outside = sanity.fault_findings(parsed, t1 - t0)
+                if sanity.errors(outside):
+                    raise ValueError(sanity.errors(outside)[0].message)
+                found += outside
+                d = apply_faults(d, parsed)
             except ValueError as exc:
                 raise typer.BadParameter(str(exc), param_hint="--fault") from exc
+            settle([], [f.message for f in sanity.warnings(outside)], strict)
         p = params_for_drive(d, base, overrides)
         if smooth and p.fusion.method != "ekf":
             raise typer.BadParameter(f"the smoother needs the Kalman fusion; fusion.method is {p.fusion.method!r}", param_hint="--smooth")
@@ -76,7 +92,8 @@ def register(app: typer.Typer) -> None:
         console.print(f"[green]wrote[/] {output}: {len(result.track)} rows from {result.n_samples} samples in {result.wall_s:.2f} s ({rate:,.0f} samples/s)", soft_wrap=True)
         for note in result.notes:
             console.print(f"[yellow]note:[/] {escape(note)}", soft_wrap=True)
-        print_run_summary(result, d)
+        warned = print_run_summary(result, d, tuple(f.message for f in sanity.warnings(found)))
+        wrong = sanity.track_findings(d, result.track, result.plane, result.engine_rejections)
         cal = result.calibration_end
         console.print(
             f"calibration: yaw-rate offset {math.degrees(cal.yaw_offset_rps):+.3f} deg/s, "
@@ -88,3 +105,4 @@ def register(app: typer.Typer) -> None:
                 save_calibration(cal, save_calib, vehicle=str(d.config.get("vehicle", {}).get("model", "")), drive=d.name)
             console.print(f"[green]wrote[/] {save_calib}")
         print_reports(result.read_reports, result.engine_rejections)
+        settle([f.message for f in wrong], warned, strict)  # last: the summary above says what the track rests on
