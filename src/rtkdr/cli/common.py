@@ -186,8 +186,10 @@ def fail_result(message: str) -> None:
 
 
 def settle(errors: list[str], warnings: list[str], strict: bool) -> None:
-    """Exit 3 on the first error, or under ``--strict`` on any warning (the warnings were printed already)."""
+    """Exit 3 on errors (each one red line), or under ``--strict`` on any warning (the warnings were printed already)."""
+    for message in errors[:-1]:
+        err_console.print(f"[bold red]error:[/] {escape(message)}", soft_wrap=True)
     if errors:
-        fail_result(errors[0])
+        fail_result(errors[-1])
     if strict and warnings:
         fail_result(f"--strict: {len(warnings)} warning(s), the first: {warnings[0]}")

@@ -8,14 +8,19 @@ import typer
 from rich.markup import escape
 from rich.table import Table as RichTable
 
-from rtkdr.cli.common import console, err_console, read_track, user_errors
+from rtkdr.cli.common import StrictOption, console, err_console, read_track, settle, user_errors
+
+
+def is_warning(note: str) -> bool:
+    """An evaluation note that is a warning (printed yellow; an error under --strict)."""
+    return "do not overlap" in note or "unfaulted" in note or "empty" in note
 
 
 def print_evaluation(ev) -> None:
     from rtkdr.eval.report import header, metric_rows, table_caption
 
     for note in ev.notes:
-        style = "yellow" if "do not overlap" in note or "unfaulted" in note or "empty" in note else "dim"
+        style = "yellow" if is_warning(note) else "dim"
         (err_console if style == "yellow" else console).print(f"[{style}]{'warning' if style == 'yellow' else 'note'}:[/] {escape(note)}", soft_wrap=True)
     table = RichTable(title=f"{escape(ev.drive)}: {ev.fused.n_reference} reference epochs", title_justify="left",
                       caption=escape(table_caption(ev)), caption_justify="left")
@@ -40,6 +45,7 @@ def register(app: typer.Typer) -> None:
             False, "--unfaulted-baseline",
             help="for a track run with --fault: compare with the drive's GNSS as recorded (default: the baseline gets the same faults)",
         ),
+        strict: bool = StrictOption,
     ) -> None:
         """Evaluate a track: lateral/longitudinal/horizontal errors, coverage, per segment, drift, steps and gaps."""
         from rtkdr.eval import evaluate_drive, rtk_only_track
@@ -53,8 +59,12 @@ def register(app: typer.Typer) -> None:
                 output_file(path, what)  # before the work: the table is not printed and then lost
         d = load_drive(drive)
         t = read_track(track)
+        from rtkdr.eval.sanity import eval_findings
+
+        settle([f.message for f in eval_findings(t, d)], [], strict)  # a track of another drive: exit 3, not a table of 10^6 m
         ev = evaluate_drive(t, d, apply_track_faults=not unfaulted_baseline)
         print_evaluation(ev)
+        settle([], [n for n in ev.notes if is_warning(n)], strict)
         if json_out:
             with writing(json_out, "metrics JSON"):
                 write_json(ev, json_out)

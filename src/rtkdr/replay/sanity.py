@@ -48,7 +48,7 @@ MIN_RUN_FIXES = 5
 # - FLOOR_M: a single-point fix errs by metres to 10s of metres in a street; the lever arm is ~1-3 m;
 # - STD_FACTOR x the fix's reported 1-sigma std: 5 sigma is beyond noise for any honest receiver;
 # - LATENCY_S x the speed: an unestimated receiver latency up to 0.5 s puts the fix behind the car;
-# - DR_DRIFT_FRACTION x the distance driven since the last fix within the first three: while the fusion
+# - DR_DRIFT_FRACTION x the distance driven since the last fix within the first two: while the fusion
 #   rejects fixes it dead-reckons, and DR drifts 0.5-1 % of the distance calibrated (docs/faults.md, comma)
 #   and up to 5.4 % through the 2.5 km simulated tunnel with single fixes (docs/algorithm.md); 6 % bounds both.
 FLOOR_M = 10.0
