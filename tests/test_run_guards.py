@@ -223,3 +223,9 @@ def test_simulated_drives_raise_no_false_alarm(scenario):
             assert sanity.drive_findings(d) == (), (scenario, seed)
             result = run_drive(d)
             assert sanity.track_findings(d, result.track, result.plane, result.engine_rejections) == (), (scenario, seed)
+
+
+def test_exit_code_3_and_strict_are_in_the_help():
+    for cmd in ("run", "eval"):
+        text = " ".join(runner.invoke(app, [cmd, "--help"], terminal_width=200).output.split())
+        assert "Exit code 3" in text and "--strict" in text, cmd

@@ -47,7 +47,10 @@ def register(app: typer.Typer) -> None:
         ),
         strict: bool = StrictOption,
     ) -> None:
-        """Evaluate a track: lateral/longitudinal/horizontal errors, coverage, per segment, drift, steps and gaps."""
+        """Evaluate a track: lateral/longitudinal/horizontal errors, coverage, per segment, drift, steps and gaps.
+
+        Exit code 3 for a track from another drive (no time in common with the reference, or a median error beyond 1 km) instead of a table of such errors; with --strict also on any warning (README "Exit codes").
+        """
         from rtkdr.eval import evaluate_drive, rtk_only_track
         from rtkdr.eval.drive_eval import faulted_baseline_drive
         from rtkdr.eval.report import plot_lateral, write_json

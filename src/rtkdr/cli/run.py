@@ -48,7 +48,10 @@ def register(app: typer.Typer) -> None:
         smooth: bool = typer.Option(False, "--smooth", help="offline: the Kalman filter forward, then the RTS smoother backward (the track holds the smoothed pose and std)"),
         strict: bool = StrictOption,
     ) -> None:
-        """Run the RTK-DR estimator over a drive and write the fused track (with diagnostics)."""
+        """Run the RTK-DR estimator over a drive and write the fused track (with diagnostics).
+
+        Exit code 3 when the result cannot be right (one line says why): every fix is fix type 0, GNSS and the wheels share no time, the track has no position, or it lies beyond a physical bound from a self-consistent GNSS for most of the drive (README "Exit codes"). A stream starting or ending long before the others is a warning; with --strict every warning is exit 3.
+        """
         from rtkdr.io.calib import load_calibration, save_calibration
         from rtkdr.io.drive import load_drive
         from rtkdr.io.outputs import output_file, writing
