@@ -92,7 +92,8 @@ def test_fatal_errors_name_the_exact_line(tmp_path):
         tables.read_table(path, ("t_s", "a_mps"), ("b_deg",))
     assert (err.value.line, err.value.column) == (122, "a_mps") and "not a number: '1.5x'" in str(err.value)
     rows = _clean_rows(200)
-    rows[80], rows[81] = rows[81], rows[80]
+    t80, rest = rows[80].split(",", 1)
+    rows[81] = f"{float(t80) - 2.0:.6f},{rest}"  # 2 s back: beyond the reorder window (a swap is sorted: test_readers_untidy.py)
     with pytest.raises(DriveFormatError, match="time goes backwards") as err:
         tables.read_table(_write(tmp_path / "y.csv", rows), ("t_s",), ("a_mps",))
     assert err.value.line == 83

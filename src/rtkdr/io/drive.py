@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import dataclass, field
+from functools import partial
 from itertools import repeat
 from pathlib import Path
 from typing import Any
@@ -18,10 +19,10 @@ from typing import Any
 import numpy as np
 
 from rtkdr.core.types import GnssFix, Imu, WheelSpeed, WheelSpeeds, WheelTicks, YawRate
-from rtkdr.io import schema
+from rtkdr.io import schema, timescale
 from rtkdr.io.errors import DriveFormatError, ReadReport
 from rtkdr.io.parquet_tables import PARQUET_SUFFIX
-from rtkdr.io.tables import paused_gc, read_header, read_table
+from rtkdr.io.tables import REORDER_WINDOW_S, SECONDS, TimeRules, paused_gc, read_header, read_table
 
 DEG = schema.DEG
 
@@ -123,8 +124,8 @@ def records(cls, fields: dict[str, np.ndarray | list]) -> list:
     return list(map(tuple.__new__, repeat(cls), zip(*columns)))
 
 
-def read_gnss_csv(path: Path, report: ReadReport) -> list[GnssFix]:
-    tab = read_table(path, schema.required_names(schema.GNSS), GNSS_OPTIONAL, report, kind="gnss")
+def read_gnss_csv(path: Path, report: ReadReport, rules: TimeRules = SECONDS) -> list[GnssFix]:
+    tab = read_table(path, schema.required_names(schema.GNSS), GNSS_OPTIONAL, report, kind="gnss", rules=rules)
     fields = _si_columns(tab, schema.GNSS)
     lat, lon = fields["lat_deg"], fields["lon_deg"]
     bad = (np.abs(lat) > 90.0) | (np.abs(lon) > 180.0)
@@ -137,9 +138,9 @@ def read_gnss_csv(path: Path, report: ReadReport) -> list[GnssFix]:
     return records(GnssFix, {k: v[keep] for k, v in fields.items()})
 
 
-def read_wheels_csv(path: Path, report: ReadReport) -> list[WheelSpeed | WheelSpeeds | WheelTicks]:
+def read_wheels_csv(path: Path, report: ReadReport, rules: TimeRules = SECONDS) -> list[WheelSpeed | WheelSpeeds | WheelTicks]:
     # find the form from the header first, then read strictly with that form's columns
-    header, header_line = read_header(path)
+    header, header_line = read_header(path, ("t_s",))
     if "t_s" not in header:
         raise DriveFormatError(path, f"missing required column 't_s' (header: {', '.join(header)})", line=header_line, column="t_s")
     forms = [name for name, cols in WHEEL_FORMS.items() if all(c in header for c in cols)]
@@ -148,33 +149,33 @@ def read_wheels_csv(path: Path, report: ReadReport) -> list[WheelSpeed | WheelSp
                                line=header_line)
     form = "ticks" if "ticks" in forms else "four" if "four" in forms else "speed"
     columns = schema.WHEEL_FORMS[form]
-    tab = read_table(path, schema.required_names(columns), (schema.REVERSE.name,), report, kind="wheels")
+    tab = read_table(path, schema.required_names(columns), (schema.REVERSE.name,), report, kind="wheels", rules=rules)
     fields = _si_columns(tab, columns)
     fields["reverse"] = (np.nan_to_num(_opt(tab, schema.REVERSE.name, len(tab))) > 0.5).tolist()
     cls = {"speed": WheelSpeed, "four": WheelSpeeds, "ticks": WheelTicks}[form]
     return records(cls, fields)
 
 
-def read_yaw_rate_csv(path: Path, report: ReadReport) -> list[YawRate]:
-    tab = read_table(path, schema.required_names(schema.YAW_RATE), (), report, kind="yaw_rate")
+def read_yaw_rate_csv(path: Path, report: ReadReport, rules: TimeRules = SECONDS) -> list[YawRate]:
+    tab = read_table(path, schema.required_names(schema.YAW_RATE), (), report, kind="yaw_rate", rules=rules)
     return records(YawRate, _si_columns(tab, schema.YAW_RATE))
 
 
-def read_imu_csv(path: Path, report: ReadReport) -> list[Imu]:
-    tab = read_table(path, ("t_s",), IMU_COLUMNS, report, kind="imu")
+def read_imu_csv(path: Path, report: ReadReport, rules: TimeRules = SECONDS) -> list[Imu]:
+    tab = read_table(path, ("t_s",), IMU_COLUMNS, report, kind="imu", rules=rules)
     present = [c for c in IMU_COLUMNS if c in tab.columns]
     if not present:
-        header, header_line = read_header(path)
+        header, header_line = read_header(path, ("t_s",))
         raise DriveFormatError(path, f"no IMU columns (any of {', '.join(IMU_COLUMNS)}; header: {', '.join(header)})", line=header_line)
     return records(Imu, _si_columns(tab, schema.IMU))
 
 
-def read_reference_csv(path: Path, report: ReadReport) -> Reference:
+def read_reference_csv(path: Path, report: ReadReport, rules: TimeRules = SECONDS) -> Reference:
     # the columns a simulated reference adds (reverse, slope, yaw rate, lane) are read and dropped, not noted as unknown
     unread = [c for c in schema.REFERENCE if not c.read]
     tab = read_table(path, schema.required_names(schema.REFERENCE),
                      schema.optional_names(schema.REFERENCE) + tuple(c.name for c in unread if c.kind != schema.Kind.TEXT),
-                     report, text=tuple(c.name for c in unread if c.kind == schema.Kind.TEXT), kind="reference")
+                     report, text=tuple(c.name for c in unread if c.kind == schema.Kind.TEXT), kind="reference", rules=rules)
     fields = _si_columns(tab, tuple(c for c in schema.REFERENCE if c.read))
     return Reference(**fields)
 
@@ -243,6 +244,10 @@ def source_notes(drive: Drive) -> list[str]:
     return notes + misnamed_tables(drive.folder)
 
 
+def _stamp_unit(t: np.ndarray, path: Path, report: ReadReport, *, stream: schema.Stream, clock) -> int:
+    return timescale.time_unit(t, stream, clock, path, report)
+
+
 def load_drive(folder: str | Path) -> Drive:
     """Read every table of a drive folder; raw logs fill the streams that have no CSV table."""
     with paused_gc():
@@ -256,8 +261,12 @@ def _load_drive(folder: Path) -> Drive:
     config = read_drive_toml(folder)
     reports: list[ReadReport] = []
     sources: list[str] = []
+    # time stamps in seconds once, here: each table's unit decided from its stamps against the GNSS table's
+    # (rtkdr.io.timescale), the reorder window from drive.toml [read] (docs/drive_format.md)
+    window_s = float(config.get("read", {}).get("reorder_window_s", REORDER_WINDOW_S))
+    clock: timescale.Clock | None = None
 
-    def table(name: str, reader):
+    def table(name: str, reader, stream: schema.Stream | None = None):
         path = table_file(folder, name)
         if path is None:
             return None
@@ -265,13 +274,18 @@ def _load_drive(folder: Path) -> Drive:
         rep = ReadReport(name)
         reports.append(rep)
         sources.append(name)
-        return reader(path, rep)
+        if stream is None:
+            return reader(path, rep)
+        unit = partial(_stamp_unit, stream=stream, clock=clock)
+        return reader(path, rep, TimeRules(reorder_window_s=window_s, unit=unit))
 
-    gnss = table("gnss.csv", read_gnss_csv)
-    wheels = table("wheels.csv", read_wheels_csv)
-    yaw = table("yaw_rate.csv", read_yaw_rate_csv)
-    imu = table("imu.csv", read_imu_csv)
-    reference = table("reference.csv", read_reference_csv)
+    gnss = table("gnss.csv", read_gnss_csv, schema.Stream.GNSS)
+    if gnss:
+        clock = timescale.Clock(t_first_s=gnss[0].t_s, t_last_s=gnss[-1].t_s, name=table_file(folder, "gnss.csv").name)
+    wheels = table("wheels.csv", read_wheels_csv, schema.Stream.WHEELS)
+    yaw = table("yaw_rate.csv", read_yaw_rate_csv, schema.Stream.YAW_RATE)
+    imu = table("imu.csv", read_imu_csv, schema.Stream.IMU)
+    reference = table("reference.csv", read_reference_csv, schema.Stream.REFERENCE)
     segments = table("segments.csv", read_segments_csv) or []
     if gnss is None or wheels is None or yaw is None or imu is None:
         raw = _raw_streams(folder, config)

@@ -35,11 +35,13 @@ SCHEMA: dict[str, dict[str, str]] = {
     },
     "imu": {"model": TEXT, "rate_hz": NUMBER, "rotation": TEXT, "notes": TEXT},
     "projection": {"crs": TEXT},
+    "read": {"reorder_window_s": NUMBER},  # how late a table's sample may be and still be sorted in (rtkdr.io.tables)
     "sim": {"scenario": TEXT, "seed": INTEGER, "truth": TEXT, "lanes": TEXT, "gnss_profile": TEXT, "vehicle_profile": TEXT},
     "can": {},  # checked by parse_can_map
 }
 POSITIVE = {("vehicle", "track_width_m"), ("vehicle", "wheelbase_m"), ("gnss", "rate_hz"), ("imu", "rate_hz")}
-NON_NEGATIVE = {("vehicle", "ticks_per_rev"), ("vehicle", "wheel_circumference_m"), ("vehicle", "ticks_wrap")}
+NON_NEGATIVE = {("vehicle", "ticks_per_rev"), ("vehicle", "wheel_circumference_m"), ("vehicle", "ticks_wrap"),
+                ("read", "reorder_window_s")}
 
 
 def _type_ok(kind: str, value: Any) -> bool:

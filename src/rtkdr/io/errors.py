@@ -4,8 +4,10 @@ Policy: a *fatal* problem (missing required column, unparseable number in a
 required field, time going backwards in a table) raises :class:`DriveFormatError`
 naming the file, line and column. A *recoverable* problem (a NaN field, a
 duplicate row, a bad checksum, a frame that does not decode) skips the record
-and is counted in a :class:`ReadReport` with its reason. Nothing is dropped
-without being counted.
+and is counted in a :class:`ReadReport` with its reason. An *untidy* one the
+reader can mend without guessing (a sample a little out of time order, a
+decimal comma) is mended and counted as ``fixed``. Nothing is dropped or
+changed without being counted.
 """
 
 from __future__ import annotations
@@ -39,12 +41,14 @@ class ReadReport:
 
     ``source`` is the file (or stream) name. ``records`` counts accepted records
     by kind (e.g. ``"gnss"``, ``"wheels"``); ``rejected`` counts skipped ones by
-    reason (e.g. ``"nan field"``, ``"bad checksum"``).
+    reason (e.g. ``"nan field"``, ``"bad checksum"``); ``fixed`` counts records kept
+    after mending, by what was done (e.g. a late sample sorted into place).
     """
 
     source: str
     records: Counter = field(default_factory=Counter)
     rejected: Counter = field(default_factory=Counter)
+    fixed: Counter = field(default_factory=Counter)
     examples: dict[str, list[str]] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
 
@@ -53,6 +57,13 @@ class ReadReport:
 
     def reject(self, reason: str, where: str | int | None = None) -> None:
         self.rejected[reason] += 1
+        ex = self.examples.setdefault(reason, [])
+        if where is not None and len(ex) < MAX_EXAMPLES_PER_REASON:
+            ex.append(str(where))
+
+    def fix(self, reason: str, where: str | int | None = None, n: int = 1) -> None:
+        """Count ``n`` records kept after mending (``where`` an example location)."""
+        self.fixed[reason] += n
         ex = self.examples.setdefault(reason, [])
         if where is not None and len(ex) < MAX_EXAMPLES_PER_REASON:
             ex.append(str(where))
@@ -67,6 +78,7 @@ class ReadReport:
     def merge(self, other: "ReadReport") -> None:
         self.records.update(other.records)
         self.rejected.update(other.rejected)
+        self.fixed.update(other.fixed)
         for k, v in other.examples.items():
             ex = self.examples.setdefault(k, [])
             ex.extend(v[: MAX_EXAMPLES_PER_REASON - len(ex)])
@@ -81,4 +93,10 @@ class ReadReport:
                 for k, v in sorted(self.rejected.items())
             )
             text += f"; skipped {rej}"
+        if self.fixed:
+            fix = "; ".join(
+                f"{v} x {k}" + (f" (e.g. {', '.join(self.examples.get(k, []))})" if self.examples.get(k) else "")
+                for k, v in sorted(self.fixed.items())
+            )
+            text += f"; fixed {fix}"
         return text

@@ -1,9 +1,11 @@
 """The drive folder's tables as parquet (what ``rtkdr convert --format parquet`` writes), read like the CSVs.
 
 Same contract as :func:`rtkdr.io.tables.read_table`: a missing required column, a column that is not
-numeric and time going backwards raise :class:`DriveFormatError` naming the file, the column and the
-row; an empty or non-finite required value, a repeated time stamp and a duplicate row are skipped and
-counted in the :class:`ReadReport` (examples by row: parquet has no lines); unknown columns are noted.
+numeric and time going backwards (by the reorder window or more) raise :class:`DriveFormatError` naming
+the file, the column and the row; an empty or non-finite required value, a repeated time stamp and a
+duplicate row are skipped and counted in the :class:`ReadReport` (examples by row: parquet has no lines);
+a slightly late row is sorted into place and stamps in ms/us/ns put in seconds, both by the CSV reader's
+own function (:func:`rtkdr.io.tables.in_time_order`); unknown columns are noted.
 Needs pyarrow (the ``parquet`` extra).
 """
 
@@ -55,9 +57,9 @@ def _skip(report: ReadReport, path: Path, reason: str, rows: np.ndarray) -> None
 
 
 def read_parquet_table(path: Path, required: tuple[str, ...], optional: tuple[str, ...], report: ReadReport,
-                       text: tuple[str, ...], time_column: str | None, kind: str):
+                       text: tuple[str, ...], time_column: str | None, kind: str, rules=None):
     """The parquet twin of ``read_table``: a :class:`rtkdr.io.tables.Table` whose ``lines`` are row numbers (1-based)."""
-    from rtkdr.io.tables import Table
+    from rtkdr.io.tables import SECONDS, Table, in_time_order
 
     tab = _open(path)
     header = list(tab.column_names)
@@ -82,24 +84,15 @@ def read_parquet_table(path: Path, required: tuple[str, ...], optional: tuple[st
         for c in wanted:
             v = columns[c][rows]
             same &= (v[1:] == v[:-1]) | (np.isnan(v[1:]) & np.isnan(v[:-1]))
-        dropped = same
         _skip(report, path, "duplicate row", rows[1:][same])
-        if time_column is not None:
-            t = columns[time_column][rows]
-            step = np.diff(t)
-            back = np.flatnonzero(step < 0.0)
-            if len(back):
-                i = rows[back[0] + 1]
-                raise DriveFormatError(path, f"time goes backwards at row {i + 1}: {t[back[0] + 1]!r} after {t[back[0]]!r}",
-                                       column=time_column)
-            repeated = (step == 0.0) & ~same
-            _skip(report, path, "repeated time stamp", rows[1:][repeated])
-            dropped = same | repeated
-        keep[rows[1:][dropped]] = False
+        keep[rows[1:][same]] = False
     kept = np.flatnonzero(keep)
     text_columns = {}
     for c in texts:
         values = tab.column(c).to_pylist()
         text_columns[c] = [str(values[i]).strip() if values[i] is not None else "" for i in kept.tolist()]
-    report.accept(kind, len(kept))
-    return Table(path, {c: v[kept] for c, v in columns.items()}, kept + 1, text_columns)
+    table = Table(path, {c: v[kept] for c, v in columns.items()}, kept + 1, text_columns)
+    if time_column is not None:  # repeated stamps, late rows, backwards steps and the unit: as the CSV reader
+        table = in_time_order(table, time_column, report, rules if rules is not None else SECONDS, rows_named=True)
+    report.accept(kind, len(table))
+    return table

@@ -2,14 +2,20 @@
 
 ``read_table`` returns named float columns. Fatal problems raise
 :class:`DriveFormatError` with file, line and column: a missing required
-column, a number that does not parse, time going backwards. Recoverable ones
-skip the row and are counted in the :class:`ReadReport`: an empty or NaN
-required field, a non-finite value, a duplicate row, a repeated time stamp.
-Optional fields may be empty (missing value = nan).
+column, a number that does not parse, time going backwards by the reorder
+window or more. Recoverable ones skip the row and are counted in the
+:class:`ReadReport`: an empty or NaN required field, a non-finite value, a
+duplicate row, a repeated time stamp. Untidy ones a real logger makes are
+mended, counted as fixed and said in a note: a sample less than the reorder
+window (:data:`REORDER_WINDOW_S`) late is sorted into place; a semicolon- or
+tab-separated file is read as such (its decimal commas as decimal points);
+stamps in ms/us/ns are put in seconds when the loader's rule
+(:mod:`rtkdr.io.timescale`, passed in :class:`TimeRules`) says so. Optional
+fields may be empty (missing value = nan).
 
 Two paths, one behaviour: a clean file (one row per line, no comment, blank,
 quoted or non-ASCII line after the header, every required value finite, time
-strictly increasing) is parsed column by column with ``pyarrow.csv``; any file
+never repeated) is parsed column by column with ``pyarrow.csv``; any file
 the fast path cannot vouch for -- and every file when pyarrow is not installed,
 or a small one (under ``FAST_MIN_BYTES``) while pyarrow is not loaded yet --
 goes through the row-by-row reader, which finds the bad line exactly and
@@ -26,6 +32,7 @@ import gc
 import math
 import re
 import sys
+from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +43,27 @@ from rtkdr.io.errors import DriveFormatError, ReadReport
 from rtkdr.io.parquet_tables import PARQUET_SUFFIX, read_parquet_header, read_parquet_table
 
 TIME_COLUMN = "t_s"
+
+REORDER_WINDOW_S = 0.5
+"""A sample less than this late [s] (behind the latest stamp before it) is sorted into place; one this late
+or more is time going backwards, fatal. A CAN logger's buffering reorders frames by a few ms to ~100 ms;
+half a second is the estimator's own line between an out-of-order sample and a clock jumping back
+(``dr.time_jump_s``). drive.toml ``[read] reorder_window_s`` sets another (0: any backwards step is fatal)."""
+
+SEPARATORS = {",": "comma", ";": "semicolon", "\t": "tab"}
+"""Field separators read: the format's comma, and what spreadsheets in comma-decimal locales and loggers write."""
+
+
+@dataclass(frozen=True)
+class TimeRules:
+    """How a table's time column is put in order: the reorder window [s], and the rule giving the stamps'
+    unit (how many make a second, from the stamps, the file and the report; None: seconds)."""
+
+    reorder_window_s: float = REORDER_WINDOW_S
+    unit: Callable[[np.ndarray, Path, ReadReport], int] | None = None
+
+
+SECONDS = TimeRules()
 
 
 @contextmanager
@@ -83,25 +111,32 @@ def read_table(
     text: tuple[str, ...] = (),
     time_column: str | None = TIME_COLUMN,
     kind: str = "rows",
+    rules: TimeRules = SECONDS,
 ) -> Table:
     """Read a CSV table with ``#`` comment lines and a header row.
 
     required: columns that must exist and be finite in a row for it to be kept;
     optional: columns read when present (empty -> nan); text: string columns.
-    Columns not listed are ignored (and noted once in the report).
+    Columns not listed are ignored (and noted once in the report). The rows come
+    in time order, ``time_column`` in seconds (``rules``).
     """
     path = Path(path)
     report = report if report is not None else ReadReport(path.name)
     if path.suffix == PARQUET_SUFFIX:
-        return read_parquet_table(path, required, optional, report, text, time_column, kind)
-    fast = _read_fast(path, required, optional, text, time_column) if _worth_pyarrow(path) else None
+        return read_parquet_table(path, required, optional, report, text, time_column, kind, rules)
+    sep = separator(path, required)
+    if sep != ",":
+        report.note(f"{path.name}: {SEPARATORS[sep]}-separated (the format's separator is the comma): read as such")
+    fast = _read_fast(path, required, optional, text, time_column, sep) if _worth_pyarrow(path) else None
     if fast is not None:
         table, unknown = fast
         if unknown:
             report.note(f"{path.name}: ignored columns {', '.join(unknown)}")
+        if time_column is not None:
+            table = in_time_order(table, time_column, report, rules)
         report.accept(kind, len(table))
         return table
-    return _read_rows(path, required, optional, report, text, time_column, kind)
+    return _read_rows(path, required, optional, report, text, time_column, kind, sep=sep, rules=rules)
 
 
 def _open_csv(path: Path):
@@ -112,14 +147,15 @@ def _open_csv(path: Path):
         raise DriveFormatError(path, f"cannot open: {exc.strerror}") from exc
 
 
-def read_header(path: str | Path) -> tuple[list[str], int]:
+def read_header(path: str | Path, required: tuple[str, ...] = ()) -> tuple[list[str], int]:
     """The stripped header row of a CSV table (comment and blank lines before it skipped) and its line."""
     path = Path(path)
     if path.suffix == PARQUET_SUFFIX:
         return read_parquet_header(path), 1
+    sep = separator(path, required)
     handle = _open_csv(path)
     with handle:
-        rows = csv.reader(handle)
+        rows = csv.reader(handle, delimiter=sep)
         try:
             for line_no, row in enumerate(rows, start=1):
                 if not row or (row[0].lstrip().startswith("#")) or all(not c.strip() for c in row):
@@ -130,6 +166,48 @@ def read_header(path: str | Path) -> tuple[list[str], int]:
         except UnicodeDecodeError as exc:
             raise _not_utf8(path, exc) from exc
     raise DriveFormatError(path, "empty file: no header row")
+
+
+def _header_line(path: Path) -> tuple[str, int] | None:
+    """The raw header line (the first that is not a comment or blank) and its number, or None."""
+    handle = _open_csv(path)
+    with handle:
+        try:
+            for line_no, line in enumerate(handle, start=1):
+                text = line.strip()
+                if text and not text.startswith("#") and text.strip(",;\t \"") != "":
+                    return line.rstrip("\r\n"), line_no
+        except UnicodeDecodeError as exc:
+            raise _not_utf8(path, exc) from exc
+    return None
+
+
+def separator(path: Path, required: tuple[str, ...] = ()) -> str:
+    """The table's field separator: the comma, unless the header row has none and splits at ';' or a tab into
+    the ``required`` columns (or, with none required, into several). A header that looks semicolon- or
+    tab-separated but lacks a required column even so is a DriveFormatError saying both."""
+    found = _header_line(path)
+    if found is None or "," in found[0]:
+        return ","
+    line, line_no = found
+    for sep in (";", "\t"):
+        if sep not in line:
+            continue
+        cells = [c.strip() for c in next(csv.reader([line], delimiter=sep))]
+        missing = [name for name in required if name not in cells]
+        if not missing and len(cells) > 1:
+            return sep
+        if missing:
+            raise DriveFormatError(path, f"looks {SEPARATORS[sep]}-separated (header split at the {SEPARATORS[sep]}: {', '.join(cells)}) "
+                                         f"but has no column '{missing[0]}'", line=line_no, column=missing[0])
+    return ","
+
+
+def _missing_column(path: Path, name: str, header: list[str], line_no: int) -> DriveFormatError:
+    hint = ""
+    if len(header) == 1 and any(c in header[0] for c in " |"):
+        hint = "; the header has no comma: only comma-, semicolon- and tab-separated tables are read"
+    return DriveFormatError(path, f"missing required column '{name}' (header: {', '.join(header)}){hint}", line=line_no, column=name)
 
 
 def _not_utf8(path: Path, exc: UnicodeDecodeError) -> DriveFormatError:
@@ -165,8 +243,9 @@ def _worth_pyarrow(path: Path) -> bool:
 _ODD_LINE = re.compile(rb"\n[^0-9+\-.]")
 
 
-def _read_fast(path: Path, required, optional, text, time_column) -> tuple[Table, list[str]] | None:
-    """The columnar read of a clean file, or None when the row reader must decide (or pyarrow is absent)."""
+def _read_fast(path: Path, required, optional, text, time_column, sep: str = ",") -> tuple[Table, list[str]] | None:
+    """The columnar read of a clean file in file order, or None when the row reader must decide (or pyarrow is
+    absent). Time order is the caller's (:func:`in_time_order`), as for the row reader."""
     try:
         import pyarrow as pa
         import pyarrow.csv as pacsv
@@ -184,7 +263,7 @@ def _read_fast(path: Path, required, optional, text, time_column) -> tuple[Table
         end = data.find(b"\n", pos)
         end = len(data) if end < 0 else end + 1
         line_no += 1
-        cells = data[pos:end].decode("ascii").rstrip("\r\n").split(",")
+        cells = data[pos:end].decode("ascii").rstrip("\r\n").split(sep)
         pos = end
         if not (cells[0].lstrip().startswith("#") or all(not c.strip() for c in cells)):
             header = [c.strip() for c in cells]
@@ -202,7 +281,7 @@ def _read_fast(path: Path, required, optional, text, time_column) -> tuple[Table
         tab = pacsv.read_csv(
             pa.py_buffer(body),
             read_options=pacsv.ReadOptions(column_names=header, use_threads=False),
-            parse_options=pacsv.ParseOptions(newlines_in_values=False, ignore_empty_lines=False),
+            parse_options=pacsv.ParseOptions(delimiter=sep, newlines_in_values=False, ignore_empty_lines=False),
             convert_options=pacsv.ConvertOptions(
                 column_types=types, include_columns=[*wanted, *texts], null_values=[""],
                 strings_can_be_null=False, quoted_strings_can_be_null=False,
@@ -219,8 +298,8 @@ def _read_fast(path: Path, required, optional, text, time_column) -> tuple[Table
     if wanted and n > 1:
         if time_column is not None:
             t = columns[time_column]
-            if not np.isfinite(t).all() or not (np.diff(t) > 0.0).all():
-                return None  # a repeated stamp, a duplicate row or time going backwards: the row reader locates it
+            if not np.isfinite(t).all() or (not (np.diff(t) > 0.0).all() and (np.diff(np.sort(t)) == 0.0).any()):
+                return None  # a repeated stamp or a duplicate row: the row reader tells them apart
         else:
             same = np.ones(n - 1, dtype=bool)
             for c in wanted:
@@ -234,17 +313,19 @@ def _read_fast(path: Path, required, optional, text, time_column) -> tuple[Table
     return Table(path, columns, lines, text_columns), unknown
 
 
-def _read_rows(path: Path, required, optional, report: ReadReport, text, time_column, kind: str) -> Table:
+def _read_rows(path: Path, required, optional, report: ReadReport, text, time_column, kind: str, *,
+               sep: str | None = None, rules: TimeRules = SECONDS) -> Table:
     """The row-by-row reader: the reference behaviour, and the path that locates every problem."""
+    sep = separator(path, required) if sep is None else sep
+    marks = _DecimalMarks(path, report) if sep != "," else None  # a semicolon or tab file may write 1,5 for 1.5
     handle = _open_csv(path)
     with handle:
-        rows = csv.reader(handle)
+        rows = csv.reader(handle, delimiter=sep)
         header: list[str] | None = None
         values: dict[str, list[float]] = {}
         texts: dict[str, list[str]] = {}
         lines: list[int] = []
         idx: dict[str, int] = {}
-        last_t = -math.inf
         last_row: list[str] | None = None
         try:
             for line_no, row in enumerate(rows, start=1):
@@ -254,7 +335,7 @@ def _read_rows(path: Path, required, optional, report: ReadReport, text, time_co
                     header = [c.strip() for c in row]
                     for name in required:
                         if name not in header:
-                            raise DriveFormatError(path, f"missing required column '{name}' (header: {', '.join(header)})", line=line_no, column=name)
+                            raise _missing_column(path, name, header, line_no)
                     wanted = [c for c in (*required, *optional) if c in header]
                     idx = {c: header.index(c) for c in (*wanted, *[t for t in text if t in header])}
                     values = {c: [] for c in wanted}
@@ -279,7 +360,12 @@ def _read_rows(path: Path, required, optional, report: ReadReport, text, time_co
                         try:
                             v = float(cell)
                         except ValueError:
-                            raise DriveFormatError(path, f"not a number: '{cell}'", line=line_no, column=name) from None
+                            v = marks.comma(cell, line_no, name) if marks is not None else None
+                            if v is None:
+                                raise DriveFormatError(path, f"not a number: '{cell}'", line=line_no, column=name) from None
+                        else:
+                            if marks is not None and "." in cell:
+                                marks.point(cell, line_no, name)
                     if name in required and not math.isfinite(v):
                         skip = f"{path.name}: {'empty' if cell == '' else 'nan/inf'} required field '{name}'"
                         break
@@ -287,14 +373,6 @@ def _read_rows(path: Path, required, optional, report: ReadReport, text, time_co
                 if skip:
                     report.reject(skip, f"line {line_no}")
                     continue
-                if time_column is not None:
-                    t = parsed[time_column]
-                    if t < last_t:
-                        raise DriveFormatError(path, f"time goes backwards: {t!r} after {last_t!r}", line=line_no, column=time_column)
-                    if t == last_t:
-                        report.reject(f"{path.name}: repeated time stamp", f"line {line_no}")
-                        continue
-                    last_t = t
                 last_row = row
                 for name, v in parsed.items():
                     values[name].append(v)
@@ -307,5 +385,103 @@ def _read_rows(path: Path, required, optional, report: ReadReport, text, time_co
             raise _not_utf8(path, exc) from exc
     if header is None:
         raise DriveFormatError(path, "empty file: no header row")
-    report.accept(kind, len(lines))
-    return Table(path, {k: np.asarray(v, dtype=float) for k, v in values.items()}, np.asarray(lines, dtype=int), texts)
+    if marks is not None:
+        marks.say(SEPARATORS[sep])
+    table = Table(path, {k: np.asarray(v, dtype=float) for k, v in values.items()}, np.asarray(lines, dtype=int), texts)
+    if time_column is not None:
+        table = in_time_order(table, time_column, report, rules)
+    report.accept(kind, len(table))
+    return table
+
+
+_DECIMAL_COMMA = re.compile(r"[+-]?(\d+,\d*|,\d+)([eE][+-]?\d+)?")
+
+
+class _DecimalMarks:
+    """The decimal mark of a semicolon- or tab-separated table: a comma (as a comma-decimal locale's spreadsheet
+    writes, ``1,5``) is read as the point, counted; a file writing both marks is refused (which is it?)."""
+
+    def __init__(self, path: Path, report: ReadReport):
+        self.path, self.report = path, report
+        self.first_point: int | None = None
+        self.first_comma: int | None = None
+        self.n_comma = 0
+
+    def comma(self, cell: str, line_no: int, name: str) -> float | None:
+        """The value of a decimal-comma number (None: not one)."""
+        if _DECIMAL_COMMA.fullmatch(cell) is None:
+            return None
+        if self.first_point is not None:
+            raise DriveFormatError(self.path, f"'{cell}' has a decimal comma, but line {self.first_point} writes a decimal point: "
+                                              "which is the decimal mark? (write one)", line=line_no, column=name)
+        if self.first_comma is None:
+            self.first_comma = line_no
+        self.n_comma += 1
+        self.report.fix(f"{self.path.name}: decimal comma read as a decimal point", f"line {line_no}")
+        return float(cell.replace(",", "."))
+
+    def point(self, cell: str, line_no: int, name: str) -> None:
+        if self.first_comma is not None:
+            raise DriveFormatError(self.path, f"'{cell}' has a decimal point, but line {self.first_comma} writes a decimal comma: "
+                                              "which is the decimal mark? (write one)", line=line_no, column=name)
+        if self.first_point is None:
+            self.first_point = line_no
+
+    def say(self, sep_name: str) -> None:
+        if self.n_comma:
+            self.report.note(f"{self.path.name}: {self.n_comma} decimal commas read as decimal points ({sep_name}-separated, "
+                             f"as a comma-decimal locale writes; first on line {self.first_comma})")
+
+
+def in_time_order(table: Table, time_column: str, report: ReadReport, rules: TimeRules = SECONDS, rows_named: bool = False) -> Table:
+    """``table`` (rows in file order) in time order with ``time_column`` in seconds, the same for every path
+    (CSV rows, pyarrow, parquet): the unit from ``rules.unit``; a row whose stamp an earlier row has is skipped
+    (counted); one less than the reorder window late is sorted into place (counted as fixed, and a note);
+    one the window late or more is time going backwards (DriveFormatError naming its line, or row)."""
+    t = table.columns[time_column]
+    path = table.path
+    per_s = rules.unit(t, path, report) if rules.unit is not None and len(t) else 1
+    order = None
+    if len(t) > 1 and not (np.diff(t) > 0.0).all():
+        order = _time_order(t, table.lines, path, time_column, report, rules.reorder_window_s, per_s, rows_named)
+    columns, lines, texts = table.columns, table.lines, table.text_columns
+    if order is not None:
+        columns = {k: v[order] for k, v in columns.items()}
+        lines = lines[order]
+        texts = {k: [v[i] for i in order.tolist()] for k, v in texts.items()}
+    if per_s != 1:
+        columns = {**columns, time_column: columns[time_column] / per_s}
+    return Table(path, columns, lines, texts)
+
+
+def _time_order(t: np.ndarray, lines: np.ndarray, path: Path, time_column: str, report: ReadReport, window_s: float, per_s: int,
+                rows_named: bool) -> np.ndarray:
+    """The indices of the rows to keep, in time order (see :func:`in_time_order`)."""
+    latest = np.maximum.accumulate(t)[:-1]  # the latest stamp before each row from the second on
+    late_by = latest - t[1:]
+    too_late = np.flatnonzero(late_by >= window_s * per_s)
+    label = "row" if rows_named else "line"
+    if too_late.size:
+        i = int(too_late[0]) + 1
+        back = f"{float(t[i])!r} after {float(latest[i - 1])!r} ({late_by[i - 1] / per_s:.6g} s back; a sample less late than " \
+               f"the reorder window, {window_s:g} s (drive.toml [read] reorder_window_s), is sorted into place)"
+        if rows_named:
+            raise DriveFormatError(path, f"time goes backwards at row {lines[i]}: {back}", column=time_column)
+        raise DriveFormatError(path, f"time goes backwards: {back}", line=int(lines[i]), column=time_column)
+    by_time = np.argsort(t, kind="stable")
+    in_order = t[by_time]
+    repeated = np.zeros(len(t), dtype=bool)
+    repeated[by_time[1:][in_order[1:] == in_order[:-1]]] = True  # the first row with a stamp is kept
+    late = np.zeros(len(t), dtype=bool)
+    late[1:] = late_by > 0.0
+    late &= ~repeated
+    for i in np.flatnonzero(repeated).tolist():
+        report.reject(f"{path.name}: repeated time stamp", f"{label} {lines[i]}")
+    n_late = int(late.sum())
+    if n_late:
+        for i in np.flatnonzero(late).tolist():
+            report.fix(f"{path.name}: sample out of time order, sorted into place", f"{label} {lines[i]}")
+        worst_s = float(late_by[late[1:]].max()) / per_s
+        report.note(f"{path.name}: {n_late} sample{'s' if n_late > 1 else ''} out of time order (up to {worst_s:.3g} s late, "
+                    f"less than the {window_s:g} s reorder window) sorted into place")
+    return by_time[~repeated[by_time]]
