@@ -102,7 +102,8 @@ def test_a_big_backwards_step_stays_an_error_naming_file_and_line(comma_drive_pa
     t, rest = lines[i].split(",", 1)
     lines[i] = f"{float(t) - 2.0:.6f},{rest}"  # 2 s back: a clock fault, not a logger's buffering
     path.write_text("".join(lines), encoding="utf-8")
-    with pytest.raises(DriveFormatError, match=rf"yaw_rate.csv, line {i + 1}, column 't_s': time goes backwards: .*\((1\.9|2\.0)\d* s back"):
+    back = r"time goes backwards: .*\((1\.9|2\.0)\d* s back"
+    with pytest.raises(DriveFormatError, match=rf"yaw_rate.csv, line {i + 1}, column 't_s': {back}"):
         load_drive(drive)
     code, output, _ = _run(drive, tmp_path)
     assert code == 2 and f"yaw_rate.csv, line {i + 1}" in output and "Traceback" not in output

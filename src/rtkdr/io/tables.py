@@ -10,8 +10,10 @@ mended, counted as fixed and said in a note: a sample less than the reorder
 window (:data:`REORDER_WINDOW_S`) late is sorted into place; a semicolon- or
 tab-separated file is read as such (its decimal commas as decimal points);
 stamps in ms/us/ns are put in seconds when the loader's rule
-(:mod:`rtkdr.io.timescale`, passed in :class:`TimeRules`) says so. Optional
-fields may be empty (missing value = nan).
+(:mod:`rtkdr.io.timescale`, passed in :class:`TimeRules`) says so. The time
+column is put in order by :mod:`rtkdr.io.table_time`, the separator and the
+decimal mark read by :mod:`rtkdr.io.csv_dialect`. Optional fields may be
+empty (missing value = nan).
 
 Two paths, one behaviour: a clean file (one row per line, no comment, blank,
 quoted or non-ASCII line after the header, every required value finite, time
@@ -32,39 +34,21 @@ import gc
 import math
 import re
 import sys
-from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from rtkdr.io.csv_dialect import SEPARATORS, DecimalMarks, missing_column, not_utf8, open_csv, separator
 from rtkdr.io.errors import DriveFormatError, ReadReport
 from rtkdr.io.parquet_tables import PARQUET_SUFFIX, read_parquet_header, read_parquet_table
+from rtkdr.io.table_time import REORDER_WINDOW_S, SECONDS, TimeRules, in_time_order
+
+__all__ = ["REORDER_WINDOW_S", "SECONDS", "TIME_COLUMN", "Table", "TimeRules", "in_time_order", "paused_gc", "read_header",
+           "read_table", "separator"]
 
 TIME_COLUMN = "t_s"
-
-REORDER_WINDOW_S = 0.5
-"""A sample less than this late [s] (behind the latest stamp before it) is sorted into place; one this late
-or more is time going backwards, fatal. A CAN logger's buffering reorders frames by a few ms to ~100 ms;
-half a second is the estimator's own line between an out-of-order sample and a clock jumping back
-(``dr.time_jump_s``). drive.toml ``[read] reorder_window_s`` sets another (0: any backwards step is fatal)."""
-
-SEPARATORS = {",": "comma", ";": "semicolon", "\t": "tab"}
-"""Field separators read: the format's comma, and what spreadsheets in comma-decimal locales and loggers write."""
-
-
-@dataclass(frozen=True)
-class TimeRules:
-    """How a table's time column is put in order: the reorder window [s], and the rule giving the stamps'
-    unit (how many make a second, from the stamps, the file and the report; None: seconds)."""
-
-    reorder_window_s: float = REORDER_WINDOW_S
-    unit: Callable[[np.ndarray, Path, ReadReport], int] | None = None
-
-
-SECONDS = TimeRules()
-
 
 @contextmanager
 def paused_gc():
@@ -139,21 +123,13 @@ def read_table(
     return _read_rows(path, required, optional, report, text, time_column, kind, sep=sep, rules=rules)
 
 
-def _open_csv(path: Path):
-    """The table opened for the csv module; a file that cannot be opened is a DriveFormatError naming it."""
-    try:
-        return path.open(newline="", encoding="utf-8-sig")  # -sig: a byte-order mark (Excel's "CSV UTF-8") is not text
-    except OSError as exc:
-        raise DriveFormatError(path, f"cannot open: {exc.strerror}") from exc
-
-
 def read_header(path: str | Path, required: tuple[str, ...] = ()) -> tuple[list[str], int]:
     """The stripped header row of a CSV table (comment and blank lines before it skipped) and its line."""
     path = Path(path)
     if path.suffix == PARQUET_SUFFIX:
         return read_parquet_header(path), 1
     sep = separator(path, required)
-    handle = _open_csv(path)
+    handle = open_csv(path)
     with handle:
         rows = csv.reader(handle, delimiter=sep)
         try:
@@ -164,64 +140,8 @@ def read_header(path: str | Path, required: tuple[str, ...] = ()) -> tuple[list[
         except csv.Error as exc:
             raise DriveFormatError(path, f"CSV syntax: {exc}", line=rows.line_num) from exc
         except UnicodeDecodeError as exc:
-            raise _not_utf8(path, exc) from exc
+            raise not_utf8(path, exc) from exc
     raise DriveFormatError(path, "empty file: no header row")
-
-
-def _header_line(path: Path) -> tuple[str, int] | None:
-    """The raw header line (the first that is not a comment or blank) and its number, or None."""
-    handle = _open_csv(path)
-    with handle:
-        try:
-            for line_no, line in enumerate(handle, start=1):
-                text = line.strip()
-                if text and not text.startswith("#") and text.strip(",;\t \"") != "":
-                    return line.rstrip("\r\n"), line_no
-        except UnicodeDecodeError as exc:
-            raise _not_utf8(path, exc) from exc
-    return None
-
-
-def separator(path: Path, required: tuple[str, ...] = ()) -> str:
-    """The table's field separator: the comma, unless the header row has none and splits at ';' or a tab into
-    the ``required`` columns (or, with none required, into several). A header that looks semicolon- or
-    tab-separated but lacks a required column even so is a DriveFormatError saying both."""
-    found = _header_line(path)
-    if found is None or "," in found[0]:
-        return ","
-    line, line_no = found
-    for sep in (";", "\t"):
-        if sep not in line:
-            continue
-        cells = [c.strip() for c in next(csv.reader([line], delimiter=sep))]
-        missing = [name for name in required if name not in cells]
-        if not missing and len(cells) > 1:
-            return sep
-        if missing:
-            raise DriveFormatError(path, f"looks {SEPARATORS[sep]}-separated (header split at the {SEPARATORS[sep]}: {', '.join(cells)}) "
-                                         f"but has no column '{missing[0]}'", line=line_no, column=missing[0])
-    return ","
-
-
-def _missing_column(path: Path, name: str, header: list[str], line_no: int) -> DriveFormatError:
-    hint = ""
-    if len(header) == 1 and any(c in header[0] for c in " |"):
-        hint = "; the header has no comma: only comma-, semicolon- and tab-separated tables are read"
-    return DriveFormatError(path, f"missing required column '{name}' (header: {', '.join(header)}){hint}", line=line_no, column=name)
-
-
-def _not_utf8(path: Path, exc: UnicodeDecodeError) -> DriveFormatError:
-    """The error naming the line of the first byte that is not UTF-8 (the decoder reads ahead in blocks, so
-    the csv reader's line count is not it)."""
-    try:
-        data = path.read_bytes()
-        data.decode("utf-8")
-    except UnicodeDecodeError as first:
-        line = data.count(b"\n", 0, first.start) + 1
-        return DriveFormatError(path, f"not UTF-8 text: {first.reason} (byte 0x{data[first.start]:02x}; save it as UTF-8)", line=line)
-    except OSError:
-        pass
-    return DriveFormatError(path, f"not UTF-8 text: {exc.reason}")
 
 
 # Importing pyarrow.csv costs ~45 ms (after numpy), the row reader ~4 us a row: below ~10,000 rows
@@ -317,8 +237,8 @@ def _read_rows(path: Path, required, optional, report: ReadReport, text, time_co
                sep: str | None = None, rules: TimeRules = SECONDS) -> Table:
     """The row-by-row reader: the reference behaviour, and the path that locates every problem."""
     sep = separator(path, required) if sep is None else sep
-    marks = _DecimalMarks(path, report) if sep != "," else None  # a semicolon or tab file may write 1,5 for 1.5
-    handle = _open_csv(path)
+    marks = DecimalMarks(path, report) if sep != "," else None  # a semicolon or tab file may write 1,5 for 1.5
+    handle = open_csv(path)
     with handle:
         rows = csv.reader(handle, delimiter=sep)
         header: list[str] | None = None
@@ -335,7 +255,7 @@ def _read_rows(path: Path, required, optional, report: ReadReport, text, time_co
                     header = [c.strip() for c in row]
                     for name in required:
                         if name not in header:
-                            raise _missing_column(path, name, header, line_no)
+                            raise missing_column(path, name, header, line_no)
                     wanted = [c for c in (*required, *optional) if c in header]
                     idx = {c: header.index(c) for c in (*wanted, *[t for t in text if t in header])}
                     values = {c: [] for c in wanted}
@@ -382,7 +302,7 @@ def _read_rows(path: Path, required, optional, report: ReadReport, text, time_co
         except csv.Error as exc:
             raise DriveFormatError(path, f"CSV syntax: {exc}", line=rows.line_num) from exc
         except UnicodeDecodeError as exc:
-            raise _not_utf8(path, exc) from exc
+            raise not_utf8(path, exc) from exc
     if header is None:
         raise DriveFormatError(path, "empty file: no header row")
     if marks is not None:
@@ -392,96 +312,3 @@ def _read_rows(path: Path, required, optional, report: ReadReport, text, time_co
         table = in_time_order(table, time_column, report, rules)
     report.accept(kind, len(table))
     return table
-
-
-_DECIMAL_COMMA = re.compile(r"[+-]?(\d+,\d*|,\d+)([eE][+-]?\d+)?")
-
-
-class _DecimalMarks:
-    """The decimal mark of a semicolon- or tab-separated table: a comma (as a comma-decimal locale's spreadsheet
-    writes, ``1,5``) is read as the point, counted; a file writing both marks is refused (which is it?)."""
-
-    def __init__(self, path: Path, report: ReadReport):
-        self.path, self.report = path, report
-        self.first_point: int | None = None
-        self.first_comma: int | None = None
-        self.n_comma = 0
-
-    def comma(self, cell: str, line_no: int, name: str) -> float | None:
-        """The value of a decimal-comma number (None: not one)."""
-        if _DECIMAL_COMMA.fullmatch(cell) is None:
-            return None
-        if self.first_point is not None:
-            raise DriveFormatError(self.path, f"'{cell}' has a decimal comma, but line {self.first_point} writes a decimal point: "
-                                              "which is the decimal mark? (write one)", line=line_no, column=name)
-        if self.first_comma is None:
-            self.first_comma = line_no
-        self.n_comma += 1
-        self.report.fix(f"{self.path.name}: decimal comma read as a decimal point", f"line {line_no}")
-        return float(cell.replace(",", "."))
-
-    def point(self, cell: str, line_no: int, name: str) -> None:
-        if self.first_comma is not None:
-            raise DriveFormatError(self.path, f"'{cell}' has a decimal point, but line {self.first_comma} writes a decimal comma: "
-                                              "which is the decimal mark? (write one)", line=line_no, column=name)
-        if self.first_point is None:
-            self.first_point = line_no
-
-    def say(self, sep_name: str) -> None:
-        if self.n_comma:
-            self.report.note(f"{self.path.name}: {self.n_comma} decimal commas read as decimal points ({sep_name}-separated, "
-                             f"as a comma-decimal locale writes; first on line {self.first_comma})")
-
-
-def in_time_order(table: Table, time_column: str, report: ReadReport, rules: TimeRules = SECONDS, rows_named: bool = False) -> Table:
-    """``table`` (rows in file order) in time order with ``time_column`` in seconds, the same for every path
-    (CSV rows, pyarrow, parquet): the unit from ``rules.unit``; a row whose stamp an earlier row has is skipped
-    (counted); one less than the reorder window late is sorted into place (counted as fixed, and a note);
-    one the window late or more is time going backwards (DriveFormatError naming its line, or row)."""
-    t = table.columns[time_column]
-    path = table.path
-    per_s = rules.unit(t, path, report) if rules.unit is not None and len(t) else 1
-    order = None
-    if len(t) > 1 and not (np.diff(t) > 0.0).all():
-        order = _time_order(t, table.lines, path, time_column, report, rules.reorder_window_s, per_s, rows_named)
-    columns, lines, texts = table.columns, table.lines, table.text_columns
-    if order is not None:
-        columns = {k: v[order] for k, v in columns.items()}
-        lines = lines[order]
-        texts = {k: [v[i] for i in order.tolist()] for k, v in texts.items()}
-    if per_s != 1:
-        columns = {**columns, time_column: columns[time_column] / per_s}
-    return Table(path, columns, lines, texts)
-
-
-def _time_order(t: np.ndarray, lines: np.ndarray, path: Path, time_column: str, report: ReadReport, window_s: float, per_s: int,
-                rows_named: bool) -> np.ndarray:
-    """The indices of the rows to keep, in time order (see :func:`in_time_order`)."""
-    latest = np.maximum.accumulate(t)[:-1]  # the latest stamp before each row from the second on
-    late_by = latest - t[1:]
-    too_late = np.flatnonzero(late_by >= window_s * per_s)
-    label = "row" if rows_named else "line"
-    if too_late.size:
-        i = int(too_late[0]) + 1
-        back = f"{float(t[i])!r} after {float(latest[i - 1])!r} ({late_by[i - 1] / per_s:.6g} s back; a sample less late than " \
-               f"the reorder window, {window_s:g} s (drive.toml [read] reorder_window_s), is sorted into place)"
-        if rows_named:
-            raise DriveFormatError(path, f"time goes backwards at row {lines[i]}: {back}", column=time_column)
-        raise DriveFormatError(path, f"time goes backwards: {back}", line=int(lines[i]), column=time_column)
-    by_time = np.argsort(t, kind="stable")
-    in_order = t[by_time]
-    repeated = np.zeros(len(t), dtype=bool)
-    repeated[by_time[1:][in_order[1:] == in_order[:-1]]] = True  # the first row with a stamp is kept
-    late = np.zeros(len(t), dtype=bool)
-    late[1:] = late_by > 0.0
-    late &= ~repeated
-    for i in np.flatnonzero(repeated).tolist():
-        report.reject(f"{path.name}: repeated time stamp", f"{label} {lines[i]}")
-    n_late = int(late.sum())
-    if n_late:
-        for i in np.flatnonzero(late).tolist():
-            report.fix(f"{path.name}: sample out of time order, sorted into place", f"{label} {lines[i]}")
-        worst_s = float(late_by[late[1:]].max()) / per_s
-        report.note(f"{path.name}: {n_late} sample{'s' if n_late > 1 else ''} out of time order (up to {worst_s:.3g} s late, "
-                    f"less than the {window_s:g} s reorder window) sorted into place")
-    return by_time[~repeated[by_time]]
