@@ -47,6 +47,7 @@ def register(app: typer.Typer) -> None:
         faults: list[str] = typer.Option([], "--fault", help="inject a fault first: NAME[@t0:t1][,key=value] (docs/faults.md)"),
         smooth: bool = typer.Option(False, "--smooth", help="offline: the Kalman filter forward, then the RTS smoother backward (the track holds the smoothed pose and std)"),
         strict: bool = StrictOption,
+        accept_conventions: bool = typer.Option(False, "--accept-conventions", help="run even when a sensor convention looks wrong but cannot be decided (rtkdr check; docs/check.md)"),
     ) -> None:
         """Run the RTK-DR estimator over a drive and write the fused track (with diagnostics).
 
@@ -65,6 +66,12 @@ def register(app: typer.Typer) -> None:
         base, overrides = load_params(params, with_fusion(set_, fusion))
         start = load_calibration(calib) if calib is not None else None
         d = load_drive(drive)
+        # --- issue 26.1: sensor conventions (rtkdr check, docs/check.md): high-confidence fixes applied and said;
+        # one that looks wrong but cannot be decided is exit 2 before the work, unless --accept-conventions
+        from rtkdr.cli.check import conventions_for_run
+
+        d = conventions_for_run(d, accept_conventions)
+        # --- end issue 26.1
         # issue 26.2: an input whose result cannot be right is exit 3 before the work (the drive as loaded, before faults)
         found = sanity.drive_findings(d)
         settle([f.message for f in sanity.errors(found)], [f.message for f in sanity.warnings(found)], strict)

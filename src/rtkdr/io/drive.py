@@ -296,7 +296,7 @@ def _load_drive(folder: Path) -> Drive:
             imu = imu if imu is not None else (raw.imu or None)
             reports.extend(raw.reports)
             sources.extend(raw.sources)
-    return Drive(
+    drive = Drive(
         name=str(config.get("name", folder.name)),
         folder=folder,
         config=config,
@@ -309,6 +309,25 @@ def _load_drive(folder: Path) -> Drive:
         reports=reports,
         sources=sources,
     )
+    return _with_conventions(drive, folder)
+
+
+CONVENTION_KEYS = (("vehicle", "yaw_rate_scale"), ("vehicle", "wheel_speed_scale"), ("imu", "axes"), ("imu", "gyro_z_scale"))
+
+
+def _with_conventions(drive: Drive, folder: Path) -> Drive:
+    """drive.toml's sensor-convention keys (docs/check.md) applied to the streams as read, once, here."""
+    if not any(key in drive.config.get(section, {}) for section, key in CONVENTION_KEYS):
+        return drive
+    from rtkdr.check.transform import Conventions
+
+    try:
+        conv = Conventions.from_config(drive.config)
+    except ValueError as exc:
+        raise DriveFormatError(folder / "drive.toml", f"section [imu]: {exc}", column="axes") from exc
+    if conv.yaw_rate_scale == 0.0 or conv.gyro_z_scale == 0.0:
+        raise DriveFormatError(folder / "drive.toml", "yaw_rate_scale and gyro_z_scale must not be 0 (-1 flips a sign)")
+    return conv.apply(drive)
 
 
 # every suffix rtkdr.io.rawlogs reads (spelled here so a folder of CSVs never imports the log readers;

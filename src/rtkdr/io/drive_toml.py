@@ -28,18 +28,19 @@ SCHEMA: dict[str, dict[str, str]] = {
     "vehicle": {
         "model": TEXT, "wheelbase_m": NUMBER, "track_width_m": NUMBER, "ticks_per_rev": NUMBER, "wheel_circumference_m": NUMBER,
         "ticks_wrap": NUMBER, "wheel_latency_s": NUMBER, "yaw_rate_latency_s": NUMBER, "imu_latency_s": NUMBER, "notes": TEXT,
+        "yaw_rate_scale": NUMBER, "wheel_speed_scale": NUMBER,  # sensor conventions (rtkdr.check.transform, docs/check.md)
     },
     "gnss": {
         "receiver": TEXT, "height": TEXT, "has_std": BOOLEAN, "rate_hz": NUMBER, "date": DATE, "leap_seconds": INTEGER,
         "pos_time_system": TEXT, "notes": TEXT,
     },
-    "imu": {"model": TEXT, "rate_hz": NUMBER, "rotation": TEXT, "notes": TEXT},
+    "imu": {"model": TEXT, "rate_hz": NUMBER, "rotation": TEXT, "notes": TEXT, "axes": TEXT, "gyro_z_scale": NUMBER},
     "projection": {"crs": TEXT},
     "read": {"reorder_window_s": NUMBER},  # how late a table's sample may be and still be sorted in (rtkdr.io.tables)
     "sim": {"scenario": TEXT, "seed": INTEGER, "truth": TEXT, "lanes": TEXT, "gnss_profile": TEXT, "vehicle_profile": TEXT},
     "can": {},  # checked by parse_can_map
 }
-POSITIVE = {("vehicle", "track_width_m"), ("vehicle", "wheelbase_m"), ("gnss", "rate_hz"), ("imu", "rate_hz")}
+POSITIVE = {("vehicle", "track_width_m"), ("vehicle", "wheelbase_m"), ("gnss", "rate_hz"), ("imu", "rate_hz"), ("vehicle", "wheel_speed_scale")}
 NON_NEGATIVE = {("vehicle", "ticks_per_rev"), ("vehicle", "wheel_circumference_m"), ("vehicle", "ticks_wrap"),
                 ("read", "reorder_window_s")}
 
