@@ -58,6 +58,13 @@ def _rate_finding(check: Check, signal: str, fit: Fit, what: str, key: tuple[str
         return Finding(check=check, signal=signal, verdict=Verdict.UNKNOWN, confidence=conf, summary=f"not decided: {text}",
                        evidence=evidence, numbers=numbers)
     if cand is None:
+        if 0.5 <= fit.slope <= 2.0 or conf != Confidence.HIGH:
+            # the right sign and unit, the scale blurred (a 1 Hz receiver's course lags in gentle curves): no mistake
+            # to name; a weak slope of no known mistake is no evidence either way
+            verdict = Verdict.OK if 0.5 <= fit.slope <= 2.0 else Verdict.UNKNOWN
+            return Finding(check=check, signal=signal, verdict=verdict, confidence=Confidence.LOW,
+                           summary="sign and unit consistent (the scale is blurred)" if verdict == Verdict.OK else f"not decided: {text}",
+                           evidence=evidence, numbers=numbers)
         return Finding(check=check, signal=signal, verdict=Verdict.SUSPECT, confidence=conf, summary=text, evidence=evidence, numbers=numbers)
     if cand == 1.0:
         return Finding(check=check, signal=signal, verdict=Verdict.OK, confidence=conf, summary=text, evidence=evidence, numbers=numbers)
