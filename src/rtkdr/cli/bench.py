@@ -37,7 +37,7 @@ def register(app: typer.Typer) -> None:
     @bench.command()
     @user_errors
     def accuracy(
-        seeds: list[int] = typer.Option([0, 1, 2], "--seed", help="simulator seeds (repeat the option)"),
+        seeds: list[int] = typer.Option([0, 1, 2], "--seed", min=0, help="simulator seeds, 0 or more (repeat the option)"),
         scenario: list[str] = typer.Option(None, "--scenario", help="presets to run (default: the whole suite)"),
         set_: list[str] = SetOption,
         fusions: bool = FusionsOption,
@@ -66,7 +66,7 @@ def register(app: typer.Typer) -> None:
     def robustness(
         cell: list[str] = typer.Option(None, "--cell", help="cells to run, by name or shell pattern, e.g. 'deep-urban/*' "
                                        "(repeat; default: the whole matrix; --list shows the names)"),
-        seeds: list[int] = typer.Option(None, "--seed", help="simulator seeds (repeat the option; default 0 1 2)"),
+        seeds: list[int] = typer.Option(None, "--seed", min=0, help="simulator seeds, 0 or more (repeat the option; default 0 1 2)"),
         jobs: int = typer.Option(1, "--jobs", "-j", min=1, help="worker processes (results are the same for any number)"),
         json_file: Path = typer.Option(None, "--json", help="also write every run's scores to this JSON file"),
         list_: bool = typer.Option(False, "--list", help="print the cell names and exit"),

@@ -18,6 +18,13 @@ STATUS_EVERY_S = 1.0
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
+def _positive(value: float) -> float:
+    """A time or rate that must be > 0 (typer's min= cannot leave 0 out)."""
+    if not value > 0:
+        raise typer.BadParameter(f"{value:g} is not in the range x>0.")
+    return value
+
+
 def _session_params(vehicle: dict, base, overrides: dict, source: Path | None):
     """Parameters as ``rtkdr run`` forms them: defaults, drive.toml ``[vehicle]``, the --params file, --set."""
     from rtkdr.core import Params
@@ -81,18 +88,18 @@ def register(app: typer.Typer) -> None:
         calib: Path = typer.Option(None, "--calib", help="start from this calibration (rtkdr.io.calib JSON)"),
         save_calib: Path = typer.Option(None, "--save-calib", help="write the calibration learned in this session on exit"),
         ntrip: str = typer.Option(None, "--ntrip", help="RTK corrections: ntrip://USER:PASS@CASTER:2101/MOUNT (RTCM3 written to the --gnss port; ?gga=S, ?version=1|2)"),
-        gga_every_s: float = typer.Option(10.0, "--gga-every-s", help="send the position to the caster every S seconds (VRS); 0 = never"),
-        corrections_max_age_s: float = typer.Option(10.0, "--corrections-max-age-s", help="corrections older than this are reported stale"),
+        gga_every_s: float = typer.Option(10.0, "--gga-every-s", min=0, help="send the position to the caster every S seconds (VRS); 0 = never"),
+        corrections_max_age_s: float = typer.Option(10.0, "--corrections-max-age-s", callback=_positive, help="corrections older than this are reported stale"),
         foxglove: str = typer.Option(None, "--foxglove", help="live map: serve the pose, fixes and status on ws://127.0.0.1:8765 (Foxglove WebSocket)"),
         nmea_out: str = typer.Option(None, "--nmea-out", help="serve NMEA GGA/RMC/GST on tcp://HOST:PORT"),
         can_out: str = typer.Option(None, "--can-out", help="send RTKDR_* frames (rtkdr_output.dbc) on INTERFACE:CHANNEL?OPTION=VALUE (retried until the bus is up)"),
         record: Path = typer.Option(None, "--record", help="record the session as a drive folder (rtkdr run DIR replays it); strftime codes allowed: drives/%Y%m%d-%H%M%S"),
         origin: str = typer.Option(None, "--origin", help="LAT,LON centre of the plane (default: the first fix)"),
         speed: float = typer.Option(1.0, "--speed", help="file:// sources: 1 = real time, N = N x faster, 0 = as fast as possible"),
-        silence_s: float = typer.Option(0.5, "--silence-s", help="a source quiet this long is reported silent"),
-        flood_fps: float = typer.Option(5000.0, "--flood-fps", help="CAN frame rate reported as a flood"),
-        nmea_every: int = typer.Option(1, "--nmea-every", help="NMEA every N steps (1 = at the wheel-speed rate)"),
-        duration_s: float = typer.Option(0.0, "--duration-s", help="stop after this long (0 = until Ctrl-C or the files end)"),
+        silence_s: float = typer.Option(0.5, "--silence-s", callback=_positive, help="a source quiet this long is reported silent"),
+        flood_fps: float = typer.Option(5000.0, "--flood-fps", callback=_positive, help="CAN frame rate reported as a flood"),
+        nmea_every: int = typer.Option(1, "--nmea-every", min=1, help="NMEA every N steps (1 = at the wheel-speed rate)"),
+        duration_s: float = typer.Option(0.0, "--duration-s", min=0, help="stop after this long (0 = until Ctrl-C or the files end)"),
         quiet: bool = typer.Option(False, "--quiet", "-q", help="no status line every second"),
         params: Path = ParamsOption,
         set_: list[str] = SetOption,
@@ -152,7 +159,7 @@ def register(app: typer.Typer) -> None:
         try:
             loop = LiveLoop(cfg)
             loop.start()
-        except (SourceUrlError, NtripUrlError, ValueError, OSError) as exc:
+        except (SourceUrlError, NtripUrlError, ValueError, OverflowError, OSError) as exc:  # (Overflow: a port > 65535)
             raise DriveFormatError("rtkdr live", str(exc)) from exc
         if loop.nmea is not None:
             console.print(f"NMEA on tcp://{loop.nmea.address[0]}:{loop.nmea.port}")

@@ -14,10 +14,10 @@ def register(app: typer.Typer) -> None:
     @user_errors
     def studio(
         drives: list[Path] = typer.Argument(..., help="drive folder(s); the first is shown first"),
-        port: int = typer.Option(8050, "--port", help="TCP port"),
+        port: int = typer.Option(8050, "--port", min=1, max=65535, help="TCP port"),
         host: str = typer.Option("127.0.0.1", "--host", help="address to bind (loopback unless --allow-remote)"),
         allow_remote: bool = typer.Option(False, "--allow-remote", help="allow a non-loopback --host (the studio has no authentication)"),
-        workers: int = typer.Option(0, "--workers", help="worker processes for 'run all' (0: one per drive, at most the CPU count)"),
+        workers: int = typer.Option(0, "--workers", min=0, help="worker processes for 'run all' (0: one per drive, at most the CPU count)"),
         no_first_run: bool = typer.Option(False, "--no-first-run", help="do not run the first drive with the defaults before serving"),
     ) -> None:
         """A local web app: parameters panel, background runs, four tracks, epoch debugger, video, run all."""
