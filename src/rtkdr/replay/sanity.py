@@ -22,6 +22,7 @@ import math
 from collections import Counter
 from dataclasses import dataclass
 from enum import StrEnum
+from operator import itemgetter
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -137,12 +138,12 @@ def stream_spans(drive) -> tuple[StreamSpan, ...]:
         samples = getattr(drive, name)
         if not samples:
             continue
-        t = np.fromiter((s.t_s for s in samples), dtype=float, count=len(samples))
+        t = np.fromiter(map(itemgetter(0), samples), dtype=float, count=len(samples))  # t_s is every record's first field
         t = t[np.isfinite(t)]
         if t.size == 0:
             continue
         table = table_file(drive.folder, f"{name}.csv")
-        steps = np.diff(np.sort(t))
+        steps = np.diff(t)  # the streams are time-ordered (a swapped pair only adds one negative step, dropped here)
         steps = steps[steps > 0]
         spans.append(StreamSpan(name=name, source=table.name if table is not None else f"{name} (raw logs)", n=int(t.size),
                                 t_first_s=float(t.min()), t_last_s=float(t.max()),
