@@ -299,6 +299,12 @@ def test_the_messages_name_the_path_and_the_cause(read_only, full):
         output_file(read_only / "a" / "t.csv", "track CSV")
     with pytest.raises(OutputPathError, match=rf"cannot write the track CSV {read_only}/t.csv: {READ_ONLY}$"):
         output_file(read_only / "t.csv", "track CSV")
+    # a full disk still takes a mkdir: the folders made for a refused output are removed again
+    with pytest.raises(OutputPathError, match=NO_SPACE):
+        output_file(full / "a" / "b" / "t.csv", "track CSV")
+    with pytest.raises(OutputPathError, match=NO_SPACE):
+        output_folder(full / "c" / "sim", "simulated drive folder")
+    assert sorted(p.name for p in full.iterdir()) == ["filler"]
 
 
 def test_any_other_os_error_is_one_line_and_an_input_not_found_keeps_its_message(tmp_path):
@@ -326,6 +332,12 @@ def test_any_other_os_error_is_one_line_and_an_input_not_found_keeps_its_message
     assert r.exit_code == 2 and r.output.strip() == "error: [Errno 2] No such file or directory: '/no/drive'", r.output
     r = raising(BrokenPipeError(errno.EPIPE, "Broken pipe"))
     assert r.exit_code == 1 and "error:" not in r.output  # `| head`: left to click, which exits 1 quietly
+
+
+def test_a_port_out_of_range_in_a_live_url_is_one_line():
+    nmea = Path(__file__).parent / "fixtures" / "nmea" / "ublox_f9p_gn_full_epoch.nmea"
+    r = CliRunner().invoke(app, ["live", "--gnss", f"file://{nmea}", "--speed", "0", "--nmea-out", "tcp://127.0.0.1:99999", "-q"])
+    assert r.exit_code == 2 and "Traceback" not in r.output and "port must be 0-65535" in r.output, (r.output, r.exception)
 
 
 @pytest.mark.parametrize(

@@ -39,8 +39,9 @@ def output_file(path: str | Path, what: str = "output") -> Path:
     parent = path.parent
     if parent.exists() and not parent.is_dir():
         raise OutputPathError(f"{path}: {parent} is a file, not a folder, so the {what} cannot be written there")
-    _make_folder(parent, f"{path}: cannot create the folder for the {what}")
-    _check_file(path, what)
+    made = _make_folder(parent, f"{path}: cannot create the folder for the {what}")
+    with _removed_on_error(made, parent):
+        _check_file(path, what)
     return path
 
 
@@ -50,10 +51,11 @@ def output_folder(path: str | Path, what: str = "output folder") -> Path:
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise OutputPathError(f"{path} is a file; the {what} must be a folder")
-    _make_folder(path, f"{path}: cannot create the {what}")
+    made = _make_folder(path, f"{path}: cannot create the {what}")
     problem = _probe_folder(path)
     if problem is not None:
-        raise OutputPathError(f"cannot write the {what} {path}: {cause(problem)}") from problem
+        with _removed_on_error(made, path):
+            raise OutputPathError(f"cannot write the {what} {path}: {cause(problem)}") from problem
     return path
 
 
@@ -130,15 +132,37 @@ def _within(p: Path, root: Path) -> bool:
     return True
 
 
-def _make_folder(folder: Path, failure: str) -> None:
+@contextlib.contextmanager
+def _removed_on_error(top: Path | None, folder: Path) -> Iterator[None]:
+    """The folders :func:`_make_folder` made (``folder`` up to ``top``) removed again when the check fails: a
+    refused output leaves no empty folders behind (a full disk still takes a mkdir)."""
+    try:
+        yield
+    except OutputPathError:
+        if top is not None:
+            for f in (folder, *folder.parents):
+                with contextlib.suppress(OSError):
+                    f.rmdir()  # empty: only what was made here
+                if f == top:
+                    break
+        raise
+
+
+def _make_folder(folder: Path, failure: str) -> Path | None:
     """mkdir -p, a failure (a file on the way, a read-only file system, no permission) as an OutputPathError
-    starting with ``failure``."""
+    starting with ``failure``; the topmost folder it created (None if ``folder`` existed)."""
+    top = None
+    for f in (folder, *folder.parents):
+        if f.exists():
+            break
+        top = f
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError) as exc:
         raise OutputPathError(f"{failure}: {exc}") from exc
     except OSError as exc:
         raise OutputPathError(f"{failure}: {cause(exc)}") from exc
+    return top
 
 
 def _example(what: str) -> str:
