@@ -45,7 +45,7 @@ def register(app: typer.Typer) -> None:
         calib: Path = typer.Option(None, "--calib", help="start from a calibration saved by a previous run"),
         save_calib: Path = typer.Option(None, "--save-calib", help="write the calibration learned on this drive"),
         faults: list[str] = typer.Option([], "--fault", help="inject a fault first: NAME[@t0:t1][,key=value] (docs/faults.md)"),
-        smooth: bool = typer.Option(False, "--smooth", help="offline: the Kalman filter forward, then the RTS smoother backward (the track holds the smoothed pose and std)"),
+        smooth: bool = typer.Option(False, "--smooth", help="offline: the causal run, then the factor graph over the whole drive (GTSAM; graph.smoother = rts: the RTS smoother); the track holds the smoothed pose and std"),
         strict: bool = StrictOption,
         accept_conventions: bool = typer.Option(False, "--accept-conventions", help="run even when a sensor convention looks wrong but cannot be decided (rtkdr check; docs/check.md)"),
     ) -> None:
@@ -90,7 +90,7 @@ def register(app: typer.Typer) -> None:
                 raise typer.BadParameter(str(exc), param_hint="--fault") from exc
             settle([], [f.message for f in sanity.warnings(outside)], strict)
         p = params_for_drive(d, base, overrides)
-        if smooth and p.fusion.method != "ekf":
+        if smooth and p.graph.smoother == "rts" and p.fusion.method != "ekf":
             raise typer.BadParameter(f"the smoother needs the Kalman fusion; fusion.method is {p.fusion.method!r}", param_hint="--smooth")
         with progress_bar() as bar:
             task = bar.add_task(f"running {d.name}", total=1.0)

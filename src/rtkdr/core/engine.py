@@ -45,6 +45,7 @@ from rtkdr.core.paper_blend import PaperBlend
 from rtkdr.core.slope import RoadSlope, displacement_2d_m
 from rtkdr.core.smoother import Smoothed, SmootherRecord, smooth
 from rtkdr.core.types import (
+    GNSS_BENIGN_REASONS,
     GnssPosition,
     Imu,
     Mode,
@@ -101,6 +102,8 @@ class Engine:
         # per step, before any calibration: (t_s, dt_s, 2D distance / wheel scale [m], yaw-rate integral [rad],
         # turning time [s]: dt where the heading advances (yaw fresh, not at rest), else 0; standstill 1/0)
         self._odo_record: list[tuple[float, float, float, float, float, float]] | None = [] if record_odometry else None
+        # per fix the fusion decided on: (receiver stamp t_s, 1 if refused for a reason against GNSS else 0)
+        self._fix_record: list[tuple[float, float]] | None = [] if record_odometry else None
         self._lat_s = p.gnss.latency_s
         self._wheel_latency_s = p.dr.wheel_latency_s
         self._lever = (p.gnss.lever_arm_x_m, p.gnss.lever_arm_y_m)
@@ -342,6 +345,8 @@ class Engine:
             self._try_initialise(ep, heading_epoch)
             return
         fusion.update(ep, heading_epoch, self._t, self._standstill, self.road.imu_seen)
+        if self._fix_record is not None:
+            self._fix_record.append((g.t_s, 0.0 if fusion.reason in GNSS_BENIGN_REASONS else 1.0))
 
     def _try_initialise(self, ep: Epoch, heading_epoch: Epoch | None) -> None:
         """Initialisation: a GNSS position and a GPS heading (needs motion).
@@ -391,6 +396,13 @@ class Engine:
         if self._odo_record is None:
             raise ValueError("this engine records no odometry: build it with Engine(..., record_odometry=True)")
         return self._odo_record
+
+    def fix_verdicts(self) -> list[tuple[float, float]]:
+        """(receiver stamp t_s, 1.0 if the fusion refused the fix for a reason against GNSS, else 0.0) of every fix
+        the fusion decided on (``record_odometry=True``): the factor graph's front end (3.3)."""
+        if self._fix_record is None:
+            raise ValueError("this engine records no fixes: build it with Engine(..., record_odometry=True)")
+        return self._fix_record
 
     def calibration(self) -> Calibration:
         """The learned sensor errors now."""

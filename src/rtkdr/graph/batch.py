@@ -16,23 +16,26 @@ import numpy as np
 
 from rtkdr.core.types import Calibration
 from rtkdr.graph.factors.gnss_bias import gauss_markov_factor
-from rtkdr.graph.factors.gnss_position import gnss_position_factor
+from rtkdr.graph.factors.gnss_position import gnss_position_factor, gnss_position_residuals
 from rtkdr.graph.factors.odometry import odometry_factor
 from rtkdr.graph.factors.priors import bias_prior_factor, bias_walk_factor, gnss_bias_prior_factor, latency_prior_factor
 from rtkdr.graph.factors.standstill import offset_at_rest_factor
 from rtkdr.graph.fixes import FixArrays
 from rtkdr.graph.initial import initial_poses
+from rtkdr.graph.robust import conflict_m, gm_weights, gnc_schedule, variance_factors
 from rtkdr.graph.preintegration import OdometryRecord, along_steps, dead_reckon, node_steps, preintegrate, segment_sigmas
 
 MAX_FIX_LAG_S = 0.5  # a fix further than this before the next speed step falls in a gap of the speed sensor: not used
-REL_TOL = 1e-6  # Gauss-Newton stops when the error falls by less than this share
+REL_TOL = 1e-6
+FRONT_END_WEIGHT = 1e-4  # a refused fix starts at 1 % of its std-weight in sigma terms (1e-4 in weight)  # Gauss-Newton stops when the error falls by less than this share
 
 
 @dataclass(frozen=True)
 class GraphSolution:
     """Per record step (K,): pose (K, 3) [east_m, north_m, yaw_rad], h_std_m (horizontal 1-sigma, hypot of the
     axes), heading_std_rad, yaw_offset_rps, wheel_scale; the latency [s] (total); per used fix (F,): its record
-    index into the fixes given (fix_index), whitened residual norm and robust weight at the solution; passes:
+    index into the fixes given (fix_index), whitened residual norm, robust weight and std scale (variance
+    factor) at the solution; passes:
     (name, iterations, error before, error after)."""
 
     t_s: np.ndarray
@@ -45,6 +48,7 @@ class GraphSolution:
     fix_index: np.ndarray
     fix_residual_sigma: np.ndarray
     fix_weight: np.ndarray
+    fix_std_factor: np.ndarray
     passes: list[tuple[str, int, float, float]] = field(default_factory=list)
     n_nodes: int = 0
 
@@ -83,13 +87,10 @@ def gauss_newton(gtsam, graph, values, max_iterations: int) -> tuple[object, int
     return values, it, err0, err
 
 
-def _robust(gtsam, name: str, k: float):
-    m = gtsam.noiseModel.mEstimator
-    return {"cauchy": m.Cauchy.Create, "huber": m.Huber.Create}[name](k) if name != "none" else None
-
-
-def solve(rec: OdometryRecord, fixes: FixArrays, params, start: Calibration, calibrated: bool) -> GraphSolution:
-    """The batch graph over the record and fixes (see the module docstring)."""
+def solve(rec: OdometryRecord, fixes: FixArrays, params, start: Calibration, calibrated: bool,
+          causal_pose: np.ndarray | None = None) -> GraphSolution:
+    """The batch graph over the record and fixes (see the module docstring). causal_pose: (K, 3) the causal run's
+    pose at each record step (nan before it initialised): the start where it has one."""
     import gtsam
 
     p, gp, ep = params, params.graph, params.ekf
@@ -107,54 +108,66 @@ def solve(rec: OdometryRecord, fixes: FixArrays, params, start: Calibration, cal
     # odometry bias nodes: one per bias_spacing_s of time, numbered 0..
     b_of_node = np.unique(np.floor((t_node - t0) / gp.bias_spacing_s), return_inverse=True)[1]
     n_b = int(b_of_node.max()) + 1
-    b_time = np.array([t_node[b_of_node == j][0] for j in range(n_b)])
-    # GNSS bias nodes
-    g_of_fix = np.unique(np.floor((fx.t_s - t0) / gp.gnss_bias_spacing_s), return_inverse=True)[1] if len(fx) else np.zeros(0, int)
-    n_g = int(g_of_fix.max()) + 1 if len(fx) else 0
-
-    shares = np.array([gp.budget(k)[0] for k in fx.fix]) if len(fx) else np.zeros(0)
-    taus = np.array([gp.budget(k)[1] for k in fx.fix]) if len(fx) else np.zeros(0)
-    white_e = fx.std_east_m * np.sqrt(1.0 - shares)
-    white_n = fx.std_north_m * np.sqrt(1.0 - shares)
+    b_time = t_node[np.searchsorted(b_of_node, np.arange(n_b))]
+    # GNSS bias nodes: one per gnss_bias_spacing_s
+    n_fix = len(fx)
+    g_of_fix = np.unique(np.floor((fx.t_s - t0) / gp.gnss_bias_spacing_s), return_inverse=True)[1] if n_fix else np.zeros(0, int)
+    n_g = int(g_of_fix.max()) + 1 if n_fix else 0
+    shares = np.array([gp.budget(k)[0] for k in fx.fix]) if n_fix else np.zeros(0)
+    taus = np.array([gp.budget(k)[1] for k in fx.fix]) if n_fix else np.zeros(0)
+    white = np.column_stack([fx.std_east_m, fx.std_north_m]) * np.sqrt(1.0 - shares)[:, None]
     bias_sigma = np.hypot(fx.std_east_m, fx.std_north_m) / math.sqrt(2.0) * np.sqrt(shares)
-
-    speed = np.where(rec.dt_s > 0, rec.dist_m / np.where(rec.dt_s > 0, rec.dt_s, 1.0), 0.0) * start.wheel_scale
+    fix_step = nodes[fix_node]
+    speed = np.where(rec.dt_s > 0, rec.dist_m / np.where(rec.dt_s > 0, rec.dt_s, 1.0), 0.0)[fix_step] * start.wheel_scale
+    fix_dt = rec.t_s[fix_step] - fx.t_s
+    fix_en = np.column_stack([fx.east_m, fx.north_m])
     lever = (p.gnss.lever_arm_x_m, p.gnss.lever_arm_y_m)
 
-    def build(robust) -> object:
-        graph = gtsam.NonlinearFactorGraph()
-        for m in range(len(nodes) - 1):
-            graph.add(odometry_factor(gtsam, x_key(m), x_key(m + 1), b_key(b_of_node[m]), pre.delta[m],
-                                      pre.d_delta_d_offset[m], dr.offset0_rps, sig[m]))
-        off_std = math.radians(ep.calibrated_offset_std_dps if calibrated else ep.initial_offset_std_dps)
-        sc_std = ep.calibrated_scale_std_frac if calibrated else ep.initial_scale_std_frac
-        graph.add(bias_prior_factor(gtsam, b_key(0), start.yaw_offset_rps, off_std, start.wheel_scale, sc_std))
-        for j in range(n_b - 1):
-            graph.add(bias_walk_factor(gtsam, b_key(j), b_key(j + 1), b_time[j + 1] - b_time[j],
-                                       math.radians(ep.offset_walk_dps), ep.scale_walk_frac))
-        lat_std = ep.calibrated_latency_std_s if calibrated else ep.initial_latency_std_s
-        graph.add(latency_prior_factor(gtsam, l_key, latency0, lat_std))
-        _add_rest(graph, gtsam, rec, b_of_node, nodes, b_key, p)
-        if n_g:
-            g_sig = np.array([np.median(bias_sigma[g_of_fix == j]) for j in range(n_g)])
-            g_tau = np.array([np.median(taus[g_of_fix == j]) for j in range(n_g)])
-            g_t = np.array([fx.t_s[g_of_fix == j][0] for j in range(n_g)])
-            graph.add(gnss_bias_prior_factor(gtsam, g_key(0), g_sig[0]))
-            for j in range(n_g - 1):
-                graph.add(gauss_markov_factor(gtsam, g_key(j), g_key(j + 1), g_t[j + 1] - g_t[j], g_tau[j + 1],
-                                              max(g_sig[j + 1], 1e-4)))
-        for i in range(len(fx)):
-            k = nodes[fix_node[i]]
-            graph.add(gnss_position_factor(gtsam, x_key(fix_node[i]), g_key(g_of_fix[i]), l_key,
-                                           (fx.east_m[i], fx.north_m[i]), (white_e[i], white_n[i]), lever,
-                                           speed[k], rec.t_s[k] - fx.t_s[i], robust))
+    base = gtsam.NonlinearFactorGraph()
+    for m in range(len(nodes) - 1):
+        base.add(odometry_factor(gtsam, x_key(m), x_key(m + 1), b_key(b_of_node[m]), pre.delta[m],
+                                 pre.d_delta_d_offset[m], dr.offset0_rps, sig[m]))
+    off_std = math.radians(ep.calibrated_offset_std_dps if calibrated else ep.initial_offset_std_dps)
+    sc_std = ep.calibrated_scale_std_frac if calibrated else ep.initial_scale_std_frac
+    base.add(bias_prior_factor(gtsam, b_key(0), start.yaw_offset_rps, off_std, start.wheel_scale, sc_std))
+    for j in range(n_b - 1):
+        base.add(bias_walk_factor(gtsam, b_key(j), b_key(j + 1), b_time[j + 1] - b_time[j],
+                                  math.radians(ep.offset_walk_dps), ep.scale_walk_frac))
+    lat_std = ep.calibrated_latency_std_s if calibrated else ep.initial_latency_std_s
+    base.add(latency_prior_factor(gtsam, l_key, latency0, lat_std))
+    _add_rest(base, gtsam, rec, b_of_node, nodes, b_key, p)
+    if n_g:
+        first = np.searchsorted(g_of_fix, np.arange(n_g))
+        g_sig = np.array([np.median(v) for v in np.split(bias_sigma, first[1:])])
+        g_tau = np.array([np.median(v) for v in np.split(taus, first[1:])])
+        g_t = fx.t_s[first]
+        base.add(gnss_bias_prior_factor(gtsam, g_key(0), g_sig[0]))
+        for j in range(n_g - 1):
+            base.add(gauss_markov_factor(gtsam, g_key(j), g_key(j + 1), g_t[j + 1] - g_t[j], g_tau[j + 1],
+                                         max(g_sig[j + 1], 1e-4)))
+
+    def with_fixes(sigmas: np.ndarray):
+        graph = gtsam.NonlinearFactorGraph(base)
+        for i in range(n_fix):
+            graph.add(gnss_position_factor(gtsam, x_key(fix_node[i]), g_key(g_of_fix[i]), l_key, fix_en[i], sigmas[i],
+                                           lever, speed[i], fix_dt[i], None))
         return graph
+
+    def whitened(values, sigmas: np.ndarray) -> np.ndarray:
+        poses = gtsam.utilities.extractPose2(values)
+        g = gtsam.utilities.extractVectors(values, "g") if n_g else np.zeros((1, 2))
+        r = gnss_position_residuals(poses[fix_node], g[g_of_fix], float(values.atVector(l_key)[0]), fix_en, lever,
+                                    speed, fix_dt)
+        return r / sigmas
 
     # the start: DR laid onto the fixes
     node_dr = np.column_stack([dr.east_m[nodes], dr.north_m[nodes], dr.theta_rad[nodes]])
     path = np.cumsum(np.abs(rec.dist_m))[nodes]
-    start_pose = initial_poses(t_node, node_dr, path, fix_node, np.column_stack([fx.east_m, fx.north_m]),
-                               np.hypot(fx.std_east_m, fx.std_north_m))
+    start_pose = initial_poses(t_node, node_dr, path, fix_node, fix_en, np.hypot(fx.std_east_m, fx.std_north_m))
+    if causal_pose is not None:
+        c = causal_pose[nodes]
+        ok = np.isfinite(c).all(axis=1)
+        start_pose[ok] = c[ok]
     values = gtsam.Values()
     for m, (e, n, y) in enumerate(start_pose):
         values.insert(x_key(m), gtsam.Pose2(float(e), float(n), float(y)))
@@ -165,16 +178,42 @@ def solve(rec: OdometryRecord, fixes: FixArrays, params, start: Calibration, cal
     values.insert(l_key, np.array([latency0]))
 
     passes = []
-    values, it, e0, e1 = gauss_newton(gtsam, build(None), values, gp.max_iterations)
-    passes.append(("least squares", it, e0, e1))
-    graph = build(_robust(gtsam, gp.robust, gp.robust_k))
-    if gp.robust != "none":
-        values, it, e0, e1 = gauss_newton(gtsam, graph, values, gp.max_iterations)
-        passes.append((gp.robust, it, e0, e1))
+    # 1. least squares with the receiver's std; fixes the causal run refused for a reason against GNSS (3.3's
+    #    interval-DR validation, the innovation gate) start at a weight of FRONT_END_WEIGHT: the front end
+    w0 = np.where(fx.refused, FRONT_END_WEIGHT, 1.0)
+    from_causal = causal_pose is not None and np.isfinite(causal_pose).all(axis=1).mean() > 0.5
+    if not from_causal:
+        values, it, e0, e1 = gauss_newton(gtsam, with_fixes(white / np.sqrt(w0)[:, None]), values, gp.max_iterations)
+        passes.append(("least squares", it, e0, e1))
+    # 2. the std checked against the fixes' own spread (the fixes the front end kept), least squares again
+    keep = ~fx.refused if (~fx.refused).sum() >= 3 else np.ones(n_fix, bool)
+    kappa = np.ones(n_fix)
+    kappa_keep = variance_factors(fx.t_s[keep], whitened(values, white)[keep], gp.variance_window_s,
+                                  fx.std_reported[keep], ep.max_inflation, ep.min_inflation_default_std)
+    kappa[keep] = kappa_keep
+    if (~keep).any():  # a refused fix takes the factor of the nearest kept one
+        kappa[~keep] = kappa_keep[np.clip(np.searchsorted(fx.t_s[keep], fx.t_s[~keep]), 0, len(kappa_keep) - 1)]
+    sigmas = white * kappa[:, None]
+    e1 = float("nan")
+    if not from_causal:
+        values, it, e0, e1 = gauss_newton(gtsam, with_fixes(sigmas / np.sqrt(w0)[:, None]), values, gp.max_iterations)
+        passes.append(("std from the spread", it, e0, e1))
+    # 3. the robust kernel from that solution, graduated over a few stages (every fix, refused ones too, is
+    #    weighed again by its residual: a fix the causal run refused wrongly comes back)
+    weight = w0
+    if gp.robust == "gnc" and n_fix:
+        c = gp.robust_k
+        total = 0
+        for mu in gnc_schedule(gp.robust_stages):
+            weight = gm_weights(np.linalg.norm(whitened(values, sigmas), axis=1), c, mu)
+            values, it, _, _ = gauss_newton(gtsam, with_fixes(sigmas / np.sqrt(np.maximum(weight, 1e-12))[:, None]),
+                                            values, 2 if mu > 1.0 else gp.max_iterations)
+            total += it
+        passes.append(("geman-mcclure", total, e1, float("nan")))
+    graph = with_fixes(sigmas / np.sqrt(np.maximum(weight, 1e-12))[:, None])
 
-    node_pose = np.array([[values.atPose2(x_key(m)).x(), values.atPose2(x_key(m)).y(), values.atPose2(x_key(m)).theta()]
-                          for m in range(len(nodes))])
-    bias = np.array([values.atVector(b_key(j)) for j in range(n_b)])
+    node_pose = gtsam.utilities.extractPose2(values)
+    bias = gtsam.utilities.extractVectors(values, "b")
     marg = gtsam.Marginals(graph, values)
     cov = [marg.marginalCovariance(x_key(m)) for m in range(len(nodes))]
     node_h = np.array([math.sqrt(max(c[0, 0] + c[1, 1], 0.0)) for c in cov])
@@ -183,13 +222,19 @@ def solve(rec: OdometryRecord, fixes: FixArrays, params, start: Calibration, cal
     pose = along_steps(dr, nodes, node_pose, off_node, sc_node)
     a = np.searchsorted(nodes, np.arange(len(rec)), side="right") - 1
     b = np.minimum(a + 1, len(nodes) - 1)
-    # between nodes the std grows along the segment and falls to the next node's: the larger of the two ends
+    # between nodes the std grows along the segment and falls to the next node's: the larger of the two ends;
+    # where the fixes disagree among themselves, at least that disagreement (robust.conflict_m)
     h_std = np.maximum(node_h[a], node_h[b])
-    resid, weight = _fix_diagnostics(graph, values, len(nodes) - 1, n_b, n_g, len(fx))
+    if n_fix:
+        resid_m = np.linalg.norm(whitened(values, np.ones_like(sigmas)), axis=1)
+        conflict = conflict_m(fx.t_s, resid_m, weight, gp.variance_window_s)
+        at_fix = np.clip(np.searchsorted(fx.t_s - latency0, rec.t_s), 0, n_fix - 1)
+        h_std = np.hypot(h_std, conflict[at_fix])
     return GraphSolution(
         t_s=rec.t_s, pose=pose, h_std_m=h_std, heading_std_rad=np.maximum(node_hd[a], node_hd[b]),
         yaw_offset_rps=off_node[a], wheel_scale=sc_node[a], latency_s=float(values.atVector(l_key)[0]),
-        fix_index=used, fix_residual_sigma=resid, fix_weight=weight, passes=passes, n_nodes=len(nodes),
+        fix_index=used, fix_residual_sigma=np.linalg.norm(whitened(values, sigmas), axis=1), fix_weight=weight,
+        fix_std_factor=kappa, passes=passes, n_nodes=len(nodes),
     )
 
 
@@ -204,23 +249,3 @@ def _add_rest(graph, gtsam, rec: OdometryRecord, b_of_node, nodes, b_key, p) -> 
     q = math.radians(p.ekf.yaw_noise_dps)
     for j in np.flatnonzero(t_still >= p.standstill.min_duration_s):
         graph.add(offset_at_rest_factor(gtsam, b_key(j), r_still[j] / t_still[j], t_still[j], q))
-
-
-def _fix_diagnostics(graph, values, first: int, n_b: int, n_g: int, n_fix: int) -> tuple[np.ndarray, np.ndarray]:
-    """Whitened residual norm [sigmas] and robust weight [0-1] of every GNSS factor (the graph's last n_fix)."""
-    resid = np.zeros(n_fix)
-    weight = np.ones(n_fix)
-    start = graph.size() - n_fix
-    for i in range(n_fix):
-        f = graph.at(start + i)
-        noise = f.noiseModel()
-        r = f.unwhitenedError(values)
-        if hasattr(noise, "robust"):
-            base = noise.noise()
-            w = base.whiten(r)
-            d = float(np.linalg.norm(w))
-            resid[i] = d
-            weight[i] = float(noise.robust().weight(d))
-        else:
-            resid[i] = float(np.linalg.norm(noise.whiten(r)))
-    return resid, weight

@@ -22,6 +22,7 @@ class FixArrays:
     std_east_m: np.ndarray
     std_north_m: np.ndarray
     std_reported: np.ndarray
+    refused: np.ndarray  # the causal run refused it for a reason against GNSS (3.3 validation, the gate)
 
     def __len__(self) -> int:
         return len(self.t_s)
@@ -30,8 +31,9 @@ class FixArrays:
         return FixArrays(**{k: getattr(self, k)[keep] for k in self.__dataclass_fields__})
 
 
-def fix_arrays(gnss_fixes, positions, params) -> FixArrays:
-    """From the drive's fixes (``rtkdr.core.types.GnssFix``) and their plane positions (``GnssPosition``, same order).
+def fix_arrays(gnss_fixes, positions, params, verdicts: list[tuple[float, float]] | None = None) -> FixArrays:
+    """From the drive's fixes (``rtkdr.core.types.GnssFix``) and their plane positions (``GnssPosition``, same order);
+    verdicts: :meth:`rtkdr.core.Engine.fix_verdicts` (a fix stamped t refused by the causal run).
 
     The std convention (docs/drive_format.md): ``h_std_m`` is the horizontal 1-sigma, hypot of the two axes,
     so an axis without its own std gets h_std / sqrt(2); ``std_east_m`` / ``std_north_m`` are used where the
@@ -51,6 +53,13 @@ def fix_arrays(gnss_fixes, positions, params) -> FixArrays:
     sn = np.where(np.isfinite(sn) & (sn > 0), sn, per_axis)
     reported = np.isfinite(h) | np.isfinite(se)
     keep = np.isin(fix, list(g.position_fixes)) & np.isfinite(east) & np.isfinite(north) & np.isfinite(t)
+    refused = np.zeros(len(t), dtype=bool)
+    if verdicts:
+        v = np.asarray(verdicts, dtype=float).reshape(-1, 2)
+        bad = np.sort(v[v[:, 1] > 0.5, 0])
+        if len(bad):
+            i = np.clip(np.searchsorted(bad, t), 0, len(bad) - 1)
+            refused = bad[i] == t
     arr = FixArrays(t_s=t, east_m=east, north_m=north, fix=fix, std_east_m=np.maximum(se, g.min_std_m),
-                    std_north_m=np.maximum(sn, g.min_std_m), std_reported=reported)
+                    std_north_m=np.maximum(sn, g.min_std_m), std_reported=reported, refused=refused)
     return arr.take(keep)

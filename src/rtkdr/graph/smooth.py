@@ -12,22 +12,23 @@ from rtkdr.graph.fixes import fix_arrays
 from rtkdr.graph.preintegration import OdometryRecord
 
 
-def smooth_steps(steps: list, record_rows: list, gnss_fixes: list, positions: list, params, start: Calibration,
-                 calibrated: bool) -> tuple[list, Calibration, list[str], GraphSolution | None]:
+def smooth_steps(steps: list, record_rows: list, verdicts: list, gnss_fixes: list, positions: list, params,
+                 start: Calibration, calibrated: bool) -> tuple[list, Calibration, list[str], GraphSolution | None]:
     """The StepOutputs with the graph's pose, h_std, heading std and calibration in every row the record
     covers (every step after the first). Rows the causal filter had not initialised get the graph's position
     too: mode gnss where a used fix is within gnss.timeout_s, else dr; status fused."""
     rec = OdometryRecord.from_rows(record_rows)
     notes: list[str] = []
-    fixes = fix_arrays(gnss_fixes, positions, params)
+    fixes = fix_arrays(gnss_fixes, positions, params, verdicts)
     if len(rec) < 2 or len(fixes) == 0:
         notes.append("smoothing skipped: the factor graph needs speed steps and usable fixes")
         return steps, start, notes, None
-    sol = solve(rec, fixes, params, start, calibrated)
     t_steps = np.fromiter((s.t_s for s in steps), dtype=float, count=len(steps))
     idx = np.searchsorted(t_steps, rec.t_s)
     if len(idx) and (idx.max() >= len(steps) or not np.array_equal(t_steps[idx], rec.t_s)):
         raise ValueError("the odometry record does not line up with the steps")
+    causal = np.array([(steps[k].east_m, steps[k].north_m, steps[k].yaw_rad) for k in idx.tolist()], dtype=float).reshape(-1, 3)
+    sol = solve(rec, fixes, params, start, calibrated, causal)
     fix_t = fixes.t_s[sol.fix_index]
     near = np.zeros(len(rec), dtype=bool)
     if len(fix_t):
@@ -54,7 +55,7 @@ def smooth_steps(steps: list, record_rows: list, gnss_fixes: list, positions: li
         f"smoothed: factor graph (GTSAM) over {sol.n_nodes} nodes and {len(sol.fix_index)} fixes "
         f"({len(fixes) - len(sol.fix_index)} outside the speed steps), "
         + ", ".join(f"{name} {it} it" for name, it, _, _ in sol.passes)
-        + f"; {outliers} fixes weighted below 0.1 (docs/algorithm.md, Factor graph)"
+        + f"; {outliers} fixes weighted below 0.1, std scaled x{np.median(sol.fix_std_factor):.2f} (median) (docs/algorithm.md, Factor graph)"
     )
     if not math.isfinite(sol.latency_s):
         raise ValueError("the factor graph did not converge (latency not finite)")

@@ -211,7 +211,7 @@ def run_drive(
     if graph:
         from rtkdr.graph.smooth import smooth_steps
 
-        steps, cal_end, graph_notes, _ = smooth_steps(steps, engine.odometry_record(), drive.gnss, gnss_positions(drive, plane),
+        steps, cal_end, graph_notes, _ = smooth_steps(steps, engine.odometry_record(), engine.fix_verdicts(), drive.gnss, gnss_positions(drive, plane),
                                                       params, cal0, calibration is not None)
         notes.extend(graph_notes)
     elif smooth:

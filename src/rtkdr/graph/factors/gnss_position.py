@@ -65,3 +65,15 @@ def gnss_position_factor(gtsam, key_pose: int, key_bias: int, key_latency: int, 
     fn = partial(_error, (float(fix_en_m[0]), float(fix_en_m[1])), (float(lever_m[0]), float(lever_m[1])),
                  float(speed_mps), float(dt_s))
     return gtsam.CustomFactor(noise, [key_pose, key_bias, key_latency], fn)
+
+
+def gnss_position_residuals(pose: np.ndarray, bias_m: np.ndarray, latency_s: float, fix_en_m: np.ndarray,
+                            lever_m: tuple[float, float], speed_mps: np.ndarray, dt_s: np.ndarray) -> np.ndarray:
+    """:func:`gnss_position_residual` for many fixes at once: pose (F, 3), bias_m (F, 2), fix_en_m (F, 2),
+    speed_mps, dt_s (F,) -> (F, 2) [m] (the robust weights are computed from these)."""
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    lag = dt_s + latency_s
+    lx, ly = lever_m
+    east = pose[:, 0] + c * lx - s * ly - speed_mps * c * lag + bias_m[:, 0] - fix_en_m[:, 0]
+    north = pose[:, 1] + s * lx + c * ly - speed_mps * s * lag + bias_m[:, 1] - fix_en_m[:, 1]
+    return np.column_stack([east, north])

@@ -20,6 +20,8 @@ import numpy as np
 
 from rtkdr.graph.factors import pose2_tangent, pose_xyt
 
+TWO_PI = 2.0 * math.pi
+
 
 def odometry_residual(
     pose_i: tuple[float, float, float], pose_j: tuple[float, float, float], bias: tuple[float, float],
@@ -29,31 +31,21 @@ def odometry_residual(
 
     pose_*: (east_m, north_m, yaw_rad); bias: (yaw-rate offset [rad/s], wheel scale [1]); delta: preintegrated
     (dx_m, dy_m, dtheta_rad) in node i's frame at offset0_rps and unit scale; d_delta_d_offset: its derivative
-    per rad/s of offset.
+    per rad/s of offset. Scalar arithmetic (called once per factor and linearisation: no small numpy temporaries).
     """
     xi, yi, ti = pose_i
     xj, yj, tj = pose_j
     o, s = bias
+    jx, jy, jt = d_delta_d_offset
     do = o - offset0_rps
     c, sn = math.cos(ti), math.sin(ti)
     dxw, dyw = xj - xi, yj - yi
-    lx, ly = c * dxw + sn * dyw, -sn * dxw + c * dyw  # R_i^T (t_j - t_i)
-    px = delta[0] + d_delta_d_offset[0] * do
-    py = delta[1] + d_delta_d_offset[1] * do
-    pt = delta[2] + d_delta_d_offset[2] * do
-    e_t = tj - ti - pt
-    e_t = (e_t + math.pi) % (2.0 * math.pi) - math.pi
-    r = np.array([lx - s * px, ly - s * py, e_t])
-    rt = np.array([[c, sn], [-sn, c]])
-    drt = np.array([[-sn, c], [-c, -sn]]) @ np.array([dxw, dyw])  # d(R_i^T (t_j - t_i)) / d theta_i
-    h_i = np.zeros((3, 3))
-    h_i[:2, :2] = -rt
-    h_i[:2, 2] = drt
-    h_i[2, 2] = -1.0
-    h_j = np.zeros((3, 3))
-    h_j[:2, :2] = rt
-    h_j[2, 2] = 1.0
-    h_b = np.array([[-s * d_delta_d_offset[0], -px], [-s * d_delta_d_offset[1], -py], [-d_delta_d_offset[2], 0.0]])
+    px, py, pt = delta[0] + jx * do, delta[1] + jy * do, delta[2] + jt * do
+    e_t = (tj - ti - pt + math.pi) % TWO_PI - math.pi
+    r = np.array([c * dxw + sn * dyw - s * px, -sn * dxw + c * dyw - s * py, e_t])
+    h_i = np.array([[-c, -sn, -sn * dxw + c * dyw], [sn, -c, -c * dxw - sn * dyw], [0.0, 0.0, -1.0]])
+    h_j = np.array([[c, sn, 0.0], [-sn, c, 0.0], [0.0, 0.0, 1.0]])
+    h_b = np.array([[-s * jx, -px], [-s * jy, -py], [-jt, 0.0]])
     return r, [h_i, h_j, h_b]
 
 
