@@ -1,4 +1,5 @@
-"""The fusions side by side (issue 12): the paper's blend, the Kalman filter, and the filter + RTS smoother.
+"""The fusions side by side (issue 12): the paper's blend, the Kalman filter, the filter + RTS smoother and the
+factor graph over the filter's run (issue 25).
 
 Every case (an accuracy preset, or a robustness cell, with a seed) is simulated
 once; the three variants run on the same drive and are scored by the same
@@ -18,10 +19,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-VARIANTS: tuple[tuple[str, str, bool], ...] = (  # name, fusion.method, smoothed
-    ("paper", "paper", False),
-    ("ekf", "ekf", False),
-    ("ekf+smoother", "ekf", True),
+VARIANTS: tuple[tuple[str, str, str], ...] = (  # name, fusion.method, smoother ("": causal; graph.smoother)
+    ("paper", "paper", ""),
+    ("ekf", "ekf", ""),
+    ("ekf+smoother", "ekf", "rts"),
+    ("ekf+graph", "ekf", "graph"),
 )
 
 
@@ -96,10 +98,11 @@ def run_case(case: Case, params_overrides: dict | None = None) -> CaseResult:
     has_outage = False
     with tempfile.TemporaryDirectory(prefix="rtkdr-fusions-") as tmp:
         drive = load_drive(write_drive(sim, Path(tmp) / "drive"))
-        for name, method, smoothed in VARIANTS:
+        for name, method, smoother in VARIANTS:
             try:
-                params = params_for_drive(drive, None, {**(params_overrides or {}), "fusion.method": method})
-                ev = evaluate_drive(run_drive(drive, params, smooth=smoothed).track, drive)
+                chosen = {"fusion.method": method, **({"graph.smoother": smoother} if smoother else {})}
+                params = params_for_drive(drive, None, {**(params_overrides or {}), **chosen})
+                ev = evaluate_drive(run_drive(drive, params, smooth=bool(smoother)).track, drive)
             except Exception as exc:  # shown in the table: one broken variant must not hide the others
                 nan = math.nan
                 figures[name] = Figures(nan, nan, nan, nan, nan, error=f"{type(exc).__name__}: {exc}")

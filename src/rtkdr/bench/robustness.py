@@ -251,8 +251,9 @@ def series_of_run(drive, track) -> tuple[RunSeries, object]:
     return series, ev
 
 
-def run_one(cell: Cell, seed: int, params_overrides: dict | None = None) -> RunRecord:
-    """Simulate, run and score one cell with one seed (a module-level function: it runs in worker processes)."""
+def run_one(cell: Cell, seed: int, params_overrides: dict | None = None, smooth: bool = False) -> RunRecord:
+    """Simulate, run and score one cell with one seed (a module-level function: it runs in worker processes).
+    smooth: the offline track (``rtkdr run --smooth``: the factor graph, or the RTS pass by graph.smoother)."""
     from rtkdr.io.drive import load_drive
     from rtkdr.replay import params_for_drive, run_drive
     from rtkdr.sim import simulate, write_drive
@@ -264,7 +265,7 @@ def run_one(cell: Cell, seed: int, params_overrides: dict | None = None) -> RunR
         with tempfile.TemporaryDirectory(prefix="rtkdr-robust-") as tmp:
             folder = write_drive(sim, Path(tmp) / "drive")
             drive = load_drive(folder)
-            result = run_drive(drive, params_for_drive(drive, None, params_overrides))
+            result = run_drive(drive, params_for_drive(drive, None, params_overrides), smooth=smooth)
             series, _ = series_of_run(drive, result.track)
     except Exception as exc:  # recorded and shown as FAIL with its message: one broken cell must not hide the rest
         message = f"{type(exc).__name__}: {exc}"

@@ -13,7 +13,7 @@ import typer
 from rtkdr.cli.common import SetOption, err_console, overrides_from, user_errors
 
 FAIL_EXIT = 1
-FusionsOption = typer.Option(False, "--fusions", help="instead: the paper blend, the Kalman filter and the filter + RTS smoother "
+FusionsOption = typer.Option(False, "--fusions", help="instead: the paper blend, the Kalman filter, the filter + RTS smoother and the factor graph "
                              "side by side on the same drives (exit 1 unless the smoother beats the filter wherever there is an outage)")
 
 
@@ -72,6 +72,7 @@ def register(app: typer.Typer) -> None:
         list_: bool = typer.Option(False, "--list", help="print the cell names and exit"),
         set_: list[str] = SetOption,
         fusions: bool = FusionsOption,
+        smooth: bool = typer.Option(False, "--smooth", help="score the offline track (rtkdr run --smooth: the factor graph) instead of the causal one"),
     ) -> None:
         """The estimator on every receiver and road (issue 11): scenario x GNSS profile x vehicle profile x seeds.
 
@@ -105,7 +106,12 @@ def register(app: typer.Typer) -> None:
             def advance(rec) -> None:
                 bar.update(task, advance=1, description=f"{rec.cell} seed {rec.seed} {'ok' if rec.passed else 'FAIL'}")
 
-            results = run_matrix(cells, chosen_seeds, jobs, overrides_from(set_), progress=advance)
+            import functools
+
+            from rtkdr.bench.robustness import run_one
+
+            results = run_matrix(cells, chosen_seeds, jobs, overrides_from(set_), progress=advance,
+                                 runner=functools.partial(run_one, smooth=smooth))
         wall = time.perf_counter() - t0
         typer.echo(format_table(results, wall))
         if json_file is not None:

@@ -40,6 +40,8 @@ RANGES: dict[str, str] = {
     "graph.robust": "gnc | none",
     "graph.variance_window_s": "(0, 86400]",
     "graph.robust_stages": "[1, 30]",
+    "graph.max_std_factor": "[1, 1000]",
+    "graph.max_std_factor_rtk": "[1, 1000]",
     "graph.robust_k": "(0, 100]",
     "graph.max_iterations": "[1, 1000]",
     "graph.bias_share_metre": "[0, 1)",

@@ -273,6 +273,8 @@ class GraphConfig(_Section):
     robust: str = _p("gnc", "robust scheme on the fixes after the least-squares passes: gnc (graduated Geman-McClure) | none")
     robust_k: float = _p(3.0, "kernel width in sigmas of a fix's white error (Geman-McClure: a fix this far out weighs a quarter)")
     robust_stages: int = _p(4, "stages of the graduated kernel (its width halves each stage down to robust_k)")
+    max_std_factor: float = _p(25.0, "largest scaling of a code (single/DGNSS) fix's std by its fixes' spread: a 50 m reflection in a street canyon against the ~2 m a single-point receiver reports in open sky")
+    max_std_factor_rtk: float = _p(5.0, "... of an RTK fix's: a carrier fix is right to its std or wrong by metres (a wrong integer fix: the robust kernel's case, not a std to scale)")
     variance_window_s: float = _p(30.0, "window over which the fixes' spread checks the receiver's std (a posteriori variance factor)")
     max_iterations: int = _p(30, "Gauss-Newton iterations per pass at most")
     bias_share_metre: float = _p(0.7, "share of a single/DGNSS fix's variance that is slow bias (the rest white)")

@@ -26,8 +26,9 @@ from rtkdr.graph.robust import conflict_m, gm_weights, gnc_schedule, variance_fa
 from rtkdr.graph.preintegration import OdometryRecord, along_steps, dead_reckon, node_steps, preintegrate, segment_sigmas
 
 MAX_FIX_LAG_S = 0.5  # a fix further than this before the next speed step falls in a gap of the speed sensor: not used
-REL_TOL = 1e-6
-FRONT_END_WEIGHT = 1e-4  # a refused fix starts at 1 % of its std-weight in sigma terms (1e-4 in weight)  # Gauss-Newton stops when the error falls by less than this share
+RTK_FIXES = (4, 5)  # GGA quality: RTK fixed, RTK float (carrier-phase fixes)
+STEP_TOL = 1e-3  # Gauss-Newton stops when no state moves by more than this (m, rad, m/s ... alike)
+FRONT_END_WEIGHT = 1e-4  # a refused fix starts at 1 % of its std-weight in sigma terms (1e-4 in weight)
 
 
 @dataclass(frozen=True)
@@ -49,7 +50,7 @@ class GraphSolution:
     fix_residual_sigma: np.ndarray
     fix_weight: np.ndarray
     fix_std_factor: np.ndarray
-    passes: list[tuple[str, int, float, float]] = field(default_factory=list)
+    passes: list[tuple[str, int]] = field(default_factory=list)
     n_nodes: int = 0
 
 
@@ -60,31 +61,22 @@ def _keys(gtsam):
     return x, b, g, gtsam.symbol("l", 0)
 
 
-def gauss_newton(gtsam, graph, values, max_iterations: int) -> tuple[object, int, float, float]:
-    """Gauss-Newton with step halving (an error that grows takes half the step, up to 5 times)."""
-    err0 = err = graph.error(values)
-    ordering = None
+def gauss_newton(gtsam, graph, values, max_iterations: int, ordering=None) -> tuple[object, int, object]:
+    """Gauss-Newton: linearise, eliminate, retract, until the largest step is below STEP_TOL (metres and radians
+    alike: a millimetre, a twentieth of a degree's thousandth) or max_iterations. The error is not evaluated on
+    the way (a second pass through every Python factor): the start is the causal run or a least-squares
+    solution, where Gauss-Newton on this nearly linear problem does not overshoot. Returns the values, the
+    iterations and the ordering (COLAMD once per graph structure, reused)."""
     it = 0
     for it in range(1, max_iterations + 1):
         lin = graph.linearize(values)
         if ordering is None:
             ordering = gtsam.Ordering.ColamdGaussianFactorGraph(lin)
         delta = lin.optimize(ordering)
-        new = values.retract(delta)
-        e_new = graph.error(new)
-        halvings = 0
-        while e_new > err and halvings < 5:
-            delta = delta.scale(0.5)
-            new = values.retract(delta)
-            e_new = graph.error(new)
-            halvings += 1
-        if e_new > err:
+        values = values.retract(delta)
+        if np.max(np.abs(delta.vector()), initial=0.0) < STEP_TOL:
             break
-        done = err - e_new <= REL_TOL * max(err, 1e-12)
-        values, err = new, e_new
-        if done:
-            break
-    return values, it, err0, err
+    return values, it, ordering
 
 
 def solve(rec: OdometryRecord, fixes: FixArrays, params, start: Calibration, calibrated: bool,
@@ -178,26 +170,27 @@ def solve(rec: OdometryRecord, fixes: FixArrays, params, start: Calibration, cal
     values.insert(l_key, np.array([latency0]))
 
     passes = []
+    ordering = None  # the same graph structure in every pass: one COLAMD ordering
     # 1. least squares with the receiver's std; fixes the causal run refused for a reason against GNSS (3.3's
     #    interval-DR validation, the innovation gate) start at a weight of FRONT_END_WEIGHT: the front end
     w0 = np.where(fx.refused, FRONT_END_WEIGHT, 1.0)
     from_causal = causal_pose is not None and np.isfinite(causal_pose).all(axis=1).mean() > 0.5
     if not from_causal:
-        values, it, e0, e1 = gauss_newton(gtsam, with_fixes(white / np.sqrt(w0)[:, None]), values, gp.max_iterations)
-        passes.append(("least squares", it, e0, e1))
+        values, it, ordering = gauss_newton(gtsam, with_fixes(white / np.sqrt(w0)[:, None]), values, gp.max_iterations, ordering)
+        passes.append(("least squares", it))
     # 2. the std checked against the fixes' own spread (the fixes the front end kept), least squares again
     keep = ~fx.refused if (~fx.refused).sum() >= 3 else np.ones(n_fix, bool)
     kappa = np.ones(n_fix)
+    cap = np.where(np.isin(fx.fix, RTK_FIXES), gp.max_std_factor_rtk, gp.max_std_factor)
     kappa_keep = variance_factors(fx.t_s[keep], whitened(values, white)[keep], gp.variance_window_s,
-                                  fx.std_reported[keep], ep.max_inflation, ep.min_inflation_default_std)
+                                  fx.std_reported[keep], cap[keep], ep.min_inflation_default_std)
     kappa[keep] = kappa_keep
     if (~keep).any():  # a refused fix takes the factor of the nearest kept one
         kappa[~keep] = kappa_keep[np.clip(np.searchsorted(fx.t_s[keep], fx.t_s[~keep]), 0, len(kappa_keep) - 1)]
     sigmas = white * kappa[:, None]
-    e1 = float("nan")
     if not from_causal:
-        values, it, e0, e1 = gauss_newton(gtsam, with_fixes(sigmas / np.sqrt(w0)[:, None]), values, gp.max_iterations)
-        passes.append(("std from the spread", it, e0, e1))
+        values, it, ordering = gauss_newton(gtsam, with_fixes(sigmas / np.sqrt(w0)[:, None]), values, gp.max_iterations, ordering)
+        passes.append(("std from the spread", it))
     # 3. the robust kernel from that solution, graduated over a few stages (every fix, refused ones too, is
     #    weighed again by its residual: a fix the causal run refused wrongly comes back)
     weight = w0
@@ -206,10 +199,10 @@ def solve(rec: OdometryRecord, fixes: FixArrays, params, start: Calibration, cal
         total = 0
         for mu in gnc_schedule(gp.robust_stages):
             weight = gm_weights(np.linalg.norm(whitened(values, sigmas), axis=1), c, mu)
-            values, it, _, _ = gauss_newton(gtsam, with_fixes(sigmas / np.sqrt(np.maximum(weight, 1e-12))[:, None]),
-                                            values, 2 if mu > 1.0 else gp.max_iterations)
+            values, it, ordering = gauss_newton(gtsam, with_fixes(sigmas / np.sqrt(np.maximum(weight, 1e-12))[:, None]),
+                                                values, 2 if mu > 1.0 else gp.max_iterations, ordering)
             total += it
-        passes.append(("geman-mcclure", total, e1, float("nan")))
+        passes.append(("geman-mcclure", total))
     graph = with_fixes(sigmas / np.sqrt(np.maximum(weight, 1e-12))[:, None])
 
     node_pose = gtsam.utilities.extractPose2(values)

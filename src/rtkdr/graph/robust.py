@@ -6,7 +6,8 @@ Two steps, each on the whitened residuals of a solution:
    observation groups): per window of ``graph.variance_window_s``, the robust spread (1.4826 x the median
    absolute whitened residual, per axis) scales the window's std up, never down for a reported std
    (receivers under-report in canyons; a spread that is smaller may be luck), down to
-   sqrt(``ekf.min_inflation_default_std``) for an assumed one; at most sqrt(``ekf.max_inflation``).
+   sqrt(``ekf.min_inflation_default_std``) for an assumed one; at most ``graph.max_std_factor`` for code
+   fixes, ``graph.max_std_factor_rtk`` for carrier (RTK) fixes.
 2. The Geman-McClure kernel, graduated (Yang et al., "Graduated Non-Convexity for Robust Spatial Perception",
    2020): the weights w = (mu c^2 / (r^2 + mu c^2))^2, mu halving each stage down to 1 over
    ``graph.robust_stages`` stages, c = ``graph.robust_k`` sigmas. Not from a convex start: a majority of lying
@@ -23,8 +24,9 @@ MU_STEP = 2.0
 
 
 def variance_factors(t_s: np.ndarray, whitened: np.ndarray, window_s: float, reported: np.ndarray,
-                     max_variance_factor: float, min_default_variance_factor: float) -> np.ndarray:
-    """(F,) std scale per fix from the robust spread of its window's whitened residuals (F, 2)."""
+                     max_std_factor: np.ndarray | float, min_default_variance_factor: float) -> np.ndarray:
+    """(F,) std scale per fix from the robust spread of its window's whitened residuals (F, 2); at most
+    max_std_factor (per fix or one for all)."""
     k = np.zeros(len(t_s))
     if not len(t_s):
         return k
@@ -36,7 +38,7 @@ def variance_factors(t_s: np.ndarray, whitened: np.ndarray, window_s: float, rep
             spread[w] = MAD_TO_SIGMA * np.median(r)
     k = spread[win]
     lo = np.where(reported, 1.0, np.sqrt(min_default_variance_factor))
-    return np.clip(k, lo, np.sqrt(max_variance_factor))
+    return np.clip(k, lo, max_std_factor)
 
 
 def gnc_schedule(stages: int) -> list[float]:

@@ -54,7 +54,7 @@ def smooth_steps(steps: list, record_rows: list, verdicts: list, gnss_fixes: lis
     notes.append(
         f"smoothed: factor graph (GTSAM) over {sol.n_nodes} nodes and {len(sol.fix_index)} fixes "
         f"({len(fixes) - len(sol.fix_index)} outside the speed steps), "
-        + ", ".join(f"{name} {it} it" for name, it, _, _ in sol.passes)
+        + ", ".join(f"{name} {it} it" for name, it in sol.passes)
         + f"; {outliers} fixes weighted below 0.1, std scaled x{np.median(sol.fix_std_factor):.2f} (median) (docs/algorithm.md, Factor graph)"
     )
     if not math.isfinite(sol.latency_s):

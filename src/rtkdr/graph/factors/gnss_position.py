@@ -18,14 +18,16 @@ from functools import partial
 
 import numpy as np
 
-from rtkdr.graph.factors import pose2_tangent, pose_xyt
+
+EYE2 = np.eye(2)
 
 
 def gnss_position_residual(
     pose: tuple[float, float, float], bias_m: tuple[float, float], latency_s: float, fix_en_m: tuple[float, float],
-    lever_m: tuple[float, float], speed_mps: float, dt_s: float,
+    lever_m: tuple[float, float], speed_mps: float, dt_s: float, tangent: bool = False,
 ) -> tuple[np.ndarray, list[np.ndarray]]:
-    """Residual (2,) [m] and world-frame Jacobians w.r.t. pose (2x3), bias (2x2), latency (2x1)."""
+    """Residual (2,) [m] and Jacobians w.r.t. pose (2x3: world frame, or with ``tangent`` GTSAM's Pose2 tangent:
+    the position columns times R(theta)), bias (2x2), latency (2x1)."""
     x, y, th = pose
     c, s = math.cos(th), math.sin(th)
     lx, ly = lever_m
@@ -34,24 +36,23 @@ def gnss_position_residual(
         x + c * lx - s * ly - speed_mps * c * lag + bias_m[0] - fix_en_m[0],
         y + s * lx + c * ly - speed_mps * s * lag + bias_m[1] - fix_en_m[1],
     ])
-    h_pose = np.array([
-        [1.0, 0.0, -s * lx - c * ly + speed_mps * s * lag],
-        [0.0, 1.0, c * lx - s * ly - speed_mps * c * lag],
-    ])
+    d_th = (-s * lx - c * ly + speed_mps * s * lag, c * lx - s * ly - speed_mps * c * lag)
+    if tangent:
+        h_pose = np.array([[c, -s, d_th[0]], [s, c, d_th[1]]])
+    else:
+        h_pose = np.array([[1.0, 0.0, d_th[0]], [0.0, 1.0, d_th[1]]])
     h_lat = np.array([[-speed_mps * c], [-speed_mps * s]])
-    return r, [h_pose, np.eye(2), h_lat]
+    return r, [h_pose, EYE2, h_lat]
 
 
 def _error(fix_en_m, lever_m, speed_mps, dt_s, this, values, jacobians):
     keys = this.keys()
     pose = values.atPose2(keys[0])
     g = values.atVector(keys[1])
-    lat = values.atVector(keys[2])
-    r, (h_pose, h_g, h_lat) = gnss_position_residual(pose_xyt(pose), (g[0], g[1]), lat[0], fix_en_m, lever_m, speed_mps, dt_s)
+    r, h = gnss_position_residual((pose.x(), pose.y(), pose.theta()), (g[0], g[1]), values.atVector(keys[2])[0],
+                                  fix_en_m, lever_m, speed_mps, dt_s, tangent=True)
     if jacobians is not None:
-        jacobians[0] = h_pose @ pose2_tangent(pose.theta())
-        jacobians[1] = h_g
-        jacobians[2] = h_lat
+        jacobians[0], jacobians[1], jacobians[2] = h
     return r
 
 

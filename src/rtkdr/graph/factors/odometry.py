@@ -18,7 +18,6 @@ from functools import partial
 
 import numpy as np
 
-from rtkdr.graph.factors import pose2_tangent, pose_xyt
 
 TWO_PI = 2.0 * math.pi
 
@@ -26,12 +25,16 @@ TWO_PI = 2.0 * math.pi
 def odometry_residual(
     pose_i: tuple[float, float, float], pose_j: tuple[float, float, float], bias: tuple[float, float],
     delta: tuple[float, float, float], d_delta_d_offset: tuple[float, float, float], offset0_rps: float,
+    tangent: bool = False,
 ) -> tuple[np.ndarray, list[np.ndarray]]:
-    """Residual (3,) [m, m, rad] and world-frame Jacobians w.r.t. pose_i (3x3), pose_j (3x3), bias (3x2).
+    """Residual (3,) [m, m, rad] and Jacobians w.r.t. pose_i (3x3), pose_j (3x3), bias (3x2).
 
     pose_*: (east_m, north_m, yaw_rad); bias: (yaw-rate offset [rad/s], wheel scale [1]); delta: preintegrated
     (dx_m, dy_m, dtheta_rad) in node i's frame at offset0_rps and unit scale; d_delta_d_offset: its derivative
-    per rad/s of offset. Scalar arithmetic (called once per factor and linearisation: no small numpy temporaries).
+    per rad/s of offset. The pose Jacobians are in the world frame (east, north, yaw), or with ``tangent`` in
+    GTSAM's Pose2 tangent (body-frame x, y): the world ones times :func:`~rtkdr.graph.factors.pose2_tangent`,
+    written out (R_i^T R_i = I, R_i^T R_j = R(theta_j - theta_i)). Scalar arithmetic: called once per factor
+    and linearisation.
     """
     xi, yi, ti = pose_i
     xj, yj, tj = pose_j
@@ -43,9 +46,15 @@ def odometry_residual(
     px, py, pt = delta[0] + jx * do, delta[1] + jy * do, delta[2] + jt * do
     e_t = (tj - ti - pt + math.pi) % TWO_PI - math.pi
     r = np.array([c * dxw + sn * dyw - s * px, -sn * dxw + c * dyw - s * py, e_t])
-    h_i = np.array([[-c, -sn, -sn * dxw + c * dyw], [sn, -c, -c * dxw - sn * dyw], [0.0, 0.0, -1.0]])
-    h_j = np.array([[c, sn, 0.0], [-sn, c, 0.0], [0.0, 0.0, 1.0]])
+    d_rx, d_ry = -sn * dxw + c * dyw, -c * dxw - sn * dyw  # d(R_i^T (t_j - t_i)) / d theta_i
     h_b = np.array([[-s * jx, -px], [-s * jy, -py], [-jt, 0.0]])
+    if tangent:
+        cd, sd = math.cos(tj - ti), math.sin(tj - ti)
+        h_i = np.array([[-1.0, 0.0, d_rx], [0.0, -1.0, d_ry], [0.0, 0.0, -1.0]])
+        h_j = np.array([[cd, -sd, 0.0], [sd, cd, 0.0], [0.0, 0.0, 1.0]])
+    else:
+        h_i = np.array([[-c, -sn, d_rx], [sn, -c, d_ry], [0.0, 0.0, -1.0]])
+        h_j = np.array([[c, sn, 0.0], [-sn, c, 0.0], [0.0, 0.0, 1.0]])
     return r, [h_i, h_j, h_b]
 
 
@@ -53,11 +62,10 @@ def _error(delta, d_delta_d_offset, offset0_rps, this, values, jacobians):
     keys = this.keys()
     pi, pj = values.atPose2(keys[0]), values.atPose2(keys[1])
     b = values.atVector(keys[2])
-    r, (h_i, h_j, h_b) = odometry_residual(pose_xyt(pi), pose_xyt(pj), (b[0], b[1]), delta, d_delta_d_offset, offset0_rps)
+    r, h = odometry_residual((pi.x(), pi.y(), pi.theta()), (pj.x(), pj.y(), pj.theta()), (b[0], b[1]), delta,
+                             d_delta_d_offset, offset0_rps, tangent=True)
     if jacobians is not None:
-        jacobians[0] = h_i @ pose2_tangent(pi.theta())
-        jacobians[1] = h_j @ pose2_tangent(pj.theta())
-        jacobians[2] = h_b
+        jacobians[0], jacobians[1], jacobians[2] = h
     return r
 
 
