@@ -111,7 +111,7 @@ def register(app: typer.Typer) -> None:
             from rtkdr.bench.robustness import run_one
 
             results = run_matrix(cells, chosen_seeds, jobs, overrides_from(set_), progress=advance,
-                                 runner=functools.partial(run_one, smooth=smooth))
+                                 runner=functools.partial(run_one, smooth=True) if smooth else None)
         wall = time.perf_counter() - t0
         typer.echo(format_table(results, wall))
         if json_file is not None:
