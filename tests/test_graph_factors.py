@@ -482,8 +482,6 @@ def test_fix_arrays_refused_by_stamp():
     assert not fix_arrays(*fixes_and_positions(rows), Params(), []).refused.any()
 
 
-@pytest.mark.xfail(strict=True, reason="fixes.py: std_reported is computed after std_east_m was filled with the "
-                   "h_std / default fallback, so it is True for every fix (an assumed std is never scaled down)")
 def test_fix_arrays_std_reported_only_where_the_receiver_gave_one():
     rows = [(1.0, 1, 2.0, NAN, NAN, 0.0), (2.0, 5, NAN, 0.1, 0.3, 0.0), (3.0, 4, NAN, NAN, NAN, 0.0)]
     a = fix_arrays(*fixes_and_positions(rows), Params())

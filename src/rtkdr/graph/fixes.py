@@ -47,11 +47,11 @@ def fix_arrays(gnss_fixes, positions, params, verdicts: list[tuple[float, float]
     h = np.array([f.h_std_m for f in gnss_fixes], dtype=float)
     se = np.array([f.std_east_m for f in gnss_fixes], dtype=float)
     sn = np.array([f.std_north_m for f in gnss_fixes], dtype=float)
+    reported = (np.isfinite(h) & (h > 0)) | (np.isfinite(se) & (se > 0))  # before the defaults fill them in
     default_axis = np.array([g.default_std_m(k) for k in fix], dtype=float) / SQRT2
     per_axis = np.where(np.isfinite(h) & (h > 0), h / SQRT2, default_axis)
     se = np.where(np.isfinite(se) & (se > 0), se, per_axis)
     sn = np.where(np.isfinite(sn) & (sn > 0), sn, per_axis)
-    reported = np.isfinite(h) | np.isfinite(se)
     keep = np.isin(fix, list(g.position_fixes)) & np.isfinite(east) & np.isfinite(north) & np.isfinite(t)
     refused = np.zeros(len(t), dtype=bool)
     if verdicts:
