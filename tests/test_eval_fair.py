@@ -85,14 +85,15 @@ def test_eval_after_run_fault_scores_a_faulted_baseline(comma_drive_path, tmp_pa
     assert json.loads((tmp_path / "u.json").read_text())["rtk_only"]["coverage"] > 0.98
 
 
-def test_eval_of_a_track_from_another_time_warns(comma_drive, comma_drive_path, tmp_path):
+def test_eval_of_a_track_from_another_time_is_exit_3(comma_drive, comma_drive_path, tmp_path):
+    """Issue 26.2: a track from another time is said, and it is not a result (exit 3, no table)."""
     result = run_drive(comma_drive)
     shifted = dataclasses.replace(result.track, t_s=result.track.t_s - 86400.0)
     write_track_csv(shifted, tmp_path / "other.csv")
     ev = evaluate_drive(shifted, comma_drive)
     assert ev.fused.coverage == 0 and any("do not overlap in time" in n for n in ev.notes)
     r = CliRunner().invoke(app, ["eval", str(tmp_path / "other.csv"), str(comma_drive_path)])
-    assert r.exit_code == 0 and "do not overlap in time" in r.output
+    assert r.exit_code == 3 and "do not overlap in time" in r.output and "lateral mean" not in r.output
 
 
 def test_eval_outputs_into_missing_folders_and_directories(comma_drive_path, tmp_path):

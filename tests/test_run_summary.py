@@ -78,7 +78,9 @@ def test_mode_shares_and_the_dr_warning():
     assert parked.line().endswith("; 50.0 % parked (position held)") and "parked" not in ok.line()
 
 
-def test_run_prints_shares_and_finds_kmh_given_as_mps(comma_drive, tmp_path):
+def test_run_prints_shares_and_corrects_kmh_given_as_mps(comma_drive, tmp_path):
+    """km/h numbers claimed as m/s (the CAN map says m/s): found from the data, corrected and said (issue 26.1),
+    and the summary's wheel-vs-GNSS check then finds the speeds plausible."""
     from rtkdr.replay import run_drive
 
     result = run_drive(comma_drive)
@@ -94,8 +96,9 @@ def test_run_prints_shares_and_finds_kmh_given_as_mps(comma_drive, tmp_path):
     assert r.exit_code == 0, r.output
     assert "% fused (gnss/blend)" in r.output and "% dr-only" in r.output
     out = r.output.replace("\n", " ")
-    assert re.search(r"wheel speed is 3\.[4-7]\d x the GNSS speed \(units\? km/h given as m/s\?\)", out), out
-    assert "dead reckoning on" in out and "where GNSS is present" in out
+    assert re.search(r"km/h in the _mps columns: corrected for this run \(wheel / GNSS distance 3\.[4-7]\d", out), out
+    assert "wheel_speed_scale = 0.277778" in out
+    assert re.search(r"wheel speed vs GNSS speed: factor (0\.9[5-9]|1\.0[0-5])\d* over \d+ chords \(plausible\)", out), out
 
 
 def test_run_names_the_empty_or_binary_gnss_log(comma_drive_path, tmp_path):

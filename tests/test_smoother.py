@@ -100,7 +100,8 @@ def test_smoother_needs_the_kalman_fusion():
 
 
 def test_cli_runs_both_fusions_and_the_smoother_on_the_bundled_drive(comma_drive_path, tmp_path):
-    """rtkdr run --fusion ekf|paper and --smooth on the real drive; the smoothed track reads back and differs."""
+    """rtkdr run --fusion ekf|paper and --smooth (the RTS pass: graph.smoother = rts) on the real drive; the smoothed
+    track reads back and differs. (The factor graph, the default smoother: tests/test_graph_smooth.py.)"""
     from typer.testing import CliRunner
 
     from rtkdr.cli.main import app
@@ -108,7 +109,7 @@ def test_cli_runs_both_fusions_and_the_smoother_on_the_bundled_drive(comma_drive
 
     runner = CliRunner()
     tracks = {}
-    for name, args in {"ekf": ["--fusion", "ekf"], "paper": ["--fusion", "paper"], "smooth": ["--smooth"]}.items():
+    for name, args in {"ekf": ["--fusion", "ekf"], "paper": ["--fusion", "paper"], "smooth": ["--smooth", "--set", "graph.smoother=rts"]}.items():
         out = tmp_path / f"{name}.csv"
         r = runner.invoke(app, ["run", str(comma_drive_path), "-o", str(out), *args])
         assert r.exit_code == 0, r.output
@@ -118,5 +119,6 @@ def test_cli_runs_both_fusions_and_the_smoother_on_the_bundled_drive(comma_drive
     assert len(tracks["smooth"].t_s) == n == len(tracks["paper"].t_s)
     moved = np.abs(np.asarray(tracks["smooth"].lat_deg) - np.asarray(tracks["ekf"].lat_deg))
     assert np.nanmax(moved) > 1e-7  # the backward pass changed the track (1e-7 deg ~ 1 cm)
-    r = runner.invoke(app, ["run", str(comma_drive_path), "-o", str(tmp_path / "x.csv"), "--fusion", "paper", "--smooth"])
+    r = runner.invoke(app, ["run", str(comma_drive_path), "-o", str(tmp_path / "x.csv"), "--fusion", "paper", "--smooth",
+                                "--set", "graph.smoother=rts"])
     assert r.exit_code == 2 and "the smoother needs the Kalman fusion" in r.output and "Traceback" not in r.output

@@ -13,9 +13,10 @@ from rtkdr.check.fits import Fit, classify_rate, course_windows, rate_vs_course,
 from rtkdr.check.report import Check, Confidence, Finding, TomlLine, Verdict
 from rtkdr.check.signals import Chords, GnssArrays, common_grid, imu_column, on_grid, smooth, vehicle_speed, yaw_sensor
 from rtkdr.check.transform import Conventions, axes_text
+from rtkdr.core.units import DEG_TO_RAD, STANDARD_GRAVITY_MPS2
 
-MIN_TURN_SPREAD_RAD = 2.0 * math.pi / 180.0  # windows' yaw changes must spread this much to decide a yaw convention
-GRAVITY_MPS2 = 9.80665
+MIN_TURN_SPREAD_RAD = 2.0 * DEG_TO_RAD  # windows' yaw changes must spread this much to decide a yaw convention
+GRAVITY_MPS2 = STANDARD_GRAVITY_MPS2
 UP_BAND_MPS2 = (7.0, 12.5)  # an axis whose median specific force is in this band carries gravity
 OTHER_MAX_MPS2 = 4.0  # ... when the other axes' medians stay below this
 AXIS_R = 0.5  # |correlation| with the wheel (forward) or centripetal (left) acceleration that names an axis

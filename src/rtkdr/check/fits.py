@@ -9,11 +9,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from rtkdr.check.report import Confidence
+from rtkdr.core.units import DEG_TO_RAD, RAD_TO_DEG
 from rtkdr.check.signals import MAX_GAP_S, Chords, common_grid, integral, on_grid, smooth, wrap_pi
 
 WINDOW_S = 2.0  # course change over this long, against the sensor's integral over the same window
-RAD_PER_DEG = math.pi / 180.0
-DEG_PER_RAD = 180.0 / math.pi
+RAD_PER_DEG = DEG_TO_RAD
+DEG_PER_RAD = RAD_TO_DEG
 
 # a yaw-rate source (or gyro) read as deg/s: the slope of (sensor's integral) on (GNSS course change) it gives
 # when the file holds what the name says
