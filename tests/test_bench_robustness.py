@@ -36,8 +36,11 @@ def test_score_directions_nan_and_not_applicable():
     assert not score(Criterion.INIT, math.inf, 30.0).passed
     na = score(Criterion.DRIFT, NAN, 1.0, applicable=False)
     assert na.passed and not na.applicable and format_value(na) == "-"
-    assert format_value(score(Criterion.LATERAL, 318252.0, 1.0)) == "3.18e+05"  # a diverged run stays in its column
+    assert format_value(score(Criterion.LATERAL, 318252.0, 1.0)) == "3.18e+05/1.000"  # a diverged run stays in its column
     assert format_value(score(Criterion.DIVERGENCE, 12.34, 15.0)) == "12.3/15"
+    assert format_value(score(Criterion.LATERAL, 0.0123, 0.0351)) == "0.012/0.035"  # RTK: decided at the millimetre
+    assert format_value(score(Criterion.DRIFT, 0.47, 2.25)) == "0.47/2.25"
+    assert format_value(score(Criterion.LATERAL_TAIL, math.inf, 3.0)) == "inf/3.00"
     assert format_value(score(Criterion.SIGMA, 0.953, 0.95)) == "95.3"
 
 
@@ -80,6 +83,42 @@ def test_lateral_means_on_common_epochs_and_ratio():
     assert math.isnan(C.lateral_means_m(np.array([NAN]), np.array([1.0]))[0])
     assert math.isnan(C.lateral_ratio(NAN, 1.0))
     assert C.lateral_ratio(0.0, 0.0) == 0.0 and C.lateral_ratio(0.1, 0.0) == math.inf
+
+
+def test_lateral_rules_per_receiver_class():
+    rtk, dgps = C.lateral_rule("rtk-10hz"), C.lateral_rule("dgps-1hz")
+    assert C.lateral_rule("rtk-5hz-float") == rtk and C.lateral_rule("rtk-10hz@10hz") == rtk
+    assert C.lateral_rule("dgps-1hz@0.5hz") == dgps and C.lateral_rule("nmea-1hz") == dgps
+    assert rtk.mean_limit_m(0.015) == pytest.approx(0.035) and rtk.tail is None  # + 2 cm, not x 1.0
+    assert dgps.mean_limit_m(1.23) == pytest.approx(1.28) and dgps.tail == C.TailStat.P95
+    assert dgps.tail_limit_m(2.5) == 2.5  # never worse than the fixes in the tail either
+    single, lying = C.lateral_rule("single-5hz"), C.lateral_rule("lying-multipath")
+    assert single.mean_limit_m(8.6) == pytest.approx(5.16) and single.tail is None
+    assert lying.mean_limit_m(3.4) == pytest.approx(1.7) and lying.tail == C.TailStat.MAX
+    assert lying.tail_limit_m(15.0) == 3.0  # an absolute bound: whatever the fixes' lies
+
+
+def test_lateral_tails_and_sigma_usefulness():
+    fused = np.r_[np.full(95, 0.1), np.full(5, 2.0), NAN]
+    gnss = np.r_[np.full(90, 1.0), np.full(10, -4.0), 1.0]  # the nan epoch is left out of both
+    f95, g95 = C.lateral_tails_m(fused, gnss, C.TailStat.P95)
+    assert f95 == pytest.approx(np.percentile(fused[:100], 95)) and g95 == pytest.approx(4.0)
+    assert C.lateral_tails_m(fused, gnss, C.TailStat.MAX) == (2.0, 4.0)
+    assert math.isnan(C.lateral_tails_m(np.array([NAN]), np.array([1.0]), C.TailStat.MAX)[0])
+    err = np.array([0.1, 0.2, 0.3, NAN, 5.0])
+    std = np.array([0.3, 0.6, 0.9, 1.0, NAN])  # the median over the epochs with both: 0.6 / 0.2
+    assert C.sigma_usefulness(err, std) == pytest.approx(3.0)
+    assert score(Criterion.SIGMA_USEFUL, C.sigma_usefulness(err, std), C.SIGMA_USEFUL_MAX).passed  # the limit passes
+    assert not score(Criterion.SIGMA_USEFUL, C.sigma_usefulness(err, 10 * std), C.SIGMA_USEFUL_MAX).passed
+    assert math.isnan(C.sigma_usefulness(err, np.full(5, NAN)))
+    assert C.sigma_usefulness(np.zeros(3), np.full(3, 0.1)) == math.inf  # a perfect track claiming 10 cm is no use
+
+
+def test_drift_limit_follows_the_oracle():
+    assert C.drift_limit_pct(1000.0, 5.0) == 1.0  # 1.5 x 5 m = 0.75 %: the 1 % bound
+    assert C.drift_limit_pct(2500.0, 39.3) == pytest.approx(100 * 1.5 * 39.3 / 2500)  # a 181 s tunnel's gyro walk
+    assert C.drift_limit_pct(1000.0, NAN) == 1.0  # no oracle: 1 %
+    assert math.isnan(C.drift_limit_pct(0.0, 1.0))
 
 
 def test_recent_gnss_window_and_divergence():
@@ -159,18 +198,52 @@ def _series(**changes) -> R.RunSeries:
     return R.RunSeries(**base)
 
 
+SINGLE = C.lateral_rule("single-5hz")
+
+
 def test_score_series_known_run():
-    scores, fig = R.score_series(_series(), lateral_ratio_max=0.7)
+    scores, fig = R.score_series(_series(), SINGLE)
     by = {s.criterion: s for s in scores}
     assert [s.criterion for s in scores] == list(Criterion)
     assert all(s.passed for s in scores), [s for s in scores if not s.passed]
     assert by[Criterion.INIT].value == pytest.approx(4.0)  # first moving fix at 11 s, initialised at 15 s
     assert by[Criterion.COVERAGE].value == 1.0
-    assert by[Criterion.LATERAL].value == pytest.approx(0.5)  # on the epochs GNSS covers: 1 m vs 2 m
+    assert by[Criterion.LATERAL].value == pytest.approx(1.0)  # on the epochs GNSS covers: 1 m vs 2 m ...
+    assert by[Criterion.LATERAL].limit == pytest.approx(1.2)  # ... single-point: <= 0.6 x 2 m
+    assert not by[Criterion.LATERAL_TAIL].applicable
     assert by[Criterion.DIVERGENCE].value == pytest.approx(2.5) and by[Criterion.DIVERGENCE].limit == 10.0
     assert by[Criterion.DRIFT].value == pytest.approx(0.75)  # (2.5 - 1.0) m over 200 m
     assert by[Criterion.RECOVERY].value == pytest.approx(0.5)  # 1 m vs GNSS-only 2 m, 130-140 s
+    assert not by[Criterion.SIGMA_USEFUL].applicable  # no h_std series given
     assert fig["n_gnss_returns"] == 1 and fig["gnss_lat_mean_m"] == pytest.approx(2.0)
+
+
+def test_score_series_rules_tail_sigma_and_oracle():
+    """The dgps rule's p95 tail, the lying rule's 3 m max, h_std usefulness, and an oracle that lifts the drift bound."""
+    s = _series()
+    t = s.t_s
+    lat = np.where((t > 50) & (t < 65), 3.5, 1.0)  # a 15 s lie passed on: 3.5 m (8 % of the epochs), mean 1.21 m
+    dgps = C.lateral_rule("dgps-1hz")
+    by = {x.criterion: x for x in R.score_series(_series(fused_lat_m=lat), dgps)[0]}
+    assert by[Criterion.LATERAL].passed and by[Criterion.LATERAL].limit == pytest.approx(2.05)
+    assert by[Criterion.LATERAL_TAIL].value == pytest.approx(3.5) and by[Criterion.LATERAL_TAIL].limit == pytest.approx(2.0)
+    assert not by[Criterion.LATERAL_TAIL].passed  # p95 3.5 m > the fixes' 2 m
+    by = {x.criterion: x for x in R.score_series(_series(fused_lat_m=lat), C.lateral_rule("lying-multipath"))[0]}
+    assert by[Criterion.LATERAL_TAIL].value == pytest.approx(3.5) and not by[Criterion.LATERAL_TAIL].passed  # > 3 m
+    assert by[Criterion.LATERAL].value == pytest.approx(1.0 + 2.5 * 149 / 1795, abs=0.01) and not by[Criterion.LATERAL].passed
+    assert by[Criterion.LATERAL].limit == pytest.approx(1.0)  # 0.5 x the fixes' 2 m
+    by = {x.criterion: x for x in R.score_series(_series(fused_h_std_m=np.full(len(t), 2.0)), dgps)[0]}
+    assert by[Criterion.SIGMA_USEFUL].value == pytest.approx(2.0) and by[Criterion.SIGMA_USEFUL].passed  # 2 m / 1 m
+    by = {x.criterion: x for x in R.score_series(_series(fused_h_std_m=np.full(len(t), 4.0)), dgps)[0]}
+    assert not by[Criterion.SIGMA_USEFUL].passed  # honest, but 4 x the error
+    big = _series(fused_h_m=np.where((t >= 100) & (t <= 120), 1.0 + 3.0 * (t - 100) / 20, 1.0),
+                  drift=(DriftStats(label="outage", t_start_s=100.0, t_end_s=120.0, length_m=200.0, max_error_m=4.0,
+                                      end_error_m=4.0, drift_pct=2.0, coverage=1.0),))
+    by = {x.criterion: x for x in R.score_series(big, dgps)[0]}
+    assert by[Criterion.DRIFT].value == pytest.approx(1.5) and not by[Criterion.DRIFT].passed  # 3 m over 200 m > 1 %
+    oracle = R.score_series(R.RunSeries(**{**big.__dict__, "drift_oracle_m": (2.5,)}), dgps)[0]
+    d = {x.criterion: x for x in oracle}[Criterion.DRIFT]
+    assert d.limit == pytest.approx(100 * 1.5 * 2.5 / 200) and d.passed  # the gyro walk no estimator knows: 1.875 %
 
 
 def test_score_series_catches_each_failure():
@@ -181,11 +254,11 @@ def test_score_series_catches_each_failure():
     bad[(t > 60) & (t < 70)] = NAN  # a dropout: coverage 1 - 99/1900
     bad[(t >= 130) & (t <= 135)] = 9.0  # not back 10 s after the outage
     scores, _ = R.score_series(_series(fused_h_m=bad, fused_lat_m=np.full(len(t), 1.8), track_initialised=t >= 50.0,
-                                       max_step_excess_m=1.2, within_3sigma=0.5), lateral_ratio_max=0.7)
+                                       max_step_excess_m=1.2, within_3sigma=0.5), SINGLE)
     by = {x.criterion: x for x in scores}
     assert by[Criterion.COVERAGE].value == pytest.approx(1 - 99 / 1590) and not by[Criterion.COVERAGE].passed
     assert by[Criterion.INIT].value == pytest.approx(39.0) and not by[Criterion.INIT].passed
-    assert by[Criterion.LATERAL].value == pytest.approx(0.9) and not by[Criterion.LATERAL].passed
+    assert by[Criterion.LATERAL].value == pytest.approx(1.8) and not by[Criterion.LATERAL].passed  # > 0.6 x 2 m
     assert by[Criterion.DIVERGENCE].value == 50.0 and not by[Criterion.DIVERGENCE].passed
     assert by[Criterion.RECOVERY].value == pytest.approx(4.5) and not by[Criterion.RECOVERY].passed
     assert not by[Criterion.STEPS].passed and not by[Criterion.SIGMA].passed
@@ -195,7 +268,7 @@ def test_score_series_catches_each_failure():
 def test_no_tunnel_and_no_outage_are_not_applicable():
     t = np.round(np.arange(0.0, 200.0, 0.1), 6)
     scores, _ = R.score_series(_series(fix_t_s=np.arange(0.0, 200.0), gnss_lat_m=np.full(len(t), 2.0),
-                                       gnss_h_m=np.full(len(t), 2.0), drift=()), lateral_ratio_max=1.0)
+                                       gnss_h_m=np.full(len(t), 2.0), drift=()), C.lateral_rule("rtk-10hz"))
     by = {x.criterion: x for x in scores}
     assert not by[Criterion.DRIFT].applicable and not by[Criterion.RECOVERY].applicable
     assert all(x.passed for x in scores)
@@ -220,7 +293,7 @@ def fake_runner_factory(failing: dict):
 
 def test_cell_names_and_limits():
     assert FAKE[1].name == "hills/dgps-1hz@0.5Hz/can-5hz-noimu"
-    assert FAKE[1].lateral_ratio_max == 0.7 and FAKE[0].lateral_ratio_max == 1.0
+    assert FAKE[1].lateral_rule == C.DGPS_RULE and FAKE[0].lateral_rule == C.RTK_RULE
     names = [c.name for c in R.MATRIX]
     assert len(names) == len(set(names)) >= 20
     assert R.select_cells(["hills/*"], FAKE) == (FAKE[1],)
@@ -238,11 +311,40 @@ def test_worst_seed_and_cell_verdict():
     assert worst[Criterion.LATERAL][0] == 1 and not worst[Criterion.LATERAL][1].passed
     assert worst[Criterion.STEPS][0] == 2  # 0.3 is the largest of 0.1, 0.2, 0.3
     table = format_table(results, wall_s=12.0)
-    assert "parking/rtk-10hz/can-50hz" in table and "3.00 FAIL" in table
+    assert "parking/rtk-10hz/can-50hz" in table and "3.000/1.000 FAIL" in table
     assert "1/2 cells PASS (6 runs, 12 s)" in table and "lateral 1" in table and "-> FAIL" in table
+    assert "p90 of 3, worst seed" in table and "3.000/1.000 s1" in table  # nearest rank of 3 seeds: the worst
     doc = json.loads(json.dumps(to_json(results)))
     assert doc["passed"] is False and doc["n_cells_passed"] == 1
     assert doc["cells"][0]["runs"][1]["passed"] is False
+    assert [p["seed"] for p in doc["cells"][0]["p90"]][:3] == [2, 2, 1]  # ties (coverage): the last of the order
+
+
+def test_p90_is_the_ninth_of_ten_seeds():
+    """Ten seeds: the worst decides PASS, the 90th percentile (nearest rank) is the second worst; '-' seeds left out."""
+    cell = R.make_cell("tunnel-1km", "dgps-1hz", "can-5hz-noimu")
+    steps = [0.05, 0.29, 0.1, 0.2, 0.31, 0.15, 0.12, 0.02, 0.25, 0.07]  # seed 4 fails, seed 1 is the p90
+    runs = []
+    for seed, step in enumerate(steps):
+        scores = tuple(score(c, step, C.STEP_EXCESS_MAX_M) if c == Criterion.STEPS else
+                       score(c, NAN, 1.0, applicable=seed in (3, 8)) if c == Criterion.DRIFT else
+                       score(c, 1.0, 0.9) if C.HIGHER_IS_BETTER.get(c, False) else score(c, 0.1, 1.0) for c in Criterion)
+        runs.append(R.RunRecord(cell=cell.name, seed=seed, scores=scores))
+    (res,) = R.collect((cell,), runs)
+    worst, p90 = dict((s.criterion, k) for k, s in res.worst), dict((s.criterion, (k, s)) for k, s in res.p90)
+    assert worst[Criterion.STEPS] == 4 and not res.passed
+    assert p90[Criterion.STEPS][0] == 1 and p90[Criterion.STEPS][1].value == pytest.approx(0.29)
+    assert np.percentile(steps, 90, method="inverted_cdf") == pytest.approx(0.29)  # the same as numpy's nearest rank
+    assert p90[Criterion.DRIFT][0] in (3, 8) and p90[Criterion.DRIFT][1].applicable  # over the 2 seeds with a tunnel
+
+
+def test_parse_seeds():
+    assert R.parse_seeds("0-9") == tuple(range(10)) == R.SEEDS
+    assert R.parse_seeds("3") == (3,) and R.parse_seeds(" 7 - 9 ") == (7, 8, 9)
+    assert R.parse_seeds("0-2,7,1") == (0, 1, 2, 7)
+    for bad in ("9-0", "a", "-1", "1-", "", "1-2-3"):
+        with pytest.raises(R.SeedRangeError):
+            R.parse_seeds(bad)
 
 
 def test_error_record_fails_every_criterion():
@@ -276,6 +378,14 @@ def test_cli_exit_codes_and_json(fake_matrix, tmp_path):
     bad = _cli("--seed", "0", "--cell", "hills/*")
     assert bad.exit_code == 1 and "0/1 cells PASS" in bad.output and "50.0 FAIL" in bad.output
     assert _cli("--cell", "no-such-cell").exit_code == 2
+    fake_matrix.clear()
+    ranged = _cli("--seeds", "0-2", "--seed", "7")
+    assert ranged.exit_code == 0 and "2/2 cells PASS (8 runs" in ranged.output and "p90 of 4, worst seed" in ranged.output
+    default = _cli("--cell", "parking/*")
+    assert default.exit_code == 0 and "(10 runs" in default.output  # seeds 0-9 by default
+    for bad in ("9-0", "x"):
+        res = _cli("--seeds", bad)
+        assert res.exit_code == 2 and "--seeds" in res.output, res.output
     listed = _cli("--list")
     assert listed.exit_code == 0 and listed.output.split() == [c.name for c in FAKE]
 
@@ -337,7 +447,7 @@ def test_series_of_run_on_a_perfect_track(tmp_path):
     track = Track.minimal(ref.t_s, lat, ref.lon_deg, h_std_m=np.full(len(rel), 0.1),
                           mode=np.where(rel < 20.0, "init", "gnss"))
     series, ev = R.series_of_run(drive, track)
-    scores, fig = R.score_series(series, REAL.lateral_ratio_max)
+    scores, fig = R.score_series(series, REAL.lateral_rule)
     by = {s.criterion: s for s in scores}
     t_usable = C.first_usable_motion_s(series.t_s, series.ref_speed_mps, series.fix_t_s) - ref.t_s[0]
     assert 5.0 < t_usable < 10.0  # 5 s lead-in at rest, then the first 1 Hz fix on the move
@@ -347,4 +457,6 @@ def test_series_of_run_on_a_perfect_track(tmp_path):
     assert by[Criterion.DIVERGENCE].value == pytest.approx(2.0, abs=0.05)  # the jump: GNSS was there
     assert by[Criterion.STEPS].value < 0.01 and series.max_step_excess_all_m == pytest.approx(2.0, abs=0.1)
     assert by[Criterion.SIGMA].value > 0.99
-    assert all(s.passed for s in scores), [s for s in scores if not s.passed]
+    assert by[Criterion.SIGMA_USEFUL].value > 100 and not by[Criterion.SIGMA_USEFUL].passed  # 10 cm claimed, ~0 error
+    assert by[Criterion.LATERAL_TAIL].passed and by[Criterion.LATERAL_TAIL].limit > 0.3  # dgps: p95 vs the fixes' p95
+    assert all(s.passed for s in scores if s.criterion != Criterion.SIGMA_USEFUL), [s for s in scores if not s.passed]

@@ -1,4 +1,4 @@
-"""The robustness benchmark's per-run criteria (issue 11, point 9), as small pure functions.
+"""The robustness benchmark's per-run criteria (issue 11, point 9; v2: issue 25, point 6), as small pure functions.
 
 Every function takes per-epoch arrays of shape (n,) on the reference's time
 grid (``t_s`` [s], absolute), errors in metres in the evaluation plane (as
@@ -7,12 +7,13 @@ position), and returns plain floats. :func:`score` turns a value into a
 :class:`Score` against the criterion's limit. Nothing here does I/O.
 
 Where the issue's sentence leaves a choice open, the choice is written next to
-the constant that makes it.
+the constant that makes it; docs/benchmarks.md gives every criterion with its reason.
 """
 
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from enum import StrEnum
 
@@ -25,22 +26,23 @@ class Criterion(StrEnum):
     COVERAGE = "coverage"
     INIT = "init"
     LATERAL = "lateral"
+    LATERAL_TAIL = "lateral tail"  # dgps-1hz: p95 <= GNSS-only p95; lying-multipath: max <= 3 m
     DIVERGENCE = "divergence"
     DRIFT = "drift"
     RECOVERY = "recovery"
     STEPS = "steps"
-    SIGMA = "3sigma"
+    SIGMA = "3sigma"  # h_std honest
+    SIGMA_USEFUL = "h_std useful"  # median h_std <= 3 x median horizontal error
 
 
 MOVING_MPS = 0.5  # reference speed above which the car counts as moving
 INIT_WITHIN_S = 30.0  # initialised within this long of moving with usable fixes
 COVERAGE_MIN = 0.99  # share of reference epochs with a position, counted from the init deadline on
-LATERAL_RATIO_MAX = 1.0  # fused lateral mean / GNSS-only lateral mean, same epochs
-LATERAL_RATIO_MAX_METRE_GNSS = 0.7  # ... for metre-level receivers (dgps-1hz, single-5hz): DR must smooth them
 DIVERGENCE_FLOOR_M = 10.0  # horizontal max <= max(this, DIVERGENCE_P95_FACTOR x GNSS-only p95) ...
 DIVERGENCE_P95_FACTOR = 3.0
 RECENT_GNSS_S = 30.0  # ... at epochs with a usable fix in the last this many seconds
-DRIFT_PCT_MAX = 1.0  # error growth through a tunnel/outage, % of its length
+DRIFT_PCT_MAX = 1.0  # error growth through a tunnel/outage <= max(this % of its length, ...
+DRIFT_ORACLE_FACTOR = 1.5  # ... this x the oracle drift: DR from the true entry pose with the true offset and scale)
 # Growth, not absolute error: with metre-level fixes the error entering the tunnel is the receiver's,
 # not DR's. Segments shorter than this are skipped: their 1 % is below what one epoch's noise resolves.
 DRIFT_MIN_LENGTH_M = 50.0
@@ -53,6 +55,55 @@ RETURN_GAP_MIN_S = 3.0  # a pause in usable fixes at least this long (and >= RET
 RETURN_GAP_INTERVALS = 2.5  # x the median fix interval) counts as GNSS lost; its end as GNSS returning
 STEP_EXCESS_MAX_M = 0.3  # largest output step minus the distance driven in it
 WITHIN_3SIGMA_MIN = 0.95
+SIGMA_USEFUL_MAX = 3.0  # median h_std / median horizontal error: an h_std 10 x the error is honest and useless
+
+
+class TailStat(StrEnum):
+    """The statistic of |lateral error| a :class:`LateralRule` bounds beyond the mean."""
+
+    P95 = "p95"
+    MAX = "max"
+
+
+@dataclass(frozen=True)
+class LateralRule:
+    """Per receiver class: fused lateral mean <= ``factor`` x GNSS-only mean + ``offset_m``, and optionally a tail
+    bound: the fused ``tail`` statistic <= ``tail_gnss_factor`` x the GNSS-only one (when set) or <= ``tail_max_m``."""
+
+    receiver: str
+    factor: float = 1.0
+    offset_m: float = 0.0
+    tail: TailStat | None = None
+    tail_gnss_factor: float | None = None
+    tail_max_m: float = math.inf
+
+    def mean_limit_m(self, gnss_mean_m: float) -> float:
+        return self.factor * gnss_mean_m + self.offset_m
+
+    def tail_limit_m(self, gnss_tail_m: float) -> float:
+        return self.tail_gnss_factor * gnss_tail_m if self.tail_gnss_factor is not None else self.tail_max_m
+
+
+# RTK: decided at the millimetre by a ratio (1.01 x 1.5 cm), so an additive 2 cm (a tenth of a lane marking's width).
+RTK_RULE = LateralRule(receiver="rtk", offset_m=0.02)
+# DGPS: almost all slow bias in the simulator (no estimator removes it): never worse than the fixes, on average
+# (5 cm: the seed-to-seed noise of a 1 m bias' mean) nor in the tail.
+DGPS_RULE = LateralRule(receiver="dgps", offset_m=0.05, tail=TailStat.P95, tail_gnss_factor=1.0)
+LATERAL_RULES: dict[str, LateralRule] = {
+    "rtk-10hz": RTK_RULE,
+    "rtk-5hz-float": RTK_RULE,
+    "dgps-1hz": DGPS_RULE,
+    "nmea-1hz": DGPS_RULE,  # the dgps-1hz receiver without std columns
+    "single-5hz": LateralRule(receiver="single", factor=0.6),  # 5-50 m errors, largely white on real drives
+    # lying fixes must be caught: half the fixes' mean, and no lie of more than 3 m (less than a lane) passed on
+    "lying-multipath": LateralRule(receiver="lying", factor=0.5, tail=TailStat.MAX, tail_max_m=3.0),
+}
+
+
+def lateral_rule(gnss_profile: str) -> LateralRule:
+    """The rule of a GNSS profile name, modifiers (``@0.5hz``, ``+nostd``) ignored; an unknown profile gets the RTK rule."""
+    base = re.split(r"[@+]", gnss_profile.strip().lower(), maxsplit=1)[0]
+    return LATERAL_RULES.get(base, RTK_RULE)
 
 
 @dataclass(frozen=True)
@@ -138,6 +189,36 @@ def lateral_ratio(fused_mean_m: float, gnss_mean_m: float) -> float:
     if gnss_mean_m <= 0:
         return 0.0 if fused_mean_m <= 0 else math.inf
     return fused_mean_m / gnss_mean_m
+
+
+def lateral_tails_m(fused_lat_m: np.ndarray, gnss_lat_m: np.ndarray, stat: TailStat) -> tuple[float, float]:
+    """``stat`` (p95 or max) of |lateral error| [m], fused and GNSS-only, on the epochs both cover (nan: none)."""
+    both = np.isfinite(fused_lat_m) & np.isfinite(gnss_lat_m)
+    if not both.any():
+        return math.nan, math.nan
+    f, g = np.abs(fused_lat_m[both]), np.abs(gnss_lat_m[both])
+    if stat == TailStat.MAX:
+        return float(f.max()), float(g.max())
+    return float(np.percentile(f, 95)), float(np.percentile(g, 95))
+
+
+def sigma_usefulness(h_err_m: np.ndarray, h_std_m: np.ndarray) -> float:
+    """Median h_std over median horizontal error (dimensionless) on the epochs with both; nan: none, inf: a perfect track."""
+    ok = np.isfinite(h_err_m) & np.isfinite(h_std_m)
+    if not ok.any():
+        return math.nan
+    med_err, med_std = float(np.median(h_err_m[ok])), float(np.median(h_std_m[ok]))
+    if med_err <= 0:
+        return 0.0 if med_std <= 0 else math.inf
+    return med_std / med_err
+
+
+def drift_limit_pct(length_m: float, oracle_drift_m: float) -> float:
+    """The drift bound in % of the segment's length: max(1 %, 1.5 x oracle drift / length); 1 % without an oracle."""
+    if not length_m > 0:
+        return math.nan
+    oracle_pct = 100.0 * DRIFT_ORACLE_FACTOR * oracle_drift_m / length_m if math.isfinite(oracle_drift_m) else 0.0
+    return max(DRIFT_PCT_MAX, oracle_pct)
 
 
 def recent_gnss(t_s: np.ndarray, fix_t_s: np.ndarray, window_s: float = RECENT_GNSS_S) -> np.ndarray:

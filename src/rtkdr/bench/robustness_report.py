@@ -10,39 +10,47 @@ from pathlib import Path
 
 from rtkdr.bench import criteria as C
 from rtkdr.bench.criteria import Criterion, Score
+from rtkdr.bench.robustness import PERCENTILE as C_P90
 from rtkdr.bench.robustness import CellResult, all_passed
 
-# column heading and value format per criterion (coverage and 3-sigma shares shown in %)
+# column heading and value format per criterion (coverage and 3-sigma shares shown in %; "a/b": value/limit,
+# where the limit differs per seed: it follows the GNSS-only figures or the oracle drift)
 COLUMNS: dict[Criterion, tuple[str, str]] = {
     Criterion.COVERAGE: ("cover %", "pct"),
     Criterion.INIT: ("init s", "{:.1f}"),
-    Criterion.LATERAL: ("lat/GNSS", "{:.2f}"),
+    Criterion.LATERAL: ("lat m/lim", "vl3"),
+    Criterion.LATERAL_TAIL: ("tail m/lim", "vl2"),
     Criterion.DIVERGENCE: ("max m/lim", "div"),
-    Criterion.DRIFT: ("drift %", "{:.2f}"),
+    Criterion.DRIFT: ("drift %/lim", "vl2"),
     Criterion.RECOVERY: ("recov x", "{:.2f}"),
     Criterion.STEPS: ("step m", "{:.2f}"),
     Criterion.SIGMA: ("3sig %", "pct"),
+    Criterion.SIGMA_USEFUL: ("std/err", "{:.2f}"),
 }
 LEGEND = (
     f"cover %: positions from {C.INIT_WITHIN_S:g} s after the first moving usable fix on, >= {100 * C.COVERAGE_MIN:g}; "
-    f"init s: from that fix to the first row past initialisation, <= {C.INIT_WITHIN_S:g}; "
-    f"lat/GNSS: lateral mean / GNSS-only lateral mean on the epochs GNSS covers, <= {C.LATERAL_RATIO_MAX:g} "
-    f"({C.LATERAL_RATIO_MAX_METRE_GNSS:g} for dgps-1hz, single-5hz);\n"
+    f"init s: from that fix to the first row past initialisation, <= {C.INIT_WITHIN_S:g};\n"
+    "lat m/lim: lateral mean / its limit on the epochs GNSS covers: RTK classes GNSS-only + 0.02 m, dgps-1hz GNSS-only + 0.05 m, "
+    "single-5hz 0.6 x GNSS-only, lying-multipath 0.5 x GNSS-only;\n"
+    "tail m/lim: dgps-1hz lateral p95 <= GNSS-only p95, lying-multipath lateral max <= 3 m; "
     f"max m/lim: horizontal max with a fix in the last {C.RECENT_GNSS_S:g} s / max({C.DIVERGENCE_FLOOR_M:g}, "
-    f"{C.DIVERGENCE_P95_FACTOR:g} x GNSS-only p95); drift %: error growth through tunnels/outages "
-    f">= {C.DRIFT_MIN_LENGTH_M:g} m, <= {C.DRIFT_PCT_MAX:g} % of length;\n"
+    f"{C.DIVERGENCE_P95_FACTOR:g} x GNSS-only p95);\n"
+    f"drift %/lim: error growth through tunnels/outages >= {C.DRIFT_MIN_LENGTH_M:g} m, % of length, <= max({C.DRIFT_PCT_MAX:g} %, "
+    f"{C.DRIFT_ORACLE_FACTOR:g} x oracle drift: DR from the true entry pose with the true offset and scale);\n"
     f"recov x: max error {C.RECOVERY_DELAY_S:g}-{C.RECOVERY_DELAY_S + C.RECOVERY_WINDOW_S:g} s after GNSS returns / "
     f"max({C.RECOVERY_FLOOR_M:g} m, GNSS-only max there), <= {C.RECOVERY_FACTOR:g}; "
-    f"step m: largest step beyond the distance driven, from initialisation on, <= {C.STEP_EXCESS_MAX_M:g}; "
-    f"3sig %: within 3 x h_std, >= {100 * C.WITHIN_3SIGMA_MIN:g}.\n"
-    "Each column: the worst seed; '-': nothing to judge (no tunnel, GNSS never lost)."
+    f"step m: largest step beyond the distance driven, from initialisation on, <= {C.STEP_EXCESS_MAX_M:g};\n"
+    f"3sig %: within 3 x h_std, >= {100 * C.WITHIN_3SIGMA_MIN:g}; std/err: median h_std / median horizontal error, "
+    f"<= {C.SIGMA_USEFUL_MAX:g}.\n"
+    "Each column: the worst seed (it decides PASS); with several seeds the line below gives the 90th percentile "
+    "(nearest rank, by distance to the limit) and the worst seed's number; '-': nothing to judge. Reasons: docs/benchmarks.md."
 )
-COL_W = 14
-NAME_W = 40
+COL_W = 16
+NAME_W = 38
 
 
 def _width(c: Criterion) -> int:
-    return COL_W + 4 if c == Criterion.DIVERGENCE else COL_W  # "1155.3/42 FAIL" needs the room
+    return COL_W + 2 if c in (Criterion.DIVERGENCE, Criterion.LATERAL) else COL_W  # "1155.3/42 FAIL" needs the room
 
 
 def format_value(s: Score) -> str:
@@ -50,15 +58,20 @@ def format_value(s: Score) -> str:
     if not s.applicable:
         return "-"
     fmt = COLUMNS[s.criterion][1]
+    pair = fmt == "div" or fmt.startswith("vl")
+    lim_fmt = "{:.0f}" if fmt == "div" else "{:." + fmt[2:] + "f}" if pair else ""
+    limit = lim_fmt.format(s.limit) if pair and math.isfinite(s.limit) else ""
     if math.isnan(s.value) or math.isinf(s.value):
         v = "nan" if math.isnan(s.value) else "inf"
-        return f"{v}/{s.limit:.0f}" if fmt == "div" and math.isfinite(s.limit) else v
+        return f"{v}/{limit}" if limit else v
     if abs(s.value) >= 1e4:  # a diverged run: keep the column narrow
-        return f"{s.value:.2e}" if fmt != "div" else f"{s.value:.2e}/{s.limit:.0f}"
+        return f"{s.value:.2e}" + (f"/{limit}" if limit else "")
     if fmt == "pct":
         return f"{100 * s.value:.1f}"
     if fmt == "div":
-        return f"{s.value:.1f}/{s.limit:.0f}"
+        return f"{s.value:.1f}/{limit}"
+    if pair:
+        return ("{:." + fmt[2:] + "f}").format(s.value) + f"/{limit}"
     return fmt.format(s.value)
 
 
@@ -69,6 +82,10 @@ def format_table(results: list[CellResult], wall_s: float | None = None) -> str:
     for r in results:
         cols = "".join(" " + f"{format_value(s) + (' PASS' if s.passed else ' FAIL'):>{_width(s.criterion) - 1}}" for _, s in r.worst)
         lines.append(f"{r.cell.name:<{NAME_W}}{cols}  {'PASS' if r.passed else 'FAIL'}")
+        if len(r.runs) > 1 and r.p90:
+            worst_seed = dict((s.criterion, seed) for seed, s in r.worst)
+            p90 = "".join(" " + f"{format_value(s) + f' s{worst_seed[s.criterion]}':>{_width(s.criterion) - 1}}" for _, s in r.p90)
+            lines.append(f"{f'  p{C_P90:g} of {len(r.runs)}, worst seed':<{NAME_W}}{p90}")
     lines += ["", LEGEND]
     details = []
     for r in results:
@@ -113,6 +130,7 @@ def to_json(results: list[CellResult], wall_s: float | None = None) -> dict:
             "cell": r.cell.name, "scenario": r.cell.scenario, "gnss_profile": r.cell.gnss_profile,
             "vehicle_profile": r.cell.vehicle_profile, "overrides": dict(r.cell.overrides), "passed": r.passed,
             "worst": [{"seed": seed, **asdict(s)} for seed, s in r.worst],
+            "p90": [{"seed": seed, **asdict(s)} for seed, s in r.p90],
             "runs": [{**asdict(run), "passed": run.passed} for run in r.runs],
         })
     doc = {"passed": all_passed(results), "n_cells": len(results), "n_cells_passed": sum(r.passed for r in results),

@@ -66,7 +66,9 @@ def register(app: typer.Typer) -> None:
     def robustness(
         cell: list[str] = typer.Option(None, "--cell", help="cells to run, by name or shell pattern, e.g. 'deep-urban/*' "
                                        "(repeat; default: the whole matrix; --list shows the names)"),
-        seeds: list[int] = typer.Option(None, "--seed", min=0, help="simulator seeds, 0 or more (repeat the option; default 0 1 2)"),
+        seeds: list[int] = typer.Option(None, "--seed", min=0, help="simulator seeds, 0 or more (repeat the option; default 0-9)"),
+        seed_range: str = typer.Option(None, "--seeds", metavar="A-B", help="a seed range, e.g. 0-9 (or one seed, 3; "
+                                       "parts joined by commas), added to any --seed; default 0-9"),
         jobs: int = typer.Option(1, "--jobs", "-j", min=1, help="worker processes (results are the same for any number)"),
         json_file: Path = typer.Option(None, "--json", help="also write every run's scores to this JSON file"),
         list_: bool = typer.Option(False, "--list", help="print the cell names and exit"),
@@ -76,9 +78,10 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """The estimator on every receiver and road (issue 11): scenario x GNSS profile x vehicle profile x seeds.
 
-        One row per cell (worst seed per criterion, value and PASS/FAIL); exit 1 on any FAIL.
+        One row per cell (worst seed per criterion, value and PASS/FAIL; below it the 90th percentile over the seeds);
+        criteria and their reasons: docs/benchmarks.md. Exit 1 on any FAIL.
         """
-        from rtkdr.bench.robustness import SEEDS, CellSelectionError, run_matrix, select_cells
+        from rtkdr.bench.robustness import SEEDS, CellSelectionError, SeedRangeError, parse_seeds, run_matrix, select_cells
         from rtkdr.bench.robustness_report import format_table, write_json
         from rtkdr.cli.common import progress_bar
 
@@ -89,7 +92,11 @@ def register(app: typer.Typer) -> None:
         if list_:
             typer.echo("\n".join(c.name for c in cells))
             return
-        chosen_seeds = tuple(seeds) if seeds else SEEDS
+        try:
+            ranged = parse_seeds(seed_range) if seed_range is not None else ()
+        except SeedRangeError as exc:
+            raise typer.BadParameter(str(exc), param_hint="--seeds") from None
+        chosen_seeds = tuple(sorted(set(seeds or ()) | set(ranged))) if (seeds or ranged) else SEEDS
         if json_file is not None:
             from rtkdr.io.outputs import output_file
 
