@@ -460,3 +460,31 @@ def test_series_of_run_on_a_perfect_track(tmp_path):
     assert by[Criterion.SIGMA_USEFUL].value > 100 and not by[Criterion.SIGMA_USEFUL].passed  # 10 cm claimed, ~0 error
     assert by[Criterion.LATERAL_TAIL].passed and by[Criterion.LATERAL_TAIL].limit > 0.3  # dgps: p95 vs the fixes' p95
     assert all(s.passed for s in scores if s.criterion != Criterion.SIGMA_USEFUL), [s for s in scores if not s.passed]
+
+
+def test_the_oracle_lifts_the_drift_bound_of_a_long_slow_tunnel(tmp_path):
+    """series_of_run with the SimDrive: every tunnel/outage gets its oracle drift, and in the 2.5 km, 181 s tunnel
+    of tunnel-2km with a 5 Hz logger the gyro walk alone (39 m, seed 0) puts the bound above 1 %. The track is the
+    reference moved 30 m sideways by the end of the tunnel: growth 1.2 %, a FAIL in v1, a PASS against the oracle."""
+    from rtkdr.io.drive import load_drive
+    from rtkdr.io.track import Track
+    from rtkdr.sim import simulate, write_drive
+
+    sim = simulate("tunnel-2km", seed=0, gnss_profile="dgps-1hz", vehicle_profile="can-5hz-noimu")
+    drive = load_drive(write_drive(sim, tmp_path / "d"))
+    ref = drive.reference
+    (tunnel,) = [s for s in drive.segments if s.label == "tunnel"]
+    inside = np.clip((ref.t_s - tunnel.t_start_s) / (tunnel.t_end_s - tunnel.t_start_s), 0.0, 1.0)
+    off_m = np.where(ref.t_s <= tunnel.t_end_s, 30.0 * inside, 0.0)
+    track = Track.minimal(ref.t_s, ref.lat_deg + off_m / 111_320.0, ref.lon_deg, h_std_m=np.full(len(ref.t_s), 1.0),
+                          mode=np.full(len(ref.t_s), "gnss"))
+    series, ev = R.series_of_run(drive, track, sim)
+    assert len(series.drift_oracle_m) == len(ev.fused.drift) >= 2  # the tunnel and its outage
+    oracle = dict(zip((d.label for d in ev.fused.drift), series.drift_oracle_m, strict=True))
+    assert 20.0 < oracle["tunnel"] < 60.0  # measured 38.5 m
+    by = {s.criterion: s for s in R.score_series(series, REAL.lateral_rule)[0]}
+    d = by[Criterion.DRIFT]
+    assert 1.0 < d.value < d.limit and d.passed and "oracle" in d.detail, d
+    without = {s.criterion: s for s in R.score_series(R.RunSeries(**{**series.__dict__, "drift_oracle_m": ()}),
+                                                      REAL.lateral_rule)[0]}[Criterion.DRIFT]
+    assert without.limit == 1.0 and not without.passed
