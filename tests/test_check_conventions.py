@@ -115,7 +115,9 @@ def test_imu_axes_swapped_and_gyro_z_flipped_on_the_bundled_drive(comma_drive_pa
     assert f.verdict == Verdict.FIXABLE and f.correction.imu_axes.startswith("y,"), f.line()
     flipped = check_drive(load_drive(broken_copy(comma_drive_path, tmp_path / "gz", imu_columns=GYRO_Z_FLIPPED)))
     g = _by_check(flipped)[Check.GYRO_Z]
-    assert g.verdict in (Verdict.FIXABLE, Verdict.SUSPECT) and "sign flipped" in g.summary, g.line()
+    # which of the two is flipped, the GNSS course of 60 s of highway cannot tell: both named, neither applied
+    assert g.verdict == Verdict.SUSPECT and "disagree in sign" in g.summary and not g.applies and g.toml == (), g.line()
+    assert [(t.section, t.key, t.value) for t in g.alternatives] == [("vehicle", "yaw_rate_scale", -1.0), ("imu", "gyro_z_scale", -1.0)]
     assert g.numbers["slope"] < -0.5
 
 

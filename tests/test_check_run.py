@@ -56,7 +56,9 @@ def test_an_undecided_convention_stops_the_run_with_the_evidence(comma_drive_pat
     result = _run(folder, out)
     assert result.exit_code == 2, result.output
     text = " ".join(result.output.split())
-    assert "IMU gyro z: imu.csv gyro_z_dps sign flipped" in text and "slope -0.8" in text and "--accept-conventions" in text
+    assert ("IMU gyro z: yaw rate and gyro z disagree in sign; the GNSS course on this drive cannot say which one is flipped (turn spread 0.3 deg"
+            in text and "slope -0.8" in text and "--accept-conventions" in text)
+    assert "one of (not both): [vehicle] yaw_rate_scale = -1 or [imu] gyro_z_scale = -1" in text
     assert "Traceback" not in text and not out.exists()
     accepted = _run(folder, out, "--accept-conventions")
     assert accepted.exit_code == 0, accepted.output

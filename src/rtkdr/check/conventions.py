@@ -249,7 +249,28 @@ def gyro_z_check(drive, ch: Chords, yaw: Finding) -> Finding | None:
             ty, yr, _ = yaw_sensor(drive)
             fit = rate_vs_rate(ty, yr, t, gz)
             found = _rate_finding(Check.GYRO_Z, "imu.csv gyro_z_dps", fit, "yaw-rate sensor (itself undecided)", ("imu", "gyro_z_scale"), conv.gyro_z_scale)
-            if found.verdict == Verdict.FIXABLE:
-                return replace(found, verdict=Verdict.SUSPECT, summary=f"{found.summary} against the yaw-rate sensor (which of the two, the GNSS cannot tell)")
+            if found.correction is not None:
+                return _disagreement(found, fit, ch, conv)
             return found
     return _rate_finding(Check.GYRO_Z, "imu.csv gyro_z_dps", fit, what, ("imu", "gyro_z_scale"), conv.gyro_z_scale)
+
+
+def _disagreement(found: Finding, fit: Fit, ch: Chords, conv: Conventions) -> Finding:
+    """gyro z and the yaw-rate sensor disagree by a known mistake (``found``: gyro z fitted on the sensor) and
+    the GNSS course cannot say which one is wrong: either fix is as likely, so both drive.toml lines are named as
+    alternatives, neither is added nor applied, and the finding is suspect (`rtkdr run` stops: exit 2)."""
+    slope = found.correction.gyro_z_scale  # 1 / the candidate: gyro z = candidate x yaw rate
+    _, _, dyaw = course_windows(ch)
+    spread_deg = math.degrees(float(np.std(dyaw))) if len(dyaw) >= 2 else 0.0
+    sign_only = abs(abs(slope) - 1.0) < 1e-9
+    what = "disagree in sign" if sign_only else f"disagree: gyro z {found.summary} against the yaw rate"
+    wrong = "flipped" if sign_only else "wrong"
+    summary = (f"yaw rate and gyro z {what}; the GNSS course on this drive cannot say which one is {wrong} "
+               f"(turn spread {spread_deg:.1f} deg, {math.degrees(MIN_TURN_SPREAD_RAD):g} deg needed)")
+    alternatives = (
+        TomlLine(section="vehicle", key="yaw_rate_scale", value=round(conv.yaw_rate_scale / slope, 6), why="if the yaw-rate sensor is the wrong one"),
+        TomlLine(section="imu", key="gyro_z_scale", value=round(conv.gyro_z_scale * slope, 6), why="if gyro z is the wrong one"),
+    )
+    return replace(found, signal="yaw_rate.csv yaw_rate_dps vs imu.csv gyro_z_dps", verdict=Verdict.SUSPECT, confidence=Confidence.UNDECIDED,
+                   summary=summary, numbers={**found.numbers, "course_turn_spread_deg": spread_deg}, toml=(), correction=None,
+                   alternatives=alternatives)

@@ -57,7 +57,9 @@ class Finding:
 
     signal: the file and column the finding is about; summary: what was found in a few words; evidence: the
     numbers behind it, in words; numbers: the same numbers by name (for --json); toml: the drive.toml lines
-    that fix it; correction: the change `rtkdr run` applies to the loaded drive (None: nothing to apply).
+    that fix it; correction: the change `rtkdr run` applies to the loaded drive (None: nothing to apply);
+    alternatives: drive.toml lines of which one, not all, is the fix when the data cannot say which (two
+    sensors that disagree, the GNSS confirming neither): printed as such, never added, never applied.
     """
 
     check: Check
@@ -69,6 +71,7 @@ class Finding:
     numbers: Mapping[str, float] = field(default_factory=dict)
     toml: tuple[TomlLine, ...] = ()
     correction: Conventions | None = None
+    alternatives: tuple[TomlLine, ...] = ()
 
     @property
     def applies(self) -> bool:
@@ -89,10 +92,18 @@ class Finding:
     def line(self) -> str:
         return f"{self.check}: {self.summary} ({self.signal}; {self.evidence}; confidence {self.confidence})"
 
+    def alternatives_text(self) -> str:
+        """``one of (not both): [vehicle] yaw_rate_scale = -1 or [imu] gyro_z_scale = -1`` ("" when none)."""
+        if not self.alternatives:
+            return ""
+        lines = " or ".join(f"[{t.section}] {t.text().split('  # ')[0]}" for t in self.alternatives)
+        return f"one of (not both): {lines}"
+
     def as_dict(self) -> dict:
         return {"check": str(self.check), "signal": self.signal, "verdict": str(self.verdict), "confidence": str(self.confidence),
                 "summary": self.summary, "evidence": self.evidence, "numbers": dict(self.numbers),
                 "toml": [{"section": t.section, "key": t.key, "value": t.value, "why": t.why} for t in self.toml],
+                "alternatives": [{"section": t.section, "key": t.key, "value": t.value, "why": t.why} for t in self.alternatives],
                 "corrected_by_run": self.applies}
 
 

@@ -33,6 +33,11 @@ def print_check(report) -> None:
         t.add_row(str(f.check), f"[{style}]{f.verdict}[/]", str(f.confidence),
                   f"{escape(f.summary)}\n[dim]{escape(f.signal)}: {escape(f.evidence)}[/]")
     console.print(t)
+    for f in report.findings:
+        if f.alternatives:  # two sensors disagree and the data cannot say which: both named, neither added
+            console.print(f"{escape(str(f.check))}: the data cannot say which sensor is wrong; find out (a turn, the sensors' "
+                          "data sheets), then put one of these in drive.toml, not both:", soft_wrap=True)
+            console.print(escape("\n".join(f"[{t.section}]\n{t.text()}" for t in f.alternatives)), highlight=False)
     text = report.toml_text()
     if text:
         console.print("drive.toml lines to add (docs/check.md):")
@@ -56,6 +61,8 @@ def conventions_for_run(drive, accept: bool):
     blocking = [f for f in report.findings if f.blocks_run]
     for f in blocking:
         where = f"{f.check}: {f.signal} {f.summary} ({f.evidence}; confidence {f.confidence})"
+        if f.alternatives:
+            where = f"{f.check}: {f.summary} ({f.signal}: {f.evidence}); drive.toml, {f.alternatives_text()}, whichever sensor is wrong"
         if accept:
             console.print(f"[yellow]warning:[/] {escape(where)}: not corrected (--accept-conventions)", soft_wrap=True)
         else:

@@ -185,11 +185,18 @@ def fail_result(message: str) -> None:
     raise typer.Exit(RESULT_EXIT_CODE)
 
 
-def settle(errors: list[str], warnings: list[str], strict: bool) -> None:
-    """Exit 3 on errors (each one red line), or under ``--strict`` on any warning (the warnings were printed already)."""
+def settle(errors: list[str], warnings: list[str], strict: bool, unwritten: str = "") -> None:
+    """Exit 3 on errors (each one red line), or under ``--strict`` on any warning (the warnings were printed already).
+    ``unwritten``: what the command did not write because of it (e.g. "no track written (t.csv)"), said last."""
+    tail = f"; {unwritten}" if unwritten else ""
     for message in errors[:-1]:
         err_console.print(f"[bold red]error:[/] {escape(message)}", soft_wrap=True)
     if errors:
-        fail_result(errors[-1])
+        fail_result(errors[-1] + tail)
     if strict and warnings:
-        fail_result(f"--strict: {len(warnings)} warning(s), the first: {warnings[0]}")
+        fail_result(f"--strict: {len(warnings)} warning(s), the first: {warnings[0]}{tail}")
+
+
+def fails(errors: list[str], warnings: list[str], strict: bool) -> bool:
+    """Whether :func:`settle` would exit 3 (decided before an output is written, so a bad result leaves none)."""
+    return bool(errors) or (strict and bool(warnings))

@@ -9,28 +9,30 @@ from pathlib import Path
 import typer
 from rich.markup import escape
 
-from rtkdr.cli.common import (FusionOption, ParamsOption, SetOption, StrictOption, console, load_params, print_reports, progress_bar, settle,
-                              user_errors, with_fusion)
+from rtkdr.cli.common import (FusionOption, ParamsOption, SetOption, StrictOption, console, fails, load_params, print_reports, progress_bar,
+                              settle, user_errors, with_fusion)
 
 
-def print_run_summary(result, drive, warnings: tuple[str, ...] = ()) -> list[str]:
-    """Mode shares, the dr-while-GNSS warning and the wheel-speed plausibility check (issue 11 point 7), then
-    ``warnings`` (the input checks', rtkdr.replay.sanity); returns every warning printed (--strict fails on them)."""
+def run_summary(result, drive, warnings: tuple[str, ...] = ()):
+    """(mode shares, wheel-speed check, every warning): the dr-while-GNSS warning (judged against the drive's
+    fixes, rtkdr.replay.summary), the wheel-speed plausibility check (issue 11 point 7), then ``warnings`` (the
+    input checks', rtkdr.replay.sanity). Pure: the run decides on them before it writes anything."""
     from rtkdr.eval.plausibility import drive_speed_check
-    from rtkdr.replay.summary import mode_shares
+    from rtkdr.replay.summary import mode_shares, track_fixes
 
-    shares = mode_shares(result.track)
-    console.print(shares.line(), soft_wrap=True)
-    printed = [shares.warning] if shares.warning else []
+    shares = mode_shares(result.track, fixes=track_fixes(drive, result.plane))
     check = drive_speed_check(drive, result.track)
-    if check.message:
-        printed.append(f"{check.name}: {check.message}")
-    elif math.isfinite(check.factor):
+    found = ([shares.warning] if shares.warning else []) + ([f"{check.name}: {check.message}"] if check.message else [])
+    return shares, check, [*found, *warnings]
+
+
+def print_run_summary(shares, check, warnings: list[str]) -> None:
+    """Mode shares, the wheel-speed factor when plausible, then each warning of :func:`run_summary`."""
+    console.print(shares.line(), soft_wrap=True)
+    if not check.message and math.isfinite(check.factor):
         console.print(f"{check.name}: factor {check.factor:.3f} over {check.n_chords} chords (plausible)", soft_wrap=True)
-    printed.extend(warnings)
-    for text in printed:
+    for text in warnings:
         console.print(f"[yellow]warning:[/] {escape(text)}", soft_wrap=True)
-    return printed
 
 
 def register(app: typer.Typer) -> None:
@@ -74,7 +76,7 @@ def register(app: typer.Typer) -> None:
         # --- end issue 26.1
         # issue 26.2: an input whose result cannot be right is exit 3 before the work (the drive as loaded, before faults)
         found = sanity.drive_findings(d)
-        settle([f.message for f in sanity.errors(found)], [f.message for f in sanity.warnings(found)], strict)
+        settle([f.message for f in sanity.errors(found)], [f.message for f in sanity.warnings(found)], strict, f"no track written ({output})")
         if faults:
             from rtkdr.faults import apply_faults, parse_fault
 
@@ -88,7 +90,7 @@ def register(app: typer.Typer) -> None:
                 d = apply_faults(d, parsed)
             except ValueError as exc:
                 raise typer.BadParameter(str(exc), param_hint="--fault") from exc
-            settle([], [f.message for f in sanity.warnings(outside)], strict)
+            settle([], [f.message for f in sanity.warnings(outside)], strict, f"no track written ({output})")
         p = params_for_drive(d, base, overrides)
         if smooth and p.graph.smoother == "rts" and p.fusion.method != "ekf":
             raise typer.BadParameter(f"the smoother needs the Kalman fusion; fusion.method is {p.fusion.method!r}", param_hint="--smooth")
@@ -96,23 +98,29 @@ def register(app: typer.Typer) -> None:
             task = bar.add_task(f"running {d.name}", total=1.0)
             result = run_drive(d, p, calibration=start, progress=lambda f: bar.update(task, completed=f), smooth=smooth)
         track = dataclasses.replace(result.track, injected_faults=tuple(faults)) if faults else result.track
-        with writing(output, "track CSV"):  # the disk may fill up meanwhile: one line, not a traceback
-            write_track_csv(track, output)
-        rate = result.n_samples / result.wall_s if result.wall_s > 0 else float("inf")
-        console.print(f"[green]wrote[/] {output}: {len(result.track)} rows from {result.n_samples} samples in {result.wall_s:.2f} s ({rate:,.0f} samples/s)", soft_wrap=True)
+        # the verdict on the track in memory, before anything is written: a result that cannot be right (exit 3,
+        # or a warning under --strict) leaves no track file behind, and no calibration learned from it
+        shares, speed_check, warned = run_summary(result, d, tuple(f.message for f in sanity.warnings(found)))
+        wrong = [f.message for f in sanity.track_findings(d, result.track, result.plane, result.engine_rejections)]
+        bad = fails(wrong, warned, strict)
+        if not bad:
+            with writing(output, "track CSV"):  # the disk may fill up meanwhile: one line, not a traceback
+                write_track_csv(track, output)
+            rate = result.n_samples / result.wall_s if result.wall_s > 0 else float("inf")
+            console.print(f"[green]wrote[/] {output}: {len(result.track)} rows from {result.n_samples} samples in {result.wall_s:.2f} s ({rate:,.0f} samples/s)", soft_wrap=True)
         for note in result.notes:
             console.print(f"[yellow]note:[/] {escape(note)}", soft_wrap=True)
-        warned = print_run_summary(result, d, tuple(f.message for f in sanity.warnings(found)))
-        wrong = sanity.track_findings(d, result.track, result.plane, result.engine_rejections)
+        print_run_summary(shares, speed_check, warned)
         cal = result.calibration_end
         console.print(
             f"calibration: yaw-rate offset {math.degrees(cal.yaw_offset_rps):+.3f} deg/s, "
             f"mount pitch {math.degrees(cal.mount_pitch_rad):+.2f} deg, wheel scale {cal.wheel_scale:.4f}, "
             f"GNSS latency {cal.gnss_latency_s:+.3f} s" + (f" (started from {calib})" if calib else ""), soft_wrap=True,
         )
-        if save_calib is not None:
+        if save_calib is not None and not bad:
             with writing(save_calib, "calibration file"):
                 save_calibration(cal, save_calib, vehicle=str(d.config.get("vehicle", {}).get("model", "")), drive=d.name)
             console.print(f"[green]wrote[/] {save_calib}")
         print_reports(result.read_reports, result.engine_rejections)
-        settle([f.message for f in wrong], warned, strict)  # last: the summary above says what the track rests on
+        unwritten = f"no track written ({output})" + (f" and no calibration ({save_calib})" if save_calib is not None else "")
+        settle(wrong, warned, strict, unwritten)  # last: the summary above says what the track rests on

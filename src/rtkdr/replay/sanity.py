@@ -293,9 +293,7 @@ def gnss_agreement(
         return GnssAgreement(0, 0, 0, math.nan)
     dt_s = np.diff(t)
     chord = np.hypot(np.diff(e), np.diff(n))
-    linked = (dt_s > 0) & (dt_s <= MAX_LINK_GAP_S) & (chord <= CAR_MAX_SPEED_MPS * dt_s + CHORD_NOISE_M + 3.0 * (std[:-1] + std[1:]))
-    run_id = np.concatenate([[0], np.cumsum(~linked)])
-    consistent = np.bincount(run_id)[run_id] >= MIN_RUN_FIXES
+    linked, consistent = self_consistent(t, e, n, std)
     # distance driven along the fixes; a chord across a break counts no more than a car could drive
     along = np.concatenate([[0.0], np.cumsum(np.minimum(chord, CAR_MAX_SPEED_MPS * np.maximum(dt_s, 0.0)))])
     link_speed = np.where(linked, np.minimum(chord / np.where(dt_s > 0, dt_s, 1.0), CAR_MAX_SPEED_MPS), 0.0)
@@ -314,6 +312,17 @@ def gnss_agreement(
     last = np.where(np.isfinite(last), last, s)
     bound = np.maximum(static, DR_DRIFT_FRACTION * (s - last))
     return GnssAgreement(int(consistent.sum()), int(d.size), int((d > bound).sum()), float(np.median(d)))
+
+
+def self_consistent(t_s: np.ndarray, east_m: np.ndarray, north_m: np.ndarray, std_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(linked (m-1,), consistent (m,)) for time-ordered fixes with a position (std 0: not reported): a chord is
+    linked when it implies a speed a car can have (CAR_MAX_SPEED_MPS plus the chord noise, MAX_LINK_GAP_S at
+    most); a fix is consistent when its run of linked fixes has MIN_RUN_FIXES of them."""
+    dt_s = np.diff(t_s)
+    chord = np.hypot(np.diff(east_m), np.diff(north_m))
+    linked = (dt_s > 0) & (dt_s <= MAX_LINK_GAP_S) & (chord <= CAR_MAX_SPEED_MPS * dt_s + CHORD_NOISE_M + 3.0 * (std_m[:-1] + std_m[1:]))
+    run_id = np.concatenate([[0], np.cumsum(~linked)])
+    return linked, np.bincount(run_id)[run_id] >= MIN_RUN_FIXES
 
 
 def track_at(t_s: np.ndarray, track_t_s: np.ndarray, east_m: np.ndarray, north_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -114,9 +114,9 @@ def _reads_section(drive: Drive, run: RunResult | None) -> str:
 def _run_summary_html(drive: Drive, run: RunResult) -> str:
     """What ``rtkdr run`` prints after a run: row shares by mode, the dr-while-GNSS warning, the wheel-speed check."""
     from rtkdr.eval.plausibility import drive_speed_check
-    from rtkdr.replay.summary import mode_shares
+    from rtkdr.replay.summary import mode_shares, track_fixes
 
-    shares = mode_shares(run.track)
+    shares = mode_shares(run.track, fixes=track_fixes(drive, run.plane))  # as rtkdr run judges it
     check = drive_speed_check(drive, run.track)
     parts = [f'<p id="run-summary">{esc(shares.line())}</p>']
     for text in (shares.warning, check.message and f"{check.name}: {check.message}"):

@@ -1,0 +1,153 @@
+"""Issue 26 follow-ups found by a new-user trial: the sensor a disagreement is blamed on, outputs left
+truncated on a full disk, a bad track left behind on exit 3, --strict on healthy simulated drives, wording."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from typer.testing import CliRunner
+
+from check_drives import broken_copy
+from rtkdr.check import Check, Confidence, Verdict, check_drive
+from rtkdr.cli.main import app
+from rtkdr.io.drive import load_drive
+
+runner = CliRunner()
+
+
+def _text(result) -> str:
+    return " ".join(result.output.replace("│", " ").split())
+
+
+# ---------------------------------------------------------------- 1. the yaw-rate sensor flipped, not gyro z
+def test_a_flipped_yaw_rate_sensor_is_not_blamed_on_the_gyro(comma_drive_path, tmp_path):
+    """The bundled drive (60 s of straight highway) with the yaw-rate sensor's sign flipped: the GNSS course
+    cannot say which of yaw rate and gyro z is wrong, so the finding says so, names both drive.toml lines as
+    alternatives and recommends neither (before: `[imu] gyro_z_scale = -1`, the wrong sensor); run exits 2."""
+    folder = broken_copy(comma_drive_path, tmp_path / "yaw-flipped", yaw_scale=-1.0)
+    report = check_drive(load_drive(folder))
+    (g,) = [f for f in report.findings if f.check == Check.GYRO_Z]
+    assert g.verdict == Verdict.SUSPECT and g.confidence == Confidence.UNDECIDED and g.correction is None and g.toml == ()
+    assert g.summary.startswith("yaw rate and gyro z disagree in sign; the GNSS course on this drive cannot say which one is flipped (turn spread 0.")
+    assert {(t.section, t.key, t.value) for t in g.alternatives} == {("vehicle", "yaw_rate_scale", -1.0), ("imu", "gyro_z_scale", -1.0)}
+    assert report.toml_text() == "" and report.correction().identity and report.exit_code == 1
+    checked = runner.invoke(app, ["check", str(folder), "--json", str(tmp_path / "f.json")], terminal_width=200)
+    text = _text(checked)
+    assert checked.exit_code == 1 and "gyro_z_scale = -1 # if gyro z is the wrong one" in text
+    assert "yaw_rate_scale = -1 # if the yaw-rate sensor is the wrong one" in text and "drive.toml: nothing to add" in text
+    found = {f["check"]: f for f in json.loads((tmp_path / "f.json").read_text())["findings"]}
+    assert found["IMU gyro z"]["toml"] == [] and len(found["IMU gyro z"]["alternatives"]) == 2
+    out = tmp_path / "t.csv"
+    run = runner.invoke(app, ["run", str(folder), "-o", str(out)])
+    text = _text(run)
+    assert run.exit_code == 2 and not out.exists(), run.output
+    assert "yaw rate and gyro z disagree in sign" in text and "one of (not both): [vehicle] yaw_rate_scale = -1 or [imu] gyro_z_scale = -1" in text
+    assert "sign flipped (slope" not in text  # the old blame on imu.csv gyro_z_dps alone
+    accepted = runner.invoke(app, ["run", str(folder), "-o", str(out), "--accept-conventions"])
+    assert accepted.exit_code == 0 and out.exists(), accepted.output
+
+
+# ---------------------------------------------------------------- 3. exit 3 leaves no bad track behind
+def _shifted_gnss(src, dst, after_s: float):
+    """The bundled drive with every fix more than ``after_s`` after the first moved 445 m north (a receiver that
+    jumps for good): the fusion refuses the jump and dead-reckons on."""
+    import shutil
+
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("can.log"))
+    out, header, t0 = [], None, None
+    for line in (dst / "gnss.csv").read_text().splitlines():
+        cells = line.split(",")
+        if line.startswith("#") or header is None:
+            header = header if line.startswith("#") else cells
+            out.append(line)
+            continue
+        t = float(cells[header.index("t_s")])
+        t0 = t if t0 is None else t0
+        if t - t0 > after_s:
+            i = header.index("lat_deg")
+            cells[i] = f"{float(cells[i]) + 0.004:.9f}"
+        out.append(",".join(cells))
+    (dst / "gnss.csv").write_text("\n".join(out) + "\n")
+    return dst
+
+
+def test_a_track_gone_astray_is_not_written(comma_drive_path, tmp_path):
+    """exit 3 "the fusion went astray": decided on the track in memory, so no track (and no calibration) file is
+    left behind, and the message says so (before: the 1 MB track.csv was written, then exit 3)."""
+    d = _shifted_gnss(comma_drive_path, tmp_path / "d", after_s=8.0)
+    out, cal = tmp_path / "t.csv", tmp_path / "cal.json"
+    r = runner.invoke(app, ["run", str(d), "-o", str(out), "--save-calib", str(cal)])
+    text = _text(r)
+    assert r.exit_code == 3, r.output
+    assert "the fusion went astray" in text and f"no track written ({out}) and no calibration ({cal})" in text
+    assert not out.exists() and not cal.exists() and list(tmp_path.iterdir()) == [d]
+    assert "wrote" not in text
+
+
+def test_strict_on_a_warning_after_the_run_writes_no_track(comma_drive_path, tmp_path):
+    """--strict turning the run's own warning (dead reckoning on good fixes) into exit 3: the same, no track."""
+    d = _shifted_gnss(comma_drive_path, tmp_path / "d", after_s=40.0)
+    out = tmp_path / "t.csv"
+    r = runner.invoke(app, ["run", str(d), "-o", str(out)])
+    assert r.exit_code == 0 and out.exists() and "warning: dead reckoning on 3" in _text(r), r.output
+    out.unlink()
+    r = runner.invoke(app, ["run", str(d), "-o", str(out), "--strict"])
+    text = _text(r)
+    assert r.exit_code == 3 and "error: --strict: 1 warning(s), the first: dead reckoning on 3" in text, r.output
+    assert text.endswith(f"no track written ({out})") and not out.exists()
+    # a warning before the work (a fault window reaching past the end) under --strict: the same words
+    cut = runner.invoke(app, ["run", str(d), "-o", str(out), "--strict", "--fault", "gnss-off@50:120"])
+    assert cut.exit_code == 3 and f"no track written ({out})" in _text(cut) and not out.exists()
+
+
+# ---------------------------------------------------------------- 4. the dr-while-GNSS warning means something
+def _line_track(mode, offset_m: float = 0.0):
+    """A car at 10 m/s along east for len(mode) rows of 0.1 s, and a fix per row ``offset_m`` north of it,
+    claiming 3 cm (a reflection that says RTK fixed when offset_m is metres)."""
+    import dataclasses
+
+    import numpy as np
+
+    from rtkdr.io.track import Track
+    from rtkdr.replay.summary import TrackFixes
+
+    n = len(mode)
+    t = np.arange(n) * 0.1
+    tr = dataclasses.replace(Track.minimal(t, np.zeros(n), np.zeros(n), mode=mode), east_m=10.0 * t, north_m=np.zeros(n),
+                             faults=np.full(n, "", dtype=object))
+    return tr, TrackFixes(t.copy(), 10.0 * t, np.full(n, offset_m), np.full(n, 0.03))
+
+
+def test_dr_while_gnss_warns_only_on_fixes_that_say_something():
+    from rtkdr.replay.summary import mode_shares
+
+    mode = ["gnss"] * 70 + ["dr"] * 30
+    agreeing = mode_shares(*_line_track(mode, 0.5)[:1], fixes=_line_track(mode, 0.5)[1])
+    assert agreeing.dr_with_gnss == 0.3 and "30.0 %" in agreeing.warning and "agree with each other and with the track" in agreeing.warning
+    # a reflection of 12 m claiming 3 cm, refused: the fusion working, no warning (the simulated street canyon)
+    lying = mode_shares(*_line_track(mode, 12.0)[:1], fixes=_line_track(mode, 12.0)[1])
+    assert lying.dr_with_gnss == 0.3 and lying.warning is None and lying.dr_with_credible_fix == 0.0
+    # the track 300 m from fixes that agree with each other: no reflection does that, the track has left the GNSS
+    left = mode_shares(*_line_track(mode, 300.0)[:1], fixes=_line_track(mode, 300.0)[1])
+    assert "30.0 %" in left.warning
+    # fixes that jump about (no self-consistent run) say nothing either
+    tr, fx = _line_track(mode, 0.0)
+    import dataclasses
+
+    import numpy as np
+
+    jumpy = dataclasses.replace(fx, north_m=np.where(np.arange(100) % 2, 500.0, 0.0))
+    assert mode_shares(tr, fixes=jumpy).warning is None
+
+
+@pytest.mark.parametrize("scenario", ["urban-canyon", "open-highway", "tunnel-1km"])
+def test_strict_passes_on_healthy_simulated_drives(scenario, tmp_path):
+    """The presets' default drives, seeds 0-2: --strict exits 0 (before: urban-canyon seed 1 exit 3 on "dead
+    reckoning on 31.3 % of the rows where GNSS is present", its canyon's refused reflections)."""
+    for seed in (0, 1, 2):
+        folder = tmp_path / f"{scenario}-{seed}"
+        assert runner.invoke(app, ["simulate", scenario, "-o", str(folder), "--seed", str(seed)]).exit_code == 0
+        r = runner.invoke(app, ["run", str(folder), "-o", str(tmp_path / f"{scenario}-{seed}.csv"), "--strict"])
+        assert r.exit_code == 0 and "warning" not in r.output, (scenario, seed, r.output)
