@@ -22,12 +22,14 @@ from rtkdr.graph.factors.priors import bias_prior_factor, bias_walk_factor, gnss
 from rtkdr.graph.factors.standstill import offset_at_rest_factor
 from rtkdr.graph.fixes import FixArrays
 from rtkdr.graph.initial import initial_poses
-from rtkdr.graph.robust import conflict_m, gm_weights, gnc_schedule, variance_factors
+from rtkdr.graph.robust import bias_rms_m, conflict_m, gm_weights, gnc_schedule, variance_factors
 from rtkdr.graph.preintegration import OdometryRecord, along_steps, dead_reckon, node_steps, preintegrate, segment_sigmas
 
 MAX_FIX_LAG_S = 0.5  # a fix further than this before the next speed step falls in a gap of the speed sensor: not used
 RTK_FIXES = (4, 5)  # GGA quality: RTK fixed, RTK float (carrier-phase fixes)
 STEP_TOL = 1e-3  # Gauss-Newton stops when no state moves by more than this (m, rad, m/s ... alike)
+MIN_WEIGHT = 1e-6  # a weight below this is this: GTSAM eliminates the latency, tied to every fix, last, and a
+# dynamic range of 1e12 in the weights made that step indeterminate (single-5hz urban canyon, seed 1)
 FRONT_END_WEIGHT = 1e-4  # a refused fix starts at 1 % of its std-weight in sigma terms (1e-4 in weight)
 
 
@@ -72,7 +74,10 @@ def gauss_newton(gtsam, graph, values, max_iterations: int, ordering=None) -> tu
         lin = graph.linearize(values)
         if ordering is None:
             ordering = gtsam.Ordering.ColamdGaussianFactorGraph(lin)
-        delta = lin.optimize(ordering)
+        try:
+            delta = lin.optimize(ordering)
+        except RuntimeError:  # Cholesky's pivot cancelled (GTSAM: "indeterminate system"): QR does not square the system
+            delta = lin.eliminateMultifrontal(ordering, gtsam.EliminateQR).optimize()
         values = values.retract(delta)
         if np.max(np.abs(delta.vector()), initial=0.0) < STEP_TOL:
             break
@@ -80,14 +85,16 @@ def gauss_newton(gtsam, graph, values, max_iterations: int, ordering=None) -> tu
 
 
 def solve(rec: OdometryRecord, fixes: FixArrays, params, start: Calibration, calibrated: bool,
-          causal_pose: np.ndarray | None = None) -> GraphSolution:
+          causal_pose: np.ndarray | None = None, causal_latency_s: float = math.nan) -> GraphSolution:
     """The batch graph over the record and fixes (see the module docstring). causal_pose: (K, 3) the causal run's
-    pose at each record step (nan before it initialised): the start where it has one."""
+    pose at each record step (nan before it initialised): the start where it has one. causal_latency_s: the GNSS
+    latency the causal run ended with (configured + learned) [s]: the latency prior's mean when given."""
     import gtsam
 
     p, gp, ep = params, params.graph, params.ekf
     x_key, b_key, g_key, l_key = _keys(gtsam)
-    latency0 = p.gnss.latency_s + start.gnss_latency_s
+    held = math.isfinite(causal_latency_s)
+    latency0 = causal_latency_s if held else p.gnss.latency_s + start.gnss_latency_s
     dr = dead_reckon(rec, start.yaw_offset_rps)
     nodes, fix_node = node_steps(rec.t_s, fixes.t_s - latency0, gp.node_spacing_s, MAX_FIX_LAG_S)
     used = np.flatnonzero(fix_node >= 0)
@@ -133,13 +140,17 @@ def solve(rec: OdometryRecord, fixes: FixArrays, params, start: Calibration, cal
         g_sig = np.array([np.median(v) for v in np.split(bias_sigma, first[1:])])
         g_tau = np.array([np.median(v) for v in np.split(taus, first[1:])])
         g_t = fx.t_s[first]
-        base.add(gnss_bias_prior_factor(gtsam, g_key(0), g_sig[0]))
-        for j in range(n_g - 1):
-            base.add(gauss_markov_factor(gtsam, g_key(j), g_key(j + 1), g_t[j + 1] - g_t[j], g_tau[j + 1],
-                                         max(g_sig[j + 1], 1e-4)))
 
-    def with_fixes(sigmas: np.ndarray):
+    def with_fixes(sigmas: np.ndarray, bias_sig: np.ndarray | None = None):
+        """The base graph, the GNSS bias chain (stationary 1-sigma per bias node, default the budget's) and the
+        fixes (white 1-sigma per axis, (F, 2))."""
         graph = gtsam.NonlinearFactorGraph(base)
+        if n_g:
+            bs = g_sig if bias_sig is None else bias_sig
+            graph.add(gnss_bias_prior_factor(gtsam, g_key(0), bs[0]))
+            for j in range(n_g - 1):
+                graph.add(gauss_markov_factor(gtsam, g_key(j), g_key(j + 1), g_t[j + 1] - g_t[j], g_tau[j + 1],
+                                              max(bs[j + 1], 1e-4)))
         for i in range(n_fix):
             graph.add(gnss_position_factor(gtsam, x_key(fix_node[i]), g_key(g_of_fix[i]), l_key, fix_en[i], sigmas[i],
                                            lever, speed[i], fix_dt[i], None))
@@ -174,7 +185,9 @@ def solve(rec: OdometryRecord, fixes: FixArrays, params, start: Calibration, cal
     # 1. least squares with the receiver's std; fixes the causal run refused for a reason against GNSS (3.3's
     #    interval-DR validation, the innovation gate) start at a weight of FRONT_END_WEIGHT: the front end
     w0 = np.where(fx.refused, FRONT_END_WEIGHT, 1.0)
-    from_causal = causal_pose is not None and np.isfinite(causal_pose).all(axis=1).mean() > 0.5
+    # from the causal start the robust kernel is the only pass; without a kernel (graph.robust = none), or from
+    # the DR start, least squares first
+    from_causal = causal_pose is not None and np.isfinite(causal_pose).all(axis=1).mean() > 0.5 and gp.robust != "none"
     if not from_causal:
         values, it, ordering = gauss_newton(gtsam, with_fixes(white / np.sqrt(w0)[:, None]), values, gp.max_iterations, ordering)
         passes.append(("least squares", it))
@@ -185,9 +198,11 @@ def solve(rec: OdometryRecord, fixes: FixArrays, params, start: Calibration, cal
     kappa_keep = variance_factors(fx.t_s[keep], whitened(values, white)[keep], gp.variance_window_s,
                                   fx.std_reported[keep], cap[keep], ep.min_inflation_default_std)
     kappa[keep] = kappa_keep
-    if (~keep).any():  # a refused fix takes the factor of the nearest kept one
-        kappa[~keep] = kappa_keep[np.clip(np.searchsorted(fx.t_s[keep], fx.t_s[~keep]), 0, len(kappa_keep) - 1)]
+    # a fix the causal run refused keeps its receiver's std: it may come back only as consistent with the
+    # solution as its receiver says it is (scaled, a lie that is a window's majority would look ordinary)
     sigmas = white * kappa[:, None]
+    if n_g:  # a receiver that under-reports its white error under-reports its slow one too
+        g_sig = g_sig * np.array([np.median(v) for v in np.split(kappa, first[1:])])
     if not from_causal:
         values, it, ordering = gauss_newton(gtsam, with_fixes(sigmas / np.sqrt(w0)[:, None]), values, gp.max_iterations, ordering)
         passes.append(("std from the spread", it))
@@ -199,15 +214,29 @@ def solve(rec: OdometryRecord, fixes: FixArrays, params, start: Calibration, cal
         total = 0
         for mu in gnc_schedule(gp.robust_stages):
             weight = gm_weights(np.linalg.norm(whitened(values, sigmas), axis=1), c, mu)
-            values, it, ordering = gauss_newton(gtsam, with_fixes(sigmas / np.sqrt(np.maximum(weight, 1e-12))[:, None]),
+            values, it, ordering = gauss_newton(gtsam, with_fixes(sigmas / np.sqrt(np.maximum(weight, MIN_WEIGHT))[:, None]),
                                                 values, 2 if mu > 1.0 else gp.max_iterations, ordering)
             total += it
         passes.append(("geman-mcclure", total))
-    graph = with_fixes(sigmas / np.sqrt(np.maximum(weight, 1e-12))[:, None])
+    final_sigmas = sigmas / np.sqrt(np.maximum(weight, MIN_WEIGHT))[:, None]
+    bias_sig = g_sig if n_g else None
+    if n_g:
+        # 4. the bias budget checked against the biases found (one EM step for a variance, without the posterior
+        #    term: a floor): per window of the bias time constant, the RMS of the estimated bias
+        g_est = gtsam.utilities.extractVectors(values, "g")
+        bias_sig = np.maximum(g_sig, bias_rms_m(g_t, g_est, np.maximum(g_tau, gp.variance_window_s)))
+        if np.any(bias_sig > 1.2 * g_sig):
+            values, it, ordering = gauss_newton(gtsam, with_fixes(final_sigmas, bias_sig), values, gp.max_iterations, ordering)
+            passes.append(("bias budget from the biases found", it))
+    graph = with_fixes(final_sigmas, bias_sig)
 
     node_pose = gtsam.utilities.extractPose2(values)
     bias = gtsam.utilities.extractVectors(values, "b")
-    marg = gtsam.Marginals(graph, values)
+    try:
+        marg = gtsam.Marginals(graph, values)
+    except RuntimeError:  # as in gauss_newton: Cholesky's pivot cancelled, QR's Bayes tree gives the same marginals
+        lin = graph.linearize(values)
+        marg = lin.eliminateMultifrontal(ordering or gtsam.Ordering.ColamdGaussianFactorGraph(lin), gtsam.EliminateQR)
     cov = [marg.marginalCovariance(x_key(m)) for m in range(len(nodes))]
     node_h = np.array([math.sqrt(max(c[0, 0] + c[1, 1], 0.0)) for c in cov])
     node_hd = np.array([math.sqrt(max(c[2, 2], 0.0)) for c in cov])

@@ -64,3 +64,13 @@ def conflict_m(t_s: np.ndarray, residual_m: np.ndarray, weight: np.ndarray, wind
     n = np.bincount(win)
     sq = np.bincount(win, weights=(1.0 - weight) * residual_m ** 2, minlength=len(n))
     return np.sqrt(sq / np.maximum(n, 1))[win]
+
+
+def bias_rms_m(t_s: np.ndarray, bias_m: np.ndarray, window_s: np.ndarray) -> np.ndarray:
+    """(G,) per GNSS bias node, the RMS per axis of the estimated biases (G, 2) [m] within +/- half its window
+    [s] (the bias time constant): what the receiver's slow error was on this drive."""
+    sq = np.mean(bias_m ** 2, axis=1)
+    csum = np.concatenate([[0.0], np.cumsum(sq)])
+    lo = np.searchsorted(t_s, t_s - 0.5 * window_s, side="left")
+    hi = np.searchsorted(t_s, t_s + 0.5 * window_s, side="right")
+    return np.sqrt((csum[hi] - csum[lo]) / np.maximum(hi - lo, 1))

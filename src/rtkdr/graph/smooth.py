@@ -28,7 +28,8 @@ def smooth_steps(steps: list, record_rows: list, verdicts: list, gnss_fixes: lis
     if len(idx) and (idx.max() >= len(steps) or not np.array_equal(t_steps[idx], rec.t_s)):
         raise ValueError("the odometry record does not line up with the steps")
     causal = np.array([(steps[k].east_m, steps[k].north_m, steps[k].yaw_rad) for k in idx.tolist()], dtype=float).reshape(-1, 3)
-    sol = solve(rec, fixes, params, start, calibrated, causal)
+    lat = [s.gnss_latency_s for s in steps if math.isfinite(s.gnss_latency_s) and s.mode != Mode.INIT]
+    sol = solve(rec, fixes, params, start, calibrated, causal, lat[-1] if lat else math.nan)
     fix_t = fixes.t_s[sol.fix_index]
     near = np.zeros(len(rec), dtype=bool)
     if len(fix_t):
