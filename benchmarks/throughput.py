@@ -16,9 +16,12 @@ In one run on the same machine, side by side:
 5. with ``--sweep``: ``rtkdr sweep``'s engine (Dask LocalCluster) with 1 and with 2 single-threaded
    workers over N drives x M parameter sets; the speed-up and whether the results are identical.
 
+And ``rtkdr run --smooth`` (the factor graph, issue 25.7) on the same drive as a process.
+
 Also the start every call pays: ``rtkdr run --help`` and ``rtkdr run`` on a 12-second drive, as processes.
 
-Targets: start-up < 0.3 s each; end to end >= 250,000 samples/s and <= 0.5 x the reference EKF's time; core on the 1-hour
+Targets: start-up < 0.3 s each; end to end >= 250,000 samples/s and <= 0.5 x the reference EKF's time; --smooth
+<= 1.0 x the reference EKF's time; core on the 1-hour
 stream >= 300,000 samples/s, p99 < 0.2 ms, memory flat; sweep 2 workers >= 1.7 x faster than 1.
 Prints a PASS/FAIL table; exit 1 on any FAIL. The machines are shared: each time is the best of
 ``--repeats`` runs.
@@ -51,6 +54,7 @@ GNSS_EVERY = 10  # 10 Hz GNSS
 G = 9.80665
 TARGET_E2E_SAMPLES_PER_S = 250_000
 TARGET_E2E_VS_REFERENCE = 0.5
+TARGET_SMOOTH_VS_REFERENCE = 1.0  # issue 25.7: rtkdr run --smooth end to end, x the reference EKF's time
 TARGET_CORE_SAMPLES_PER_S = 300_000
 TARGET_P99_MS = 0.2
 TARGET_SWEEP_SPEEDUP = 1.7
@@ -289,6 +293,7 @@ def end_to_end(folder: Path, work: Path, repeats: int) -> dict[str, float]:
     from rtkdr.replay.run import merged_samples, plane_for
 
     e2e = _best_wall([*_rtkdr_command(), "run", str(folder), "-o", str(work / "track.csv")], repeats)
+    smooth = _best_wall([*_rtkdr_command(), "run", str(folder), "-o", str(work / "track_smooth.csv"), "--smooth"], repeats)
     ref = _best_wall([sys.executable, __file__, "--reference-ekf", str(folder), str(work / "reference_track.csv")], repeats)
     splits = []
     for _ in range(repeats):
@@ -307,7 +312,7 @@ def end_to_end(folder: Path, work: Path, repeats: int) -> dict[str, float]:
     core = {"core_s": min(_core_walls(Engine, params, samples, repeats))}
     if FAST is not Engine:
         core["core_fast_s"] = min(_core_walls(FAST, params, samples, repeats))
-    return {"e2e_s": e2e, "ref_s": ref, "load_s": load_s, "run_s": run_s, "write_s": write_s, **core,
+    return {"e2e_s": e2e, "smooth_s": smooth, "ref_s": ref, "load_s": load_s, "run_s": run_s, "write_s": write_s, **core,
             "n": len(samples), "rows": len(result.track)}
 
 
@@ -446,7 +451,10 @@ def main() -> int:
               if "core_fast_s" in e else []),
             ("reference EKF (process)", f"{e['ref_s']:.2f} s", f"pure Python + csv; learned bias {ref_info['bias_dps']:+.3f} deg/s, scale {ref_info['scale']:.4f}, {ref_info['rejected']} fixes gated"),
             ("rtkdr / reference time", f"{ratio:.2f} x", f"target <= {TARGET_E2E_VS_REFERENCE}: {_verdict(ratio <= TARGET_E2E_VS_REFERENCE)}"),
+            ("rtkdr run --smooth (process)", f"{e['smooth_s']:.2f} s", f"the factor graph (issue 25.7): {e['smooth_s'] / e['ref_s']:.2f} x the reference EKF, "
+             f"target <= {TARGET_SMOOTH_VS_REFERENCE}: {_verdict(e['smooth_s'] / e['ref_s'] <= TARGET_SMOOTH_VS_REFERENCE)}"),
         ]
+        ok &= e["smooth_s"] / e["ref_s"] <= TARGET_SMOOTH_VS_REFERENCE
         st = start_up(work, args.repeats)
         ok &= st["help_s"] < TARGET_START_S and st["start_s"] < TARGET_START_S
         rows += [
