@@ -151,3 +151,108 @@ def test_strict_passes_on_healthy_simulated_drives(scenario, tmp_path):
         assert runner.invoke(app, ["simulate", scenario, "-o", str(folder), "--seed", str(seed)]).exit_code == 0
         r = runner.invoke(app, ["run", str(folder), "-o", str(tmp_path / f"{scenario}-{seed}.csv"), "--strict"])
         assert r.exit_code == 0 and "warning" not in r.output, (scenario, seed, r.output)
+
+
+# ---------------------------------------------------------------- 2. no truncated output on a full disk
+@pytest.fixture(scope="module")
+def full_track(tmp_path_factory):
+    """The bundled drive's whole fused track (1 MB as CSV: more than the small disk below holds)."""
+    from rtkdr.io.track import write_track_csv
+    from rtkdr.replay import run_drive
+
+    path = tmp_path_factory.mktemp("track") / "track.csv"
+    write_track_csv(run_drive(load_drive(DRIVE)).track, path)
+    return path
+
+
+DRIVE = __import__("pathlib").Path(__file__).parent / "data" / "comma2k19-rav4-highway"
+# every writer the CLI calls, its output under {X} (a 256 KiB tmpfs with 16 KiB left: the probe's block fits, the output not)
+FILLING = [
+    ("run -o", ["run", "{drive}", "-o", "{X}/t.csv"]),
+    ("export gpx", ["export", "{track}", "-o", "{X}/t.gpx"]),
+    ("export kml", ["export", "{track}", "-o", "{X}/t.kml"]),
+    ("export mcap", ["export", "{track}", "-o", "{X}/t.mcap"]),
+    ("eval --plot", ["eval", "{track}", "{drive}", "--plot", "{X}/p.png"]),
+    ("report", ["report", "{drive}", "{track}", "-o", "{X}/r.html"]),
+    ("view", ["view", "{track}", "--drive", "{drive}", "-o", "{X}/v.html"]),
+    ("replay --trace", ["replay", "{drive}", "--trace", "{X}/tr.parquet"]),
+    ("replay -o", ["replay", "{drive}", "--trace", "{ok}/tr.parquet", "-o", "{X}/t.csv"]),
+    ("simulate", ["simulate", "parking", "-o", "{X}/sim", "--seed", "1"]),
+    ("simulate into a new folder's folder", ["simulate", "parking", "-o", "{X}/a/b/sim", "--seed", "1"]),
+    ("convert", ["convert", "{drive}", "-o", "{X}/conv"]),
+    ("demo", ["demo", "-o", "{X}/demo"]),
+]
+
+
+@pytest.mark.parametrize("name, argv", FILLING, ids=[w[0] for w in FILLING])
+def test_a_disk_filling_up_leaves_no_partial_file(name, argv, tmp_path, full_track):
+    """Space runs out mid-write: one line, exit 2, and nothing half-written left on the disk (before: a track CSV
+    cut mid-line, truncated html/gpx/kml/mcap/parquet, a half-written simulate/convert/demo folder)."""
+    from test_output_errors import _fill_up, _tmpfs
+
+    if name.startswith(("replay", "export mcap")):
+        pytest.importorskip("pyarrow" if name.startswith("replay") else "mcap")
+    with _tmpfs(tmp_path / "small", "size=256k") as where:
+        _fill_up(where, leave_bytes=16384)
+        r = runner.invoke(app, [a.format(drive=DRIVE, X=where, ok=tmp_path, track=full_track) for a in argv])
+        assert r.exit_code == 2, (r.output, r.exception)
+        last = [ln for ln in r.output.splitlines() if ln.strip()][-1]
+        assert last.startswith("error:") and "no space left on device" in last and "Traceback" not in r.output, r.output
+        assert ".rtkdr-partial-" not in last  # the message names the file, not its temporary
+        assert sorted(p.name for p in where.rglob("*")) == ["filler"], r.output  # no partial file, no folder made for it
+
+
+def test_a_full_disk_leaves_the_old_file_as_it_was(tmp_path):
+    from test_output_errors import _fill_up, _tmpfs
+
+    with _tmpfs(tmp_path / "small", "size=4m") as where:  # room for the track once the filler is gone
+        old = where / "t.csv"
+        old.write_text("an earlier track\n")
+        old.chmod(0o640)
+        _fill_up(where, leave_bytes=16384)
+        r = runner.invoke(app, ["run", str(DRIVE), "-o", str(old)])
+        assert r.exit_code == 2 and f"cannot write the track CSV {old}: no space left on device" in _text(r), r.output
+        assert old.read_text() == "an earlier track\n" and sorted(p.name for p in where.iterdir()) == ["filler", "t.csv"]
+        (where / "filler").unlink()
+        assert runner.invoke(app, ["run", str(DRIVE), "-o", str(old)]).exit_code == 0
+        assert old.read_text().startswith("# rtkdr fused track") and (old.stat().st_mode & 0o777) == 0o640
+
+
+def test_atomic_output_and_folder(tmp_path):
+    """The helpers themselves: the temporary in the same folder, renamed into place only when complete; an error
+    removes it; a folder made for the output is removed again with what was written into it."""
+    import os
+
+    from rtkdr.io.outputs import TEMP_PREFIX, OutputPathError, atomic_folder, atomic_output, output_folder
+
+    path = tmp_path / "x.csv"
+    with atomic_output(path, "table") as partial:
+        assert partial.parent == tmp_path and partial.name.startswith(TEMP_PREFIX) and partial.name.endswith("-x.csv")
+        partial.write_text("complete\n")
+        assert not path.exists()
+    assert path.read_text() == "complete\n" and os.listdir(tmp_path) == ["x.csv"]
+    with pytest.raises(OutputPathError, match=f"cannot write the table {path}: no space left on device"):
+        with atomic_output(path, "table") as partial:
+            partial.write_text("half")
+            raise OSError(28, "No space left on device")
+    assert path.read_text() == "complete\n" and os.listdir(tmp_path) == ["x.csv"]
+    with pytest.raises(RuntimeError):
+        with atomic_output(path) as partial:
+            raise RuntimeError("any error")
+    assert os.listdir(tmp_path) == ["x.csv"]
+    with atomic_output("/dev/null") as partial:  # a device: written in place
+        assert partial == __import__("pathlib").Path("/dev/null")
+    folder = output_folder(tmp_path / "new" / "drive", "drive folder")
+    with pytest.raises(OutputPathError, match="cannot write the drive folder"):
+        with atomic_folder(folder, "drive folder"):
+            (folder / "a.csv").write_text("written")
+            raise OSError(28, "No space left on device")
+    assert sorted(os.listdir(tmp_path)) == ["x.csv"]  # new/ and new/drive were made for it: gone
+    (tmp_path / "kept").mkdir()
+    (tmp_path / "kept" / "old.csv").write_text("old")
+    with pytest.raises(OutputPathError):
+        with atomic_folder(tmp_path / "kept", "drive folder"):
+            (tmp_path / "kept" / "sub").mkdir()
+            (tmp_path / "kept" / "sub" / "new.csv").write_text("new")
+            raise OSError(28, "No space left on device")
+    assert [p.name for p in (tmp_path / "kept").rglob("*")] == ["old.csv"]

@@ -122,10 +122,11 @@ def register(app: typer.Typer) -> None:
         wall = time.perf_counter() - t0
         typer.echo(format_table(results, wall))
         if json_file is not None:
-            from rtkdr.io.outputs import writing
+            from rtkdr.io.outputs import atomic_output
 
-            with writing(json_file, "benchmark JSON"):
-                written = write_json(results, json_file, wall)
+            with atomic_output(json_file, "benchmark JSON") as partial:
+                write_json(results, partial, wall)
+            written = json_file
             err_console.print(f"wrote {written}", highlight=False, markup=False)
         if not all(r.passed for r in results):
             raise typer.Exit(FAIL_EXIT)

@@ -85,15 +85,15 @@ def register(app: typer.Typer) -> None:
         1: something looks wrong that the data cannot settle; 2: the drive cannot be read."""
         from rtkdr.check import check_drive
         from rtkdr.io.drive import load_drive
-        from rtkdr.io.outputs import output_file, writing
+        from rtkdr.io.outputs import atomic_output, output_file
 
         if json_out is not None:
             output_file(json_out, "findings JSON")
         report = check_drive(load_drive(drive))
         print_check(report)
         if json_out is not None:
-            with writing(json_out, "findings JSON"):
-                json_out.write_text(json.dumps(report.as_dict(), indent=2, default=float, allow_nan=True) + "\n", encoding="utf-8")
+            with atomic_output(json_out, "findings JSON") as partial:
+                partial.write_text(json.dumps(report.as_dict(), indent=2, default=float, allow_nan=True) + "\n", encoding="utf-8")
             console.print(f"[green]wrote[/] {escape(str(json_out))}")
         if report.exit_code:
             console.print("[red]something looks wrong that the data cannot settle (exit 1): see the suspect and wrong rows[/]")

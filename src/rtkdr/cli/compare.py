@@ -32,7 +32,7 @@ def register(app: typer.Typer) -> None:
         from rtkdr.replay import params_for_drive
         from rtkdr.sweep.compare import compare_on_drive, comparison_json, comparison_rows
 
-        from rtkdr.io.outputs import output_file, writing
+        from rtkdr.io.outputs import atomic_output, output_file
 
         if json_out and json_out != "-":
             output_file(json_out, "comparison JSON")  # writable, before the two runs
@@ -69,6 +69,6 @@ def register(app: typer.Typer) -> None:
                       "`rtkdr eval` scores a track and the GNSS baseline on the epochs both have, so its figures can "
                       "differ a little", style="dim", soft_wrap=True)
         if json_out:
-            with writing(json_out, "comparison JSON"):
-                output_file(json_out, "comparison JSON").write_text(json.dumps(comparison_json(c), indent=2) + "\n")
+            with atomic_output(json_out, "comparison JSON") as partial:
+                partial.write_text(json.dumps(comparison_json(c), indent=2) + "\n")
             console.print(f"[green]wrote[/] {json_out}")

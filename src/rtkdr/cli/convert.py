@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 from pathlib import Path
 
 import typer
@@ -24,17 +23,14 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Write a drive's streams as DRIVE_FORMAT tables (gnss, wheels, yaw_rate, imu, reference, segments)."""
         from rtkdr.io.convert import ConvertError, convert_drive
-        from rtkdr.io.outputs import output_folder, writing
+        from rtkdr.io.outputs import atomic_folder, output_folder
 
-        existed = output.exists()
         output_folder(output, "converted drive folder")  # writable, before the drive is read
         try:
-            with writing(output, "converted drive folder"):
+            # a failure leaves no half-written folder: the files it added removed, the folder too if made above
+            with atomic_folder(output, "converted drive folder"):
                 result = convert_drive(drive, output, fmt.lower(), overwrite=force)
         except BaseException as exc:
-            if not existed:
-                with contextlib.suppress(OSError):
-                    output.rmdir()  # made for the check above; not left behind empty when the conversion fails
             if isinstance(exc, ConvertError):
                 err_console.print(f"[bold red]error:[/] {escape(str(exc))}", soft_wrap=True)
                 raise typer.Exit(2) from None

@@ -55,7 +55,7 @@ def register(app: typer.Typer) -> None:
         from rtkdr.eval.drive_eval import faulted_baseline_drive
         from rtkdr.eval.report import plot_lateral, write_json
         from rtkdr.io.drive import load_drive
-        from rtkdr.io.outputs import output_file, writing
+        from rtkdr.io.outputs import atomic_output, output_file
 
         for path, what in ((json_out, "metrics JSON"), (plot, "plot PNG")):
             if path is not None:
@@ -69,11 +69,11 @@ def register(app: typer.Typer) -> None:
         print_evaluation(ev)
         settle([], [n for n in ev.notes if is_warning(n)], strict)
         if json_out:
-            with writing(json_out, "metrics JSON"):
-                write_json(ev, json_out)
+            with atomic_output(json_out, "metrics JSON") as partial:
+                write_json(ev, partial)
             console.print(f"[green]wrote[/] {json_out}", soft_wrap=True)
         if plot:
             scored = faulted_baseline_drive(d, ev.baseline_faults) if ev.baseline_faults else d
-            with writing(plot, "plot PNG"):
-                plot_lateral(t, scored, rtk_only_track(scored), plot, baseline_label=ev.baseline_name)
+            with atomic_output(plot, "plot PNG") as partial:
+                plot_lateral(t, scored, rtk_only_track(scored), partial, baseline_label=ev.baseline_name)
             console.print(f"[green]wrote[/] {plot}", soft_wrap=True)

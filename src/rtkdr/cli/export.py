@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import typer
@@ -25,7 +26,7 @@ def register(app: typer.Typer) -> None:
         """Write a track for other tools: GPX, Google Earth KML (coloured by mode), GeoJSON for QGIS, TUM for evo."""
         from rtkdr.export import ExportOptions, export_track, exporter_for
 
-        from rtkdr.io.outputs import output_file, writing
+        from rtkdr.io.outputs import atomic_output, output_file
 
         exporter = exporter_for(output)  # an unknown suffix fails before the track is read
         if not output.is_dir():  # (a directory: export_track's own message names the suffix wanted)
@@ -39,7 +40,8 @@ def register(app: typer.Typer) -> None:
             d = load_drive(drive)
             plane = plane_for(d, params_for_drive(d))
         t = read_track(track)
-        with writing(output, f"{exporter.name} file"):
-            res = export_track(t, output, ExportOptions(plane=plane, points=points))
+        with atomic_output(output, f"{exporter.name} file") as partial:
+            res = export_track(t, partial, ExportOptions(plane=plane, points=points))
+        res = dataclasses.replace(res, path=output)
         skipped = f", {res.n_skipped} rows without a position skipped" if res.n_skipped else ""
         console.print(f"[green]wrote[/] {res.path} ({res.format_name}): {res.n_written} points{skipped}", soft_wrap=True)

@@ -134,7 +134,7 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Show what a drive folder holds: streams, rates, gaps, GNSS fix quality, rejected records."""
         from rtkdr.io.inventory import inventory
-        from rtkdr.io.outputs import output_file, writing
+        from rtkdr.io.outputs import atomic_output, output_file
 
         if json_out is not None:
             output_file(json_out, "inventory JSON")  # writable, before the drive is read
@@ -142,6 +142,6 @@ def register(app: typer.Typer) -> None:
         print_inventory(inv)
         if json_out is not None:
             data = {**inv.to_json(), "warnings": input_warnings(inv)}
-            with writing(json_out, "inventory JSON"):
-                output_file(json_out, "inventory JSON").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+            with atomic_output(json_out, "inventory JSON") as partial:
+                partial.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
             console.print(f"[green]wrote[/] {escape(str(json_out))}")

@@ -200,10 +200,10 @@ def register(app: typer.Typer) -> None:
         if record is not None:
             console.print(f"[green]recorded[/] {record} ({loop.steps} steps)")
         if save_calib is not None:
-            from rtkdr.io.outputs import writing
+            from rtkdr.io.outputs import atomic_output
 
-            with writing(save_calib, "calibration file"):
-                save_calibration(loop.calibration(), save_calib, drive=str(record or "live"))
+            with atomic_output(save_calib, "calibration file") as partial:
+                save_calibration(loop.calibration(), partial, drive=str(record or "live"))
             console.print(f"[green]wrote[/] {save_calib}")
         if final.error:
             err_console.print(f"[bold red]error:[/] the estimator stopped: {final.error}")

@@ -37,7 +37,7 @@ def register(app: typer.Typer) -> None:
         require_pyarrow("--trace")
         if trace.suffix.lower() not in (".parquet", ".csv"):
             raise typer.BadParameter(f"{trace.name}: a trace is .parquet or .csv (the suffix picks the format)", param_hint="--trace")
-        from rtkdr.io.outputs import output_file, writing
+        from rtkdr.io.outputs import atomic_output, output_file
 
         output_file(trace, "trace file")  # checked before the work
         if output is not None:
@@ -48,12 +48,13 @@ def register(app: typer.Typer) -> None:
         with progress_bar() as bar:
             task = bar.add_task(f"replaying {d.name}", total=1.0)
             result, tr = trace_drive(d, p, progress=lambda f: bar.update(task, completed=f))
-        with writing(trace, "trace file"):
-            path = write_trace(tr, trace)
+        with atomic_output(trace, "trace file") as partial:  # no truncated trace on a full disk
+            write_trace(tr, partial)
+        path = trace
         console.print(f"[green]wrote[/] {path}: {len(tr)} rows x {len(tr.columns)} columns (parameters, drive name and rtkdr {tr.rtkdr_version} in the metadata)")
         if output is not None:
-            with writing(output, "track CSV"):
-                write_track_csv(result.track, output)
+            with atomic_output(output, "track CSV") as partial:
+                write_track_csv(result.track, partial)
             console.print(f"[green]wrote[/] {output}")
         for note in result.notes:
             console.print(f"[yellow]note:[/] {note}")

@@ -30,7 +30,7 @@ def register(app: typer.Typer) -> None:
         from rtkdr.viewer.report import write_report
         from rtkdr.viewer.tracks import track_from_csv
 
-        from rtkdr.io.outputs import output_file, writing
+        from rtkdr.io.outputs import atomic_output, output_file
 
         output_file(out, "report HTML")  # checked before the work
         d = load_drive(drive)
@@ -48,6 +48,6 @@ def register(app: typer.Typer) -> None:
                 raise typer.BadParameter("--params/--set only apply when the report runs the estimator (no TRACK given)")
             view_track = track_from_csv(track, track.stem, "fused", ReadReport(track.name))
             t = view_track.track
-        with writing(out, "report HTML"):
-            write_report(d, t, out, lane_map=lane_map, run=run, track_view=view_track)
+        with atomic_output(out, "report HTML") as partial:
+            write_report(d, t, partial, lane_map=lane_map, run=run, track_view=view_track)
         console.print(f"[green]wrote[/] {out} ({out.stat().st_size / 1e6:.1f} MB, works offline)")

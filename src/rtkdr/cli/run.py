@@ -57,7 +57,7 @@ def register(app: typer.Typer) -> None:
         """
         from rtkdr.io.calib import load_calibration, save_calibration
         from rtkdr.io.drive import load_drive
-        from rtkdr.io.outputs import output_file, writing
+        from rtkdr.io.outputs import atomic_output, output_file
         from rtkdr.io.track import write_track_csv
         from rtkdr.replay import params_for_drive, run_drive
         from rtkdr.replay import sanity
@@ -104,8 +104,8 @@ def register(app: typer.Typer) -> None:
         wrong = [f.message for f in sanity.track_findings(d, result.track, result.plane, result.engine_rejections)]
         bad = fails(wrong, warned, strict)
         if not bad:
-            with writing(output, "track CSV"):  # the disk may fill up meanwhile: one line, not a traceback
-                write_track_csv(track, output)
+            with atomic_output(output, "track CSV") as partial:  # the disk may fill up meanwhile: one line, no truncated file
+                write_track_csv(track, partial)
             rate = result.n_samples / result.wall_s if result.wall_s > 0 else float("inf")
             console.print(f"[green]wrote[/] {output}: {len(result.track)} rows from {result.n_samples} samples in {result.wall_s:.2f} s ({rate:,.0f} samples/s)", soft_wrap=True)
         for note in result.notes:
@@ -118,8 +118,8 @@ def register(app: typer.Typer) -> None:
             f"GNSS latency {cal.gnss_latency_s:+.3f} s" + (f" (started from {calib})" if calib else ""), soft_wrap=True,
         )
         if save_calib is not None and not bad:
-            with writing(save_calib, "calibration file"):
-                save_calibration(cal, save_calib, vehicle=str(d.config.get("vehicle", {}).get("model", "")), drive=d.name)
+            with atomic_output(save_calib, "calibration file") as partial:
+                save_calibration(cal, partial, vehicle=str(d.config.get("vehicle", {}).get("model", "")), drive=d.name)
             console.print(f"[green]wrote[/] {save_calib}")
         print_reports(result.read_reports, result.engine_rejections)
         unwritten = f"no track written ({output})" + (f" and no calibration ({save_calib})" if save_calib is not None else "")

@@ -79,42 +79,40 @@ def register(app: typer.Typer) -> None:
         except ParamError as exc:
             raise typer.BadParameter(str(exc), param_hint="--vehicle-profile") from exc
         overrides = parse_sets(sets)
-        from rtkdr.io.outputs import output_folder, writing
+        from rtkdr.io.outputs import atomic_folder, output_folder
 
         output_folder(out, "simulated drive folder")  # writable, before the simulation
         profiles = {"gnss_profile": gnss_name, "vehicle_profile": vehicle_name}
         names = list(PRESETS) if scenario == SUITE else [scenario]
         try:
-            if scenario == SUITE:
-                from rich.progress import Progress
+            with atomic_folder(out, "simulated drive folder"):  # a failure leaves no half-written folder behind (io/outputs.py)
+                if scenario == SUITE:
+                    from rich.progress import Progress
 
-                with Progress(console=console, transient=True) as progress:
-                    task = progress.add_task("simulating", total=len(names))
-                    for name in names:
-                        progress.update(task, description=f"simulating {name}")
-                        sim = simulate(name, seed, overrides, **profiles)
-                        with writing(out, "simulated drive folder"):
+                    with Progress(console=console, transient=True) as progress:
+                        task = progress.add_task("simulating", total=len(names))
+                        for name in names:
+                            progress.update(task, description=f"simulating {name}")
+                            sim = simulate(name, seed, overrides, **profiles)
                             write_drive(sim, out / name)
-                        progress.advance(task)
-                for name in names:
-                    console.print(f"wrote {out / name}", highlight=False)
-            else:
-                sim = simulate(scenario, seed, overrides, **profiles)
-                with writing(out, "simulated drive folder"):
+                            progress.advance(task)
+                    for name in names:
+                        console.print(f"wrote {out / name}", highlight=False)
+                else:
+                    sim = simulate(scenario, seed, overrides, **profiles)
                     write_drive(sim, out)
-                console.print(f"wrote {out}: {sim.scenario}, seed {seed}, {sim.duration_s / 60.0:.1f} min, "
-                              f"GNSS {sim.gnss_profile.name}, vehicle {sim.vehicle_profile.name}", highlight=False)
-                if faults:
-                    from rtkdr.faults import apply_faults, parse_fault, write_fault_tables
-                    from rtkdr.io.drive import load_drive
+                    console.print(f"wrote {out}: {sim.scenario}, seed {seed}, {sim.duration_s / 60.0:.1f} min, "
+                                  f"GNSS {sim.gnss_profile.name}, vehicle {sim.vehicle_profile.name}", highlight=False)
+                    if faults:
+                        from rtkdr.faults import apply_faults, parse_fault, write_fault_tables
+                        from rtkdr.io.drive import load_drive
 
-                    try:
-                        parsed = [parse_fault(f, sim.duration_s) for f in faults]
-                    except ValueError as exc:
-                        raise typer.BadParameter(str(exc), param_hint="--fault") from exc
-                    faulted = apply_faults(load_drive(out), parsed, seed)
-                    with writing(out, "simulated drive folder"):
+                        try:
+                            parsed = [parse_fault(f, sim.duration_s) for f in faults]
+                        except ValueError as exc:
+                            raise typer.BadParameter(str(exc), param_hint="--fault") from exc
+                        faulted = apply_faults(load_drive(out), parsed, seed)
                         write_fault_tables(faulted, out)
-                    console.print(f"faults: {', '.join(faults)} (segments fault:<name>)", highlight=False)
+                        console.print(f"faults: {', '.join(faults)} (segments fault:<name>)", highlight=False)
         except ParamError as exc:
             raise typer.BadParameter(str(exc), param_hint="--set") from exc

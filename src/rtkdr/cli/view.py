@@ -62,7 +62,7 @@ def register(app: typer.Typer) -> None:
         from rtkdr.viewer.html import MAX_TRACKS, build_view, lane_match_text, write_view
         from rtkdr.viewer.tracks import default_tracks, track_from_csv
 
-        from rtkdr.io.outputs import output_file, writing
+        from rtkdr.io.outputs import atomic_output, output_file
 
         output_file(out, "viewer HTML")  # checked before the work
         d = load_drive(drive)
@@ -81,8 +81,8 @@ def register(app: typer.Typer) -> None:
                 err_console.print(f"[yellow]warning:[/] {path}: {escape(overlap)}", soft_wrap=True)
         lane_map = resolve_lane_map(lanes, drive, origin)
         v = build_view(d, base + runs, lane_map, max_points)
-        with writing(out, "viewer HTML"):
-            write_view(out, d, v)
+        with atomic_output(out, "viewer HTML") as partial:
+            write_view(partial, d, v)
         print_reports(reports)
         for note in v.notes:
             console.print(f"[dim]{note}[/]")

@@ -37,6 +37,7 @@ from rtkdr import __version__
 from rtkdr.core.types import WheelSpeed, WheelSpeeds, WheelTicks
 from rtkdr.io import schema
 from rtkdr.io.drive import Drive, load_drive
+from rtkdr.io.outputs import atomic_path
 
 FORMATS: tuple[str, ...] = ("csv", "parquet")
 TABLES: tuple[str, ...] = ("gnss", "wheels", "yaw_rate", "imu", "reference", "segments")
@@ -207,7 +208,7 @@ def _cell(v, c: Column) -> str:
 def write_csv_table(table: NormTable, path: Path, comment: str) -> None:
     cols = table.columns
     columns = [table.values[c.name].tolist() for c in cols]
-    with path.open("w", newline="", encoding="utf-8") as f:
+    with atomic_path(path) as partial, partial.open("w", newline="", encoding="utf-8") as f:  # no truncated table on a full disk
         f.write(f"# {comment}\n")
         w = csv.writer(f, lineterminator="\n")
         w.writerow([c.name for c in cols])
@@ -238,7 +239,8 @@ def write_parquet_table(table: NormTable, path: Path, comment: str) -> None:
             data = np.where(missing, 0, np.round(v)).astype(np.int64) if c.kind == "int" else v
             arrays.append(pa.array(data, type=pa.int64() if c.kind == "int" else pa.float64(), mask=missing))
     schema_meta = {b"rtkdr": comment.encode("utf-8")}
-    pq.write_table(pa.Table.from_arrays(arrays, names=[c.name for c in table.columns]).replace_schema_metadata(schema_meta), path)
+    with atomic_path(path) as partial:
+        pq.write_table(pa.Table.from_arrays(arrays, names=[c.name for c in table.columns]).replace_schema_metadata(schema_meta), partial)
 
 
 def _toml_text(drive: Drive, source: Path, fmt: str) -> str:
@@ -290,11 +292,13 @@ def convert_drive(folder: str | Path, out: str | Path, fmt: str = "csv", *, over
         path = out / f"{name}.{fmt}"
         (write_csv_table if fmt == "csv" else write_parquet_table)(table, path, comment)
         files.append((path.name, len(table)))
-    (out / "drive.toml").write_text(_toml_text(drive, folder, fmt), encoding="utf-8")
+    with atomic_path(out / "drive.toml") as partial:
+        partial.write_text(_toml_text(drive, folder, fmt), encoding="utf-8")
     files.append(("drive.toml", 0))
     for p in sorted(folder.iterdir()):
         if p.is_file() and p.name.lower().startswith(COPIED_PREFIXES):
-            shutil.copy2(p, out / p.name)
+            with atomic_path(out / p.name) as partial:
+                shutil.copy2(p, partial)
             files.append((p.name, 0))
     notes = [f"{n}: no records, no table written" for n in TABLES if n not in tables and n != "segments"]
     notes += [note for r in drive.reports for note in r.notes]

@@ -6,6 +6,14 @@ missing/dir/x.png``, a read-only file system, a folder the user may not write
 or a full disk give one clear message before the work (or just work), never a
 traceback. :func:`writing` wraps the write itself: a disk that fills up while
 the file is written is the same one line, naming the path and the cause.
+
+A write that fails leaves nothing half-written behind. :func:`atomic_output`
+hands the writer a temporary file in the same folder and renames it onto the
+path (os.replace) only when it is complete, removing it on any error: the old
+file stays as it was, a new one does not appear. :func:`atomic_folder` does the
+same for a command that writes several files into a folder (simulate, convert,
+demo): its writers write each file atomically, and on an error the files it
+added are removed, and the folder itself when this process created it.
 """
 
 from __future__ import annotations
@@ -13,6 +21,9 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+import secrets
+import shutil
+import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -21,6 +32,7 @@ from pathlib import Path
 # tmpfs and ext4's delayed allocation; an empty file would still be created on a full disk).
 PROBE_BYTES = 4096
 PROBE_PREFIX = ".rtkdr-write-check-"
+TEMP_PREFIX = ".rtkdr-partial-"  # + random + the file's own name (its suffix picks the format: .png, .parquet, .kml)
 # errnos that only a write gives: their message says "cannot write"
 WRITE_ERRNOS = frozenset({errno.EROFS, errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
 
@@ -34,6 +46,8 @@ def output_file(path: str | Path, what: str = "output") -> Path:
     """``path`` as a file to write: an error if it is a directory; its parent folders are created;
     the folder (and the file, if it exists) are checked writable with a probe, and the disk for a free block."""
     path = Path(path)
+    if path.name.startswith(TEMP_PREFIX) and path.is_file():
+        return path  # atomic_path's temporary, made in a folder already checked: a probe now could only fail on a full disk
     if path.is_dir():
         raise OutputPathError(f"{path} is a directory; the {what} needs a file name (e.g. {path / _example(what)})")
     parent = path.parent
@@ -43,6 +57,9 @@ def output_file(path: str | Path, what: str = "output") -> Path:
     with _removed_on_error(made, parent):
         _check_file(path, what)
     return path
+
+
+_CREATED_FOLDERS: dict[Path, Path] = {}  # output folder -> the topmost folder output_folder created for it
 
 
 def output_folder(path: str | Path, what: str = "output folder") -> Path:
@@ -56,6 +73,8 @@ def output_folder(path: str | Path, what: str = "output folder") -> Path:
     if problem is not None:
         with _removed_on_error(made, path):
             raise OutputPathError(f"cannot write the {what} {path}: {cause(problem)}") from problem
+    if made is not None:
+        _CREATED_FOLDERS[path.absolute()] = made.absolute()  # atomic_folder removes it again if the work fails
     return path
 
 
@@ -68,12 +87,111 @@ def writing(path: str | Path, what: str = "output") -> Iterator[Path]:
     try:
         yield path
     except OSError as exc:
-        if exc.filename is not None and not _within(Path(os.fsdecode(exc.filename)), path):
+        named = Path(os.fsdecode(exc.filename)) if exc.filename is not None else None
+        if named is not None and named.name.startswith(TEMP_PREFIX):
+            named = named.parent / _final_name(named.name)  # the file being written, not its temporary
+        if named is not None and not (_within(named, path) or named.absolute() in (path.absolute(), Path(os.path.realpath(path)))):
             raise
-        if exc.filename is None and exc.errno not in WRITE_ERRNOS:
+        if named is None and exc.errno not in WRITE_ERRNOS:
             raise
-        inner = f" ({os.fsdecode(exc.filename)})" if exc.filename is not None and Path(os.fsdecode(exc.filename)) != path else ""
+        inner = f" ({named})" if named is not None and named.absolute() not in (path.absolute(), Path(os.path.realpath(path))) else ""
         raise OutputPathError(f"cannot write the {what} {path}{inner}: {cause(exc)}") from exc
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | Path, what: str = "output") -> Iterator[Path]:
+    """Write ``path`` all or nothing: yields a temporary file in the same folder for the writer to write,
+    renamed onto ``path`` when the block ends, removed on any error (see :func:`atomic_path`). Errors as
+    :func:`writing`."""
+    with writing(path, what), atomic_path(path) as partial:
+        yield partial
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """The temporary of :func:`atomic_output` without the error wording (for a writer inside a folder that
+    :func:`writing` or :func:`atomic_folder` wraps): an empty file in ``path``'s folder with the permissions a new
+    file gets (or the old file's), ``os.replace``-d onto ``path`` when the block ends, unlinked on any error (the
+    old file, if any, untouched). A device or pipe (/dev/null) is written in place; a symbolic link's target is
+    replaced, not the link."""
+    path = Path(path)
+    if path.exists() and not path.is_file():
+        yield path
+        return
+    target = Path(os.path.realpath(path)) if path.is_symlink() else path
+    partial = target.parent / f"{TEMP_PREFIX}{secrets.token_hex(4)}-{target.name}"
+    os.close(os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))  # the umask applies, as for any new file
+    try:
+        with contextlib.suppress(FileNotFoundError):
+            os.chmod(partial, stat.S_IMODE(target.stat().st_mode))  # rewriting a file keeps its permissions
+        yield partial
+        os.replace(partial, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(partial)
+        raise
+
+
+def _final_name(name: str) -> str:
+    """The file name a temporary of :func:`atomic_path` stands for (``.rtkdr-partial-1a2b3c4d-t.csv`` -> ``t.csv``)."""
+    return name[len(TEMP_PREFIX):].split("-", 1)[-1]
+
+
+@contextlib.contextmanager
+def atomic_folder(path: str | Path, what: str = "output folder") -> Iterator[Path]:
+    """Around a command that writes several files into the folder ``path`` (its writers each atomic, see
+    :func:`atomic_output`): on any error the files added meanwhile are removed (and empty folders they were in),
+    and the folder itself, with the parents made for it, when :func:`output_folder` created it in this process.
+    Files that were there before stay. Errors as :func:`writing`."""
+    path = Path(path)
+    before, dirs_before = _files_below(path), _dirs_below(path)
+    try:
+        with writing(path, what):
+            yield path
+    except BaseException:
+        made = _CREATED_FOLDERS.pop(path.absolute(), None)
+        if made is not None and not before:
+            with contextlib.suppress(OSError):
+                shutil.rmtree(path)  # all of it is this command's
+            for f in path.parents:  # and the folders made for it, up to the topmost
+                if not f.absolute().is_relative_to(made):
+                    break
+                with contextlib.suppress(OSError):
+                    f.rmdir()
+        else:
+            for p in sorted(_files_below(path) - before, key=lambda q: len(q.parts), reverse=True):
+                with contextlib.suppress(OSError):
+                    p.unlink()
+            _remove_empty_dirs(path, keep=dirs_before)
+        raise
+
+
+def _files_below(folder: Path) -> set[Path]:
+    """Every file (not folder) under ``folder``; empty when it does not exist or cannot be listed."""
+    out: set[Path] = set()
+    with contextlib.suppress(OSError):
+        for root, _, names in os.walk(folder):
+            out.update(Path(root) / n for n in names)
+    return out
+
+
+def _dirs_below(folder: Path) -> set[Path]:
+    out: set[Path] = set()
+    with contextlib.suppress(OSError):
+        for root, dirs, _ in os.walk(folder):
+            out.update(Path(root) / d for d in dirs)
+    return out
+
+
+def _remove_empty_dirs(folder: Path, keep: set[Path]) -> None:
+    """Remove the empty folders under ``folder`` (not ``folder`` itself, nor those in ``keep``), deepest first."""
+    with contextlib.suppress(OSError):
+        for root, dirs, _ in os.walk(folder, topdown=False):
+            for d in dirs:
+                if Path(root) / d not in keep:
+                    with contextlib.suppress(OSError):
+                        (Path(root) / d).rmdir()
+
 
 
 def cause(exc: OSError) -> str:

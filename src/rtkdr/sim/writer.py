@@ -50,8 +50,16 @@ def write_table(table: Table, folder: Path) -> Path:
         for col in texts[1:]:
             rows = rows + "," + col.astype(object)
         lines.extend(rows.tolist())
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    _write_text(path, "\n".join(lines) + "\n")
     return path
+
+
+def _write_text(path: Path, text: str) -> None:
+    """All or nothing (rtkdr.io.outputs.atomic_path): a disk that fills up leaves no truncated table behind."""
+    from rtkdr.io.outputs import atomic_path
+
+    with atomic_path(path) as partial:
+        partial.write_text(text, encoding="utf-8")
 
 
 def write_drive(sim: SimDrive, folder: str | Path) -> Path:
@@ -60,7 +68,7 @@ def write_drive(sim: SimDrive, folder: str | Path) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     for table in sim.tables.values():
         write_table(table, folder)
-    (folder / "drive.toml").write_text(tomli_w.dumps(sim.drive_toml), encoding="utf-8")
-    (folder / "truth_sensors.json").write_text(json.dumps(sim.truth_sensors, indent=2, allow_nan=False) + "\n", encoding="utf-8")
-    (folder / "lanes.geojson").write_text(json.dumps(sim.lanes, separators=(",", ":")) + "\n", encoding="utf-8")
+    _write_text(folder / "drive.toml", tomli_w.dumps(sim.drive_toml))
+    _write_text(folder / "truth_sensors.json", json.dumps(sim.truth_sensors, indent=2, allow_nan=False) + "\n")
+    _write_text(folder / "lanes.geojson", json.dumps(sim.lanes, separators=(",", ":")) + "\n")
     return folder
