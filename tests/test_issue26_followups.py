@@ -256,3 +256,65 @@ def test_atomic_output_and_folder(tmp_path):
             (tmp_path / "kept" / "sub" / "new.csv").write_text("new")
             raise OSError(28, "No space left on device")
     assert [p.name for p in (tmp_path / "kept").rglob("*")] == ["old.csv"]
+
+
+# ---------------------------------------------------------------- 5. wording
+def test_info_counts_the_sorted_sample_in_its_time_checks(comma_drive_path, tmp_path):
+    """Two adjacent yaw-rate samples swapped: the read note says one sample was sorted into place, and the time
+    checks table counts it (before: "out of order 0" under the note)."""
+    import shutil
+
+    d = tmp_path / "d"
+    shutil.copytree(comma_drive_path, d, ignore=shutil.ignore_patterns("can.log"))
+    lines = (d / "yaw_rate.csv").read_text().splitlines()
+    lines[10], lines[11] = lines[11], lines[10]
+    (d / "yaw_rate.csv").write_text("\n".join(lines) + "\n")
+    from rtkdr.io.inventory import inventory
+
+    inv = inventory(d)
+    assert inv.stream("yaw_rate").n_out_of_order == 1 and inv.stream("wheels").n_out_of_order == 0
+    r = runner.invoke(app, ["info", str(d)], terminal_width=200)
+    assert r.exit_code == 0 and "yaw_rate.csv: 1 sample out of time order" in _text(r)
+    row = next(ln for ln in r.output.splitlines() if ln.strip().startswith("yaw_rate") and "0.034" in ln)
+    assert row.split()[4] == "1", row  # stream, gap over s, gaps, largest gap s, out of order
+    assert inventory(comma_drive_path).stream("yaw_rate").n_out_of_order == 0
+
+
+def test_an_example_place_is_named_once(comma_drive_path, tmp_path):
+    """A semicolon-separated wheels.csv with decimal commas: five cells a line are mended, each line named once
+    as an example (before: "(e.g. line 3, line 3, line 3)")."""
+    import shutil
+
+    d = tmp_path / "d"
+    shutil.copytree(comma_drive_path, d, ignore=shutil.ignore_patterns("can.log"))
+    lines = (d / "wheels.csv").read_text().splitlines()
+    (d / "wheels.csv").write_text("\n".join(ln if ln.startswith("#") else ln.replace(",", ";").replace(".", ",") for ln in lines) + "\n")
+    r = runner.invoke(app, ["run", str(d), "-o", str(tmp_path / "t.csv")], terminal_width=250)
+    assert r.exit_code == 0, r.output
+    assert "decimal comma read as a decimal point (e.g. line 3, line 4, line 5)" in _text(r)
+    from rtkdr.io.errors import ReadReport
+
+    rep = ReadReport("x.csv")
+    for _ in range(3):
+        rep.fix("mended", "line 3")
+    rep.reject("bad", "line 7")
+    rep.reject("bad", "line 7")
+    other = ReadReport("y.csv")
+    other.fix("mended", "line 3")
+    other.fix("mended", "line 9")
+    rep.merge(other)
+    assert rep.examples == {"mended": ["line 3", "line 9"], "bad": ["line 7"]} and rep.fixed["mended"] == 5
+
+
+def test_a_file_in_proc_is_named_for_what_proc_is(tmp_path):
+    import os
+
+    if not os.path.isdir("/proc/self"):
+        pytest.skip("no /proc here")
+    r = runner.invoke(app, ["run", str(DRIVE), "-o", "/proc/t.csv"])
+    assert r.exit_code == 2 and "Traceback" not in r.output
+    assert _text(r) == ("error: cannot create a file in /proc (a proc file system, the kernel's: it holds no files of yours) "
+                        "for the track CSV /proc/t.csv: no such file or directory"), r.output
+    from rtkdr.io.outputs import _virtual_file_system
+
+    assert _virtual_file_system(tmp_path) is None and _virtual_file_system(__import__("pathlib").Path("/proc/self")) == "proc"

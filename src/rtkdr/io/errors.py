@@ -57,15 +57,17 @@ class ReadReport:
 
     def reject(self, reason: str, where: str | int | None = None) -> None:
         self.rejected[reason] += 1
-        ex = self.examples.setdefault(reason, [])
-        if where is not None and len(ex) < MAX_EXAMPLES_PER_REASON:
-            ex.append(str(where))
+        self._example(reason, where)
 
     def fix(self, reason: str, where: str | int | None = None, n: int = 1) -> None:
         """Count ``n`` records kept after mending (``where`` an example location)."""
         self.fixed[reason] += n
+        self._example(reason, where)
+
+    def _example(self, reason: str, where: str | int | None) -> None:
+        """Keep ``where`` as an example of ``reason``: each place once (three cells of one line are one "line 3")."""
         ex = self.examples.setdefault(reason, [])
-        if where is not None and len(ex) < MAX_EXAMPLES_PER_REASON:
+        if where is not None and str(where) not in ex and len(ex) < MAX_EXAMPLES_PER_REASON:
             ex.append(str(where))
 
     def note(self, text: str) -> None:
@@ -80,8 +82,8 @@ class ReadReport:
         self.rejected.update(other.rejected)
         self.fixed.update(other.fixed)
         for k, v in other.examples.items():
-            ex = self.examples.setdefault(k, [])
-            ex.extend(v[: MAX_EXAMPLES_PER_REASON - len(ex)])
+            for where in v:
+                self._example(k, where)
         self.notes.extend(other.notes)
 
     def summary(self) -> str:

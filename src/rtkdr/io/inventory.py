@@ -11,8 +11,10 @@ Time checks (:func:`rtkdr.io.readers.streamcheck.check_stream`) are made on
 the stream as the estimator gets it. For streams taken from raw logs the
 out-of-order / duplicate / jump counts are those of the *recorded* order
 (before :mod:`rtkdr.io.rawlogs` sorted and de-duplicated them), since after
-sorting they would always read zero; a CSV table cannot be out of order
-(that is fatal when it is read), so its stream is checked as read.
+sorting they would always read zero. A table's reader sorts a slightly late
+sample into place and drops a repeated stamp (a bigger step back is fatal),
+so its out-of-order and duplicate counts are the reader's (what it sorted and
+dropped, the same numbers as its read note) plus what the stream still shows.
 """
 
 from __future__ import annotations
@@ -198,7 +200,8 @@ def inventory_of(drive: Drive, recorded: dict[str, StreamStats] | None = None) -
         table = table_file(folder, CSV_TABLE[name])
         from_csv = name == "reference" or table is not None
         sources = (table.name if table is not None else CSV_TABLE[name],) if from_csv else _raw_sources(drive.reports, name)
-        streams.append(_stream_inventory(name, sources, t, None if from_csv else recorded.get(name)))
+        mended = _table_mended(drive.reports, table.name) if table is not None else (0, 0)
+        streams.append(_stream_inventory(name, sources, t, None if from_csv else recorded.get(name), mended))
     return DriveInventory(
         name=drive.name,
         folder=str(folder),
@@ -226,14 +229,23 @@ def _raw_sources(reports: list[ReadReport], name: str) -> tuple[str, ...]:
     return tuple(r.source for r in reports if r.source != RAW_SUMMARY_SOURCE and r.records.get(name, 0) > 0)
 
 
-def _stream_inventory(name: str, sources: tuple[str, ...], t: np.ndarray, recorded: StreamStats | None) -> StreamInventory:
+def _table_mended(reports: list[ReadReport], table_name: str) -> tuple[int, int]:
+    """(samples sorted into place, repeated stamps dropped) by the reader of the table ``table_name``
+    (rtkdr.io.table_time: its ReadReport reasons)."""
+    late = f"{table_name}: sample out of time order, sorted into place"
+    repeated = f"{table_name}: repeated time stamp"
+    return (sum(r.fixed.get(late, 0) for r in reports), sum(r.rejected.get(repeated, 0) for r in reports))
+
+
+def _stream_inventory(name: str, sources: tuple[str, ...], t: np.ndarray, recorded: StreamStats | None,
+                      mended: tuple[int, int] = (0, 0)) -> StreamInventory:
     s = check_stream(t, name)  # what the estimator gets: rate, duration, gaps
     order = recorded if recorded is not None else s
     return StreamInventory(
         name=name, sources=sources, n=s.n, rate_hz=s.rate_hz, duration_s=s.duration_s,
         t_first_s=s.t_first_s, t_last_s=s.t_last_s, gap_threshold_s=s.gap_threshold_s,
         n_gaps=s.n_gaps, max_gap_s=s.max_gap_s,
-        n_out_of_order=order.n_out_of_order, n_duplicates=order.n_duplicates, n_jumps=order.n_jumps,
+        n_out_of_order=order.n_out_of_order + mended[0], n_duplicates=order.n_duplicates + mended[1], n_jumps=order.n_jumps,
         recorded_order=recorded is not None,
     )
 

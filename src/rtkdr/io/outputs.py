@@ -216,7 +216,35 @@ def _check_file(path: Path, what: str) -> None:
     problem = _probe_folder(path.parent)
     if problem is not None and not (path.exists() and isinstance(problem, PermissionError)):
         # (an existing file that opens for append may be rewritten in place in a folder the user cannot add to)
+        kind = _virtual_file_system(path.parent)
+        if kind is not None or (isinstance(problem, FileNotFoundError) and path.parent.is_dir()):
+            # /proc/t.csv: "no such file or directory" of a folder that exists says nothing; say what the folder is
+            what_fs = f"a {kind} file system, the kernel's: it holds no files of yours" if kind else "it takes no new files"
+            raise OutputPathError(f"cannot create a file in {path.parent} ({what_fs}) for the {what} {path}: {cause(problem)}") from problem
         raise OutputPathError(f"cannot write the {what} {path}: {cause(problem)}") from problem
+
+
+VIRTUAL_FILE_SYSTEMS = frozenset({"proc", "sysfs", "devpts", "cgroup", "cgroup2", "debugfs", "securityfs", "configfs", "tracefs",
+                                  "pstore", "bpf", "efivarfs", "mqueue", "hugetlbfs", "fusectl", "binfmt_misc"})
+
+
+def _virtual_file_system(folder: Path) -> str | None:
+    """The type of the kernel's virtual file system ``folder`` is on (/proc, /sys), None for any other (or unknown).
+    Read only after a probe failed: one read of /proc/self/mounts."""
+    try:
+        where = os.path.realpath(folder)
+        best, kind = "", None
+        with open("/proc/self/mounts", encoding="utf-8", errors="replace") as f:
+            for line in f:
+                parts = line.split()
+                if len(parts) < 3:
+                    continue
+                mount = parts[1].replace("\\040", " ")
+                if (where == mount or where.startswith(mount.rstrip("/") + "/")) and len(mount) >= len(best):
+                    best, kind = mount, parts[2]
+    except OSError:
+        return None
+    return kind if kind in VIRTUAL_FILE_SYSTEMS else None
 
 
 def _probe_folder(folder: Path) -> OSError | None:
