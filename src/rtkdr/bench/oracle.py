@@ -21,8 +21,8 @@ import math
 
 import numpy as np
 
-from rtkdr.sim.integrate import dead_reckon
 from rtkdr.core.units import DEG_TO_RAD
+from rtkdr.sim.integrate import dead_reckon
 
 DEG = DEG_TO_RAD
 REAR_WHEELS = ("rl", "rr")  # their mean speed is the rear-axle centre's (the reference point) exactly
