@@ -203,7 +203,6 @@ def run_drive(
                     on_sample(sample, out)
                 if progress is not None and n % PROGRESS_EVERY == 0:
                     progress(n / max(n_total, 1))
-    wall = time.perf_counter() - t0
     if progress is not None:
         progress(1.0)
     notes.extend(engine.calibration_notes())
@@ -219,6 +218,7 @@ def run_drive(
 
         steps = apply(steps, engine.smoothed())
         notes.append("smoothed: forward Kalman filter, then the RTS backward pass (docs/algorithm.md, Smoother)")
+    wall = time.perf_counter() - t0  # the estimation, the offline smoothing included
     return RunResult(
         drive_name=drive.name,
         track=track_from_steps(steps, plane),
