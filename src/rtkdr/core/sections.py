@@ -270,7 +270,7 @@ class GraphConfig(_Section):
     node_spacing_s: float = _p(0.2, "longest time between two pose nodes (nodes also at every fix)")
     bias_spacing_s: float = _p(5.0, "time each yaw-rate offset / wheel scale node covers")
     gnss_bias_spacing_s: float = _p(1.0, "time each GNSS error bias node covers")
-    robust: str = _p("gnc", "robust scheme on the fixes after the least-squares passes: gnc (graduated Geman-McClure) | none")
+    robust: str = _p("gnc", "robust scheme on the fixes: gnc (Geman-McClure graduated from the causal run's start) | none (least squares)")
     robust_k: float = _p(3.0, "kernel width in sigmas of a fix's white error (Geman-McClure: a fix this far out weighs a quarter)")
     robust_stages: int = _p(4, "stages of the graduated kernel (its width halves each stage down to robust_k)")
     max_std_factor: float = _p(25.0, "largest scaling of a code (single/DGNSS) fix's std by its fixes' spread: a 50 m reflection in a street canyon against the ~2 m a single-point receiver reports in open sky")
