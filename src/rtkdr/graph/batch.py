@@ -17,6 +17,7 @@ import numpy as np
 from rtkdr.core.types import Calibration
 from rtkdr.graph.factors.gnss_bias import gauss_markov_factor
 from rtkdr.graph.factors.gnss_position import gnss_position_factor, gnss_position_residuals
+from rtkdr.graph.factors.gnss_velocity import course_factor, speed_factor
 from rtkdr.graph.factors.odometry import odometry_factor
 from rtkdr.graph.factors.priors import bias_prior_factor, bias_walk_factor, gnss_bias_prior_factor, latency_prior_factor
 from rtkdr.graph.factors.standstill import offset_at_rest_factor
@@ -54,6 +55,7 @@ class GraphSolution:
     fix_std_factor: np.ndarray
     passes: list[tuple[str, int]] = field(default_factory=list)
     n_nodes: int = 0
+    n_velocity: int = 0  # fixes whose course and speed became factors
 
 
 def _keys(gtsam):
@@ -135,6 +137,7 @@ def solve(rec: OdometryRecord, fixes: FixArrays, params, start: Calibration, cal
     lat_std = ep.calibrated_latency_std_s if calibrated else ep.initial_latency_std_s
     base.add(latency_prior_factor(gtsam, l_key, latency0, lat_std))
     _add_rest(base, gtsam, rec, b_of_node, nodes, b_key, p)
+    n_velocity = _add_velocity(base, gtsam, rec, fx, fix_step, fix_node, b_of_node, x_key, b_key, start, lever, p)
     if n_g:
         first = np.searchsorted(g_of_fix, np.arange(n_g))
         g_sig = np.array([np.median(v) for v in np.split(bias_sigma, first[1:])])
@@ -256,8 +259,28 @@ def solve(rec: OdometryRecord, fixes: FixArrays, params, start: Calibration, cal
         t_s=rec.t_s, pose=pose, h_std_m=h_std, heading_std_rad=np.maximum(node_hd[a], node_hd[b]),
         yaw_offset_rps=off_node[a], wheel_scale=sc_node[a], latency_s=float(values.atVector(l_key)[0]),
         fix_index=used, fix_residual_sigma=np.linalg.norm(whitened(values, sigmas), axis=1), fix_weight=weight,
-        fix_std_factor=kappa, passes=passes, n_nodes=len(nodes),
+        fix_std_factor=kappa, passes=passes, n_nodes=len(nodes), n_velocity=n_velocity,
     )
+
+
+def _add_velocity(graph, gtsam, rec: OdometryRecord, fx: FixArrays, fix_step, fix_node, b_of_node, x_key, b_key,
+                  start: Calibration, lever, p) -> int:
+    """The receiver's course and speed (factors/gnss_velocity.py) where it gives them and the car moves faster
+    than graph.course_min_speed_mps; returns how many fixes gave them."""
+    gp = p.graph
+    dt = np.where(rec.dt_s > 0, rec.dt_s, np.inf)
+    raw = (rec.dist_m / dt)[fix_step]
+    omega = ((rec.yaw_int_rad - start.yaw_offset_rps * rec.turn_s) / dt)[fix_step]
+    use = (np.isfinite(fx.course_yaw_rad) & np.isfinite(fx.speed_mps) & (fx.speed_mps >= gp.course_min_speed_mps)
+           & (raw * start.wheel_scale >= gp.course_min_speed_mps) & ~rec.still[fix_step])
+    robust = gtsam.noiseModel.mEstimator.Cauchy.Create(gp.robust_k) if gp.robust != "none" else None
+    floor = math.radians(gp.course_floor_deg)
+    for i in np.flatnonzero(use):
+        v = float(fx.speed_mps[i])
+        graph.add(course_factor(gtsam, x_key(fix_node[i]), fx.course_yaw_rad[i], v, omega[i], lever,
+                                math.hypot(gp.doppler_speed_std_mps / v, floor), robust))
+        graph.add(speed_factor(gtsam, b_key(b_of_node[fix_node[i]]), raw[i], v, gp.doppler_speed_std_mps, robust))
+    return int(use.sum())
 
 
 def _add_rest(graph, gtsam, rec: OdometryRecord, b_of_node, nodes, b_key, p) -> None:

@@ -23,6 +23,8 @@ class FixArrays:
     std_north_m: np.ndarray
     std_reported: np.ndarray
     refused: np.ndarray  # the causal run refused it for a reason against GNSS (3.3 validation, the gate)
+    course_yaw_rad: np.ndarray  # the receiver's course over ground as a grid yaw [rad]; nan where it gives none
+    speed_mps: np.ndarray  # the receiver's speed over ground [m/s]; nan where it gives none
 
     def __len__(self) -> int:
         return len(self.t_s)
@@ -31,9 +33,11 @@ class FixArrays:
         return FixArrays(**{k: getattr(self, k)[keep] for k in self.__dataclass_fields__})
 
 
-def fix_arrays(gnss_fixes, positions, params, verdicts: list[tuple[float, float]] | None = None) -> FixArrays:
+def fix_arrays(gnss_fixes, positions, params, verdicts: list[tuple[float, float]] | None = None,
+               course_yaw_rad: np.ndarray | None = None) -> FixArrays:
     """From the drive's fixes (``rtkdr.core.types.GnssFix``) and their plane positions (``GnssPosition``, same order);
-    verdicts: :meth:`rtkdr.core.Engine.fix_verdicts` (a fix stamped t refused by the causal run).
+    verdicts: :meth:`rtkdr.core.Engine.fix_verdicts` (a fix stamped t refused by the causal run); course_yaw_rad:
+    each fix's course as a grid yaw (the plane's convergence applied; nan where none).
 
     The std convention (docs/drive_format.md): ``h_std_m`` is the horizontal 1-sigma, hypot of the two axes,
     so an axis without its own std gets h_std / sqrt(2); ``std_east_m`` / ``std_north_m`` are used where the
@@ -61,5 +65,8 @@ def fix_arrays(gnss_fixes, positions, params, verdicts: list[tuple[float, float]
             i = np.clip(np.searchsorted(bad, t), 0, len(bad) - 1)
             refused = bad[i] == t
     arr = FixArrays(t_s=t, east_m=east, north_m=north, fix=fix, std_east_m=np.maximum(se, g.min_std_m),
-                    std_north_m=np.maximum(sn, g.min_std_m), std_reported=reported, refused=refused)
+                    std_north_m=np.maximum(sn, g.min_std_m), std_reported=reported, refused=refused,
+                    course_yaw_rad=(np.asarray(course_yaw_rad, dtype=float) if course_yaw_rad is not None
+                                    else np.full(len(t), np.nan)),
+                    speed_mps=np.array([f.speed_mps for f in gnss_fixes], dtype=float))
     return arr.take(keep)

@@ -13,13 +13,13 @@ from rtkdr.graph.preintegration import OdometryRecord
 
 
 def smooth_steps(steps: list, record_rows: list, verdicts: list, gnss_fixes: list, positions: list, params,
-                 start: Calibration, calibrated: bool) -> tuple[list, Calibration, list[str], GraphSolution | None]:
+                 start: Calibration, calibrated: bool, course_yaw_rad: np.ndarray | None = None) -> tuple[list, Calibration, list[str], GraphSolution | None]:
     """The StepOutputs with the graph's pose, h_std, heading std and calibration in every row the record
     covers (every step after the first). Rows the causal filter had not initialised get the graph's position
     too: mode gnss where a used fix is within gnss.timeout_s, else dr; status fused."""
     rec = OdometryRecord.from_rows(record_rows)
     notes: list[str] = []
-    fixes = fix_arrays(gnss_fixes, positions, params, verdicts)
+    fixes = fix_arrays(gnss_fixes, positions, params, verdicts, course_yaw_rad)
     if len(rec) < 2 or len(fixes) == 0:
         notes.append("smoothing skipped: the factor graph needs speed steps and usable fixes")
         return steps, start, notes, None
@@ -54,7 +54,7 @@ def smooth_steps(steps: list, record_rows: list, verdicts: list, gnss_fixes: lis
     outliers = int(np.sum(sol.fix_weight < 0.1))
     notes.append(
         f"smoothed: factor graph (GTSAM) over {sol.n_nodes} nodes and {len(sol.fix_index)} fixes "
-        f"({len(fixes) - len(sol.fix_index)} outside the speed steps), "
+        f"({len(fixes) - len(sol.fix_index)} outside the speed steps; {sol.n_velocity} with course and speed), "
         + ", ".join(f"{name} {it} it" for name, it in sol.passes)
         + f"; {outliers} fixes weighted below 0.1, std scaled x{np.median(sol.fix_std_factor):.2f} (median) (docs/algorithm.md, Factor graph)"
     )

@@ -83,6 +83,14 @@ def gnss_positions(drive: Drive, plane: Plane) -> list[GnssPosition]:
     ]
 
 
+def course_grid_yaw(drive: Drive, plane: Plane) -> np.ndarray:
+    """The fixes' course over ground as grid yaw [rad] (nan where the receiver gives none), same order as drive.gnss."""
+    course = np.array([g.course_rad for g in drive.gnss], dtype=float)
+    lat = np.array([g.lat_deg for g in drive.gnss])
+    lon = np.array([g.lon_deg for g in drive.gnss])
+    return plane.grid_yaw_rad(np.degrees(course), lat, lon) if len(course) else course
+
+
 def plane_for(drive: Drive, params: Params) -> Plane:
     lat = np.array([g.lat_deg for g in drive.gnss])
     lon = np.array([g.lon_deg for g in drive.gnss])
@@ -210,8 +218,9 @@ def run_drive(
     if graph:
         from rtkdr.graph.smooth import smooth_steps
 
-        steps, cal_end, graph_notes, _ = smooth_steps(steps, engine.odometry_record(), engine.fix_verdicts(), drive.gnss, gnss_positions(drive, plane),
-                                                      params, cal0, calibration is not None)
+        steps, cal_end, graph_notes, _ = smooth_steps(steps, engine.odometry_record(), engine.fix_verdicts(), drive.gnss,
+                                                      gnss_positions(drive, plane), params, cal0, calibration is not None,
+                                                      course_grid_yaw(drive, plane))
         notes.extend(graph_notes)
     elif smooth:
         from rtkdr.core.smoother import apply
