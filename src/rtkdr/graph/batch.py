@@ -26,6 +26,7 @@ from rtkdr.graph.initial import initial_poses
 from rtkdr.graph.robust import bias_rms_m, conflict_m, gm_weights, gnc_schedule, variance_factors
 from rtkdr.graph.preintegration import OdometryRecord, along_steps, dead_reckon, node_steps, preintegrate, segment_sigmas
 
+SPEED_WINDOW_S = 0.5  # wheels' speed and yaw rate for the velocity factors: over this long around the fix
 MAX_FIX_LAG_S = 0.5  # a fix further than this before the next speed step falls in a gap of the speed sensor: not used
 RTK_FIXES = (4, 5)  # GGA quality: RTK fixed, RTK float (carrier-phase fixes)
 STEP_TOL = 1e-3  # Gauss-Newton stops when no state moves by more than this (m, rad, m/s ... alike)
@@ -268,11 +269,22 @@ def _add_velocity(graph, gtsam, rec: OdometryRecord, fx: FixArrays, fix_step, fi
     """The receiver's course and speed (factors/gnss_velocity.py) where it gives them and the car moves faster
     than graph.course_min_speed_mps; returns how many fixes gave them."""
     gp = p.graph
-    dt = np.where(rec.dt_s > 0, rec.dt_s, np.inf)
-    raw = (rec.dist_m / dt)[fix_step]
-    omega = ((rec.yaw_int_rad - start.yaw_offset_rps * rec.turn_s) / dt)[fix_step]
+    # the wheels' speed and the yaw rate over SPEED_WINDOW_S around the fix: one step of a pulse counter is
+    # quantised to a tooth (ticks-100hz: 2 cm in 14 cm, 15 %), a window of steps is not
+    t = rec.t_s
+    lo = np.searchsorted(t, t[fix_step] - 0.5 * SPEED_WINDOW_S, side="left")
+    hi = np.maximum(np.searchsorted(t, t[fix_step] + 0.5 * SPEED_WINDOW_S, side="right") - 1, lo + 1)
+    hi = np.minimum(hi, len(t) - 1)
+    lo = np.minimum(lo, hi - 1)
+    c_dist = np.cumsum(rec.dist_m)
+    c_yaw = np.cumsum(rec.yaw_int_rad - start.yaw_offset_rps * rec.turn_s)
+    span = t[hi] - t[lo]
+    ok_span = span > 0
+    span = np.where(ok_span, span, np.inf)
+    raw = (c_dist[hi] - c_dist[lo]) / span
+    omega = (c_yaw[hi] - c_yaw[lo]) / span
     use = (np.isfinite(fx.course_yaw_rad) & np.isfinite(fx.speed_mps) & (fx.speed_mps >= gp.course_min_speed_mps)
-           & (raw * start.wheel_scale >= gp.course_min_speed_mps) & ~rec.still[fix_step])
+           & (raw * start.wheel_scale >= gp.course_min_speed_mps) & ~rec.still[fix_step] & ok_span)
     robust = gtsam.noiseModel.mEstimator.Cauchy.Create(gp.robust_k) if gp.robust != "none" else None
     floor = math.radians(gp.course_floor_deg)
     for i in np.flatnonzero(use):
