@@ -144,7 +144,7 @@ def atomic_folder(path: str | Path, what: str = "output folder") -> Iterator[Pat
     and the folder itself, with the parents made for it, when :func:`output_folder` created it in this process.
     Files that were there before stay. Errors as :func:`writing`."""
     path = Path(path)
-    before, dirs_before = _files_below(path), _dirs_below(path)
+    before, dirs_before = _below(path), _below(path, folders=True)
     try:
         with writing(path, what):
             yield path
@@ -159,27 +159,20 @@ def atomic_folder(path: str | Path, what: str = "output folder") -> Iterator[Pat
                 with contextlib.suppress(OSError):
                     f.rmdir()
         else:
-            for p in sorted(_files_below(path) - before, key=lambda q: len(q.parts), reverse=True):
+            for p in sorted(_below(path) - before, key=lambda q: len(q.parts), reverse=True):
                 with contextlib.suppress(OSError):
                     p.unlink()
             _remove_empty_dirs(path, keep=dirs_before)
         raise
 
 
-def _files_below(folder: Path) -> set[Path]:
-    """Every file (not folder) under ``folder``; empty when it does not exist or cannot be listed."""
+def _below(folder: Path, folders: bool = False) -> set[Path]:
+    """Every file (or, with ``folders``, every folder) under ``folder``; empty when it does not exist or cannot be
+    listed."""
     out: set[Path] = set()
     with contextlib.suppress(OSError):
-        for root, _, names in os.walk(folder):
-            out.update(Path(root) / n for n in names)
-    return out
-
-
-def _dirs_below(folder: Path) -> set[Path]:
-    out: set[Path] = set()
-    with contextlib.suppress(OSError):
-        for root, dirs, _ in os.walk(folder):
-            out.update(Path(root) / d for d in dirs)
+        for root, dirs, names in os.walk(folder):
+            out.update(Path(root) / n for n in (dirs if folders else names))
     return out
 
 
