@@ -9,8 +9,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from rtkdr.check.report import Confidence
+from rtkdr.core.angles import wrap_pi
 from rtkdr.core.units import DEG_TO_RAD, RAD_TO_DEG
-from rtkdr.check.signals import MAX_GAP_S, Chords, common_grid, integral, on_grid, smooth, wrap_pi
+from rtkdr.check.signals import MAX_GAP_S, Chords, common_grid, integral, on_grid, smooth
 
 WINDOW_S = 2.0  # course change over this long, against the sensor's integral over the same window
 RAD_PER_DEG = DEG_TO_RAD

@@ -77,11 +77,6 @@ def chords(g: GnssArrays, span_s: float = CHORD_S, min_speed_mps: float = MIN_MO
                   course_rad=np.arctan2(de[ok], dn[ok]), length_m=length[ok])
 
 
-def wrap_pi(a: np.ndarray) -> np.ndarray:
-    """Angles [rad] into [-pi, pi)."""
-    return np.mod(a + np.pi, 2 * np.pi) - np.pi
-
-
 def vehicle_speed(drive) -> tuple[np.ndarray, np.ndarray, str]:
     """(t_s, speed_mps, form) of the wheel stream as the estimator would take it (rear-axle mean of four wheels;
     ticks through drive.toml's tick geometry, empty arrays when it is missing). form: speed | four | ticks | none."""

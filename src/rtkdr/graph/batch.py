@@ -1,10 +1,12 @@
 """The batch factor graph over a whole drive (``rtkdr run --smooth``, ``graph.smoother = graph``).
 
-Built in bulk from arrays (the odometry record preintegrated with numpy, one factor per segment / fix), solved
-by Gauss-Newton twice: least squares from the DR laid onto the fixes (:mod:`rtkdr.graph.initial`), then with
-the robust kernel from that solution (robust kernels from a cold start fail); h_std from the marginal
-covariances. GTSAM linearises and eliminates (COLAMD ordering, multifrontal Cholesky); the loop is ours, a
-plain function, so each pass is visible (:class:`GraphSolution`.passes).
+Built in bulk from arrays (the odometry record preintegrated with numpy, one factor per segment / fix) and
+solved by Gauss-Newton in passes (docs/algorithm.md "Robust scheme"): from the causal run's pose, the graduated
+Geman-McClure kernel on the fixes, the std scaled by their spread; where the causal run has no pose, least
+squares from the DR laid onto the fixes (:mod:`rtkdr.graph.initial`) first (robust kernels from a cold start
+fail); then the bias budget checked; h_std from the marginal covariances. GTSAM linearises and eliminates
+(COLAMD ordering, multifrontal Cholesky, QR where Cholesky fails); the loop is ours, a plain function, so each
+pass is visible (:class:`GraphSolution`.passes).
 """
 
 from __future__ import annotations
@@ -40,8 +42,7 @@ class GraphSolution:
     """Per record step (K,): pose (K, 3) [east_m, north_m, yaw_rad], h_std_m (horizontal 1-sigma, hypot of the
     axes), heading_std_rad, yaw_offset_rps, wheel_scale; the latency [s] (total); per used fix (F,): its record
     index into the fixes given (fix_index), whitened residual norm, robust weight and std scale (variance
-    factor) at the solution; passes:
-    (name, iterations, error before, error after)."""
+    factor) at the solution; passes: (name, Gauss-Newton iterations)."""
 
     t_s: np.ndarray
     pose: np.ndarray
@@ -96,8 +97,7 @@ def solve(rec: OdometryRecord, fixes: FixArrays, params, start: Calibration, cal
 
     p, gp, ep = params, params.graph, params.ekf
     x_key, b_key, g_key, l_key = _keys(gtsam)
-    held = math.isfinite(causal_latency_s)
-    latency0 = causal_latency_s if held else p.gnss.latency_s + start.gnss_latency_s
+    latency0 = causal_latency_s if math.isfinite(causal_latency_s) else p.gnss.latency_s + start.gnss_latency_s
     dr = dead_reckon(rec, start.yaw_offset_rps)
     nodes, fix_node = node_steps(rec.t_s, fixes.t_s - latency0, gp.node_spacing_s, MAX_FIX_LAG_S)
     used = np.flatnonzero(fix_node >= 0)

@@ -12,6 +12,8 @@ import math
 
 import numpy as np
 
+from rtkdr.core.angles import wrap_pi
+
 MIN_WINDOW_S = 20.0
 MIN_PATH_M = 50.0
 
@@ -78,5 +80,5 @@ def initial_poses(node_t_s: np.ndarray, node_dr: np.ndarray, node_path_m: np.nda
         out[m, 0] = c * x - s * y + t[0]
         out[m, 1] = s * x + c * y + t[1]
         out[m, 2] = node_dr[m, 2] + phi
-    out[:, 2] = (out[:, 2] + math.pi) % (2.0 * math.pi) - math.pi
+    out[:, 2] = wrap_pi(out[:, 2])
     return out

@@ -19,10 +19,11 @@ cumulative sums: one pass, no Python loop over steps.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from rtkdr.core.angles import wrap_pi
 
 POSITION_FLOOR_M = 0.001  # a parked car does not move: zero motion, held to a millimetre
 HEADING_FLOOR_RAD = 1e-5  # ... and does not turn (the engine holds the heading at rest)
@@ -151,5 +152,5 @@ def along_steps(dr: DeadReckoning, nodes: np.ndarray, node_pose: np.ndarray, off
     east = node_pose[a, 0] + s * (c0 * lx - s0 * ly)
     north = node_pose[a, 1] + s * (s0 * lx + c0 * ly)
     dtheta = dr.theta_rad - th_a - (offset_rps[a] - dr.offset0_rps) * (dr.turn_s - dr.turn_s[na])
-    yaw = (yaw0 + dtheta + math.pi) % (2.0 * math.pi) - math.pi
+    yaw = wrap_pi(yaw0 + dtheta)
     return np.column_stack([east, north, yaw])

@@ -30,6 +30,8 @@ def smooth_steps(steps: list, record_rows: list, verdicts: list, gnss_fixes: lis
     causal = np.array([(steps[k].east_m, steps[k].north_m, steps[k].yaw_rad) for k in idx.tolist()], dtype=float).reshape(-1, 3)
     lat = [s.gnss_latency_s for s in steps if math.isfinite(s.gnss_latency_s) and s.mode != Mode.INIT]
     sol = solve(rec, fixes, params, start, calibrated, causal, lat[-1] if lat else math.nan)
+    if not math.isfinite(sol.latency_s):
+        raise ValueError("the factor graph did not converge (latency not finite)")
     fix_t = fixes.t_s[sol.fix_index]
     near = np.zeros(len(rec), dtype=bool)
     if len(fix_t):
@@ -58,6 +60,4 @@ def smooth_steps(steps: list, record_rows: list, verdicts: list, gnss_fixes: lis
         + ", ".join(f"{name} {it} it" for name, it in sol.passes)
         + f"; {outliers} fixes weighted below 0.1, std scaled x{np.median(sol.fix_std_factor):.2f} (median) (docs/algorithm.md, Factor graph)"
     )
-    if not math.isfinite(sol.latency_s):
-        raise ValueError("the factor graph did not converge (latency not finite)")
     return out, end, notes, sol

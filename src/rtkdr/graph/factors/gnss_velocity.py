@@ -23,7 +23,7 @@ from functools import partial
 
 import numpy as np
 
-TWO_PI = 2.0 * math.pi
+from rtkdr.core.angles import wrap_pi
 
 
 def course_residual(yaw_rad: float, course_rad: float, speed_mps: float, yaw_rate_rps: float,
@@ -31,7 +31,7 @@ def course_residual(yaw_rad: float, course_rad: float, speed_mps: float, yaw_rat
     """(residual [rad], d residual / d yaw [1]); course_rad: grid yaw of the antenna's travel."""
     lx, ly = lever_m
     slip = math.atan2(yaw_rate_rps * lx, speed_mps - yaw_rate_rps * ly)
-    return (yaw_rad + slip - course_rad + math.pi) % TWO_PI - math.pi, 1.0
+    return wrap_pi(yaw_rad + slip - course_rad), 1.0
 
 
 def speed_residual(scale: float, raw_speed_mps: float, gnss_speed_mps: float) -> tuple[float, float]:

@@ -18,8 +18,9 @@ from functools import partial
 
 import numpy as np
 
+from rtkdr.core.angles import wrap_pi
 
-TWO_PI = 2.0 * math.pi
+
 
 
 def odometry_residual(
@@ -44,7 +45,7 @@ def odometry_residual(
     c, sn = math.cos(ti), math.sin(ti)
     dxw, dyw = xj - xi, yj - yi
     px, py, pt = delta[0] + jx * do, delta[1] + jy * do, delta[2] + jt * do
-    e_t = (tj - ti - pt + math.pi) % TWO_PI - math.pi
+    e_t = wrap_pi(tj - ti - pt)
     r = np.array([c * dxw + sn * dyw - s * px, -sn * dxw + c * dyw - s * py, e_t])
     d_rx, d_ry = -sn * dxw + c * dyw, -c * dxw - sn * dyw  # d(R_i^T (t_j - t_i)) / d theta_i
     h_b = np.array([[-s * jx, -px], [-s * jy, -py], [-jt, 0.0]])
