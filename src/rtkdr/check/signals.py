@@ -48,13 +48,12 @@ class GnssArrays:
 
 def gnss_arrays(drive) -> GnssArrays | None:
     """The drive's fixes in a transverse Mercator plane centred on them (None: fewer than two)."""
-    from rtkdr.io.projection import Plane
+    from rtkdr.io.projection import Plane, fix_latlon
 
     fixes = [g for g in drive.gnss if g.fix != Fix.NONE and math.isfinite(g.lat_deg) and math.isfinite(g.lon_deg)]
     if len(fixes) < 2:
         return None
-    lat = np.array([g.lat_deg for g in fixes])
-    lon = np.array([g.lon_deg for g in fixes])
+    lat, lon = fix_latlon(fixes)
     e, n = Plane.for_drive("tm", lat, lon).to_grid(lat, lon)
     return GnssArrays(t_s=np.array([g.t_s for g in fixes]), east_m=e, north_m=n, speed_mps=np.array([g.speed_mps for g in fixes]))
 

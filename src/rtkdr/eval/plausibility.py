@@ -111,13 +111,12 @@ def _verdict(factor: float, steady: float, n: int) -> SpeedCheck:
 def drive_speed_check(drive, track) -> SpeedCheck:
     """:func:`speed_factor` of a drive's GNSS fixes against a track's ``speed_mps`` column."""
     from rtkdr.core.types import Fix
-    from rtkdr.io.projection import Plane
+    from rtkdr.io.projection import Plane, fix_latlon
 
     fixes = [g for g in drive.gnss if g.fix != Fix.NONE]
     if len(fixes) < 2:
         return _verdict(math.nan, math.nan, 0)
-    lat = np.array([g.lat_deg for g in fixes])
-    lon = np.array([g.lon_deg for g in fixes])
+    lat, lon = fix_latlon(fixes)
     plane = Plane.for_drive("tm", lat, lon)
     e, n = plane.to_grid(lat, lon)
     return speed_factor(np.array([g.t_s for g in fixes]), e, n, track.t_s, track.speed_mps)

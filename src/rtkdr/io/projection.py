@@ -38,6 +38,11 @@ class ProjectionError(ValueError):
     pass
 
 
+def fix_latlon(fixes) -> tuple[np.ndarray, np.ndarray]:
+    """(lat_deg, lon_deg) arrays (F,) of GNSS fixes (anything with ``lat_deg``, ``lon_deg``)."""
+    return np.array([g.lat_deg for g in fixes], dtype=float), np.array([g.lon_deg for g in fixes], dtype=float)
+
+
 def crs_for_drive(spec: str, lat0_deg: float, lon0_deg: float) -> CRS:
     """The CRS named by ``spec`` ('tm', 'utm' or a pyproj string), for a drive centred at lat0/lon0."""
     if spec == "tm":
@@ -88,6 +93,10 @@ class Plane:
         """Geodetic [deg] -> (east_m, north_m) in the plane."""
         e, n = self._fwd.transform(np.asarray(lon_deg, dtype=float), np.asarray(lat_deg, dtype=float))
         return np.asarray(e, dtype=float), np.asarray(n, dtype=float)
+
+    def fixes_to_grid(self, fixes) -> tuple[np.ndarray, np.ndarray]:
+        """GNSS fixes (anything with ``lat_deg``, ``lon_deg``) -> (east_m, north_m) arrays (F,) in the plane."""
+        return self.to_grid(*fix_latlon(fixes))
 
     def to_geodetic(self, east_m, north_m) -> tuple[np.ndarray, np.ndarray]:
         """(east_m, north_m) -> (lat_deg, lon_deg)."""

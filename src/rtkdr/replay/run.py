@@ -24,7 +24,7 @@ from rtkdr.core.types import STEP_FIELDS, GnssPosition, StepOutput, YawRate
 from rtkdr.io import schema
 from rtkdr.io.drive import Drive, gyro_z_as_yaw_rate, source_notes
 from rtkdr.io.errors import ReadReport
-from rtkdr.io.projection import Plane
+from rtkdr.io.projection import Plane, fix_latlon
 from rtkdr.io.tables import paused_gc
 from rtkdr.io.track import Track
 
@@ -74,9 +74,7 @@ def gnss_positions(drive: Drive, plane: Plane) -> list[GnssPosition]:
     """The drive's fixes in the plane."""
     if not drive.gnss:
         return []
-    lat = np.array([g.lat_deg for g in drive.gnss])
-    lon = np.array([g.lon_deg for g in drive.gnss])
-    east, north = plane.to_grid(lat, lon)
+    east, north = plane.fixes_to_grid(drive.gnss)
     return [
         GnssPosition(t_s=g.t_s, east_m=e, north_m=n, up_m=g.height_m, fix=g.fix, h_std_m=g.h_std_m)
         for g, e, n in zip(drive.gnss, east.tolist(), north.tolist())
@@ -86,15 +84,11 @@ def gnss_positions(drive: Drive, plane: Plane) -> list[GnssPosition]:
 def course_grid_yaw(drive: Drive, plane: Plane) -> np.ndarray:
     """The fixes' course over ground as grid yaw [rad] (nan where the receiver gives none), same order as drive.gnss."""
     course = np.array([g.course_rad for g in drive.gnss], dtype=float)
-    lat = np.array([g.lat_deg for g in drive.gnss])
-    lon = np.array([g.lon_deg for g in drive.gnss])
-    return plane.grid_yaw_rad(np.degrees(course), lat, lon) if len(course) else course
+    return plane.grid_yaw_rad(np.degrees(course), *fix_latlon(drive.gnss)) if len(course) else course
 
 
 def plane_for(drive: Drive, params: Params) -> Plane:
-    lat = np.array([g.lat_deg for g in drive.gnss])
-    lon = np.array([g.lon_deg for g in drive.gnss])
-    return Plane.for_drive(params.projection.crs, lat, lon)
+    return Plane.for_drive(params.projection.crs, *fix_latlon(drive.gnss))
 
 
 def merged_samples(drive: Drive, plane: Plane, notes: list[str]) -> Iterable:

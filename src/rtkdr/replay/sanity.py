@@ -244,7 +244,7 @@ def track_findings(drive, track, plane, rejections: dict[str, int] | None = None
     fixes = [g for g in drive.gnss if g.fix != Fix.NONE]
     if len(fixes) < MIN_RUN_FIXES:
         return ()
-    e, n = plane.to_grid(np.array([g.lat_deg for g in fixes]), np.array([g.lon_deg for g in fixes]))
+    e, n = plane.fixes_to_grid(fixes)
     agree = gnss_agreement(np.array([g.t_s for g in fixes]), e, n, np.array([g.h_std_m for g in fixes]),
                            np.asarray(track.t_s, float), np.asarray(track.east_m, float), np.asarray(track.north_m, float))
     if agree.n_compared >= MIN_COMPARED and agree.far_share > FAR_SHARE:

@@ -82,7 +82,7 @@ def track_fixes(drive, plane) -> TrackFixes:
     fixes = sorted((g for g in drive.gnss if g.fix != Fix.NONE), key=lambda g: g.t_s)
     if not fixes:
         return TrackFixes(*(np.empty(0) for _ in range(4)))
-    e, n = plane.to_grid(np.array([g.lat_deg for g in fixes]), np.array([g.lon_deg for g in fixes]))
+    e, n = plane.fixes_to_grid(fixes)
     return TrackFixes(np.array([g.t_s for g in fixes], float), np.asarray(e, float), np.asarray(n, float),
                       np.array([g.h_std_m for g in fixes], float))
 

@@ -41,7 +41,7 @@ from rtkdr.core.types import Fix
 from rtkdr.core.units import RAD_TO_DEG
 from rtkdr.eval.metrics import MAX_GAP_S, error_series, reference_grid
 from rtkdr.io.drive import Drive
-from rtkdr.io.projection import Plane
+from rtkdr.io.projection import Plane, fix_latlon
 from rtkdr.io.track import Track
 from rtkdr.viewer.lanes import LaneMap
 from rtkdr.viewer.matching import NO_LANE, LaneMatch, PlaneLanes, match_lanes
@@ -91,7 +91,7 @@ def view_plane(drive: Drive) -> Plane:
 
     if drive.reference is not None and len(drive.reference.t_s):
         return evaluation_plane(drive)
-    return Plane.for_drive("tm", np.array([g.lat_deg for g in drive.gnss]), np.array([g.lon_deg for g in drive.gnss]))
+    return Plane.for_drive("tm", *fix_latlon(drive.gnss))
 
 
 def decimation_index(n: int, max_points: int) -> np.ndarray:
@@ -300,7 +300,7 @@ def _plan_figure(drive, tracks, grid, plane, lanes_pl, lane_map, colours, max_po
     fixes = [g for g in drive.gnss if math.isfinite(g.lat_deg) and math.isfinite(g.lon_deg)]
     if fixes:
         ft = np.array([g.t_s for g in fixes])
-        fe, fn = plane.to_grid(np.array([g.lat_deg for g in fixes]), np.array([g.lon_deg for g in fixes]))
+        fe, fn = plane.fixes_to_grid(fixes)
         fq = np.array([int(g.fix) for g in fixes])
         for q in sorted(set(fq.tolist())):
             m = np.flatnonzero(fq == q)
