@@ -7,6 +7,12 @@ server binds the URL's host (127.0.0.1 by default: reach it over an SSH
 tunnel from the laptop; binding 0.0.0.0 is the user's explicit choice).
 Port 0 picks a free port (``.port``). Logging never blocks the estimator
 (the SDK queues per client and drops for a slow one).
+
+Both subprotocol names are accepted: ``foxglove.sdk.v1`` (the SDK's) and
+the standard ``foxglove.websocket.v1`` (Lichtblick, older Foxglove), which
+the SDK alone refuses with HTTP 400: the SDK server listens on an internal
+loopback port behind :class:`rtkdr.live.ws_proxy.SubprotocolProxy`, which
+binds the user's address and maps the name in the handshake.
 """
 
 from __future__ import annotations
@@ -16,6 +22,10 @@ from typing import Any
 from urllib.parse import urlsplit
 
 from rtkdr.live.channels import GNSS_TOPIC, POSE_TOPIC, STATUS_TOPIC, location_fix, pose_message, schema_bytes, status_message, time_ns
+from rtkdr.live.ws_proxy import SubprotocolProxy
+
+SDK_SUBPROTOCOL = "foxglove.sdk.v1"
+SUBPROTOCOL_ALIASES = {"foxglove.websocket.v1": SDK_SUBPROTOCOL}  # the standard name, same messages
 
 
 def parse_ws_url(url: str) -> tuple[str, int]:
@@ -39,8 +49,14 @@ class FoxgloveOutput:
 
         host, port = parse_ws_url(url)
         self.context = foxglove.Context()  # own context: several sessions in one process never share channels
-        self.server = foxglove.start_server(name="rtkdr live", host=host, port=port, context=self.context)
-        self.port = int(self.server.port)
+        # the SDK on a free loopback port; the proxy binds what the user asked for (see the module docstring)
+        self.server = foxglove.start_server(name="rtkdr live", host="127.0.0.1", port=0, context=self.context)
+        try:
+            self.proxy = SubprotocolProxy(host, port, int(self.server.port), SUBPROTOCOL_ALIASES)
+        except OSError:
+            self.server.stop()
+            raise
+        self.port = self.proxy.port
         self.host = host
         self.channels = {}
         for topic in (POSE_TOPIC, GNSS_TOPIC, STATUS_TOPIC):
@@ -64,4 +80,5 @@ class FoxgloveOutput:
                                       log_time=time_ns(g.t_s))
 
     def close(self) -> None:
+        self.proxy.close()
         self.server.stop()
