@@ -20,10 +20,10 @@ def register(app: typer.Typer) -> None:
         ubx: bool = typer.Option(False, "--ubx", help="also UBX NAV-PVT and NAV-HPPOSLLH (mm positions)"),
         esf_meas_off: bool = typer.Option(False, "--esf-meas-off", help="stop UBX-ESF-MEAS (F9R; CAN gives the wheels)"),
         no_high_precision: bool = typer.Option(False, "--no-high-precision", help="leave CFG-NMEA-HIGHPREC off (5 decimals of minutes)"),
-        save: bool = typer.Option(False, "--save", help="also write to battery-backed RAM and flash (survives a power cycle)"),
+        save: bool = typer.Option(False, "--save", help="also write to battery-backed RAM and flash (survives a power cycle), once every setting is acknowledged in RAM"),
         timeout_s: float = typer.Option(2.0, "--timeout-s", help="wait this long for each UBX-ACK"),
     ) -> None:
-        """Measurement rate, GGA/RMC/GST on, high-precision NMEA (optional NAV-PVT/HPPOSLLH, ESF-MEAS off); every CFG-VALSET checked for its ACK."""
+        """Measurement rate, GGA/RMC/GST on, high-precision NMEA (optional NAV-PVT/HPPOSLLH, ESF-MEAS off); every CFG-VALSET checked for its ACK in RAM before anything is saved; a refusal says what was and was not applied."""
         from rtkdr.live.ubx_config import LAYERS, ReceiverConfigError, plan
         from rtkdr.live.ubx_config import configure as run_configure
 
@@ -36,7 +36,7 @@ def register(app: typer.Typer) -> None:
             raise typer.Exit(1) from None
         for line in result.log:
             console.print(escape(line), highlight=False, soft_wrap=True)
-        where = "RAM, BBR and flash" if save else "RAM (lost at power off; --save keeps it)"
-        console.print(f"[green]configured[/] {escape(port)}: {result.items} keys in {len(result.acked)} CFG-VALSET, all acknowledged; in {where}")
+        where = "RAM, then saved to BBR and flash" if save else "RAM (lost at power off; --save keeps it)"
+        console.print(f"[green]configured[/] {escape(port)}: {result.items} keys in {len(result.acked)} CFG-VALSET, all acknowledged in {where}")
 
     app.add_typer(receiver, name="receiver")

@@ -8,6 +8,13 @@ or no answer within ``timeout_s`` is a :class:`ReceiverConfigError` that says
 which group and keys. NMEA and other UBX traffic interleaved with the answer
 are skipped. Works on u-blox generation 9+ (F9P, F9R, M9N: the
 configuration interface with keys); an M8 needs the legacy CFG-MSG/CFG-RATE.
+
+Transactional: every group goes to RAM first (the running configuration)
+and must be acknowledged there; only when all are, the same groups are
+written to the saved layers (BBR and/or flash) asked for. So a refusal never
+leaves a half plan saved to flash: the error's :class:`ConfigResult`
+(``ReceiverConfigError.result``) and its message say which groups are in
+RAM, which were saved, which was refused and which were not sent.
 """
 
 from __future__ import annotations
@@ -23,7 +30,14 @@ MAX_RATE_HZ = 25.0
 
 
 class ReceiverConfigError(RuntimeError):
-    """The receiver refused a setting (NAK), did not answer, or the port cannot be used."""
+    """The receiver refused a setting (NAK), did not answer, or the port cannot be used.
+
+    ``result``: what was applied before the failure (None when nothing was sent).
+    """
+
+    def __init__(self, message: str, result: "ConfigResult | None" = None):
+        super().__init__(message)
+        self.result = result
 
 
 @dataclass(frozen=True)
@@ -36,10 +50,36 @@ class ConfigGroup:
 
 @dataclass(frozen=True)
 class ConfigResult:
-    acked: tuple[str, ...]  # group names the receiver acknowledged
-    items: int  # keys set
+    """What the receiver holds after :func:`configure` (complete, or up to a refusal).
+
+    ``acked``: groups acknowledged in RAM (running). ``saved``: groups also
+    acknowledged in the saved layers (BBR/flash). ``refused``: the group that
+    failed ("" if none), ``not_sent``: groups never sent because of it.
+    """
+
+    acked: tuple[str, ...]  # group names the receiver acknowledged in RAM
+    items: int  # keys set in RAM
     skipped_bytes: int = 0  # NMEA/other traffic read past while waiting for the answers
     log: tuple[str, ...] = field(default_factory=tuple)
+    saved: tuple[str, ...] = ()
+    refused: str = ""
+    not_sent: tuple[str, ...] = ()
+    save_layers: tuple[str, ...] = ()  # the saved layers asked for ("bbr", "flash"); () = RAM only
+
+    def applied(self) -> str:
+        """One sentence: what is in RAM, what is saved, what is not."""
+        ram = ", ".join(self.acked) or "nothing"
+        text = f"in RAM: {ram}"
+        if self.save_layers:
+            where = " and ".join(self.save_layers)
+            text += f"; saved to {where}: {', '.join(self.saved) or 'nothing'}"
+            unsaved = [g for g in self.acked if g not in self.saved]
+            if unsaved:
+                text += f"; not saved (RAM only, lost at power off): {', '.join(unsaved)}"
+        missing = ([self.refused] if self.refused else []) + list(self.not_sent)
+        if missing:
+            text += f"; not applied: {', '.join(missing)}"
+        return text
 
 
 def plan(rate_hz: float, interface: str = "usb", ubx: bool = False, esf_meas_off: bool = False,
@@ -97,9 +137,18 @@ def _read_answer(port, timeout_s: float) -> tuple[str, int]:
     return "timeout", skipped
 
 
+def _layer_names(layers: int) -> tuple[str, ...]:
+    return tuple(name for name, bit in LAYERS.items() if layers & bit)
+
+
 def configure(port_url: str, groups: list[ConfigGroup], layers: int = LAYERS["ram"], baud: int = 115200,
               timeout_s: float = 2.0) -> ConfigResult:
-    """Send each group as a CFG-VALSET on ``port_url`` (pyserial URL or device path) and check its ACK."""
+    """Send each group as a CFG-VALSET on ``port_url`` (pyserial URL or device path) and check its ACK.
+
+    ``layers``: bit mask of :data:`LAYERS`. RAM is always written first, every
+    group ACKed there, then the saved layers of ``layers`` (BBR, flash) in a
+    second pass (see the module docstring).
+    """
     import serial
 
     path = port_url[len("serial://"):] if port_url.startswith("serial://") else port_url
@@ -107,27 +156,40 @@ def configure(port_url: str, groups: list[ConfigGroup], layers: int = LAYERS["ra
         port = serial.serial_for_url(path, baudrate=baud, timeout=0.05)
     except (serial.SerialException, OSError, ValueError) as exc:
         raise ReceiverConfigError(f"cannot open {path}: {exc}") from None
+    save = layers & (LAYERS["bbr"] | LAYERS["flash"])
+    save_names = _layer_names(save)
     acked: list[str] = []
+    saved: list[str] = []
     log: list[str] = []
     skipped = 0
+
+    def result(refused: str = "", not_sent: tuple[str, ...] = ()) -> ConfigResult:
+        items = sum(len(g.items) for g in groups if g.name in acked)
+        return ConfigResult(tuple(acked), items, skipped, tuple(log), tuple(saved), refused, not_sent, save_names)
+
+    passes = [(LAYERS["ram"], "RAM", acked)] + ([(save, " and ".join(save_names), saved)] if save else [])
     try:
         port.reset_input_buffer()
-        for g in groups:
-            port.write(valset_bytes(g, layers))
-            port.flush()
-            answer, n = _read_answer(port, timeout_s)
-            skipped += n
-            keys = ", ".join(f"{k}={v}" for k, v in g.items)
-            if answer == "nak":
-                raise ReceiverConfigError(f"the receiver refused (UBX-ACK-NAK) the {g.name} settings: {keys}"
-                                          f" (not a u-blox generation 9+ receiver, or a value it does not support)")
-            if answer == "timeout":
-                raise ReceiverConfigError(f"no UBX-ACK for the {g.name} settings within {timeout_s:g} s on {path}"
-                                          f" (wrong port or baud rate, or not a u-blox receiver): {keys}")
-            acked.append(g.name)
-            log.append(f"{g.name}: {keys} -> ACK")
+        for n_pass, (layer_bits, where, done) in enumerate(passes):
+            for k, g in enumerate(groups):
+                port.write(valset_bytes(g, layer_bits))
+                port.flush()
+                answer, n = _read_answer(port, timeout_s)
+                skipped += n
+                keys = ", ".join(f"{key}={v}" for key, v in g.items)
+                if answer != "ack":
+                    # the first pass: the rest was never sent; the save pass: the rest is in RAM but not saved
+                    rest = tuple(x.name for x in groups[k + 1:])
+                    partial = result(g.name, rest) if n_pass == 0 else result()
+                    why = (f"the receiver refused (UBX-ACK-NAK) the {g.name} settings in {where}: {keys}"
+                           f" (not a u-blox generation 9+ receiver, or a value it does not support)" if answer == "nak"
+                           else f"no UBX-ACK for the {g.name} settings in {where} within {timeout_s:g} s on {path}"
+                                f" (wrong port or baud rate, or not a u-blox receiver): {keys}")
+                    raise ReceiverConfigError(f"{why}. {partial.applied()}", partial)
+                done.append(g.name)
+                log.append(f"{g.name}: {keys} -> ACK ({where})")
     except (serial.SerialException, OSError) as exc:
-        raise ReceiverConfigError(f"{path}: {exc}") from None
+        raise ReceiverConfigError(f"{path}: {exc}. {result().applied()}", result()) from None
     finally:
         port.close()
-    return ConfigResult(tuple(acked), sum(len(g.items) for g in groups), skipped, tuple(log))
+    return result()
