@@ -59,6 +59,7 @@ class EkfFusion(FusedPose):
         self._still_offset_var = deg(kp.standstill_offset_std_dps) ** 2
         self.n_updates = 0  # measurements injected (and re-anchors, resets): the smoother's record tells steps apart
         self.recorder: SmootherRecord | None = None  # set for an offline run (rtkdr.core.smoother)
+        self.gate_d2 = math.nan  # the last fix's squared Mahalanobis distance (the engine resets it per fix; issue 27)
 
     # ------------------------------------------------------------------ start and predict
     def initialise(self, ep: Epoch, heading_epoch: Epoch, t_s: float, still_total_s: float) -> None:
@@ -214,6 +215,7 @@ class EkfFusion(FusedPose):
         # the latency is left to the clock regression (latency_measurement): in positions it trades with an offset
         he, hn = ekf.position_h(dn, -de)
         d2 = ekf.mahalanobis2(P, he, hn, r, innov_e, innov_n)
+        self.gate_d2 = d2
         if self._refused_since == math.inf or t_s - self._usable_t > self.limits.max_epoch_gap_s:
             # a run of refused fixes; a gap in the fixes (a tunnel) starts a new one: time without fixes is not
             # time with refused ones (else the first refused fix after a long tunnel reset a good calibration)

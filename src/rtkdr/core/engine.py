@@ -94,6 +94,9 @@ class Engine:
         parts = (p, self.calibrator, self.odometry, self.epochs, self.limits, self.rejections)
         kalman = EkfFusion(*parts, clockmon=self.inputs.clockmon) if ekf_on else None
         self.fusion: FusedPose = kalman if kalman is not None else PaperBlend(*parts)
+        self._kalman = kalman
+        # the last fix decided on, for the step diagnostics (StepOutput.fix_*, gate_mahalanobis2; issue 27)
+        self._fix_t, self._fix_std, self._fix_std_reported, self._gate_d2 = NAN, NAN, NAN, NAN
         self._record: SmootherRecord | None = None
         if smoother:
             if kalman is None:
@@ -185,6 +188,7 @@ class Engine:
         """Queue a fix; it is processed once the speed sensor has passed its time of validity."""
         checked = self.inputs.gnss_sample(g, self._speed, self._gnss_latency_s())
         if checked is BAD_FIX:
+            self._new_fix_record(g.t_s)
             self.fusion.reject(Reason.NAN)
         elif checked is not None:
             self._pending.append(checked)
@@ -320,11 +324,13 @@ class Engine:
         p, odometry, fusion = self.params, self.odometry, self.fusion
         t_fix = g.t_s - self._gnss_latency_s()
         odo = odometry.at(t_fix)
+        self._new_fix_record(g.t_s)
         if odo is None:
             fusion.reject(Reason.TOO_OLD)
             return
         std = g.h_std_m if isfinite(g.h_std_m) else p.gnss.default_std_m(g.fix)
         std = max(std, p.gnss.min_std_m)
+        self._fix_std, self._fix_std_reported = std, 1.0 if isfinite(g.h_std_m) else 0.0
         east, north = g.east_m, g.north_m
         if self._init:  # antenna -> reference point, with the heading at t_fix (before: see _try_initialise)
             east, north = self._reference_point(east, north, odometry.yaw_at_epoch(fusion.yaw_rad, odo))
@@ -345,8 +351,17 @@ class Engine:
             self._try_initialise(ep, heading_epoch)
             return
         fusion.update(ep, heading_epoch, self._t, self._standstill, self.road.imu_seen)
+        if self._kalman is not None:
+            self._gate_d2 = self._kalman.gate_d2
         if self._fix_record is not None:
             self._fix_record.append((g.t_s, 0.0 if fusion.reason in GNSS_BENIGN_REASONS else 1.0))
+
+    def _new_fix_record(self, t_s: float) -> None:
+        """A new fix is being decided on: the diagnostics of the one before are forgotten (issue 27)."""
+        self._fix_t, self._fix_std, self._fix_std_reported, self._gate_d2 = t_s, NAN, NAN, NAN
+        self.epochs.clear_record()
+        if self._kalman is not None:
+            self._kalman.gate_d2 = NAN
 
     def _try_initialise(self, ep: Epoch, heading_epoch: Epoch | None) -> None:
         """Initialisation: a GNSS position and a GPS heading (needs motion).
@@ -442,6 +457,10 @@ class Engine:
             epochs.error_m, epochs.trusted, fusion.reason, heading_std, corr,  # validation trusted reason heading corr
             self._standstill, self._reverse, self.inputs.faults(t, self._init, fusion.reason, self.road.imu_seen),
             epochs.threshold_m, self._gnss_latency_s(), offset_std, scale_std,  # threshold latency offset_std scale_std
+            self._fix_t, self._fix_std, self._fix_std_reported,  # fix_t_s fix_std_m fix_std_reported
+            epochs.base_kind, epochs.base_age_s, epochs.base_east_m, epochs.base_north_m, epochs.base_yaw_rad,  # validation_base_*
+            epochs.fit_points, epochs.fit_span_s, epochs.distance_m, epochs.error_fused_m,  # fit_points fit_span distance fused
+            epochs.window_passed, epochs.window_len, self._gate_d2,  # passed window gate_mahalanobis2
         ))
 
     def _mode(self, t: float, corr_m: float) -> tuple[Mode, Status]:

@@ -29,7 +29,7 @@ class Epoch:
 
     __slots__ = ("t_s", "east_m", "north_m", "up_m", "fix", "std_m", "odo", "reverse", "inc", "gps_yaw", "gps_speed",
                  "usable_heading", "dr_yaw", "dr_yaw_std", "standing", "reported_std", "gps_yaw_std", "fit_span_s",
-                 "fit_span_m")
+                 "fit_span_m", "fit_points")
 
     def __init__(self, t_s, east_m, north_m, up_m, fix, std_m, odo: OdoPose, reverse: bool):
         self.t_s = t_s  # time of validity (stamp minus latency) [s]
@@ -46,6 +46,7 @@ class Epoch:
         self.gps_yaw_std = NAN  # 1-sigma of gps_yaw from the fixes' std and the fitted span [rad]
         self.fit_span_s = NAN  # time spanned by the fit that gave gps_yaw [s]
         self.fit_span_m = NAN  # ... and the distance [m]
+        self.fit_points = 0  # ... and the number of fixes in it (the diagnostics' validation_fit_points)
         self.dr_yaw = NAN  # fused heading at this epoch (validation only) [rad]
         self.dr_yaw_std = NAN  # ... and its 1-sigma [rad]
         self.standing = False  # the car was standing still at this epoch
@@ -79,6 +80,15 @@ class EpochBuffer:
         self.latched = False  # a validation failure happened: GNSS must return to DR before it is applied
         self.latched_at = -math.inf  # the latest validation failure while initialised [s]
         self._run_start_s = -math.inf  # the first epoch after the latest gap in the fixes (an outage) [s]
+        self.clear_record()
+
+    def clear_record(self) -> None:
+        """Forget the newest validation's record (a fix that never reached validation: too old, not newer)."""
+        # the newest validation, as the step diagnostics report it (StepOutput.validation_*; issue 27): nan = not reached
+        # (error_m and threshold_m stay: the track's validation_error_m holds the last one validated)
+        self.base_kind = self.base_age_s = self.base_east_m = self.base_north_m = self.base_yaw_rad = NAN
+        self.fit_points = self.fit_span_s = self.distance_m = self.error_fused_m = NAN
+        self.window_passed = self.window_len = NAN
 
     def append(self, ep: Epoch) -> bool:
         """Add the newest epoch with its interval increment; False (not added) if not newer than the last."""
@@ -139,6 +149,7 @@ class EpochBuffer:
         mid.gps_yaw_std = yaw_std
         mid.fit_span_s = window[-1].t_s - window[0].t_s
         mid.fit_span_m = fit.span_m
+        mid.fit_points = k
         return _mark_heading(mid, fit)
 
     def _fit_heading_paper(self) -> Epoch | None:
@@ -158,6 +169,7 @@ class EpochBuffer:
         mid = window[n // 2]
         if fit is None or (mid.reported_std and math.sqrt(2.0) * mid.std_m / fit.span_m > self._max_heading_noise):
             return None
+        mid.fit_points = n
         return _mark_heading(mid, fit)
 
     def _window_fit(self, window: list[Epoch]) -> HeadingFit | None:
@@ -172,13 +184,18 @@ class EpochBuffer:
     def validate(self, ep: Epoch, t_now: float, initialised: bool) -> None:
         """3.3 steps 3-5: replay interval DR from an older epoch's GPS pose; error; trust."""
         base, increments, fallback = self._base_for(ep)
+        self.clear_record()
         if base is None:
             err, thr = NAN, self.params.validation.max_error_m
+            self.base_kind = 0.0
         else:
             err, thr = self._replay_error(ep, base, increments, fallback)
+            self._record_base(ep, base, fallback)
         self.error_m, self.threshold_m = err, thr
         self._errors.append(err)
         self._thresholds.append(thr)
+        self.window_len = float(len(self._errors))
+        self.window_passed = float(sum(1 for e, t in zip(self._errors, self._thresholds) if e < t))
         was_trusted = self.trusted
         self.trusted = trusted(self._errors, self._thresholds, self.params.validation.consecutive_epochs)
         if self.trusted and not was_trusted:
@@ -189,6 +206,19 @@ class EpochBuffer:
             # fused-heading fallback: there the heading may be what is wrong, and a latch would hold GNSS off
             # (tests/test_robustness_rows.py: an over-confident filter's way back came 30 s late)
             self.latched, self.latched_at = True, t_now
+
+    def _record_base(self, ep: Epoch, base: Epoch, fallback: bool) -> None:
+        """What the validation replayed from (StepOutput.validation_*; types.VALIDATION_BASE_KINDS)."""
+        if fallback:
+            self.base_kind = 4.0
+        elif base.usable_heading:
+            self.base_kind = 1.0
+            self.fit_points, self.fit_span_s = float(base.fit_points), base.fit_span_s
+        else:
+            self.base_kind = 2.0 if base.standing and isfinite(base.dr_yaw) else 3.0
+        self.base_age_s = ep.t_s - base.t_s
+        self.base_east_m, self.base_north_m = base.east_m, base.north_m
+        self.distance_m = ep.odo.dist_m - base.odo.dist_m
 
     def _base_for(self, ep: Epoch) -> tuple[Epoch | None, list[Increment], bool]:
         """The epoch to replay from (lookback_s old, with a heading), the increments from it to ``ep`` (oldest first),
@@ -240,7 +270,11 @@ class EpochBuffer:
                 yaws.append(base.dr_yaw)
         else:
             yaws = [base.dr_yaw if isfinite(base.dr_yaw) else 0.0]  # 0.0: no motion since, no rotation
-        err = max(interval_dr_error_m(base.east_m, base.north_m, y, increments, ep.east_m, ep.north_m) for y in yaws)
+        errs = [interval_dr_error_m(base.east_m, base.north_m, y, increments, ep.east_m, ep.north_m) for y in yaws]
+        err = max(errs)
+        self.base_yaw_rad = yaws[0]
+        if len(errs) > 1:
+            self.error_fused_m = errs[1]
         dist = ep.odo.dist_m - base.odo.dist_m
         thr = vp.max_error_m + vp.error_per_m * dist
         if self._widened:

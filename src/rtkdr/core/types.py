@@ -206,9 +206,30 @@ class StepOutput(NamedTuple):
     gnss_latency_s: float = NAN  # GNSS latency in use: configured + learned (a fix stamped t is valid at t - this)
     yaw_offset_std_rps: float = NAN  # 1-sigma of the yaw-rate offset (Kalman fusion; 0 for the paper's)
     wheel_scale_std: float = NAN  # 1-sigma of the wheel scale (Kalman fusion; 0 for the paper's)
+    # --- the last GNSS fix's record: why it was (not) applied (issue 27; rtkdr studio's epoch debugger). Floats
+    # only (the track keeps none of them); nan where the step did not get that far ---
+    fix_t_s: float = NAN  # receiver stamp of the last fix the engine decided on (a fix sharing a step with a newer one is not shown)
+    fix_std_m: float = NAN  # its 1-sigma horizontal as used [m]: the receiver's, else the fix type's default; floored
+    fix_std_reported: float = NAN  # 1: fix_std_m is the receiver's; 0: assumed (gnss.std_* default for the fix type)
+    validation_base_kind: float = NAN  # index into VALIDATION_BASE_KINDS: what interval DR was replayed from
+    validation_base_age_s: float = NAN  # time of validity of the fix minus that of the base epoch [s]
+    validation_base_east_m: float = NAN  # the base epoch's reference point [m] (plane)
+    validation_base_north_m: float = NAN
+    validation_base_yaw_rad: float = NAN  # the heading replayed from (grid yaw): the base's GPS heading, else the held/fused one
+    validation_fit_points: float = NAN  # fixes in the curve fit that gave the base's GPS heading (nan: no GPS heading)
+    validation_fit_span_s: float = NAN  # ... and the time they span [s] (Kalman fusion)
+    validation_distance_m: float = NAN  # odometry distance replayed from the base [m]
+    validation_error_fused_m: float = NAN  # the error from the fused heading at the base too (replayed, the worse kept)
+    validation_passed: float = NAN  # epochs of the trust window (the last validation.consecutive_epochs) under their threshold
+    validation_window: float = NAN  # epochs in that window so far (fewer than consecutive_epochs at the start)
+    gate_mahalanobis2: float = NAN  # Kalman fusion: the fix's squared Mahalanobis distance against ekf.gate_chi2 (nan: not gated)
 
 
 STEP_FIELDS: tuple[str, ...] = StepOutput._fields
+VALIDATION_BASE_KINDS: tuple[str, ...] = ("none", "GPS heading", "standstill heading", "no motion since", "fused heading (fallback)")
+"""``StepOutput.validation_base_kind`` by index: none (no epoch old enough with a heading: not validated), the base's
+GPS heading, the heading held at a standstill epoch, no motion since the base (no heading needed), the fused heading of
+the newest old-enough epoch after an outage (Kalman fusion)."""
 
 
 @dataclass(frozen=True)
