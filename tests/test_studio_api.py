@@ -21,6 +21,7 @@ from rtkdr.data import COMMA2K19_DRIVE  # noqa: E402
 from rtkdr.io.drive import load_drive  # noqa: E402
 from rtkdr.io.errors import DriveFormatError  # noqa: E402
 from rtkdr.studio.app import create_app  # noqa: E402
+from rtkdr.studio.guard import TOKEN_HEADER  # noqa: E402
 from rtkdr.studio.server import BindRefused, check_bind  # noqa: E402
 from rtkdr.studio.state import Studio  # noqa: E402
 
@@ -50,9 +51,14 @@ def studio(tmp_path_factory):
     st.queue.shutdown()
 
 
+def token_client(app, **kw) -> TestClient:
+    """A test client sending the app's start token (every /api/ and /video/ request needs it)."""
+    return TestClient(app, headers={TOKEN_HEADER: app.state.token}, **kw)
+
+
 @pytest.fixture(scope="module")
 def client(studio):
-    with TestClient(create_app(studio)) as c:
+    with token_client(create_app(studio)) as c:
         yield c
 
 
@@ -123,7 +129,7 @@ def test_run_moves_the_current_track_and_the_metrics(client, studio):
     run(client, studio, STRICT)
     v = client.get("/api/view/0").json()
     assert v["track_names"] == ["reference", "GNSS only (single point)", "previous run", "current run"]
-    assert v["runs"]["previous"]["run_id"] == first["runs"]["current"]["run_id"]
+    assert v["runs"]["baseline"]["run_id"] == first["runs"]["current"]["run_id"]  # unpinned: the run before
     assert v["runs"]["current"]["overrides"] == {"fusion.method": "paper", "validation.max_error_m": "0.15"}
     plan = {t["name"]: t for t in v["figures"]["plan"]["data"]}
     prev = np.array(plan["previous run"]["x"], dtype=float)
@@ -221,6 +227,10 @@ def test_run_all_through_the_sweep_executor(client, studio):
     for row in rows:
         assert row["new"]["lat_rms_m"] == pytest.approx(single, rel=1e-12)
     assert rows[1]["old"]["lat_rms_m"] == pytest.approx(single, rel=1e-12)  # old = that drive's last run
+    for row, slot in zip(rows, studio.slots):  # run all's results are the drives' current runs (their views show them)
+        assert slot.current.run_id == row["new_run_id"] and slot.sources[row["new_run_id"]] == "run all"
+        assert slot.current.metrics["lat_rms_m"] == pytest.approx(row["new"]["lat_rms_m"], rel=1e-12)
+        assert client.get(f"/api/view/{slot.slot_id}").json()["runs"]["current"]["source"] == "run all"
 
 
 @pytest.mark.parametrize("host", ["127.0.0.1", "::1", "localhost", "127.0.0.2"])
@@ -271,11 +281,12 @@ def test_foreign_host_header_and_non_json_posts_refused(studio):
     from rtkdr.studio.server import allowed_hosts
 
     hosts = allowed_hosts("127.0.0.1", allow_remote=False)
-    assert hosts == ["127.0.0.1", "localhost"] and allowed_hosts("127.0.0.1", allow_remote=True) is None
+    assert hosts == ["127.0.0.1", "::1", "localhost"] and allowed_hosts("127.0.0.1", allow_remote=True) == hosts
+    assert allowed_hosts("0.0.0.0", allow_remote=True) is None  # a remote bind: any name, the token guards it
     app = create_app(studio, hosts)
-    assert TestClient(app, base_url="http://127.0.0.1:8050").get("/api/drives").status_code == 200
-    assert TestClient(app, base_url="http://rebound.example:8050").get("/api/drives").status_code == 400
-    form = TestClient(app, base_url="http://127.0.0.1:8050").post("/api/run", content=b'{"drive": 0}', headers={"content-type": "text/plain"})
+    assert token_client(app, base_url="http://127.0.0.1:8050").get("/api/drives").status_code == 200
+    assert token_client(app, base_url="http://rebound.example:8050").get("/api/drives").status_code == 400
+    form = token_client(app, base_url="http://127.0.0.1:8050").post("/api/run", content=b'{"drive": 0}', headers={"content-type": "text/plain"})
     assert form.status_code == 400 and "application/json" in form.json()["error"]
 
 
@@ -288,7 +299,7 @@ def test_lane_map_drawn_under_the_plan(tmp_path):
     write_lane_map(LaneMap((Lane("r/0", "r", 0, 3.6, np.asarray(ref.lat_deg[::20]), np.asarray(ref.lon_deg[::20])),)), folder / "lanes.geojson")
     st = Studio([folder])
     try:
-        with TestClient(create_app(st)) as c:
+        with token_client(create_app(st)) as c:
             names = [t.get("name") for t in c.get("/api/view/0").json()["figures"]["plan"]["data"]]
     finally:
         st.queue.shutdown()

@@ -30,7 +30,7 @@ def register(app: typer.Typer) -> None:
             raise typer.Exit(2) from None
         try:
             from rtkdr.studio.app import create_app
-            from rtkdr.studio.server import allowed_hosts, serve
+            from rtkdr.studio.server import allowed_hosts, page_url, serve
             from rtkdr.studio.state import Studio
         except ImportError as exc:
             err_console.print(f"[bold red]error:[/] the studio needs starlette, uvicorn and plotly: pip install 'rtkdr[studio,viewer]' ({exc})")
@@ -39,5 +39,8 @@ def register(app: typer.Typer) -> None:
         if not no_first_run:
             run = st.run_now(st.slots[0], {})
             console.print(f"[dim]{st.slots[0].drive.name}: first run with the defaults in {run.wall_s:.2f} s[/]")
-        console.print(f"rtkdr studio: http://{host}:{port}/  ({len(st.slots)} drive(s); Ctrl-C stops)")
-        serve(create_app(st, allowed_hosts(host, allow_remote)), host=host, port=port, allow_remote=allow_remote)
+        app = create_app(st, allowed_hosts(host, allow_remote))  # a new random token at every start
+        console.print(f"rtkdr studio: {page_url(host, port, app.state.token)}  ({len(st.slots)} drive(s); Ctrl-C stops)",
+                      soft_wrap=True, markup=False, highlight=False)
+        console.print("[dim]open that URL: the token in it is required by every API call and is new at every start[/]")
+        serve(app, host=host, port=port, allow_remote=allow_remote)

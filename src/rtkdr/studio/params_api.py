@@ -14,6 +14,8 @@ from typing import Any
 from rtkdr.core.config import SECTIONS, ConfigError, Params, parse_override
 from rtkdr.core.ranges import RANGES
 
+MAX_VALUE_CHARS = 1000  # an edit's text; the longest real one is a proj string of a few hundred characters
+
 
 def toml_text(value: Any) -> str:
     """A value as the user would type it after ``--set key=`` (a TOML literal)."""
@@ -52,10 +54,34 @@ def parse_edits(edits: dict[str, str], source: str = "--set") -> dict[str, Any]:
     """{key: typed text} -> overrides, each checked against its key, type and range (ConfigError names the key)."""
     overrides: dict[str, Any] = {}
     for key, text in edits.items():
-        k, value = parse_override(f"{key}={text}")
+        if len(text) > MAX_VALUE_CHARS or len(key) > MAX_VALUE_CHARS:
+            raise ConfigError(f"{source}: '{key[:80]}': a value of {len(text)} characters refused (at most {MAX_VALUE_CHARS})")
+        try:
+            k, value = parse_override(f"{key}={text}")
+        except ConfigError:
+            raise
+        except (ValueError, RecursionError) as exc:  # TOML's int limit (4300 digits), nesting beyond the stack
+            raise ConfigError(f"{source}: '{key}' = {text[:40]!r}...: not a value: {type(exc).__name__}: {str(exc)[:120]}") from None
         overrides[k] = value
     Params().with_overrides(overrides, source=source)  # every key, type and range, as --set
+    check_projection(overrides, source=source)
     return overrides
+
+
+def check_projection(overrides: dict[str, Any], lat0_deg: float = 0.0, lon0_deg: float = 0.0, source: str = "--set") -> None:
+    """An edited ``projection.crs`` must name a projected CRS pyproj knows: refused here, at submission, not at the run.
+
+    lat0/lon0: the drive's centre ('utm' picks its zone there); any point will do for the check of a name.
+    """
+    spec = overrides.get("projection.crs")
+    if spec is None:
+        return
+    from rtkdr.io.projection import ProjectionError, crs_for_drive
+
+    try:
+        crs_for_drive(str(spec), lat0_deg, lon0_deg)
+    except ProjectionError as exc:
+        raise ConfigError(f"{source}: 'projection.crs': {exc}") from None
 
 
 def diff_from_defaults(params: Params) -> list[dict[str, str]]:
@@ -85,6 +111,8 @@ def overrides_from_toml(text: str, source: str = "preset") -> dict[str, Any]:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source}: not valid TOML: {exc}") from exc
+    except (ValueError, RecursionError) as exc:  # an integer beyond 4300 digits; arrays/tables nested beyond the stack
+        raise ConfigError(f"{source}: not a parameter file: {type(exc).__name__}: {str(exc)[:120]}") from None
     params = Params.from_dict(data, source=source)
     defaults = {k: v for k, v, _, _ in Params().rows()}
     return {k: v for k, v, _, _ in params.rows() if v != defaults[k]}

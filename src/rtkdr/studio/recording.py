@@ -17,9 +17,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from rtkdr.core import Params
-from rtkdr.core.types import GnssPosition, YawRate
+from rtkdr.core.types import GnssPosition, StepOutput, YawRate
 from rtkdr.io.drive import Drive
 from rtkdr.replay.run import RunResult, run_drive
+
+# the StepOutput diagnostics about the last fix (issue 27): the engine's own record of why it was (not) applied
+FIX_DIAG_FIELDS: tuple[str, ...] = tuple(f for f in StepOutput._fields if f.startswith(("fix_", "validation_base", "validation_fit",
+                                                                                   "validation_distance", "validation_error_fused",
+                                                                                   "validation_passed", "validation_window", "gate_")))
 
 
 @dataclass(frozen=True)
@@ -45,6 +50,7 @@ class StepColumns:
     gnss_latency_s: np.ndarray  # configured + learned latency in use
     yaw_offset_std_rps: np.ndarray  # the filter's offset std (0: paper fusion)
     wheel_scale_std: np.ndarray
+    fix_diag: dict[str, np.ndarray]  # the engine's record of the last fix, per step (FIX_DIAG_FIELDS; the epoch debugger)
 
 
 @dataclass(frozen=True)
@@ -73,15 +79,26 @@ class StudioRun:
     wall_s: float
 
 
+TICK_EVERY = 2000  # input samples between progress ticks (run_drive's own progress comes every 20000)
+
+
 def run_recorded(drive: Drive, params: Params, progress: Callable[[float], None] | None = None) -> tuple[RunResult, StepColumns, FixRecord]:
-    """``run_drive`` over the drive, recording :class:`StepColumns` and :class:`FixRecord`."""
+    """``run_drive`` over the drive, recording :class:`StepColumns` and :class:`FixRecord`.
+
+    progress(fraction) is called every ``TICK_EVERY`` input samples; an exception it raises (a cancelled job) stops the run.
+    """
     step_rows: list = []
     yaw_at_step: list[float] = []
     fix_rows: list[GnssPosition] = []
     fix_steps: list[int] = []
     last_yaw = [math.nan]
+    n_total = max(len(drive.gnss) + len(drive.wheels) + len(drive.yaw_rate) + len(drive.imu), 1)
+    n_seen = [0]
 
     def record(sample, out) -> None:
+        n_seen[0] += 1
+        if progress is not None and n_seen[0] % TICK_EVERY == 0:
+            progress(min(n_seen[0] / n_total, 1.0))
         if out is not None:
             step_rows.append(out)
             yaw_at_step.append(last_yaw[0])
@@ -103,6 +120,7 @@ def run_recorded(drive: Drive, params: Params, progress: Callable[[float], None]
         gnss_reject_reason=col("gnss_reject_reason", object), yaw_rad=col("yaw_rad"),
         validation_threshold_m=col("validation_threshold_m"), gnss_latency_s=col("gnss_latency_s"),
         yaw_offset_std_rps=col("yaw_offset_std_rps"), wheel_scale_std=col("wheel_scale_std"),
+        fix_diag={name: col(name) for name in FIX_DIAG_FIELDS},
     )
     fixes = FixRecord(
         t_s=np.asarray([g.t_s for g in fix_rows], float), east_m=np.asarray([g.east_m for g in fix_rows], float),
@@ -128,8 +146,13 @@ def evaluate_run(result: RunResult, drive: Drive) -> tuple[dict[str, float], dic
 
 
 def studio_run(run_id: int, drive: Drive, params: Params, overrides: dict, progress: Callable[[float], None] | None = None) -> StudioRun:
-    """Run, record and evaluate one drive with ``params`` (built from ``overrides`` by the caller)."""
+    """Run, record and evaluate one drive with ``params`` (built from ``overrides`` by the caller).
+
+    progress(fraction of the replay): also called once more (1.0) before the evaluation, so a cancel stops there too.
+    """
     t0 = time.perf_counter()
     result, steps, fixes = run_recorded(drive, params, progress)
+    if progress is not None:
+        progress(1.0)
     metrics, segs = evaluate_run(result, drive)
     return StudioRun(run_id, result, steps, fixes, dict(overrides), metrics, segs, time.perf_counter() - t0)

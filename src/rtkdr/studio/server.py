@@ -38,10 +38,19 @@ def check_bind(host: str, allow_remote: bool) -> None:
 
 
 def allowed_hosts(host: str, allow_remote: bool) -> list[str] | None:
-    """Host headers to serve: on IPv4 loopback only the loopback names (no DNS rebinding), else any."""
-    if allow_remote or not is_loopback(host) or ":" in host:
+    """Host names to serve: on a loopback bind (IPv4, IPv6 or a name) only this machine's loopback names and the bound
+    name (no DNS rebinding); on a remote bind any (the start's token guards the API there)."""
+    from rtkdr.studio.guard import loopback_hosts
+
+    if allow_remote and not is_loopback(host):
         return None
-    return sorted({host, "127.0.0.1", "localhost"})
+    return sorted(loopback_hosts(host))
+
+
+def page_url(host: str, port: int, token: str) -> str:
+    """The URL to open: the page with the start's token (the page sends it with every API call)."""
+    shown = f"[{host}]" if ":" in host and not host.startswith("[") else host
+    return f"http://{shown}:{port}/?token={token}"
 
 
 def serve(app, host: str = "127.0.0.1", port: int = 8050, allow_remote: bool = False, log_level: str = "warning") -> None:

@@ -3,14 +3,21 @@
 (function () {
   'use strict';
   const $ = (id) => document.getElementById(id);
-  const CONFIG = {displaylogo: false, responsive: true, scrollZoom: true};
+  // offline tool: no plotly cloud/share button, no link out (helper C, issue 27.1; reuse window.rtkdrPlotConfig for new plots)
+  const CONFIG = {displaylogo: false, responsive: true, scrollZoom: true, showLink: false, showSendToCloud: false,
+    showEditInChartStudio: false, plotlyServerURL: '', modeBarButtonsToRemove: ['sendChartToCloud', 'sendDataToCloud', 'editInChartStudio']};
+  window.rtkdrPlotConfig = CONFIG;
   const OVERLAY = ['interval DR', 'interval DR: base fix', 'interval DR: fit fixes', 'interval DR: this fix', 'interval DR (fused heading)'];
   const S = {drive: 0, params: [], V: null, epoch: null, rejected: [], rejectPos: -1, fromVideo: false, t0click: null};
   window.rtkdrStudio = S;
+  // for runs.js (run history, baseline, difference plot, the URL's parameters): S.api, S.edits, S.setEdits, S.loadView
 
   // ---------- helpers
+  // the start's token (the URL rtkdr studio printed: /?token=...) goes with every API call; without it the server answers
+  // 403 (helper C, issue 27.1: keep every fetch of the page going through api(), or add the x-rtkdr-token header)
+  const TOKEN = new URLSearchParams(location.search).get('token') || '';
   async function api(method, url, body) {
-    const opt = {method: method, headers: {'content-type': 'application/json'}};
+    const opt = {method: method, headers: {'content-type': 'application/json', 'x-rtkdr-token': TOKEN}};
     if (body !== undefined) opt.body = JSON.stringify(body);
     const r = await fetch(url, opt);
     const ct = r.headers.get('content-type') || '';
@@ -107,6 +114,7 @@
     }
     $('progress').value = job.status === 'done' ? 1 : 0;
     if (job.status === 'failed') throw new Error(job.error);
+    if (job.status === 'cancelled') throw new Error(job.message || 'cancelled');
     return job;
   }
   async function runCurrent() {
@@ -129,6 +137,7 @@
     try {
       await waitJob(await api('POST', '/api/run_all', {edits: edits()}));
       renderRunAll((await api('GET', '/api/run_all')).rows);
+      await loadView();  // run all's result is the shown drive's current run
       status('run all done');
     } catch (err) { status('run all failed: ' + err.message); }
     $('run-all').disabled = false;
@@ -137,6 +146,7 @@
   $('run-all').addEventListener('click', runAll);
 
   function renderRunAll(rows) {
+    if (window.rtkdrRuns) return window.rtkdrRuns.renderRunAll(rows);  // runs.js: labels, change column, sort
     if (!rows.length) return;
     const metrics = Object.keys(rows[0].new);
     let h = '<tr><th>drive</th>' + metrics.map((m) => '<th>' + esc(m) + ' old</th><th>new</th>').join('') + '</tr>';
@@ -353,12 +363,15 @@
   $('reject-prev').addEventListener('click', () => stepRejected(-1));
   $('reject-next').addEventListener('click', () => stepRejected(1));
 
+  Object.assign(S, {api: api, edits: edits, setEdits: setEdits, loadView: loadView, status: status});
+
   // ---------- start
   $('drive-select').addEventListener('change', async () => { S.drive = parseInt($('drive-select').value, 10); S.epoch = null; await loadView(); });
   (async function start() {
     const drives = await api('GET', '/api/drives');
     $('drive-select').innerHTML = drives.map((d) => '<option value="' + d.id + '">' + esc(d.name) + (d.video ? ' (video)' : '') + '</option>').join('');
     renderParams((await api('GET', '/api/params')).sections);
+    if (window.rtkdrRuns) await window.rtkdrRuns.restore();  // runs.js: the drive and the edits from the URL (a reload keeps them)
     await checkEdits();
     await loadView();
     status('ready');
