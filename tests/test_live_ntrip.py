@@ -74,7 +74,7 @@ def test_ntrip_url_errors():
     assert parse_ntrip_url("ntrip://caster.example/M").port == 2101
     assert "***" in u.redacted() and "cret" not in u.redacted()
     for bad, needle in (("http://x/M", "expected ntrip://"), ("ntrip://x:2101/", "mount point"),
-                        ("ntrip://x:port/M", "port must be a number"), ("ntrip://x/M?gga=-1", ">= 0"),
+                        ("ntrip://x:port/M", "must be a number"), ("ntrip://x/M?gga=-1", ">= 0"),
                         ("ntrip://x/M?foo=1", "unknown option"), ("ntrip://x/M?version=3", "version")):
         with pytest.raises(NtripUrlError, match=needle):
             parse_ntrip_url(bad)
@@ -124,13 +124,13 @@ def test_corrections_reach_the_receiver_exactly_and_gga_goes_back(tmp_path, fixe
             port.close()
         msgs = can_out.messages()
         assert bytes(port.data) == bytes(caster.sent_bytes)  # exactly the caster's bytes, nothing else
-        assert len(caster.requests) == 1 and not caster.refused
+        assert len(caster.requests) == 1 and caster.table_requests == 1 and not caster.refused  # the source table first
         if version == 2:
             assert b"Ntrip-Version: Ntrip/2.0" in caster.requests[0]
     c = st.corrections
     assert c.state == SourceState.CONNECTED and c.connects == 1 and c.age_s < 2.0
     assert c.messages == {1005: 20, 1006: 20, 4094: 40} and c.bytes_forwarded == len(caster.sent_bytes)
-    assert "rtcm connected 80 msgs age" in st.summary()
+    assert "rtcm RTKDR connected 80 msgs age" in st.summary()  # the mount point named
     assert final.corrections.gga_sent >= 2
     # the GGA uploaded is the session's position (the last fix, gnss-only)
     gga = NMEAReader.parse(caster.gga[-1])

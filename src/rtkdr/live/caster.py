@@ -4,7 +4,12 @@
 chunked, chosen by the client's request), checks HTTP Basic credentials,
 streams a list of RTCM3 frames at a fixed period (looping), and records every
 request and every GGA line a client uploads. ``drop_clients()`` closes the
-connections (a caster restart, for reconnect tests).
+connections (a caster restart, for reconnect tests). ``GET /`` answers the
+source table (v1 ``SOURCETABLE 200 OK``, v2 ``200`` + ``gnss/sourcetable``),
+and so does a request for a mount point it does not have (as NTRIP 2.0
+casters do, with ``200``). ``tls``: an ``ssl.SSLContext`` (server side) for
+an ``ntrips://`` caster; ``sourcetable=False``: ``GET /`` is a 404 (a caster
+that hides its table).
 
 :func:`synthetic_rtcm` builds valid RTCM3 frames (CRC-24Q) with numpy's
 seeded generator: 1005/1006 station coordinates around a given ECEF point
@@ -17,6 +22,7 @@ from __future__ import annotations
 
 import base64
 import socket
+import ssl
 import threading
 import time
 from dataclasses import dataclass, field
@@ -104,8 +110,11 @@ class LocalCaster:
     """One mount point on ``127.0.0.1:port`` (0 = a free port) serving ``frames`` every ``period_s`` (one epoch = ``per_epoch`` frames)."""
 
     def __init__(self, frames: list[bytes], mount: str = "RTKDR", user: str = "", password: str = "",
-                 period_s: float = 0.1, per_epoch: int = 2, port: int = 0, loop: bool = True):
+                 period_s: float = 0.1, per_epoch: int = 2, port: int = 0, loop: bool = True,
+                 tls: ssl.SSLContext | None = None, sourcetable: bool = True):
         self.frames = frames
+        self.tls = tls
+        self.sourcetable = sourcetable
         self.mount = mount
         self.auth = base64.b64encode(f"{user}:{password}".encode()).decode() if user else ""
         self.period_s = period_s
@@ -114,7 +123,9 @@ class LocalCaster:
         self.sock = socket.create_server(("127.0.0.1", port))
         self.sock.settimeout(0.05)
         self.port = int(self.sock.getsockname()[1])
-        self.requests: list[bytes] = []
+        self.requests: list[bytes] = []  # mount point requests (GET /MOUNT or any other mount)
+        self.table_requests = 0  # GET / (the source table)
+        self.connections = 0  # TCP connections accepted (with or without a request)
         self.refused: list[str] = []
         self.gga: list[bytes] = []
         self.sent_frames = 0
@@ -139,6 +150,15 @@ class LocalCaster:
             except (socket.timeout, OSError):
                 continue
             conn.settimeout(2.0)
+            with self._lock:
+                self.connections += 1
+            if self.tls is not None:
+                try:
+                    conn = self.tls.wrap_socket(conn, server_side=True)
+                except (ssl.SSLError, OSError):
+                    self.refused.append("tls handshake failed")
+                    conn.close()
+                    continue
             try:
                 head = b""
                 while b"\r\n\r\n" not in head and len(head) < 8192:
@@ -150,7 +170,10 @@ class LocalCaster:
                 conn.close()
                 continue
             with self._lock:
-                self.requests.append(head)
+                if head.split(b" ")[1:2] == [b"/"]:
+                    self.table_requests += 1
+                else:
+                    self.requests.append(head)
             reply, client = self._answer(head, conn)
             try:
                 conn.sendall(reply)
@@ -172,9 +195,13 @@ class LocalCaster:
         if len(parts) < 2 or parts[0] != "GET":
             self.refused.append("bad request")
             return b"HTTP/1.1 400 Bad Request\r\n\r\n", None
+        if parts[1] == "/":
+            if not self.sourcetable:
+                return b"HTTP/1.1 404 Not Found\r\n\r\n", None
+            return self._table(v2), None
         if parts[1].lstrip("/") != self.mount:
             self.refused.append(f"unknown mount {parts[1]}")
-            return b"SOURCETABLE 200 OK\r\nContent-Type: text/plain\r\n\r\nSTR;" + self.mount.encode() + b";\r\nENDSOURCETABLE\r\n", None
+            return self._table(v2), None
         if self.auth and headers.get("authorization", "") != f"Basic {self.auth}":
             self.refused.append("bad credentials")
             return b"HTTP/1.1 401 Unauthorized\r\nWWW-Authenticate: Basic realm=\"rtkdr\"\r\n\r\n", None
@@ -182,6 +209,14 @@ class LocalCaster:
             return (b"HTTP/1.1 200 OK\r\nNtrip-Version: Ntrip/2.0\r\nContent-Type: gnss/data\r\n"
                     b"Transfer-Encoding: chunked\r\n\r\n"), _Client(conn, True)
         return b"ICY 200 OK\r\n", _Client(conn, False)
+
+    def _table(self, v2: bool) -> bytes:
+        """The source table: one STR line for the mount point."""
+        body = (f"STR;{self.mount};rtkdr;RTCM 3.3;1005(1),1006(1),4094(1);2;GPS+GLO+GAL;rtkdr;USA;37.72;-122.47;1;0;"
+                f"rtkdr LocalCaster;none;{'B' if self.auth else 'N'};N;9600;\r\nENDSOURCETABLE\r\n").encode()
+        first = b"HTTP/1.1 200 OK\r\nNtrip-Version: Ntrip/2.0\r\nContent-Type: gnss/sourcetable\r\n" if v2 else \
+            b"SOURCETABLE 200 OK\r\nContent-Type: text/plain\r\n"
+        return first + f"Content-Length: {len(body)}\r\n\r\n".encode() + body
 
     def _serve(self) -> None:
         k = 0
@@ -222,7 +257,7 @@ class LocalCaster:
         for c in clients:
             try:
                 data = c.sock.recv(4096)
-            except (BlockingIOError, socket.timeout):
+            except (BlockingIOError, socket.timeout, ssl.SSLWantReadError):
                 continue
             except OSError:
                 self._remove(c)

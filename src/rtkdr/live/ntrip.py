@@ -1,15 +1,25 @@
 """RTK corrections for ``rtkdr live``: an NTRIP client whose RTCM3 goes to the receiver's port.
 
-``--ntrip ntrip://user:pass@caster:2101/MOUNT`` (query options: ``gga=S``
-seconds between GGA uploads, 0 = never, default ``LiveConfig.gga_every_s``;
-``version=1|2``, default 2). The client thread:
+``--ntrip ntrip://user@caster:2101/MOUNT`` or ``ntrips://`` (TLS); the URL,
+its options and where the password comes from (``--ntrip-password-file``,
+``$RTKDR_NTRIP_PASSWORD``, ``~/.netrc``; never printed) are
+:mod:`rtkdr.live.ntrip_url`. The client thread:
 
-* connects to the caster (TCP), sends the NTRIP request (v2: ``GET /MOUNT
-  HTTP/1.1`` + ``Ntrip-Version: Ntrip/2.0``; v1: ``GET /MOUNT HTTP/1.0``)
-  with HTTP Basic authentication, and accepts ``ICY 200 OK`` (v1) or
-  ``HTTP/1.x 200`` (v2, chunked transfer decoded). Any other answer (401,
-  404, a source table for an unknown mount point) is an error said in the
-  status, and retried;
+* reads the caster's source table first (``GET /``) and checks the mount
+  point is in it: a missing one is said with what the caster has, and is a
+  refusal (below). A caster whose table cannot be read (some hide it) is
+  asked for the mount point anyway;
+* sends the NTRIP request (v2: ``GET /MOUNT HTTP/1.1`` + ``Ntrip-Version:
+  Ntrip/2.0``; v1: ``GET /MOUNT HTTP/1.0``) with HTTP Basic authentication,
+  and accepts ``ICY 200 OK`` (v1) or ``HTTP/1.x 200`` with a data stream (v2,
+  chunked transfer decoded). A source table instead of the stream (v1
+  ``SOURCETABLE 200 OK``; v2 ``200`` with ``Content-Type: gnss/sourcetable``,
+  as NTRIP 2.0 answers an unknown mount point), 401, 403, 404, a refused
+  connection (nothing listens: a wrong port) or a failed TLS handshake or
+  certificate is a *refusal*: retried with a backoff from
+  ``refused_min_s`` doubling to ``refused_max_s`` (minutes; a caster bans a
+  client that hammers it), and after ``max_refusals`` in a row the client
+  stops, state ``ended``, its last error saying why and what to fix;
 * frames the stream into RTCM3 messages with the shared push framer
   (:mod:`rtkdr.io.readers.framing`: ``D3``, 10-bit length, CRC-24Q; the
   message number is read with pyrtcm), counts them by type, and writes each whole, valid message to the
@@ -21,95 +31,48 @@ seconds between GGA uploads, 0 = never, default ``LiveConfig.gga_every_s``;
   needs it to compute corrections for where the car is). The position is
   the fused one (``LiveLoop`` hands each output to :meth:`NtripClient.position`);
 * reconnects with backoff (``reconnect_min_s`` doubling to ``reconnect_max_s``)
-  when the caster closes, fails or goes silent for ``silence_s``.
+  when an established stream closes, fails or goes silent for ``silence_s``,
+  or the network is not there (no DNS, unreachable, time-outs: a car's modem
+  comes and goes, so these never stop the client). The backoff restarts from
+  its minimum only after a connection that delivered corrections.
 
-Correction age = loop-clock time since the last message was written to the
-receiver: in the status line, ``RTKDR_GNSS.CORR_AGE`` / ``RTKDR_STATUS.CORRECTIONS``
-on CAN, and the age-of-differential field of the NMEA GGA output.
+While the link is down (state not ``connected``) the corrections are
+``lost`` (``RTKDR_STATUS.CORRECTIONS``, Foxglove's status). Correction age =
+loop-clock time since the last message was written to the receiver: in the
+status line, ``RTKDR_GNSS.CORR_AGE`` on CAN, and the age-of-differential
+field of the NMEA GGA output.
+
+pygnssutils' ``GNSSNTRIPClient`` was weighed and not used: it stops at once
+on a 401/404 (no backoff, no count) and retries socket errors on a fixed
+``interval * 2**n`` with ``time.sleep`` (a stop waits it out); it reads
+either the source table or a stream per run, not the table then the
+stream; it parses the response header from the first ``recv`` alone; it
+writes what its parser yields, not CRC-checked whole frames in order; and
+it pulls in pyspartn, certifi and paho-mqtt for the car.
 """
 
 from __future__ import annotations
 
-import base64
 import math
 import socket
+import ssl
 import threading
 from collections import Counter
-from dataclasses import dataclass
 from typing import Any, Callable
-from urllib.parse import parse_qs, unquote, urlsplit
 
 from rtkdr.io.readers.framing import BadFrame, Framer, RtcmFrame
 from rtkdr.live.clock import Clock
+from rtkdr.live.ntrip_http import (CONNECT_TIMEOUT_S, READ_TIMEOUT_S, Dechunker, Refused, header_value, is_ok,
+                                   is_sourcetable, read_head, read_sourcetable, refusal_text, request_bytes,
+                                   sourcetable_mounts, status_line)
+from rtkdr.live.ntrip_url import NtripUrl, NtripUrlError, parse_ntrip_url, redact_url
 from rtkdr.live.status import CorrectionStatus, SourceState
 
-MAX_HEADER_BYTES = 16384  # an HTTP/ICY response header longer than this is not an NTRIP caster
-READ_TIMEOUT_S = 0.2
-CONNECT_TIMEOUT_S = 5.0
-USER_AGENT = "NTRIP rtkdr-live/1"
+__all__ = ["NtripClient", "NtripUrl", "NtripUrlError", "RtcmFramer", "parse_ntrip_url", "redact_url", "request_bytes"]
 
-
-class NtripUrlError(ValueError):
-    """An --ntrip URL rtkdr cannot use (the message says what would work)."""
-
-
-@dataclass(frozen=True)
-class NtripUrl:
-    host: str
-    port: int
-    mount: str
-    user: str = ""
-    password: str = ""
-    gga_every_s: float | None = None  # None: the session's default
-    version: int = 2
-
-    def redacted(self) -> str:
-        auth = f"{self.user}:***@" if self.user else ""
-        return f"ntrip://{auth}{self.host}:{self.port}/{self.mount}"
-
-
-def parse_ntrip_url(url: str) -> NtripUrl:
-    """``ntrip://[user:pass@]host[:port]/MOUNT[?gga=10&version=2]`` (port default 2101)."""
-    example = "ntrip://user:pass@caster.example:2101/MOUNT"
-    if not url.startswith("ntrip://"):
-        raise NtripUrlError(f"--ntrip {url!r}: expected {example}")
-    parts = urlsplit(url)
-    try:
-        port = parts.port or 2101
-    except ValueError:
-        raise NtripUrlError(f"--ntrip {url!r}: the port must be a number, as in {example}") from None
-    mount = parts.path.lstrip("/")
-    if not parts.hostname or not mount or "/" in mount:
-        raise NtripUrlError(f"--ntrip {url!r}: expected {example} (host and one mount point)")
-    opts = {k: v[-1] for k, v in parse_qs(parts.query, keep_blank_values=True).items()}
-    unknown = set(opts) - {"gga", "version"}
-    if unknown:
-        raise NtripUrlError(f"--ntrip {url!r}: unknown option(s) {sorted(unknown)} (known: gga, version)")
-    gga = None
-    if "gga" in opts:
-        try:
-            gga = float(opts["gga"])
-        except ValueError:
-            raise NtripUrlError(f"--ntrip {url!r}: gga must be seconds (0 = never)") from None
-        if not (gga >= 0 and math.isfinite(gga)):
-            raise NtripUrlError(f"--ntrip {url!r}: gga must be >= 0 seconds")
-    version = opts.get("version", "2")
-    if version not in ("1", "2"):
-        raise NtripUrlError(f"--ntrip {url!r}: version must be 1 or 2")
-    return NtripUrl(parts.hostname, port, unquote(mount), unquote(parts.username or ""), unquote(parts.password or ""),
-                    gga, int(version))
-
-
-def request_bytes(u: NtripUrl) -> bytes:
-    lines = [f"GET /{u.mount} HTTP/1.1" if u.version == 2 else f"GET /{u.mount} HTTP/1.0",
-             f"Host: {u.host}:{u.port}", f"User-Agent: {USER_AGENT}"]
-    if u.version == 2:
-        lines.append("Ntrip-Version: Ntrip/2.0")
-    if u.user:
-        token = base64.b64encode(f"{u.user}:{u.password}".encode()).decode("ascii")
-        lines.append(f"Authorization: Basic {token}")
-    lines.append("Connection: close")
-    return ("\r\n".join(lines) + "\r\n\r\n").encode("ascii")
+REFUSED_MIN_S = 5.0
+REFUSED_MAX_S = 300.0
+MAX_REFUSALS = 8  # 5+10+20+...+300 s: about 10 min of tries before the client stops
 
 
 _RTCM_REJECTS = {"rtcm3 header": "bad RTCM3 header (false preamble)", "rtcm3 crc": "bad RTCM3 CRC"}
@@ -149,16 +112,19 @@ def message_number(frame: bytes) -> int:
 class NtripClient(threading.Thread):
     """The NTRIP client thread (see the module docstring).
 
-    ``write_receiver(bytes) -> bool`` writes to the receiver (False: not
-    connected now; the message is counted as not delivered). ``gga_for(o)``
-    gives the GGA sentence of an output (the loop's NMEA formatting).
+    ``url``: an ``ntrip://`` / ``ntrips://`` string or a parsed :class:`NtripUrl`
+    (the CLI parses it with the password sources). ``write_receiver(bytes) ->
+    bool`` writes to the receiver (False: not connected now; the message is
+    counted as not delivered). ``gga_for(o)`` gives the GGA sentence of an
+    output (the loop's NMEA formatting). Times in seconds.
     """
 
-    def __init__(self, url: str, write_receiver: Callable[[bytes], bool], clock: Clock, gga_every_s: float,
+    def __init__(self, url: str | NtripUrl, write_receiver: Callable[[bytes], bool], clock: Clock, gga_every_s: float,
                  gga_for: Callable[[Any], bytes], reconnect_min_s: float = 0.5, reconnect_max_s: float = 30.0,
-                 silence_s: float = 10.0):
+                 silence_s: float = 10.0, refused_min_s: float = REFUSED_MIN_S, refused_max_s: float = REFUSED_MAX_S,
+                 max_refusals: int = MAX_REFUSALS):
         super().__init__(name="rtkdr-live-ntrip", daemon=False)
-        self.spec = parse_ntrip_url(url)
+        self.spec = url if isinstance(url, NtripUrl) else parse_ntrip_url(url)
         self.url = self.spec.redacted()  # never the password in a status line or log
         self.write_receiver = write_receiver
         self.clock = clock
@@ -166,11 +132,16 @@ class NtripClient(threading.Thread):
         self.gga_for = gga_for
         self.reconnect_min_s, self.reconnect_max_s = reconnect_min_s, reconnect_max_s
         self.silence_s = silence_s
+        self.refused_min_s, self.refused_max_s, self.max_refusals = refused_min_s, refused_max_s, max(1, int(max_refusals))
         self.stop_event = threading.Event()
         self._lock = threading.Lock()
         self._state = SourceState.RECONNECTING
         self.connects = 0
         self.disconnects = 0
+        self.attempts = 0  # TCP connections tried (source table and stream requests)
+        self.refusals = 0  # in a row (reset by a connection that delivered corrections)
+        self.waits: list[float] = []  # every backoff wait, in order [s] (what a caster sees of us)
+        self.table_mounts: tuple[str, ...] | None = None  # the caster's mount points, once its table was read
         self.bytes_forwarded = 0
         self.messages: Counter = Counter()
         self.rejected: Counter = Counter()
@@ -178,6 +149,8 @@ class NtripClient(threading.Thread):
         self._last_msg = -math.inf  # loop clock
         self.last_error = ""
         self._position: Any = None
+        self._framer = RtcmFramer()
+        self._tls = ssl.create_default_context(cafile=self.spec.ca_file or None) if self.spec.tls else None
 
     # ------------------------------------------------------------------ loop side
     def position(self, o: Any) -> None:
@@ -191,63 +164,123 @@ class NtripClient(threading.Thread):
     def state(self) -> SourceState:
         return self._state
 
+    @property
+    def mount(self) -> str:
+        return self.spec.mount
+
+    @property
+    def lost(self) -> bool:
+        """No link to the caster now (reconnecting or stopped): the receiver gets no corrections."""
+        return self._state != SourceState.CONNECTED
+
     def snapshot(self) -> CorrectionStatus:
         with self._lock:
             rejected = dict(self.rejected)
-            for k, v in self._framer_rejected().items():
+            for k, v in self._framer.rejected.items():
                 rejected[k] = rejected.get(k, 0) + v
             return CorrectionStatus(
                 state=self._state, url=self.url, connects=self.connects, disconnects=self.disconnects,
                 bytes_forwarded=self.bytes_forwarded, messages=dict(self.messages), rejected=rejected,
-                gga_sent=self.gga_sent, age_s=self.age_s(), last_error=self.last_error,
+                gga_sent=self.gga_sent, age_s=self.age_s(), last_error=self.last_error, mount=self.spec.mount,
             )
-
-    def _framer_rejected(self) -> Counter:
-        f = getattr(self, "_framer", None)
-        return f.rejected if f is not None else Counter()
 
     def stop(self) -> None:
         self.stop_event.set()
 
     # ------------------------------------------------------------------ thread
-    def _lost(self, why: str) -> None:
+    def _lost(self, why: str, state: SourceState = SourceState.RECONNECTING) -> None:
         with self._lock:
             if self._state == SourceState.CONNECTED:
                 self.disconnects += 1
-            self._state = SourceState.RECONNECTING
-            self.last_error = why[:200]
+            self._state = state
+            self.last_error = why[:300]
 
     def run(self) -> None:
         attempt = 0
-        self._framer = RtcmFramer()
+        need_table = True  # at the start and after each refusal: a caster restart is bridged without it
         while not self.stop_event.is_set():
+            delivered = self.bytes_forwarded
+            wait = None
             try:
-                sock = socket.create_connection((self.spec.host, self.spec.port), timeout=CONNECT_TIMEOUT_S)
-            except OSError as exc:
-                self._lost(f"cannot connect to {self.spec.host}:{self.spec.port}: {exc}")
-            else:
-                connects = self.connects
+                if need_table:
+                    self._check_table()
+                    need_table = False
+                sock = self._open()
                 try:
                     self._session(sock)
-                except (OSError, EOFError, ValueError) as exc:
-                    self._lost(str(exc))
                 finally:
                     sock.close()
-                if self.connects > connects:
-                    attempt = 0  # it worked for a while: start the backoff again from its minimum
+            except Refused as exc:
+                need_table = True
+                self.refusals += 1
+                if self.refusals >= self.max_refusals:
+                    self._lost(f"stopped after {self.refusals} refusals in a row: {exc}; fix it and restart", SourceState.ENDED)
+                    return
+                wait = min(self.refused_max_s, self.refused_min_s * 2.0 ** (self.refusals - 1))
+                self._lost(f"{exc} (refusal {self.refusals} of {self.max_refusals}, next try in {wait:.0f} s)")
+            except (OSError, EOFError, ValueError) as exc:
+                self._lost(str(exc) or type(exc).__name__)
             if self.stop_event.is_set():
                 break
-            wait = min(self.reconnect_max_s, self.reconnect_min_s * (2.0 ** min(attempt, 30)))
-            attempt += 1
+            if self.bytes_forwarded > delivered:
+                attempt, self.refusals = 0, 0  # it worked for a while: the backoff starts again from its minimum
+            if wait is None:
+                wait = min(self.reconnect_max_s, self.reconnect_min_s * (2.0 ** min(attempt, 30)))
+                attempt += 1
+            self.waits.append(wait)
             if self.stop_event.wait(wait):
                 break
+
+    def _open(self) -> socket.socket:
+        """A connection to the caster (TLS for ntrips://); Refused when nothing listens or TLS fails."""
+        host, port = self.spec.host, self.spec.port
+        self.attempts += 1
+        try:
+            sock = socket.create_connection((host, port), timeout=CONNECT_TIMEOUT_S)
+        except ConnectionRefusedError:
+            raise Refused(f"nothing listens on {host}:{port} (connection refused: a wrong port, or the caster is down)") from None
+        except OSError as exc:
+            raise OSError(f"cannot connect to {host}:{port}: {exc.strerror or exc}") from None
+        if self._tls is None:
+            return sock
+        try:
+            return self._tls.wrap_socket(sock, server_hostname=host)
+        except ssl.SSLCertVerificationError as exc:
+            sock.close()
+            raise Refused(f"TLS: the certificate of {host}:{port} is not trusted ({exc.verify_message}); "
+                          "a caster with its own CA: ?ca=/path/ca.pem") from None
+        except ssl.SSLError as exc:
+            sock.close()
+            raise Refused(f"TLS handshake with {host}:{port} failed ({exc.reason}): not a TLS caster? (ntrip:// is plain)") from None
+        except OSError:
+            sock.close()
+            raise
+
+    def _check_table(self) -> None:
+        """Read the source table; Refused if it lists mount points and not ours."""
+        sock = self._open()
+        try:
+            sock.settimeout(READ_TIMEOUT_S)
+            sock.sendall(request_bytes(self.spec, "/"))
+            try:
+                status, text = read_sourcetable(sock, self.stop_event)
+            except (EOFError, ValueError):
+                return  # no table from this caster: ask for the mount point anyway
+        finally:
+            sock.close()
+        if text is None:
+            return
+        mounts = sourcetable_mounts(text)
+        self.table_mounts = tuple(mounts)
+        if mounts and self.spec.mount not in mounts:
+            listed = ", ".join(mounts[:6]) + (f", ... ({len(mounts)} in all)" if len(mounts) > 6 else "")
+            raise Refused(f"mount point {self.spec.mount!r} is not in the caster's source table (it has: {listed})")
 
     def _session(self, sock: socket.socket) -> None:
         sock.settimeout(READ_TIMEOUT_S)
         sock.sendall(request_bytes(self.spec))
-        body = self._handshake(sock)
-        chunked = body[1]
-        dechunk = _Dechunker() if chunked else None
+        pending, chunked = self._handshake(sock)
+        dechunk = Dechunker() if chunked else None
         self._framer = RtcmFramer()  # a new stream: half a message from the last one is never joined
         with self._lock:
             self.connects += 1
@@ -255,7 +288,6 @@ class NtripClient(threading.Thread):
             self.last_error = ""
         last_rx = self.clock.monotonic()
         next_gga = self.clock.monotonic()  # at once: a VRS caster sends nothing before it has a position
-        pending = body[0]
         while not self.stop_event.is_set():
             now = self.clock.monotonic()
             if self.gga_every_s > 0 and now >= next_gga and self._position is not None:
@@ -280,36 +312,27 @@ class NtripClient(threading.Thread):
             if dechunk is not None:
                 data = dechunk.feed(data)
             self._forward(data)
+            if dechunk is not None and dechunk.ended:
+                raise EOFError("the caster ended the stream")
 
     def _handshake(self, sock: socket.socket) -> tuple[bytes, bool]:
-        """Read the caster's answer; (bytes after the header, chunked?) or raise with what it said."""
-        buf = b""
-        while b"\r\n\r\n" not in buf and not buf.startswith(b"ICY 200 OK\r\n"):
+        """Read the caster's answer; (bytes after the header, chunked?), or raise Refused with what it said."""
+        try:
+            head, rest = read_head(sock, self.stop_event)
+        except ValueError as exc:
+            raise Refused(f"not an NTRIP caster: {exc}") from None
+        except EOFError as exc:
             if self.stop_event.is_set():
-                raise EOFError("stopped")
-            try:
-                chunk = sock.recv(4096)
-            except socket.timeout:
-                continue
-            if not chunk:
-                raise EOFError(f"the caster closed the connection during the handshake (said {buf[:80]!r})")
-            buf += chunk
-            if len(buf) > MAX_HEADER_BYTES:
-                raise ValueError("no NTRIP answer in the first 16 KiB")
-        if buf.startswith(b"ICY 200 OK\r\n"):
-            head, _, rest = buf.partition(b"\r\n")
-            if rest.startswith(b"\r\n"):
-                rest = rest[2:]
-            return rest, False
-        head, _, rest = buf.partition(b"\r\n\r\n")
-        status = head.split(b"\r\n", 1)[0].decode("latin-1")
-        if status.startswith("SOURCETABLE"):
-            raise ValueError(f"mount point {self.spec.mount!r} not on the caster (it sent its source table)")
-        fields = status.split()
-        if len(fields) < 2 or not fields[0].startswith("HTTP/") or fields[1] != "200":
-            raise ValueError(f"the caster refused: {status!r}")
-        chunked = b"transfer-encoding: chunked" in head.lower()
-        return rest, chunked
+                raise
+            raise Refused(str(exc)) from None  # closed without a word: how some casters refuse credentials
+        status = status_line(head)
+        if is_sourcetable(head):
+            raise Refused(f"mount point {self.spec.mount!r} not on the caster (it sent its source table)")
+        if not (status.startswith("HTTP/") or status.startswith("ICY")):
+            raise Refused(f"not an NTRIP caster: it answered {status[:60]!r}")
+        if not is_ok(head):
+            raise Refused(refusal_text(status))
+        return rest, "chunked" in header_value(head, b"transfer-encoding")
 
     def _forward(self, data: bytes) -> None:
         for number, frame in self._framer.feed(data):
@@ -321,44 +344,3 @@ class NtripClient(threading.Thread):
                     self._last_msg = self.clock.monotonic()
                 else:
                     self.rejected["receiver not connected: message not delivered"] += 1
-
-
-class _Dechunker:
-    """Incremental HTTP/1.1 chunked transfer decoding (NTRIP v2)."""
-
-    def __init__(self) -> None:
-        self._buf = bytearray()
-        self._left = 0  # bytes left in the current chunk (+2 for its CRLF when > 0)
-
-    def feed(self, data: bytes) -> bytes:
-        out = bytearray()
-        buf = self._buf
-        buf += data
-        while buf:
-            if self._left > 0:
-                take = min(self._left, len(buf))
-                out += buf[:take]
-                del buf[:take]
-                self._left -= take
-                if self._left == 0:
-                    self._left = -2  # the CRLF after the chunk
-                continue
-            if self._left < 0:
-                if len(buf) < 2:
-                    break
-                del buf[:2]
-                self._left = 0
-                continue
-            nl = buf.find(b"\r\n")
-            if nl < 0:
-                break
-            size_text = bytes(buf[:nl]).split(b";")[0].strip()
-            del buf[: nl + 2]
-            try:
-                size = int(size_text, 16)
-            except ValueError:
-                raise ValueError(f"bad chunk size {size_text[:20]!r} in the caster's stream") from None
-            if size == 0:
-                raise EOFError("the caster ended the stream")
-            self._left = size
-        return bytes(out)

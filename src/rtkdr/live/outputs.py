@@ -99,8 +99,8 @@ class OutputFix(NamedTuple):
         """not-configured | fresh | stale | lost (RTKDR_STATUS.CORRECTIONS)."""
         if self.corr_state == SourceState.NOT_CONFIGURED:
             return "not-configured"
-        if not math.isfinite(self.corr_age_s):
-            return "lost"
+        if not math.isfinite(self.corr_age_s) or self.corr_state != SourceState.CONNECTED:
+            return "lost"  # none yet, or the link to the caster is down (rtkdr.live.ntrip)
         return "stale" if self.corr_stale else "fresh"
 
     @property

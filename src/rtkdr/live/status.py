@@ -94,12 +94,13 @@ class CorrectionStatus:
     gga_sent: int = 0
     age_s: float = math.inf
     last_error: str = ""
+    mount: str = ""  # the mount point asked for (rtkdr.live.ntrip)
 
     def brief(self) -> str:
         if self.state == SourceState.NOT_CONFIGURED:
             return "rtcm not-configured"
         age = f"age {self.age_s:.1f} s" if math.isfinite(self.age_s) else "no corrections yet"
-        text = f"rtcm {self.state.value} {sum(self.messages.values())} msgs {age}"
+        text = f"rtcm {self.mount} {self.state.value}{'' if self.state == SourceState.CONNECTED else ' (lost)'} {sum(self.messages.values())} msgs {age}"
         if self.rejected:
             text += f", {sum(self.rejected.values())} rejected"
         if self.last_error and self.state != SourceState.CONNECTED:
