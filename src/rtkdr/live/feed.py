@@ -128,7 +128,7 @@ class LockstepFeeder:
     def _frames_in(self, loop: LiveLoop) -> int:
         src = loop.can_source
         assert src is not None
-        return src.c.items + src.c.ignored
+        return src.c.items + src.c.ignored + src.duplicates
 
     def _fixes_in(self, loop: LiveLoop) -> int:
         src = loop.gnss_source

@@ -64,16 +64,18 @@ from rtkdr.io.projection import Plane, crs_for_drive
 from rtkdr.io.readers.can import CanDecoder
 from rtkdr.io.readers.canmap import CanMap
 from rtkdr.io.readers.context import ReaderContext
-from rtkdr.live.clock import Clock, Pacer, RealClock
+from rtkdr.live.clock import HOST_CLOCK_HOLD_FIXES, Clock, HostClockCheck, HostClockState, Pacer, RealClock
 from rtkdr.live.outputs import MODE_GNSS_ONLY, CanOutput, NmeaServer, OutputFix, nmea_sentences
 from rtkdr.live.record import Recorder
 from rtkdr.live.sources import CanFrame, CanSource, GnssSource, OrderedGate, SourceTiming
 from rtkdr.live.status import UNHEALTHY, CorrectionStatus, LiveStatus, SourceState, SourceStatus
+from rtkdr.live.trust import HOST_CLOCK_CODES, HOST_CLOCK_OFF, Trust, assess, engine_flags
 
 HEALTH_PERIOD_S = 0.05  # wall time between health checks of the estimator thread
 QUEUE_POLL_S = 0.02
 LATENCY_WINDOW = 4096  # recent steps kept for the status' latency percentiles
 SPEED_TYPES = (WheelSpeed, WheelSpeeds, WheelTicks)
+OUTPUT_BURST = 10.0  # outputs the cap lets through back to back before it limits to max_output_hz
 
 
 @dataclass(frozen=True)
@@ -121,6 +123,10 @@ class LiveConfig:
     foxglove_url: str | None = None  # ws://127.0.0.1:8765: the live map (rtkdr.live.foxglove_out)
     gga_every_s: float = 10.0  # GGA upload to the caster (VRS); 0 = never
     corrections_max_age_s: float = 10.0  # older corrections are reported stale
+    host_clock_tolerance_s: float = 0.25  # bus time at a fix's arrival minus its time beyond this: the host clock is off
+    host_clock_correct: bool = True  # off: fix times moved onto the bus clock (said once); False: outputs untrusted
+    max_output_hz: float = 200.0  # outputs per second of sample time at most (burst OUTPUT_BURST); 0 = no cap
+    duplicate_window_s: float = 0.002  # a CAN frame with the id and data of one this close before it is dropped
 
 
 def _gga_only(o: OutputFix) -> bytes:
@@ -247,6 +253,16 @@ class LiveLoop:
         self.late_fixes = 0
         self.corrections = None  # rtkdr.live.ntrip.NtripClient when --ntrip is given
         self._latency_s: deque[float] = deque(maxlen=LATENCY_WINDOW)
+        self.host_clock = HostClockCheck(cfg.host_clock_tolerance_s, cfg.host_clock_correct)
+        self.messages: deque[str] = deque(maxlen=64)  # said once each (the CLI prints and pops them)
+        self._bus_t = -math.inf  # newest CAN bus time processed (the host clock, SocketCAN stamps)
+        self._bus_wall = -math.inf  # loop clock then
+        self._out_tokens = OUTPUT_BURST  # the output cap's bucket (sample time)
+        self._out_t = -math.inf
+        self.outputs_capped = 0  # steps not published for the cap (they are in the record)
+        self.untrusted_outputs = 0
+        self._engine_faults: tuple[str, ...] = ()
+        self._held_fixes: list[GnssFix] = []  # the first fixes, until the host clock is judged
         self.latencies_s: list[float] | None = None  # all of them, when a benchmark asks (enable_latency_log)
         self._state = self.engine.state()
         self._error = ""
@@ -274,7 +290,8 @@ class LiveLoop:
         if cfg.can_url:
             if self.decoder is None:
                 raise ValueError("a CAN source needs the [can] map (--drive-config drive.toml with a [can] table)")
-            self.can_source = CanSource(cfg.can_url, self._put_can, self.clock, timing, self.decoder.ids, ctx, pacer)
+            self.can_source = CanSource(cfg.can_url, self._put_can, self.clock, timing, self.decoder.ids, ctx, pacer,
+                                        duplicate_window_s=cfg.duplicate_window_s)
         if cfg.ntrip_url:
             from rtkdr.live.ntrip import NtripClient
 
@@ -423,6 +440,9 @@ class LiveLoop:
             dec = self.decoder
             assert dec is not None
             f: CanFrame = payload
+            if f.t_s > self._bus_t:
+                self._bus_t = f.t_s
+            self._bus_wall = self.clock.monotonic()
             for rec in dec.decode(f.t_s, f.frame_id, f.is_extended, self._bus_name, f.data, "live frame"):
                 self._sample(rec, t_rx)
         elif kind == "gnss":
@@ -438,6 +458,30 @@ class LiveLoop:
             self.recorder.set_plane(crs.srs)  # on disk now: a record cut short still replays on this plane
 
     def _gnss(self, g: GnssFix) -> None:
+        if self.clock.monotonic() - self._bus_wall <= self.cfg.silence_timeout_s:  # the bus is live: its time is "now"
+            hc = self.host_clock
+            verdict = hc.observe(g.t_s, self._bus_t)
+            if verdict.message:
+                self.messages.append(verdict.message)
+                with self._lock:
+                    self._events[f"host clock {verdict.state.value}"] += 1
+            if (verdict.state == HostClockState.UNKNOWN and abs(hc.last_lag_s) > hc.tolerance_s
+                    and len(self._held_fixes) < HOST_CLOCK_HOLD_FIXES):
+                # a fix that looks off waits for the verdict (at most a few): an engine started on fixes a second
+                # off is damaged for the drive (measured: 2 m off after a -1 s host clock was corrected without this)
+                self._held_fixes.append(g)
+                return
+        elif (self.can_source is not None and self._bus_t == -math.inf and len(self._held_fixes) < HOST_CLOCK_HOLD_FIXES
+              and self.host_clock.verdict.state == HostClockState.UNKNOWN):
+            self._held_fixes.append(g)  # no bus time yet to judge it by: it waits for the first frames
+            return
+        held, self._held_fixes = self._held_fixes + [g], []
+        corr = self.host_clock.correction_s
+        for h in held:
+            self._feed_gnss(h._replace(t_s=h.t_s + corr) if corr != 0.0 else h)  # onto the bus clock (the record
+            # keeps the corrected time: a replay agrees)
+
+    def _feed_gnss(self, g: GnssFix) -> None:
         if self.plane is None:
             self._make_plane(g.lat_deg, g.lon_deg)
         assert self.plane is not None
@@ -480,9 +524,14 @@ class LiveLoop:
             heading = float(plane.true_heading_deg(np.array([out.yaw_rad]), lat_a, lon_a)[0])
         else:
             lat = lon = heading = math.nan
-        o = self._output_fix(out.t_s, lat, lon, heading, out.speed_mps, out.h_std_m, math.degrees(out.heading_std_rad),
-                             out.mode, out.status, out.reverse, out.standstill, out.gnss_trusted)
-        self._publish(o, nmea=self.steps % self.cfg.nmea_every == 0)
+        trust = self._trust(out.faults, out.status, out.speed_mps, out.h_std_m)
+        o = self._output_fix(out.t_s, lat, lon, heading, out.speed_mps, trust.h_std_m, math.degrees(out.heading_std_rad),
+                             out.mode, out.status, out.reverse, out.standstill, out.gnss_trusted, trust)
+        self._engine_faults = engine_flags(out.faults)
+        if self._under_cap(out.t_s):
+            self._publish(o, nmea=self.steps % self.cfg.nmea_every == 0)
+        else:
+            self.outputs_capped += 1
         lat_s = time.perf_counter() - t_rx
         with self._lock:
             self._latency_s.append(lat_s)
@@ -495,10 +544,29 @@ class LiveLoop:
         if self.on_output is not None:
             self.on_output(out, o)
 
+    def _trust(self, engine_faults: str, status: str, speed_mps: float, h_std_m: float) -> Trust:
+        return assess(engine_faults, status, speed_mps, h_std_m, self.host_clock.verdict,
+                      self._can_state in UNHEALTHY, self._gnss_state in UNHEALTHY)
+
+    def _under_cap(self, t_s: float) -> bool:
+        """The output cap (max_output_hz over sample time, a bucket of OUTPUT_BURST): True to publish this step."""
+        rate = self.cfg.max_output_hz
+        if rate <= 0:
+            return True
+        if math.isfinite(self._out_t) and t_s > self._out_t:
+            self._out_tokens = min(OUTPUT_BURST, self._out_tokens + (t_s - self._out_t) * rate)
+        self._out_t = max(self._out_t, t_s)
+        if self._out_tokens >= 1.0:
+            self._out_tokens -= 1.0
+            return True
+        return False
+
     def _output_fix(self, t_s, lat, lon, heading, speed, h_std, heading_std, mode, status, reverse, standstill,
-                    trusted) -> OutputFix:
+                    trusted, trust: Trust) -> OutputFix:
         g = self._last_fix
         c = self.corrections
+        if not trust.trusted:
+            self.untrusted_outputs += 1
         return OutputFix(
             t_s=t_s, lat_deg=lat, lon_deg=lon, heading_deg=heading, speed_mps=speed, h_std_m=h_std,
             heading_std_deg=heading_std, mode=mode, status=status, reverse=reverse, standstill=standstill,
@@ -510,6 +578,7 @@ class LiveLoop:
             corr_state=c.state if c is not None else SourceState.NOT_CONFIGURED,
             corr_stale=(c is not None and not c.age_s() <= self.cfg.corrections_max_age_s),
             geoid_sep_m=self.gnss_source.geoid_sep_m if self.gnss_source is not None else math.nan,
+            faults=trust.faults, trusted=trust.trusted, fault_bits=trust.bits, host_clock=HOST_CLOCK_CODES[trust.host_clock],
         )
 
     def _publish(self, o: OutputFix, nmea: bool = True) -> None:
@@ -531,12 +600,14 @@ class LiveLoop:
         g = self._last_fix
         if g is not None and now - self._last_fix_wall <= self.cfg.gnss_only_max_age_s:
             heading = math.degrees(g.course_rad) % 360.0 if math.isfinite(g.course_rad) else math.nan
-            o = self._output_fix(g.t_s, g.lat_deg, g.lon_deg, heading, g.speed_mps, g.h_std_m, math.nan, MODE_GNSS_ONLY,
-                                 self._state.status, False, False, False)
+            trust = self._trust("", self._state.status, g.speed_mps, g.h_std_m)
+            o = self._output_fix(g.t_s, g.lat_deg, g.lon_deg, heading, g.speed_mps, trust.h_std_m, math.nan, MODE_GNSS_ONLY,
+                                 self._state.status, False, False, False, trust)
         else:
             t = self._state.t_s if math.isfinite(self._state.t_s) else time.time()  # nothing yet: the host's UTC
+            trust = self._trust("", self._state.status, math.nan, math.nan)
             o = self._output_fix(t, math.nan, math.nan, math.nan, math.nan, math.nan, math.nan, Mode.INIT,
-                                 self._state.status, False, False, False)
+                                 self._state.status, False, False, False, trust)
         self._publish(o)
         self.heartbeats += 1
         if self.on_heartbeat is not None:
@@ -550,6 +621,8 @@ class LiveLoop:
             if st.state in UNHEALTHY:
                 faults.append(f"{name}-{st.state.value}")
         faults += _output_faults(self.can_out, self.corrections, self.cfg.corrections_max_age_s)
+        if self.host_clock.verdict.state == HostClockState.OFF:
+            faults.append(HOST_CLOCK_OFF)
         with self._lock:
             self._gnss_state, self._can_state = g.state, c.state
             self._faults = tuple(faults)
@@ -583,6 +656,9 @@ class LiveLoop:
             if st.state in UNHEALTHY:
                 faults.append(f"{name}-{st.state.value}")
         faults += _output_faults(self.can_out, self.corrections, self.cfg.corrections_max_age_s)
+        hc = self.host_clock.verdict
+        if hc.state == HostClockState.OFF:
+            faults.append(HOST_CLOCK_OFF)
         with self._lock:
             lat = sorted(self._latency_s)
         p50 = lat[len(lat) // 2] * 1e3 if lat else math.nan
@@ -601,6 +677,10 @@ class LiveLoop:
             latency_p50_ms=p50, latency_p99_ms=p99, error=error, heartbeats=self.heartbeats, late_fixes=self.late_fixes,
             corrections=self.corrections.snapshot() if self.corrections is not None else CorrectionStatus(),
             output_errors=_output_errors(self.can_out, self.extra_outputs),
+            engine_faults=self._engine_faults, host_clock=hc.state.value, host_clock_lag_s=hc.lag_s,
+            host_clock_correction_s=hc.correction_s, outputs_capped=self.outputs_capped,
+            untrusted_outputs=self.untrusted_outputs,
+            duplicates=self.can_source.duplicates if self.can_source is not None else 0,
         )
 
     def wait_until(self, predicate: Callable[["LiveLoop"], bool], timeout_s: float) -> bool:

@@ -14,7 +14,7 @@ Here the time has 1 ms, latitude/longitude 7 decimals of minutes (0.2 mm),
 and every sentence parses with pynmeagps (tests check it).
 
 GGA quality from the mode: gnss/blend -> the last fix's quality, dr -> 6
-(dead reckoning), init -> 0 (the engine may already carry a pre-init position
+(dead reckoning), an untrusted output (:mod:`rtkdr.live.trust`) -> 6 too, init -> 0 (the engine may already carry a pre-init position
 along the last fixes' course: it is written, with quality 0 and RMC status V).
 GGA altitude is above mean sea level: the last fix's ellipsoidal height minus
 the geoid separation the receiver reported (GGA field 11, or UBX NAV-PVT
@@ -93,6 +93,10 @@ class OutputFix(NamedTuple):
     corr_state: SourceState = SourceState.NOT_CONFIGURED
     corr_stale: bool = False  # older than corrections_max_age_s (or none received yet)
     geoid_sep_m: float = math.nan  # the receiver's geoid separation (ellipsoid - MSL)
+    faults: tuple[str, ...] = ()  # the engine's and the session's active faults (rtkdr.live.trust)
+    trusted: bool = True  # False: a fault makes the position unreliable beyond h_std (rtkdr.live.trust)
+    fault_bits: int = 0  # RTKDR_GNSS.FAULTS
+    host_clock: int = 0  # RTKDR_GNSS.HOST_CLOCK: 0 unknown, 1 ok, 2 corrected, 3 off
 
     @property
     def corrections(self) -> str:
@@ -209,6 +213,9 @@ class CanOutput:
             "ALT_MSL": _clamp(round(alt, 1), -10000.0, 42428.7) if math.isfinite(alt) else 42428.7,
             "COUNTER": self.counter,
             "GNSS_FIX": int(_clamp(o.last_fix, 0, 15)),
+            "OUTPUT_TRUSTED": int(o.trusted),
+            "FAULTS": o.fault_bits & 0xFFFF,
+            "HOST_CLOCK": o.host_clock,
         })
         return [(POSITION_ID, pos), (MOTION_ID, mot), (STATUS_ID, sta), (GNSS_ID, gns)]
 
@@ -278,6 +285,8 @@ def _num(v: float, fmt: str) -> str:
 
 
 def gga_quality(o: OutputFix) -> int:
+    if not o.trusted and o.mode != Mode.INIT:
+        return int(Fix.DEAD_RECKONING)  # "estimated": never a GNSS quality for a position a fault makes unreliable
     if o.mode in (Mode.GNSS, Mode.BLEND, MODE_GNSS_ONLY):
         return o.last_fix
     if o.mode == Mode.DR:

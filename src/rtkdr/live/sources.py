@@ -575,9 +575,15 @@ class CanSource(_Source):
     """python-can bus (or a CAN log file) -> ``sink(CanFrame | record, t_rx_perf_s)``."""
 
     def __init__(self, url: str, sink: Callable[[Any, float], None], clock: Clock, timing: SourceTiming,
-                 mapped_ids: frozenset[int], context: ReaderContext | None = None, pacer: Pacer | None = None):
+                 mapped_ids: frozenset[int], context: ReaderContext | None = None, pacer: Pacer | None = None,
+                 duplicate_window_s: float = 0.002):
         super().__init__("can", url, clock, timing)
         self.spec = parse_can_url(url)
+        # a bridged or doubly-connected bus delivers each frame twice, microseconds apart: the second copy (same id,
+        # same data, within this window of bus time) is dropped and counted; 0 = keep every frame
+        self.duplicate_window_s = duplicate_window_s
+        self._last_frame: dict[int, tuple[float, bytes]] = {}
+        self.duplicates = 0
         self.sink = sink
         self.ids = mapped_ids
         self.context = context
@@ -635,9 +641,23 @@ class CanSource(_Source):
             if msg.is_remote_frame:
                 self.report.reject("remote frame (no data)")
                 continue
-            self.sink(CanFrame(float(msg.timestamp), msg.arbitration_id, bool(msg.is_extended_id), bytes(msg.data)), t_rx)
+            t_s, data = float(msg.timestamp), bytes(msg.data)
+            if self._duplicate(msg.arbitration_id, t_s, data):
+                continue
+            self.sink(CanFrame(t_s, msg.arbitration_id, bool(msg.is_extended_id), data), t_rx)
             with self._lock:  # counted once queued (see GnssSource._deliver)
                 self.c.items += 1
+
+    def _duplicate(self, frame_id: int, t_s: float, data: bytes) -> bool:
+        """The same id and data as this id's previous frame, within duplicate_window_s of bus time (counted)."""
+        prev = self._last_frame.get(frame_id)
+        self._last_frame[frame_id] = (t_s, data)
+        if prev is None or self.duplicate_window_s <= 0 or prev[1] != data or not abs(t_s - prev[0]) <= self.duplicate_window_s:
+            return False
+        self._last_frame[frame_id] = prev  # the window runs from the first copy: a third copy is a duplicate too
+        with self._lock:
+            self.duplicates += 1
+        return True
 
     def _run_file(self) -> None:
         from rtkdr.io.readers.registry import open_reader

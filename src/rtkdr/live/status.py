@@ -143,6 +143,13 @@ class LiveStatus:
     late_fixes: int = 0
     corrections: CorrectionStatus = field(default_factory=CorrectionStatus)
     output_errors: dict[str, str] = field(default_factory=dict)  # output name -> why it is not sending now
+    engine_faults: tuple[str, ...] = ()  # the engine's flags on the last step (StepOutput.faults; docs/faults.md)
+    host_clock: str = "unknown"  # unknown | ok | corrected | off (rtkdr.live.clock.HostClockCheck)
+    host_clock_lag_s: float = math.nan  # bus time at a fix's arrival minus the fix's time, median, uncorrected [s]
+    host_clock_correction_s: float = 0.0  # added to every fix time [s]
+    outputs_capped: int = 0  # steps not published for the output rate cap (in the record all the same)
+    untrusted_outputs: int = 0  # outputs marked untrusted (rtkdr.live.trust)
+    duplicates: int = 0  # CAN frames dropped as duplicates (same id and data within the window)
 
     @property
     def n_dropped(self) -> int:
@@ -150,12 +157,19 @@ class LiveStatus:
 
     def summary(self) -> str:
         """One line for a terminal."""
-        faults = ",".join(self.faults) or "ok"
+        faults = ",".join(self.faults + tuple(f"engine:{f}" for f in self.engine_faults)) or "ok"
         parts = [f"steps {self.steps} mode {self.mode} ({self.fusion_status})", self.gnss.brief("fixes"),
                  self.can.brief("frames") + f" {self.can.frame_rate_hz:.0f} fps"]
         if self.corrections.state != SourceState.NOT_CONFIGURED:
             parts.append(self.corrections.brief())
         if self.heartbeats:
             parts.append(f"gnss-only/heartbeat outputs {self.heartbeats}")
+        if self.host_clock in ("corrected", "off"):
+            what = f"corrected by {self.host_clock_correction_s:+.3f} s" if self.host_clock == "corrected" else "not corrected: untrusted"
+            parts.append(f"host clock {self.host_clock_lag_s:+.3f} s off the receiver's UTC, {what}")
+        if self.duplicates:
+            parts.append(f"duplicate CAN frames dropped {self.duplicates}")
+        if self.outputs_capped:
+            parts.append(f"outputs capped {self.outputs_capped}")
         parts += [f"dropped {self.n_dropped}", f"p99 {self.latency_p99_ms:.2f} ms", faults]
         return " | ".join(parts)
