@@ -42,6 +42,7 @@ from starlette.routing import Route
 from rtkdr.core.config import ConfigError
 from rtkdr.studio import params_api
 from rtkdr.studio.compare import lateral_difference, param_diff
+from rtkdr.studio.epochs_api import epochs_routes
 from rtkdr.studio.figures import PREVIOUS, clean, internals_figure, metrics_table, view_payload
 from rtkdr.studio.guard import MAX_BODY_BYTES, TOKEN_QUERY, Guard, new_token
 from rtkdr.studio.state import RunRefused, Studio
@@ -49,6 +50,7 @@ from rtkdr.studio.video import inside_folder
 
 STATIC = Path(__file__).parent / "static"
 STATIC_FILES = {"studio.js": "text/javascript", "studio.css": "text/css", "studio.html": "text/html"}
+STATIC_FILES |= {"epochs.js": "text/javascript", "plots.js": "text/javascript"}  # helper D: the epoch debugger, the fast cursor
 
 
 def plotly_js_path() -> Path:
@@ -363,6 +365,7 @@ def create_app(studio: Studio, allowed_hosts: list[str] | None = None, token: st
         Route("/api/runs/{drive}", runs),
         Route("/api/view/{drive}", view),
         Route("/api/epoch/{drive}", epoch),
+        *epochs_routes(studio),  # helper D: /api/fixes (studio/epochs_api.py)
         Route("/api/internals/{drive}", internals),
         Route("/video/{drive}", video),
     ]
@@ -374,7 +377,10 @@ def create_app(studio: Studio, allowed_hosts: list[str] | None = None, token: st
     middleware = [Middleware(Guard, token=token, allowed_hosts=allowed_hosts, max_body_bytes=max_body_bytes)]
     app = Starlette(routes=routes, lifespan=lifespan, middleware=middleware,
                     exception_handlers={NoSuchDrive: lambda request, exc: _error(str(exc), 404),
-                                        BadRequest: lambda request, exc: _error(str(exc), 400)})
+                                        BadRequest: lambda request, exc: _error(str(exc), 400),
+                                        # starlette's own answers (no such route, wrong method) as JSON with a message too
+                                        404: lambda request, exc: _error(f"no route {request.url.path[:200]!r} (app.py lists them)", 404),
+                                        405: lambda request, exc: _error(f"{request.method} is not served at {request.url.path[:200]!r}", 405)})
     app.state.studio = studio
     app.state.token = token
     return app
