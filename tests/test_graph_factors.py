@@ -19,7 +19,7 @@ from rtkdr.graph.factors.gnss_position import (  # noqa: E402
 )
 from rtkdr.graph.factors.odometry import odometry_factor, odometry_residual  # noqa: E402
 from rtkdr.graph.fixes import fix_arrays  # noqa: E402
-from rtkdr.graph.initial import _rigid_fit, initial_poses  # noqa: E402
+from rtkdr.graph.initial import rigid_fit, initial_poses  # noqa: E402
 from rtkdr.graph.preintegration import (  # noqa: E402
     HEADING_FLOOR_RAD, POSITION_FLOOR_M, OdometryRecord, along_steps, dead_reckon, node_steps, preintegrate,
     segment_sigmas,
@@ -358,11 +358,11 @@ def rot(phi, xy):
 
 
 @pytest.mark.parametrize("phi", [0.7, -2.9, 3.1])
-def test_rigid_fit_recovers_a_rotation_and_translation(phi):
+def testrigid_fit_recovers_a_rotation_and_translation(phi):
     rng = np.random.default_rng(7)
     src = rng.uniform(-50, 50, (20, 2))
     t = np.array([1234.5, -678.9])
-    got_phi, got_t = _rigid_fit(src, rot(phi, src) + t, rng.uniform(0.1, 5.0, 20))
+    got_phi, got_t = rigid_fit(src, rot(phi, src) + t, rng.uniform(0.1, 5.0, 20))
     assert got_phi == pytest.approx(phi, abs=1e-12)
     np.testing.assert_allclose(got_t, t, atol=1e-9)
 

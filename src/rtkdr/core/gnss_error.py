@@ -70,6 +70,10 @@ class GnssErrorModel:
         share = self._corr_share if self._corr_time[cls] > 0.0 else 0.0
         return (1.0 - share) * var, share * var
 
+    def inflation(self, ep: Epoch) -> float:
+        """The factor [1] this fix's std^2 is inflated by now (its class's spread; the graph's front end reads it)."""
+        return self._inflation[fix_class(ep.fix), ep.reported_std]
+
     def claim(self, ep: Epoch, cls: str) -> None:
         """The first reported std of single-point or DGNSS fixes: a claim better than the fix type's default std
         is not believed before the spread confirms it (the inflation starts at (default / claimed)^2, within its

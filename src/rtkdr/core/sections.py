@@ -203,7 +203,7 @@ class LatencyConfig(_Section):
 class FusionConfig(_Section):
     """3.5.1 heading blending and 3.5.2 position blending."""
 
-    method: str = _p("ekf", "fusion of DR and GNSS: ekf (fixes weighted by their std against DR's covariance; default: holds on metre-level, 1 Hz and std-reporting receivers) | paper (the 3.5 blend)")
+    method: str = _p("ekf", "fusion of DR and GNSS: ekf (fixes weighted by their std against DR's covariance; default: holds on metre-level, 1 Hz and std-reporting receivers) | paper (the 3.5 blend) | graph (a fixed-lag factor graph on GTSAM, the Kalman filter as its front end; needs the [graph] extra)")
     heading_time_const_s: float = _p(10.0, "time since the last heading update that gives full GPS weight")
     heading_dist_const_m: float = _p(300.0, "distance since the last heading update that gives full GPS weight")
     heading_min_ratio: float = _p(0.02, "blend ratio floor per accepted GPS heading")
@@ -268,6 +268,8 @@ class GraphConfig(_Section):
 
     smoother: str = _p("graph", "rtkdr run --smooth: graph (the batch factor graph) | rts (the Kalman filter's RTS backward pass)")
     node_spacing_s: float = _p(0.2, "longest time between two pose nodes (nodes also at every fix)")
+    lag_s: float = _p(5.0, "fusion.method = graph: the window the causal graph keeps revisable (older nodes are marginalised)")
+    start_heading_std_deg: float = _p(5.0, "fusion.method = graph: the graph starts once the DR laid onto the fixes so far fixes the heading to this 1-sigma")
     bias_spacing_s: float = _p(5.0, "time each yaw-rate offset / wheel scale node covers")
     gnss_bias_spacing_s: float = _p(1.0, "time each GNSS error bias node covers")
     robust: str = _p("gnc", "robust scheme on the fixes: gnc (Geman-McClure graduated from the causal run's start) | none (least squares)")

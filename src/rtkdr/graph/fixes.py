@@ -33,7 +33,7 @@ class FixArrays:
         return FixArrays(**{k: getattr(self, k)[keep] for k in self.__dataclass_fields__})
 
 
-def fix_arrays(gnss_fixes, positions, params, verdicts: list[tuple[float, float]] | None = None,
+def fix_arrays(gnss_fixes, positions, params, verdicts: list[tuple[float, ...]] | None = None,
                course_yaw_rad: np.ndarray | None = None) -> FixArrays:
     """From the drive's fixes (``rtkdr.core.types.GnssFix``) and their plane positions (``GnssPosition``, same order);
     verdicts: :meth:`rtkdr.core.Engine.fix_verdicts` (a fix stamped t refused by the causal run); course_yaw_rad:
@@ -59,7 +59,7 @@ def fix_arrays(gnss_fixes, positions, params, verdicts: list[tuple[float, float]
     keep = np.isin(fix, list(g.position_fixes)) & np.isfinite(east) & np.isfinite(north) & np.isfinite(t)
     refused = np.zeros(len(t), dtype=bool)
     if verdicts:
-        v = np.asarray(verdicts, dtype=float).reshape(-1, 2)
+        v = np.asarray(verdicts, dtype=float).reshape(len(verdicts), -1)[:, :2]  # (t_s, refused, inflation)
         bad = np.sort(v[v[:, 1] > 0.5, 0])
         if len(bad):
             i = np.clip(np.searchsorted(bad, t), 0, len(bad) - 1)

@@ -18,7 +18,7 @@ MIN_WINDOW_S = 20.0
 MIN_PATH_M = 50.0
 
 
-def _rigid_fit(src: np.ndarray, dst: np.ndarray, w: np.ndarray) -> tuple[float, np.ndarray]:
+def rigid_fit(src: np.ndarray, dst: np.ndarray, w: np.ndarray) -> tuple[float, np.ndarray]:
     """Rotation angle [rad] and translation (2,) minimising sum w |R src + t - dst|^2 (2D Procrustes)."""
     w = w / w.sum()
     cs, cd = w @ src, w @ dst
@@ -62,7 +62,7 @@ def initial_poses(node_t_s: np.ndarray, node_dr: np.ndarray, node_path_m: np.nda
         w = 1.0 / fs[i0:i1] ** 2
         spread = node_path_m[fn[i1 - 1]] - node_path_m[fn[i0]]
         if i1 - i0 >= 3 and spread >= 0.5 * need_path:
-            phi, t = _rigid_fit(src, fe[i0:i1], w)
+            phi, t = rigid_fit(src, fe[i0:i1], w)
         else:  # too short to turn: translate only, keep the previous rotation
             phi = transforms[-1][1] if transforms else 0.0
             c, s = math.cos(phi), math.sin(phi)

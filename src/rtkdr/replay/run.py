@@ -179,7 +179,14 @@ def run_drive(
     if note:
         notes.append(note)
     graph = smooth and params.graph.smoother == "graph"
-    engine = engine_cls(params, calibration, smoother=smooth and not graph, record_odometry=graph)
+    if params.fusion.method == "graph":  # the causal factor graph, the core engine inside it
+        from rtkdr.graph.causal import GraphEngine
+
+        if smooth and not graph:
+            raise RunError("graph.smoother = rts needs fusion.method = ekf: the RTS pass smooths the Kalman filter")
+        engine = GraphEngine(params, calibration, engine_cls=engine_cls)
+    else:
+        engine = engine_cls(params, calibration, smoother=smooth and not graph, record_odometry=graph)
     cal0 = engine.calibration()
     n_total = len(drive.gnss) + len(drive.wheels) + len(drive.yaw_rate) + len(drive.imu)
     steps = []
