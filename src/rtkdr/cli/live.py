@@ -74,7 +74,8 @@ def _say_errors(st, said: dict[str, str]) -> None:
         if said.get(name) != err:
             said[name] = err
             where = f" {url}" if url else ""
-            err_console.print(f"[yellow]{name}{escape(where)}:[/] {escape(err)} (retrying with backoff)", highlight=False, soft_wrap=True)
+            then = "" if state == SourceState.ENDED else " (retrying with backoff)"  # ntrip: stopped after its refusals
+            err_console.print(f"[yellow]{name}{escape(where)}:[/] {escape(err)}{then}", highlight=False, soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:
@@ -87,7 +88,8 @@ def register(app: typer.Typer) -> None:
         drive_config: Path = typer.Option(None, "--drive-config", help="drive.toml with the [can] map (which DBC signal is which input)"),
         calib: Path = typer.Option(None, "--calib", help="start from this calibration (rtkdr.io.calib JSON)"),
         save_calib: Path = typer.Option(None, "--save-calib", help="write the calibration learned in this session on exit"),
-        ntrip: str = typer.Option(None, "--ntrip", help="RTK corrections: ntrip://USER:PASS@CASTER:2101/MOUNT (RTCM3 written to the --gnss port; ?gga=S, ?version=1|2)"),
+        ntrip: str = typer.Option(None, "--ntrip", help="RTK corrections: ntrip://USER@CASTER:2101/MOUNT or ntrips:// (TLS; ?ca=PEM) (RTCM3 written to the --gnss port; ?gga=S, ?version=1|2); the password from --ntrip-password-file, $RTKDR_NTRIP_PASSWORD or ~/.netrc (or USER:PASS@, visible in ps)"),
+        ntrip_password_file: Path = typer.Option(None, "--ntrip-password-file", help="the NTRIP password: the first line of this file (keeps it out of ps and the unit file)"),
         gga_every_s: float = typer.Option(10.0, "--gga-every-s", min=0, help="send the position to the caster every S seconds (VRS); 0 = never"),
         corrections_max_age_s: float = typer.Option(10.0, "--corrections-max-age-s", callback=_positive, help="corrections older than this are reported stale"),
         foxglove: str = typer.Option(None, "--foxglove", help="live map: serve the pose, fixes and status on ws://127.0.0.1:8765 (Foxglove WebSocket)"),
@@ -150,6 +152,15 @@ def register(app: typer.Typer) -> None:
         if can_url is not None and can_map is None:
             raise DriveFormatError(drive_config or "--drive-config", "--can needs the [can] map: --drive-config drive.toml with a [can] table (and --dbc)")
         cal = load_calibration(calib) if calib is not None else None
+        if ntrip is not None:  # --- ntrip (issue 28.3): the password sources are read here, the URL is passed parsed
+            from rtkdr.live.ntrip import parse_ntrip_url
+
+            try:
+                ntrip = parse_ntrip_url(ntrip, password_file=ntrip_password_file)
+            except NtripUrlError as exc:
+                raise DriveFormatError("rtkdr live", str(exc)) from None
+        elif ntrip_password_file is not None:
+            raise typer.BadParameter("--ntrip-password-file needs --ntrip")
         cfg = LiveConfig(
             gnss_url=gnss, can_url=can_url, can_map=can_map, params=p, calibration=cal, calib_file=calib,
             origin_deg=_origin(origin), can_out=can_out, nmea_out=nmea_out, record_dir=record, speed=speed,

@@ -166,6 +166,8 @@ class LocalCaster:
                     if not chunk:
                         break
                     head += chunk
+                    if not b"GET ".startswith(head[:4]) and not head.startswith(b"GET "):
+                        break  # not an HTTP GET (a TLS hello to a plain caster): answered 400 at once
             except OSError:
                 conn.close()
                 continue

@@ -187,6 +187,10 @@ class NtripClient(threading.Thread):
     def stop(self) -> None:
         self.stop_event.set()
 
+    def refusal_wait_s(self, n: int) -> float:
+        """The wait after the n-th refusal in a row [s]: ``refused_min_s`` doubling to ``refused_max_s``."""
+        return min(self.refused_max_s, self.refused_min_s * 2.0 ** (n - 1))
+
     # ------------------------------------------------------------------ thread
     def _lost(self, why: str, state: SourceState = SourceState.RECONNECTING) -> None:
         with self._lock:
@@ -216,7 +220,7 @@ class NtripClient(threading.Thread):
                 if self.refusals >= self.max_refusals:
                     self._lost(f"stopped after {self.refusals} refusals in a row: {exc}; fix it and restart", SourceState.ENDED)
                     return
-                wait = min(self.refused_max_s, self.refused_min_s * 2.0 ** (self.refusals - 1))
+                wait = self.refusal_wait_s(self.refusals)
                 self._lost(f"{exc} (refusal {self.refusals} of {self.max_refusals}, next try in {wait:.0f} s)")
             except (OSError, EOFError, ValueError) as exc:
                 self._lost(str(exc) or type(exc).__name__)
@@ -264,7 +268,7 @@ class NtripClient(threading.Thread):
             sock.sendall(request_bytes(self.spec, "/"))
             try:
                 status, text = read_sourcetable(sock, self.stop_event)
-            except (EOFError, ValueError):
+            except (EOFError, ValueError, ConnectionResetError):
                 return  # no table from this caster: ask for the mount point anyway
         finally:
             sock.close()
@@ -325,6 +329,8 @@ class NtripClient(threading.Thread):
             if self.stop_event.is_set():
                 raise
             raise Refused(str(exc)) from None  # closed without a word: how some casters refuse credentials
+        except ConnectionResetError:
+            raise Refused("the caster reset the connection without an answer (plain ntrip:// to a TLS caster? ntrips://)") from None
         status = status_line(head)
         if is_sourcetable(head):
             raise Refused(f"mount point {self.spec.mount!r} not on the caster (it sent its source table)")
