@@ -64,6 +64,7 @@ from rtkdr.io.projection import Plane, crs_for_drive
 from rtkdr.io.readers.can import CanDecoder
 from rtkdr.io.readers.canmap import CanMap
 from rtkdr.io.readers.context import ReaderContext
+from rtkdr.live.gaps import CanGapGuard
 from rtkdr.live.clock import HOST_CLOCK_HOLD_FIXES, Clock, HostClockCheck, HostClockState, Pacer, RealClock
 from rtkdr.live.outputs import MODE_GNSS_ONLY, CanOutput, NmeaServer, OutputFix, nmea_sentences
 from rtkdr.live.record import Recorder
@@ -75,6 +76,7 @@ HEALTH_PERIOD_S = 0.05  # wall time between health checks of the estimator threa
 QUEUE_POLL_S = 0.02
 LATENCY_WINDOW = 4096  # recent steps kept for the status' latency percentiles
 SPEED_TYPES = (WheelSpeed, WheelSpeeds, WheelTicks)
+GAP_DROP = "gnss: fix inside a CAN gap (no dead reckoning to place it by)"
 OUTPUT_BURST = 10.0  # outputs the cap lets through back to back before it limits to max_output_hz
 
 
@@ -126,6 +128,7 @@ class LiveConfig:
     host_clock_tolerance_s: float = 0.25  # bus time at a fix's arrival minus its time beyond this: the host clock is off
     host_clock_correct: bool = True  # off: fix times moved onto the bus clock (said once); False: outputs untrusted
     max_output_hz: float = 200.0  # outputs per second of sample time at most (burst OUTPUT_BURST); 0 = no cap
+    can_gap_s: float = 0.5  # a fix stamped this far past the newest bus time waits for the bus (rtkdr.live.gaps)
     duplicate_window_s: float = 0.002  # a CAN frame with the id and data of one this close before it is dropped
 
 
@@ -263,6 +266,8 @@ class LiveLoop:
         self.untrusted_outputs = 0
         self._engine_faults: tuple[str, ...] = ()
         self._held_fixes: list[GnssFix] = []  # the first fixes, until the host clock is judged
+        self._live_bus = bool(cfg.can_url) and not cfg.can_url.startswith("file:")  # a log replays in its own order
+        self.gap_guard = CanGapGuard(cfg.can_gap_s if self._live_bus else 0.0)
         self.latencies_s: list[float] | None = None  # all of them, when a benchmark asks (enable_latency_log)
         self._state = self.engine.state()
         self._error = ""
@@ -443,6 +448,12 @@ class LiveLoop:
             if f.t_s > self._bus_t:
                 self._bus_t = f.t_s
             self._bus_wall = self.clock.monotonic()
+            gaps_before = self.gap_guard.dropped
+            for g in self.gap_guard.frame(f.t_s):  # fixes held while the bus was silent (rtkdr.live.gaps)
+                self._feed_gnss(g)
+            if self.gap_guard.dropped != gaps_before:
+                with self._lock:
+                    self._drops[GAP_DROP] += self.gap_guard.dropped - gaps_before
             for rec in dec.decode(f.t_s, f.frame_id, f.is_extended, self._bus_name, f.data, "live frame"):
                 self._sample(rec, t_rx)
         elif kind == "gnss":
@@ -458,6 +469,21 @@ class LiveLoop:
             self.recorder.set_plane(crs.srs)  # on disk now: a record cut short still replays on this plane
 
     def _gnss(self, g: GnssFix) -> None:
+        released = self._host_clock_gate(g)
+        corr = self.host_clock.correction_s
+        self._last_fix = g._replace(t_s=g.t_s + corr) if corr != 0.0 else g  # the heartbeats' position, even while
+        self._last_fix_wall = self.clock.monotonic()  # the fix itself waits (host clock verdict, CAN gap)
+        for h in released:
+            h = h._replace(t_s=h.t_s + corr) if corr != 0.0 else h  # onto the bus clock (the record keeps it: a replay agrees)
+            for sink in self.extra_outputs:
+                if hasattr(sink, "gnss"):
+                    sink.gnss(h)
+            off = self.host_clock.verdict.state == HostClockState.OFF  # fixes a clock offset away: no gap to judge
+            for x in ([h] if off else self.gap_guard.fix(h)):
+                self._feed_gnss(x)
+
+    def _host_clock_gate(self, g: GnssFix) -> list[GnssFix]:
+        """The host clock judged on this fix; the fixes to go on now (the first ones wait for a verdict)."""
         if self.clock.monotonic() - self._bus_wall <= self.cfg.silence_timeout_s:  # the bus is live: its time is "now"
             hc = self.host_clock
             verdict = hc.observe(g.t_s, self._bus_t)
@@ -470,16 +496,13 @@ class LiveLoop:
                 # a fix that looks off waits for the verdict (at most a few): an engine started on fixes a second
                 # off is damaged for the drive (measured: 2 m off after a -1 s host clock was corrected without this)
                 self._held_fixes.append(g)
-                return
-        elif (self.can_source is not None and self._bus_t == -math.inf and len(self._held_fixes) < HOST_CLOCK_HOLD_FIXES
+                return []
+        elif (self._live_bus and self._bus_t == -math.inf and len(self._held_fixes) < HOST_CLOCK_HOLD_FIXES
               and self.host_clock.verdict.state == HostClockState.UNKNOWN):
             self._held_fixes.append(g)  # no bus time yet to judge it by: it waits for the first frames
-            return
+            return []
         held, self._held_fixes = self._held_fixes + [g], []
-        corr = self.host_clock.correction_s
-        for h in held:
-            self._feed_gnss(h._replace(t_s=h.t_s + corr) if corr != 0.0 else h)  # onto the bus clock (the record
-            # keeps the corrected time: a replay agrees)
+        return held
 
     def _feed_gnss(self, g: GnssFix) -> None:
         if self.plane is None:
@@ -488,11 +511,6 @@ class LiveLoop:
         e, n = self.plane.to_grid(np.array([g.lat_deg]), np.array([g.lon_deg]))
         if g.t_s < self._last_step_t:
             self.late_fixes += 1  # the normal case (a receiver is 20-100 ms late): the engine places it in time
-        self._last_fix = g
-        self._last_fix_wall = self.clock.monotonic()
-        for sink in self.extra_outputs:
-            if hasattr(sink, "gnss"):
-                sink.gnss(g)
         self.engine.add_gnss(GnssPosition(t_s=g.t_s, east_m=float(e[0]), north_m=float(n[0]), up_m=g.height_m, fix=g.fix, h_std_m=g.h_std_m))
         if self.recorder is not None:
             self.recorder.gnss(g)
