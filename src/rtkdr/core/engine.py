@@ -460,6 +460,7 @@ class Engine:
             self._fix_t, self._fix_std, self._fix_std_reported,  # fix_t_s fix_std_m fix_std_reported
             epochs.base_kind, epochs.base_age_s, epochs.base_east_m, epochs.base_north_m, epochs.base_yaw_rad,  # validation_base_*
             epochs.fit_points, epochs.fit_span_s, epochs.distance_m, epochs.error_fused_m,  # fit_points fit_span distance fused
+            epochs.base_fused_yaw_rad,  # validation_base_fused_yaw_rad
             epochs.window_passed, epochs.window_len, self._gate_d2,  # passed window gate_mahalanobis2
         ))
 

@@ -87,7 +87,7 @@ class EpochBuffer:
         # the newest validation, as the step diagnostics report it (StepOutput.validation_*; issue 27): nan = not reached
         # (error_m and threshold_m stay: the track's validation_error_m holds the last one validated)
         self.base_kind = self.base_age_s = self.base_east_m = self.base_north_m = self.base_yaw_rad = NAN
-        self.fit_points = self.fit_span_s = self.distance_m = self.error_fused_m = NAN
+        self.fit_points = self.fit_span_s = self.distance_m = self.error_fused_m = self.base_fused_yaw_rad = NAN
         self.window_passed = self.window_len = NAN
 
     def append(self, ep: Epoch) -> bool:
@@ -274,7 +274,7 @@ class EpochBuffer:
         err = max(errs)
         self.base_yaw_rad = yaws[0]
         if len(errs) > 1:
-            self.error_fused_m = errs[1]
+            self.error_fused_m, self.base_fused_yaw_rad = errs[1], yaws[1]
         dist = ep.odo.dist_m - base.odo.dist_m
         thr = vp.max_error_m + vp.error_per_m * dist
         if self._widened:

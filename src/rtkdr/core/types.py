@@ -220,6 +220,7 @@ class StepOutput(NamedTuple):
     validation_fit_span_s: float = NAN  # ... and the time they span [s] (Kalman fusion)
     validation_distance_m: float = NAN  # odometry distance replayed from the base [m]
     validation_error_fused_m: float = NAN  # the error from the fused heading at the base too (replayed, the worse kept)
+    validation_base_fused_yaw_rad: float = NAN  # ... and that fused heading (grid yaw; nan: not replayed)
     validation_passed: float = NAN  # epochs of the trust window (the last validation.consecutive_epochs) under their threshold
     validation_window: float = NAN  # epochs in that window so far (fewer than consecutive_epochs at the start)
     gate_mahalanobis2: float = NAN  # Kalman fusion: the fix's squared Mahalanobis distance against ekf.gate_chi2 (nan: not gated)
