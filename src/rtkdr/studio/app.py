@@ -43,7 +43,7 @@ from rtkdr.core.config import ConfigError
 from rtkdr.studio import params_api
 from rtkdr.studio.compare import lateral_difference, param_diff
 from rtkdr.studio.epochs_api import epochs_routes
-from rtkdr.studio.figures import PREVIOUS, clean, internals_figure, metrics_table, view_payload
+from rtkdr.studio.figures import METRIC_ROWS, PREVIOUS, clean, internals_figure, metrics_table, view_payload
 from rtkdr.studio.guard import MAX_BODY_BYTES, TOKEN_QUERY, Guard, new_token
 from rtkdr.studio.state import RunRefused, Studio
 from rtkdr.studio.video import inside_folder
@@ -51,6 +51,7 @@ from rtkdr.studio.video import inside_folder
 STATIC = Path(__file__).parent / "static"
 STATIC_FILES = {"studio.js": "text/javascript", "studio.css": "text/css", "studio.html": "text/html"}
 STATIC_FILES |= {"epochs.js": "text/javascript", "plots.js": "text/javascript"}  # helper D: the epoch debugger, the fast cursor
+STATIC_FILES |= {"runs.js": "text/javascript"}  # the run history, baseline, difference plot, URL parameters, run-all table
 
 
 def plotly_js_path() -> Path:
@@ -278,7 +279,8 @@ def create_app(studio: Studio, allowed_hosts: list[str] | None = None, token: st
                       "baseline_run_id": slot.baseline.run_id if slot.baseline is not None else None})
 
     async def run_all_table(request: Request) -> Response:
-        return _json({"rows": studio.run_all_rows})
+        return _json({"rows": studio.run_all_rows, "labels": {m: label for m, label, _ in METRIC_ROWS},
+                      "better": {m: better for m, _, better in METRIC_ROWS}})
 
     async def job(request: Request) -> Response:
         job_id = index_of(request.path_params["job_id"], "the job in the path")

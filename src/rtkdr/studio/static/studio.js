@@ -118,9 +118,10 @@
     return job;
   }
   async function runCurrent() {
-    if (!(await checkEdits())) { status('fix the parameters first'); return; }
+    if ($('run').disabled) return;
+    $('run').disabled = true;  // at once: a double-click runs once (helper C, 27.2; the server refuses a second run of a drive: 409)
+    if (!(await checkEdits())) { status('fix the parameters first'); $('run').disabled = false; return; }
     const t0 = performance.now();
-    $('run').disabled = true;
     try {
       const job = await waitJob(await api('POST', '/api/run', {drive: S.drive, edits: edits()}));
       await loadView();
