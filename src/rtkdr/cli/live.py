@@ -94,6 +94,7 @@ def register(app: typer.Typer) -> None:
         corrections_max_age_s: float = typer.Option(10.0, "--corrections-max-age-s", callback=_positive, help="corrections older than this are reported stale"),
         foxglove: str = typer.Option(None, "--foxglove", help="live map: serve the pose, fixes and status on ws://127.0.0.1:8765 (Foxglove WebSocket)"),
         nmea_out: str = typer.Option(None, "--nmea-out", help="serve NMEA GGA/RMC/GST on tcp://HOST:PORT"),
+        gpsd_control: Path = typer.Option(None, "--gpsd-control", help="gpsd's control socket (gpsd -F PATH; Debian: /run/gpsd.sock): tell gpsd to read --nmea-out at start and whenever it lost it"),
         can_out: str = typer.Option(None, "--can-out", help="send RTKDR_* frames (rtkdr_output.dbc) on INTERFACE:CHANNEL?OPTION=VALUE (retried until the bus is up)"),
         record: Path = typer.Option(None, "--record", help="record the session as a drive folder (rtkdr run DIR replays it); strftime codes allowed: drives/%Y%m%d-%H%M%S"),
         origin: str = typer.Option(None, "--origin", help="LAT,LON centre of the plane (default: the first fix)"),
@@ -118,6 +119,8 @@ def register(app: typer.Typer) -> None:
 
         if gnss is None and can_url is None:
             raise typer.BadParameter("give at least --gnss or --can")
+        if gpsd_control is not None and nmea_out is None:
+            raise typer.BadParameter("--gpsd-control needs --nmea-out (the NMEA server gpsd reads)")
         if record is not None and "%" in str(record):
             record = Path(time.strftime(str(record)))  # one folder per start (a service restarts with the same command)
         if record is not None:
@@ -174,6 +177,18 @@ def register(app: typer.Typer) -> None:
             raise DriveFormatError("rtkdr live", str(exc)) from exc
         if loop.nmea is not None:
             console.print(f"NMEA on tcp://{loop.nmea.address[0]}:{loop.nmea.port}")
+        gpsd_ctl = None
+        if gpsd_control is not None:  # --- gpsd (issue 28.4): once rtkdr listens, and again whenever gpsd lost it
+            from rtkdr.live.gpsd_control import GpsdAnnouncer, device_url
+
+            gpsd_ctl = GpsdAnnouncer(gpsd_control, device_url(loop.nmea.address[0], loop.nmea.port))
+            answer = gpsd_ctl.announce()
+            if answer:  # OK: added; ERROR: gpsd had it (from before a restart) and reopens it now
+                console.print(f"gpsd {gpsd_control}: reading {gpsd_ctl.device}" + ("" if answer == "OK" else " (it had it: reopened)"))
+            else:
+                err_console.print(f"[yellow]gpsd:[/] {escape(gpsd_ctl.last_error)} (retrying every {gpsd_ctl.every_s:g} s)",
+                                  highlight=False, soft_wrap=True)
+            gpsd_ctl.start()
         for sink in loop.extra_outputs:
             if sink.name == "foxglove":
                 console.print(f"Foxglove WebSocket on ws://{sink.host}:{sink.port}")
@@ -200,6 +215,8 @@ def register(app: typer.Typer) -> None:
         finally:
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
+            if gpsd_ctl is not None:
+                gpsd_ctl.stop()
             final = loop.stop()
         console.print(final.summary())
         if final.drops:

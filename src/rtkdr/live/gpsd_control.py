@@ -1,0 +1,115 @@
+"""``--gpsd-control /run/gpsd.sock``: rtkdr tells gpsd to read its ``--nmea-out``, at start and whenever gpsd lost it.
+
+gpsd (3.22 measured) frees a ``tcp://`` device it cannot open at its start
+("device activation failed, freeing device": rtkdr takes 0.5-2 s to listen)
+and does not reconnect by itself to one that went away (an rtkdr restart
+under ``Restart=always``; no reconnect within 3 s): no position reaches gpsd
+until gpsd is restarted. Its control socket (``gpsd -F PATH``; Debian's
+``gpsd.socket`` opens ``/run/gpsd.sock``) takes ``+DEVICE\n``: ``OK`` when
+it adds the device, ``ERROR`` when it has it already -- and any control
+command wakes gpsd's loop, which reopens a ``-n`` device that had closed
+(measured: the reconnect follows the ``ERROR`` at once). So
+:class:`GpsdAnnouncer` sends ``+`` once rtkdr listens, then every
+``every_s``: ``OK`` after the first means gpsd had lost the device (gpsd
+restarted) and has it back (counted in ``readds``).
+
+It never sends ``-DEVICE`` (remove): gpsd with no device and no client left
+shuts itself down ("no subscribers or devices, shutting down", measured), so
+a remove at rtkdr's stop would take down a gpsd that is not socket-activated.
+
+A control socket that cannot be reached (gpsd not up yet, no permission) is
+said in ``last_error`` and retried at the same interval; never fatal.
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+from pathlib import Path
+
+CONTROL_TIMEOUT_S = 2.0
+
+
+class GpsdControlError(OSError):
+    """gpsd's control socket could not be reached or did not answer."""
+
+
+def gpsd_command(path: str | Path, command: str, timeout_s: float = CONTROL_TIMEOUT_S) -> str:
+    """Send one control command (``+tcp://...``); gpsd's answer, ``OK`` or ``ERROR``."""
+    try:
+        with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+            s.settimeout(timeout_s)
+            s.connect(str(path))
+            s.sendall(command.encode("ascii") + b"\n")
+            answer = b""
+            while not answer.endswith(b"\n"):
+                chunk = s.recv(64)
+                if not chunk:
+                    break
+                answer += chunk
+    except OSError as exc:
+        raise GpsdControlError(f"gpsd control socket {path}: {exc.strerror or exc}") from None
+    text = answer.decode("ascii", "replace").strip()
+    if text not in ("OK", "ERROR"):
+        raise GpsdControlError(f"gpsd control socket {path}: unexpected answer {text[:40]!r} (is it gpsd -F?)")
+    return text
+
+
+def device_url(host: str, port: int) -> str:
+    """The ``tcp://`` device gpsd opens for an NMEA server bound to ``host`` (any address: loopback)."""
+    if host in ("0.0.0.0", "", "::"):
+        host = "127.0.0.1"
+    return f"tcp://[{host}]:{port}" if ":" in host else f"tcp://{host}:{port}"
+
+
+class GpsdAnnouncer:
+    """Keeps gpsd reading ``device`` through its control socket ``path`` (see the module docstring).
+
+    ``announce()`` is the first, synchronous ``+`` (its answer for the CLI to
+    print); ``start()`` the periodic thread; ``stop()`` ends it. Counters:
+    ``adds`` (``OK`` answers), ``readds`` (``OK`` after an earlier answer: gpsd had lost the device).
+    """
+
+    def __init__(self, path: str | Path, device: str, every_s: float = 5.0):
+        self.path = str(path)
+        self.device = device
+        self.every_s = every_s
+        self.adds = 0
+        self.readds = 0
+        self.answers = 0  # answers gpsd gave (OK or ERROR)
+        self.last_error = ""
+        self.last_answer = ""
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="rtkdr-gpsd-control", daemon=True)
+
+    def _add(self) -> str:
+        try:
+            answer = gpsd_command(self.path, "+" + self.device)
+        except GpsdControlError as exc:
+            self.last_error = str(exc)
+            return ""
+        self.last_error = ""
+        self.last_answer = answer
+        if answer == "OK":
+            self.adds += 1
+            if self.answers:
+                self.readds += 1  # gpsd had lost it (restarted) and took it again
+        self.answers += 1
+        return answer
+
+    def announce(self) -> str:
+        """The first ``+``: ``OK`` (added), ``ERROR`` (gpsd had it: woken, it reopens it), "" (not reached: ``last_error``)."""
+        return self._add()
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.every_s):
+            self._add()
+
+    def stop(self) -> None:
+        """End the periodic thread (the device stays in gpsd: see the module docstring)."""
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(CONTROL_TIMEOUT_S + 1)
