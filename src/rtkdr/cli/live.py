@@ -104,6 +104,11 @@ def register(app: typer.Typer) -> None:
         nmea_every: int = typer.Option(1, "--nmea-every", min=1, help="NMEA every N steps (1 = at the wheel-speed rate)"),
         duration_s: float = typer.Option(0.0, "--duration-s", min=0, help="stop after this long (0 = until Ctrl-C or the files end)"),
         quiet: bool = typer.Option(False, "--quiet", "-q", help="no status line every second"),
+        # --- issue 28 part A (helper A): host clock, output cap, duplicate frames
+        host_clock: str = typer.Option("correct", "--host-clock", help="a host clock off the receiver's UTC: correct (fix times moved onto the bus clock, said once) or flag (outputs marked untrusted)"),
+        max_output_hz: float = typer.Option(200.0, "--max-output-hz", min=0, help="publish at most this many outputs per second (0 = no cap; the record keeps every step)"),
+        duplicate_window_s: float = typer.Option(0.002, "--duplicate-window-s", min=0, help="drop a CAN frame with the id and data of one this close before it (a bridged bus); 0 = keep all"),
+        # --- end part A
         params: Path = ParamsOption,
         set_: list[str] = SetOption,
         fusion: str = FusionOption,
@@ -119,6 +124,8 @@ def register(app: typer.Typer) -> None:
 
         if gnss is None and can_url is None:
             raise typer.BadParameter("give at least --gnss or --can")
+        if host_clock not in ("correct", "flag"):
+            raise typer.BadParameter(f"--host-clock {host_clock!r}: expected correct or flag")
         if gpsd_control is not None and nmea_out is None:
             raise typer.BadParameter("--gpsd-control needs --nmea-out (the NMEA server gpsd reads)")
         if record is not None and "%" in str(record):
@@ -169,6 +176,7 @@ def register(app: typer.Typer) -> None:
             origin_deg=_origin(origin), can_out=can_out, nmea_out=nmea_out, record_dir=record, speed=speed,
             silence_timeout_s=silence_s, flood_fps=flood_fps, nmea_every=nmea_every, vehicle=vehicle or None,
             ntrip_url=ntrip, foxglove_url=foxglove, gga_every_s=gga_every_s, corrections_max_age_s=corrections_max_age_s,
+            host_clock_correct=host_clock == "correct", max_output_hz=max_output_hz, duplicate_window_s=duplicate_window_s,
         )
         try:
             loop = LiveLoop(cfg)
@@ -203,6 +211,8 @@ def register(app: typer.Typer) -> None:
                 waited += STATUS_EVERY_S
                 st = loop.status()
                 _say_errors(st, said)
+                while loop.messages:  # part A: the host clock's verdict, said once
+                    err_console.print(f"[yellow]{escape(loop.messages.popleft())}[/]", highlight=False, soft_wrap=True)
                 if not quiet:
                     err_console.print(st.summary(), highlight=False)
                 sources = [s for s in (st.gnss, st.can) if s.state != SourceState.NOT_CONFIGURED]
@@ -219,6 +229,8 @@ def register(app: typer.Typer) -> None:
                 gpsd_ctl.stop()
             final = loop.stop()
         console.print(final.summary())
+        while loop.messages:  # part A: anything not said yet
+            err_console.print(f"[yellow]{escape(loop.messages.popleft())}[/]", highlight=False, soft_wrap=True)
         if final.drops:
             console.print("dropped: " + ", ".join(f"{k} {v}" for k, v in sorted(final.drops.items())))
         if final.events:
@@ -230,9 +242,19 @@ def register(app: typer.Typer) -> None:
         if save_calib is not None:
             from rtkdr.io.outputs import atomic_output
 
+            # part A: a value of the file is not replaced by a less certain one without evidence (rtkdr.io.calib)
+            from rtkdr.io.calib import CalibrationFileError, choose_saved, load_calibration_std
+
+            old, note = None, ""
+            if save_calib.is_file():
+                try:
+                    old = (load_calibration(save_calib), load_calibration_std(save_calib))
+                except CalibrationFileError as exc:
+                    note = f" (replaced: {exc})"
+            cal_out, std_out, notes = choose_saved(old, (loop.calibration(), loop.calibration_std()))
             with atomic_output(save_calib, "calibration file") as partial:
-                save_calibration(loop.calibration(), partial, drive=str(record or "live"))
-            console.print(f"[green]wrote[/] {save_calib}")
+                save_calibration(cal_out, partial, drive=str(record or "live"), std=std_out)
+            console.print(f"[green]wrote[/] {save_calib}{escape(note)}: " + escape("; ".join(notes)))
         if final.error:
             err_console.print(f"[bold red]error:[/] the estimator stopped: {final.error}")
             raise typer.Exit(1)

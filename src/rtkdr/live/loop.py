@@ -52,7 +52,7 @@ import time
 from collections import Counter, deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
@@ -71,6 +71,9 @@ from rtkdr.live.record import Recorder
 from rtkdr.live.sources import CanFrame, CanSource, GnssSource, OrderedGate, SourceTiming
 from rtkdr.live.status import UNHEALTHY, CorrectionStatus, LiveStatus, SourceState, SourceStatus
 from rtkdr.live.trust import HOST_CLOCK_CODES, HOST_CLOCK_OFF, Trust, assess, engine_flags
+
+if TYPE_CHECKING:
+    from rtkdr.io.calib import CalibrationStd
 
 HEALTH_PERIOD_S = 0.05  # wall time between health checks of the estimator thread
 QUEUE_POLL_S = 0.02
@@ -388,6 +391,15 @@ class LiveLoop:
     def calibration(self) -> Calibration:
         """The calibration learned so far (read it after stop(): the engine is then idle)."""
         return self.engine.calibration()
+
+    def calibration_std(self) -> "CalibrationStd":
+        """The confidence of :meth:`calibration` (the Kalman fusion's 1-sigma at the last step; nan before any)."""
+        from rtkdr.io.calib import CalibrationStd
+
+        st = self._state
+        if self.cfg.params.fusion.method != "ekf":
+            return CalibrationStd()  # the paper's controllers report 0: no confidence to compare
+        return CalibrationStd(st.yaw_offset_std_rps, st.wheel_scale_std)
 
     def enable_latency_log(self) -> None:
         """Keep every step's latency (benchmarks); the status keeps only the recent ones."""

@@ -440,7 +440,12 @@ class GnssSource(_Source):
 
     def _parser(self) -> GnssStreamParser:
         # one parser per connection: a reconnect starts a new byte stream (half a sentence is never joined)
+        prev = self._current
         self._current = GnssStreamParser(self.report.source, self.report, self.context, self.spec.protocol)
+        if prev is not None:
+            # the same receiver after a replug: its geoid separation holds until the new stream's first GGA gives
+            # one (without it the outputs between reconnect and that GGA wrote the ellipsoidal height as MSL: 32 m)
+            self._current.geoid_sep_m = prev.geoid_sep_m
         return self._current
 
     def write(self, data: bytes) -> bool:
