@@ -42,7 +42,7 @@ def user_error_types() -> tuple[type[Exception], ...]:
 ParamsOption = typer.Option(None, "--params", "-p", help="TOML parameter file (see `rtkdr params --toml`)")
 SetOption = typer.Option(None, "--set", "-s", help="override one parameter: key=value, e.g. validation.max_error_m=0.8")
 FusionOption = typer.Option(
-    None, "--fusion", help="ekf (error-state Kalman filter, the default) or paper (the paper's blend, 3.5): --set fusion.method=..."
+    None, "--fusion", help="ekf (error-state Kalman filter, the default), paper (the paper's blend, 3.5) or graph (a fixed-lag factor graph on GTSAM, the \\[graph] extra): --set fusion.method=..."
 )
 
 

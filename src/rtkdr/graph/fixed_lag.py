@@ -35,7 +35,7 @@ from rtkdr.graph.factors.priors import bias_prior_factor, bias_walk_factor, gnss
 from rtkdr.graph.factors.standstill import offset_at_rest_factor
 from rtkdr.graph.preintegration import OdometryRecord, dead_reckon, preintegrate, segment_sigmas
 
-OWN_GATE_SIGMA = float(__import__("os").environ.get("RTKDR_GATE", "3.03"))  # sqrt of chi2(2 dof, 99 %): a refused fix this close to the graph's prediction is used
+OWN_GATE_SIGMA = 3.03  # sqrt of chi2(2 dof, 99 %): a refused fix this close to the graph's prediction is used
 RELINEARIZE_THRESHOLD = 0.01  # iSAM2: relinearise a variable whose step exceeds 1 cm / 0.01 rad (0.6 deg)
 ZERO_ROW = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # the node's own step, so a segment's DR starts at the node
 
@@ -175,7 +175,10 @@ class FixedLagGraph:
                                         np.array([node_t_s - f.t_s]))[0]
             var = f.white_std_m ** 2 + f.bias_std_m ** 2 + h_std_m ** 2
             refused = not (math.hypot(r[0], r[1]) <= OWN_GATE_SIGMA * math.sqrt(var))
-        sigma = f.white_std_m / (math.sqrt(FRONT_END_WEIGHT) if refused else 1.0)
+        if refused:  # no information: a lie the front end caught weighs on the window for as long as it is in it
+            self.refused_used += 1
+            return
+        sigma = f.white_std_m
         j_before = self.j_g
         j = self._gnss_bias_key(f)
         if j != j_before:
@@ -185,7 +188,6 @@ class FixedLagGraph:
         self._stamp(self.g(j), node_t_s)
         self.t_g_node = max(self.t_g_node, node_t_s)
         self.used += 1
-        self.refused_used += refused
 
     def _new_node(self, t_s: float, guess: tuple[float, float, float]) -> int:
         m = self.n

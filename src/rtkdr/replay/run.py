@@ -153,6 +153,14 @@ def _in_arrival_order(order: list[str], streams: dict[str, list]) -> Iterable:
     yield from heapq.merge(*(list(it) for it in its.values()), key=attrgetter("t_s"))
 
 
+def _require_gtsam(what: str) -> None:
+    """The factor graphs need the optional GTSAM package: a user error naming the extra, not an ImportError."""
+    try:
+        import gtsam  # noqa: F401
+    except ImportError as e:
+        raise RunError(f"{what} needs GTSAM, an optional dependency: pip install 'rtkdr[graph]' ({e})") from None
+
+
 def run_drive(
     drive: Drive,
     params: Params | None = None,
@@ -179,6 +187,8 @@ def run_drive(
     if note:
         notes.append(note)
     graph = smooth and params.graph.smoother == "graph"
+    if graph or params.fusion.method == "graph":
+        _require_gtsam("--smooth (graph.smoother = graph)" if graph else "fusion.method = graph")
     if params.fusion.method == "graph":  # the causal factor graph, the core engine inside it
         from rtkdr.graph.causal import GraphEngine
 
