@@ -89,7 +89,7 @@ class Engine:
         self.road = RoadSlope(p.slope.enabled, p.slope.tau_s, p.slope.accel_ref_mps2, p.slope.disagreement_gain,
                               p.slope.whp_acc_tau_s)
         self.calibrator = Calibrator(p, calibration or Calibration())
-        ekf_on = p.fusion.method == "ekf"
+        ekf_on = p.fusion.method != "paper"  # graph: the Kalman filter is the graph's front end (rtkdr.graph.causal)
         self.epochs = EpochBuffer(p, self.limits, widened=ekf_on, calibration_std=lambda: self.fusion.calibration_std())
         parts = (p, self.calibrator, self.odometry, self.epochs, self.limits, self.rejections)
         kalman = EkfFusion(*parts, clockmon=self.inputs.clockmon) if ekf_on else None
@@ -105,8 +105,9 @@ class Engine:
         # per step, before any calibration: (t_s, dt_s, 2D distance / wheel scale [m], yaw-rate integral [rad],
         # turning time [s]: dt where the heading advances (yaw fresh, not at rest), else 0; standstill 1/0)
         self._odo_record: list[tuple[float, float, float, float, float, float]] | None = [] if record_odometry else None
-        # per fix the fusion decided on: (receiver stamp t_s, 1 if refused for a reason against GNSS else 0)
-        self._fix_record: list[tuple[float, float]] | None = [] if record_odometry else None
+        # per fix the fusion decided on: (receiver stamp t_s, 1 if refused for a reason against GNSS else 0,
+        # the Kalman filter's inflation of its std^2 from its class's spread)
+        self._fix_record: list[tuple[float, float, float]] | None = [] if record_odometry else None
         self._lat_s = p.gnss.latency_s
         self._wheel_latency_s = p.dr.wheel_latency_s
         self._lever = (p.gnss.lever_arm_x_m, p.gnss.lever_arm_y_m)
@@ -354,7 +355,8 @@ class Engine:
         if self._kalman is not None:
             self._gate_d2 = self._kalman.gate_d2
         if self._fix_record is not None:
-            self._fix_record.append((g.t_s, 0.0 if fusion.reason in GNSS_BENIGN_REASONS else 1.0))
+            inflation = self._kalman.gnss.inflation(ep) if self._kalman is not None else 1.0
+            self._fix_record.append((g.t_s, 0.0 if fusion.reason in GNSS_BENIGN_REASONS else 1.0, inflation))
 
     def _new_fix_record(self, t_s: float) -> None:
         """A new fix is being decided on: the diagnostics of the one before are forgotten (issue 27)."""
@@ -412,9 +414,10 @@ class Engine:
             raise ValueError("this engine records no odometry: build it with Engine(..., record_odometry=True)")
         return self._odo_record
 
-    def fix_verdicts(self) -> list[tuple[float, float]]:
-        """(receiver stamp t_s, 1.0 if the fusion refused the fix for a reason against GNSS, else 0.0) of every fix
-        the fusion decided on (``record_odometry=True``): the factor graph's front end (3.3)."""
+    def fix_verdicts(self) -> list[tuple[float, float, float]]:
+        """(receiver stamp t_s, 1.0 if the fusion refused the fix for a reason against GNSS, else 0.0, the factor
+        its std^2 is inflated by from its class's spread (1.0 for the paper's blend)) of every fix the fusion
+        decided on (``record_odometry=True``): the factor graph's front end (3.3)."""
         if self._fix_record is None:
             raise ValueError("this engine records no fixes: build it with Engine(..., record_odometry=True)")
         return self._fix_record
