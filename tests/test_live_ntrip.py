@@ -130,7 +130,7 @@ def test_corrections_reach_the_receiver_exactly_and_gga_goes_back(tmp_path, fixe
     c = st.corrections
     assert c.state == SourceState.CONNECTED and c.connects == 1 and c.age_s < 2.0
     assert c.messages == {1005: 20, 1006: 20, 4094: 40} and c.bytes_forwarded == len(caster.sent_bytes)
-    assert "rtcm RTKDR connected 80 msgs age" in st.summary()  # the mount point named
+    assert "rtcm connected 80 msgs age 0" in st.summary() and " s from RTKDR" in st.summary()  # the mount point named
     assert final.corrections.gga_sent >= 2
     # the GGA uploaded is the session's position (the last fix, gnss-only)
     gga = NMEAReader.parse(caster.gga[-1])

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import base64
 import os
+import re
 import shutil
 import socket
 import ssl
@@ -90,7 +91,7 @@ def test_refusals_back_off_exponentially_then_stop(path, needle):
     assert mount_requests == (0 if "NOPE" in path else 5)  # a mount point not in the table is never asked for
     assert not got
     brief = c.snapshot().brief()
-    assert brief.startswith(f"rtcm {c.mount} ended (lost) 0 msgs") and "wrong" not in brief
+    assert brief.startswith(f"rtcm ended (lost) 0 msgs no corrections yet from {c.mount}, last error: stopped") and "wrong" not in brief
 
 
 def test_default_backoff_reaches_minutes_and_a_refused_connection_counts():
@@ -157,7 +158,7 @@ def test_corrections_are_lost_on_can_as_soon_as_the_link_is_down(tmp_path):
     assert t_seen - t_down < 3.0 and st.corrections.age_s < 10.0  # the age alone would still say fresh
     assert status[-1]["CORRECTIONS"] == 3  # lost
     assert 1 in [s["CORRECTIONS"] for s in status]  # fresh while connected
-    assert "rtcm RTKDR reconnecting (lost)" in st.summary()
+    assert "rtcm reconnecting (lost) " in st.summary() and " from RTKDR" in st.summary()
 
 
 @pytest.mark.parametrize("url, needle", [
@@ -232,7 +233,7 @@ def test_cli_url_error_and_password_file_session(tmp_path):
     assert res.exit_code == 0, res.output
     token = base64.b64encode(f"u:{SECRET}".encode())
     assert requests and b"Authorization: Basic " + token in requests[0]  # the file's password, verbatim
-    assert "rtcm M connected" in res.output
+    assert re.search(r"rtcm connected [1-9][0-9]* msgs age [0-9.]+ s from M", " ".join(res.output.split())), res.output
     _no_secret(res.output)
 
 

@@ -100,7 +100,8 @@ class CorrectionStatus:
         if self.state == SourceState.NOT_CONFIGURED:
             return "rtcm not-configured"
         age = f"age {self.age_s:.1f} s" if math.isfinite(self.age_s) else "no corrections yet"
-        text = f"rtcm {self.mount} {self.state.value}{'' if self.state == SourceState.CONNECTED else ' (lost)'} {sum(self.messages.values())} msgs {age}"
+        text = f"rtcm {self.state.value}{'' if self.state == SourceState.CONNECTED else ' (lost)'} {sum(self.messages.values())} msgs {age}"
+        text += f" from {self.mount}" if self.mount else ""
         if self.rejected:
             text += f", {sum(self.rejected.values())} rejected"
         if self.last_error and self.state != SourceState.CONNECTED:
