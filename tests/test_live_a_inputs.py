@@ -91,3 +91,103 @@ def _height_of(data: bytes, height: dict[float, float]) -> float:
     hms = line.split(b",")[1].decode()
     tod = int(hms[:2]) * 3600 + int(hms[2:4]) * 60 + float(hms[4:])
     return next(h for t, h in height.items() if abs(t % 86400.0 - tod) < 5e-4)
+
+
+def _run(inputs, t0: float, t1: float, send_twice: bool = False, drop_can: tuple[float, float] | None = None, **kw):
+    """The window fed through a pty and a virtual bus; (loop, status, steps, outputs)."""
+    import tempfile
+    from pathlib import Path
+
+    fixes, frames = _window(inputs, t0, t1)
+    if drop_can is not None:  # the bus silent over [a, b) (the fixes go on)
+        frames = [f for f in frames if not drop_can[0] <= f.t_s < drop_can[1]]
+    steps, outs = [], []
+    with tempfile.TemporaryDirectory() as tmp, PtyReceiver(Path(tmp)) as rx, VirtualCan() as vcan:
+        loop = LiveLoop(_config(gnss_url=f"serial://{rx.link}", can_url=f"virtual:{vcan.channel}", **kw), clock=ManualClock(),
+                        on_output=lambda s, o: (steps.append(s), outs.append(o)))
+        with loop:
+            _wait(loop, lambda lp: lp.status().gnss.connects == 1 and lp.status().can.connects == 1, "connect")
+
+            def send(f: RawFrame) -> None:
+                vcan.send(f)
+                if send_twice:  # a bridged bus: the same frame again, 0.3 ms later
+                    vcan.send(RawFrame(f.t_s + 0.0003, f.channel, f.frame_id, f.is_extended, f.data))
+                    feeder.frames_sent += 1
+
+            feeder = LockstepFeeder(loop, rx.write, send)
+            feeder.feed(time_ordered(fixes, frames, frame_ranks(loop.decoder)))
+            st = loop.stop()
+    assert st.error == ""
+    return loop, st, steps, outs
+
+
+def test_every_can_frame_duplicated_is_dropped_and_counted(inputs):
+    t0 = inputs[0][0].t_s
+    _, ref, ref_steps, _ = _run(inputs, t0, t0 + 4.0)
+    _, st, steps, _ = _run(inputs, t0, t0 + 4.0, send_twice=True)
+    n_frames = len(_window(inputs, t0, t0 + 4.0)[1])
+    assert st.duplicates == n_frames and st.can.items == ref.can.items == n_frames
+    assert "duplicate CAN frames dropped" in st.summary()
+    assert len(steps) == len(ref_steps) > 300  # one output per wheel sample, as without the copies
+    assert [s.east_m for s in steps] == [s.east_m for s in ref_steps]
+
+
+def test_output_rate_cap(inputs):
+    """Wheel samples at 1 kHz (4 wheel ids mapped separately, a misconfigured map...): published at most 200/s."""
+    from test_live_common import collect_can_outputs
+
+    from rtkdr.core.types import WheelSpeeds
+    from rtkdr.live.outputs import POSITION_ID
+
+    with VirtualCan() as vcan, collect_can_outputs(vcan.out_channel) as out:
+        loop = LiveLoop(_config(can_out=f"virtual:{vcan.out_channel}", max_output_hz=200.0), clock=ManualClock())
+        with loop:
+            t0 = inputs[0][0].t_s
+            for k in range(1000):  # 1 s of sample time
+                loop.queue.put(("sample", 0.0, WheelSpeeds(t0 + 0.001 * k, 10.0, 10.0, 10.0, 10.0)))
+            _wait(loop, lambda lp: lp.steps == 1000 and len(lp.queue) == 0 and not lp.busy, "the samples")
+            st = loop.stop()
+        published = [m for m in out.messages() if m.arbitration_id == POSITION_ID]
+    assert st.steps == 1000 and st.outputs_capped == 1000 - len(published)
+    assert 200 <= len(published) <= 200 + 10 + 1  # the rate x 1 s plus the burst
+
+
+def _queued_run(inputs, t0: float, t1: float, drop_can: tuple[float, float] | None = None):
+    """The window put straight into the loop's queue in time order (the sources bypassed: fast); the steps."""
+    import threading
+
+    from rtkdr.live.sources import CanFrame
+
+    fixes, frames = _window(inputs, t0, t1)
+    if drop_can is not None:  # the bus silent over [a, b) (the fixes go on)
+        frames = [f for f in frames if not drop_can[0] <= f.t_s < drop_can[1]]
+    steps = []
+    # can_url makes the loop treat the queue's frames as a live bus (the sources themselves are not started)
+    loop = LiveLoop(_config(), clock=ManualClock(), on_output=lambda s, o: steps.append(s))
+    loop._live_bus = True
+    loop.gap_guard.gap_s = loop.cfg.can_gap_s
+    never = threading.Event()
+    with loop:
+        for kind, _t, item in time_ordered(fixes, frames, frame_ranks(loop.decoder)):
+            if kind == "gnss":
+                loop.queue.put_wait(("gnss", 0.0, item), never)
+            else:
+                loop.queue.put_wait(("frame", 0.0, CanFrame(item.t_s, item.frame_id, item.is_extended, item.data)), never)
+        _wait(loop, lambda lp: len(lp.queue) == 0 and not lp.busy, "the queue")
+        st = loop.stop()
+    assert st.error == ""
+    return st, steps
+
+
+def test_can_silent_5_s_does_not_damage_the_track(inputs):
+    """The bus silent 5 s at 30 s while the fixes go on (issue row "CAN silent for 5 s, then back")."""
+    t0 = inputs[0][0].t_s
+    _, ref = _queued_run(inputs, t0, t0 + 50.0)
+    st, steps = _queued_run(inputs, t0, t0 + 50.0, drop_can=(t0 + 30.0, t0 + 35.0))
+    by_t = {s.t_s: s for s in ref}
+    late = [math.hypot(s.east_m - by_t[s.t_s].east_m, s.north_m - by_t[s.t_s].north_m)
+            for s in steps if s.t_s >= t0 + 43.0 and s.t_s in by_t]
+    assert len(late) > 500
+    # before: 1.50 m mean over 43-50 s (the fixes of the silence placed along one 5-s wheel step); now 0.11 m
+    assert sum(late) / len(late) < 0.3, sum(late) / len(late)
+    assert 45 <= st.drops[GAP_DROP] <= 51  # the fixes stamped inside the silence (10 Hz x 5 s)
