@@ -147,34 +147,41 @@ def test_run_moves_the_current_track_and_the_metrics(client, studio):
 
 
 def test_epoch_replay_matches_the_engine(client, studio):
-    """Paper fusion: the replayed interval-DR error of every validated epoch is the engine's own (known answer)."""
+    """Paper fusion: each fix shows the engine's own record (issue 27): the threshold is the paper's formula over the
+    engine's distance, the trust window's rows are the engine's errors, the drawn path ends where the engine's replay did."""
     run(client, studio, STRICT)
     slot = studio.slots[0]
     rep = slot.replayer(slot.current)
-    diffs = []
-    for i in range(0, len(slot.current.fixes.t_s), 7):
+    vp = Params().validation
+    drawn, n_window = [], 0
+    for i in range(0, len(slot.current.fixes.t_s), 3):
         r = rep.replay(i)
-        if math.isfinite(r.error_m) and math.isfinite(r.engine_error_m):
-            diffs.append(abs(r.error_m - r.engine_error_m))
-    assert len(diffs) > 60 and max(diffs) < 0.005, (len(diffs), max(diffs))
+        if not math.isfinite(r.error_m):
+            continue
+        assert r.threshold_m == pytest.approx(0.15 + vp.error_per_m * r.distance_m, abs=1e-9)
+        if r.window:
+            n_window += 1
+            assert r.window[-1].index == i and r.window[-1].error_m == r.error_m and len(r.window) <= vp.consecutive_epochs
+            assert r.window_passed == sum(w.passed for w in r.window)
+        if math.isfinite(r.drawn_vs_engine_m):
+            drawn.append(r.drawn_vs_engine_m)
+    assert n_window > 60 and len(drawn) > 60 and max(drawn) < 0.002, (n_window, len(drawn), max(drawn))
 
     rejected = client.get("/api/view/0").json()["rejected"]
-    fix = next(r for r in rejected if r["reason"] == "validation: interval DR disagrees" and r["t_s"] > rejected[0]["t_s"] + 20)
+    fix = next(r for r in rejected if r["reason"] == "validation: interval DR disagrees" and r["t_s"] > rejected[0]["t_s"] + 20
+               and rep.replay(rep.nearest(r["t_s"])).agrees is False)
     e = client.get("/api/epoch/0", params={"t_s": fix["t_s"]}).json()
-    assert e["t_s"] == pytest.approx(fix["t_s"]) and e["engine_reason"] == "validation: interval DR disagrees"
-    assert e["agrees"] is False and e["error_m"] > e["threshold_m"]
-    assert "not applied: validation: interval DR disagrees" in e["decision"] and "disagrees" in e["decision"]
-    assert e["t_s"] - e["base_t_s"] >= Params().validation.lookback_s
-    assert len(e["fit_points_east_m"]) == Params().validation.fit_points
-    assert e["threshold_m"] == pytest.approx(0.15 + 0.01 * e["distance_m"])
-    assert len(e["path_east_m"]) >= 5
-    # the drawn path ends where the replayed error is measured from, and starts at the base fix
-    ends = [math.hypot(px[-1] - e["east_m"], py[-1] - e["north_m"])
-            for px, py in ((e["path_east_m"], e["path_north_m"]), (e["path_fused_east_m"], e["path_fused_north_m"]))]
-    assert max(ends) == pytest.approx(e["error_m"], abs=1e-6)
-    i_base = int(np.argmin(np.abs(slot.current.fixes.t_s - e["base_t_s"])))
-    assert (e["path_east_m"][0], e["path_north_m"][0]) == pytest.approx((slot.current.fixes.east_m[i_base], slot.current.fixes.north_m[i_base]))
+    assert e["t_s"] == pytest.approx(fix["t_s"]) and e["reason"] == "validation: interval DR disagrees"
+    assert e["agrees"] is False and e["error_m"] >= e["threshold_m"]
+    assert e["label"].startswith("interval DR disagrees at this epoch")
+    assert e["base_kind"] == "GPS heading" and e["fit_points"] == vp.fit_points == len(e["fit_points_east_m"])
+    assert e["base_age_s"] >= vp.lookback_s and e["t_s"] - e["base_t_s"] == pytest.approx(e["base_age_s"], abs=0.02)
+    assert len(e["path_east_m"]) >= 5 and (e["path_east_m"][0], e["path_north_m"][0]) == pytest.approx((e["base_east_m"], e["base_north_m"]))
+    assert e["std_assumed"] is True and "assumed: gnss.std_" in e["std_source"]  # the bundled drive's fixes carry no std
     assert client.get("/api/epoch/0").status_code == 400
+    # the table of the not-applied fixes: every one, with the engine's reason
+    cols = client.get("/api/fixes/0").json()["columns"]
+    assert cols["index"] == rep.rejected() and set(cols["reason"]) == {r["reason"] for r in rejected}
 
 
 def test_video_range_request_and_offset(client, studio):
@@ -262,19 +269,20 @@ def test_internals_panel_on_demand(client, studio):
 
 
 def test_epoch_replay_close_to_the_kalman_engine(client, studio):
-    """Default (Kalman) fusion: with the engine's latency in use and its offset/scale std (step outputs), the replay
-    matches the engine's validation error and threshold to millimetres (the lever arm and standstill bases aside)."""
+    """Default (Kalman) fusion: the engine's record per fix: the drawn interval DR ends within a millimetre of where the
+    engine's replay ended; every applied fix passed the gate (its squared Mahalanobis distance under ekf.gate_chi2)."""
     run(client, studio, {})
     slot = studio.slots[0]
     rep = slot.replayer(slot.current)
-    diffs = np.array([abs(r.error_m - r.engine_error_m) for r in map(rep.replay, range(0, len(slot.current.fixes.t_s), 3))
-                      if math.isfinite(r.error_m) and math.isfinite(r.engine_error_m)])
-    assert len(diffs) > 150
-    assert np.median(diffs) < 0.001 and np.percentile(diffs, 90) < 0.01, (np.median(diffs), np.percentile(diffs, 90))
-    reps = [rep.replay(i) for i in range(0, len(slot.current.fixes.t_s), 3)]
-    thr = np.array([abs(r.threshold_m - slot.current.steps.validation_threshold_m[max(int(rep.decision_step[r.index]), 0)])
-                    for r in reps if math.isfinite(r.threshold_m)])
-    assert len(thr) > 150 and np.median(thr) < 0.005, np.median(thr)
+    reps = [rep.replay(i) for i in range(len(slot.current.fixes.t_s))]
+    drawn = np.array([r.drawn_vs_engine_m for r in reps if math.isfinite(r.drawn_vs_engine_m)])
+    assert len(drawn) > 400 and np.median(drawn) < 0.0005 and np.percentile(drawn, 90) < 0.001, (np.median(drawn), np.percentile(drawn, 90))
+    applied = [r for r in reps if r.recorded and r.reason == "" and math.isfinite(r.gate_d2)]
+    assert len(applied) > 400 and all(r.gate_d2 <= r.gate_chi2 for r in applied)
+    assert all(r.label.startswith("applied (trusted: 3 of 3") for r in applied)
+    # the Kalman fusion's threshold is the paper's plus the fixes' std and the base heading's std terms
+    vp = slot.current.result.params.validation
+    assert all(r.threshold_m >= vp.max_error_m + vp.error_per_m * r.distance_m - 1e-9 for r in reps if math.isfinite(r.distance_m))
 
 
 def test_foreign_host_header_and_non_json_posts_refused(studio):

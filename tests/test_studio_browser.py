@@ -23,7 +23,8 @@ from rtkdr.studio.state import Studio  # noqa: E402
 
 AUTOPLAY = ("--autoplay-policy=no-user-gesture-required",)  # the video test plays without a click
 
-PLAN_TRACE_X = "(name) => { const t = document.getElementById('plan').data.find(d => d.name === name); return t ? t.x : null; }"
+PLAN_TRACE_X = ("(name) => { const t = document.getElementById('plan').data.find(d => d.name === name); "
+                "return t ? Array.from(t.x, (v) => (v === null || Number.isNaN(v)) ? null : v) : null; }")
 
 
 def free_port() -> int:
@@ -37,7 +38,9 @@ def server(tmp_path_factory):
     folder = drive_with_video(tmp_path_factory.mktemp("studio-browser") / "rav4-video")
     st = Studio([folder])
     port = free_port()
-    srv = uvicorn.Server(uvicorn.Config(create_app(st, allowed_hosts("127.0.0.1", False)), host="127.0.0.1", port=port, log_level="warning"))
+    app = create_app(st, allowed_hosts("127.0.0.1", False))  # helper C (27.1): the page needs the start's token (below)
+    st.page_query = "/?token=" + app.state.token
+    srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
     th = threading.Thread(target=srv.run, daemon=True)
     th.start()
     t_end = time.monotonic() + 20
@@ -64,7 +67,7 @@ def run_and_wait(page) -> int:
 def test_studio_in_chromium(server):
     base, st = server
     with offline_page(base, {"width": 1500, "height": 1000}, AUTOPLAY) as (page, errors, outside):
-        page.goto(base + "/")
+        page.goto(base + st.page_query)
         page.wait_for_function("document.body.dataset.ready === '1'", timeout=30_000)
         n_inputs = page.locator("#params input[data-key]").count()
         assert n_inputs == len(__import__("rtkdr.core", fromlist=["Params"]).Params().rows())
@@ -118,9 +121,28 @@ def test_studio_in_chromium(server):
         page.mouse.click(target["x"], target["y"])
         page.wait_for_function("document.getElementById('plan').data.some(t => t.name === 'interval DR' && t.x.length >= 3)", timeout=10_000)
         info = page.locator("#epoch-info").inner_text()
-        assert "validation error (replayed here)" in info and "base epoch: t =" in info and "decision:" in info
+        # the engine's own record: the label says what happened, then the base, the error against its threshold, the gate
+        first = info.splitlines()[0]
+        assert first.startswith(("applied", "interval DR disagrees at this epoch", "not yet validated", "not validated")), info
+        assert "base: GPS heading" in info and "-fix fit" in info and " vs threshold " in info and "decision:" in info, info
+        assert "5-fix fit" in info  # the paper fusion's window, said as it is
         n_overlay = page.evaluate("document.getElementById('plan').data.filter(t => (t.name || '').startsWith('interval DR')).length")
         assert n_overlay == 5
+        # the trust window: one row per epoch (validation.consecutive_epochs), each error against its own threshold
+        assert page.locator("#epoch-window tr td").count() >= 4
+
+        # the table of the not-applied fixes: sorted by a header, a row clicked debugs that fix
+        n_rows = page.locator("#fix-table tbody tr").count()
+        assert n_rows == len(st.slots[0].replayer(st.slots[0].current).rejected())
+        page.click('#fix-table th[data-key="error_m"]')
+        errs = page.evaluate("[...document.querySelectorAll('#fix-table tbody tr td:nth-child(3)')].map(td => td.textContent)")
+        finite = [float(e) for e in errs if e != "-"]
+        assert finite == sorted(finite) and finite, errs
+        row = page.locator("#fix-table tbody tr").first
+        idx = row.get_attribute("data-index")
+        row.click()
+        page.wait_for_function(f"document.getElementById('epoch').dataset.index === '{idx}'")
+        assert page.locator("#fix-table tr.sel").get_attribute("data-index") == idx
 
         # step through the rejected fixes: each one's replay in turn, the overlay replaced, not stacked
         page.select_option("#reject-reason", "validation: interval DR disagrees")
@@ -131,6 +153,19 @@ def test_studio_in_chromium(server):
         page.click("#reject-next")
         page.wait_for_function(f"document.getElementById('epoch').dataset.index !== '{i1}'")
         assert page.evaluate("document.getElementById('plan').data.filter(t => (t.name || '').startsWith('interval DR')).length") == 5
+
+        # the time cursor: drawn over the plan (no redraw), where the current run's own trace was at that time
+        page.evaluate("Plotly.relayout('plan', {'xaxis.autorange': true, 'yaxis.autorange': true})")
+        page.evaluate("() => { const s = document.getElementById('cursor'); s.value = 30; s.dispatchEvent(new Event('input')); }")
+        got = page.evaluate("""() => {
+          const gd = document.getElementById('plan'), L = gd._fullLayout;
+          const c = gd.querySelector('svg.rtkdr-cursor circle[data-name="current run"]');
+          const tr = gd._fullData.find(t => t.name === 'current run');
+          let k = 0; for (let i = 0; i < tr.customdata.length; i++) if (Math.abs(tr.customdata[i] - 30) < Math.abs(tr.customdata[k] - 30)) k = i;
+          return {vis: c.getAttribute('visibility'), cx: +c.getAttribute('cx'), cy: +c.getAttribute('cy'),
+                  ex: L._size.l + L.xaxis.l2p(tr.x[k]), ey: L._size.t + L.yaxis.l2p(tr.y[k])};
+        }""")
+        assert got["vis"] == "visible" and abs(got["cx"] - got["ex"]) < 4 and abs(got["cy"] - got["ey"]) < 4, got
 
         # 3. video: cursor -> video.currentTime, video -> cursor
         page.wait_for_function("document.getElementById('video').readyState >= 1", timeout=15_000)

@@ -1,33 +1,21 @@
-"""Paper 3.3 for one GNSS epoch, replayed outside the engine from a run's recording.
+"""Paper 3.3 for one GNSS fix: the engine's own record of why it was (not) applied, and its interval DR drawn.
 
-The engine keeps its epoch ring to itself, so the studio rebuilds what a
-validation looked at from the run's own records (:mod:`rtkdr.studio.recording`)
-with the public pieces of :mod:`rtkdr.core`:
+The numbers are the engine's (issue 27): every step's diagnostics carry the
+record of the last fix decided on (``StepOutput.fix_*``, ``validation_*``,
+``gate_mahalanobis2``; :data:`rtkdr.core.types.VALIDATION_BASE_KINDS`), and
+the run's recording (:mod:`rtkdr.studio.recording`) keeps them per step. A fix
+is matched to its record by its stamp (``fix_t_s``). The trust window (3.3
+step 5: the last ``validation.consecutive_epochs`` epochs) is the records of
+the validated epochs before it, each with its own error and threshold.
 
-1. the odometry: pure DR from (0, 0, 0) over the recorded speed-sensor steps
-   with the calibration the run had at each step (``wheel_scale``,
-   ``slope_rad``, ``yaw_offset_rps``; heading held at standstill), as
-   ``Engine._speed_step`` does (:func:`rtkdr.core.dr.dr_step`);
-2. the odometry pose at each fix's time of validity (``t`` minus the latency in use, ``gnss_latency_s``);
-3. the base: the newest earlier epoch at least ``validation.lookback_s`` old
-   with a usable fit heading (:func:`rtkdr.core.validation.fit_heading`): the
-   paper's 5 fixes centred on it, or with the Kalman fusion the window that
-   reaches back until its driven distance suits the fixes' std (issue 11);
-4. interval DR: the epoch-to-epoch increments (:func:`rtkdr.core.dr.relative_increment`)
-   replayed from the base fix and its fit heading (:func:`rtkdr.core.validation.interval_dr_error_m`),
-   and the error against the fix (the paper fusion also replays from the fused
-   heading at the base and keeps the worse), beside the threshold
-   ``max_error_m + error_per_m x distance`` (+ with the Kalman fusion the fixes' std
-   and the base heading's std over the distance);
-5. the engine's own decision at the step that handled the fix: its recorded
-   ``validation_error_m``, ``gnss_trusted`` and ``gnss_reject_reason``.
+Only the drawing is rebuilt here: the interval-DR path from the engine's base
+point along the engine's base heading over the odometry replayed from the
+recorded steps (:func:`odometry`, as ``Engine._speed_step`` steps it). Its end
+lies within a few millimetres of where the engine's replay ended (the
+difference is reported, ``drawn_vs_engine_m``).
 
-What the engine does and this does not (so the two errors can differ by a
-little): the ring's skipped fixes (too old, time not increasing), the lever
-arm and standstill bases. The latency in use and the filter's offset/scale std
-(in the Kalman threshold) come from the engine's step outputs
-(``gnss_latency_s``, ``yaw_offset_std_rps``, ``wheel_scale_std``). Both errors
-are shown.
+A fix decided in the same step as a newer one (several fixes released by one
+speed step) has no record of its own: it is said so, never guessed.
 """
 
 from __future__ import annotations
@@ -38,8 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from rtkdr.core import Params
-from rtkdr.core.dr import dr_step, relative_increment
-from rtkdr.core.validation import fit_heading, interval_dr_error_m
+from rtkdr.core.dr import dr_step
+from rtkdr.core.types import VALIDATION_BASE_KINDS, Reason
 from rtkdr.studio.recording import FixRecord, StepColumns
 
 STD_DEFAULT_KEYS = {1: "std_single_m", 2: "std_dgnss_m", 4: "std_fixed_m", 5: "std_float_m"}
@@ -66,88 +54,148 @@ class Odometry:
 def odometry(steps: StepColumns) -> Odometry:
     """3.2 real-time DR over the recorded steps (trapezoid distance x scale, eq. (2) slope, yaw rate - offset)."""
     n = len(steps.t_s)
-    e = np.zeros(n)
-    no = np.zeros(n)
-    y = np.zeros(n)
-    d = np.zeros(n)
+    e, no, y, d = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
     east = north = yaw = dist = 0.0
     t, v, scale, slope = steps.t_s, steps.speed_mps, steps.wheel_scale, steps.slope_rad
     off, raw, still = steps.yaw_offset_rps, steps.yaw_raw_rps, steps.standstill
     for k in range(1, n):
         dt = t[k] - t[k - 1]
-        if not dt > 0.0:
-            e[k], no[k], y[k], d[k] = east, north, yaw, dist
-            continue
-        step = 0.5 * (v[k - 1] + v[k]) * dt * scale[k - 1]
-        rate = raw[k] - off[k - 1] if math.isfinite(raw[k]) else 0.0
-        dyaw = 0.0 if still[k] else rate * dt
-        east, north, yaw = dr_step(east, north, yaw, step * math.cos(slope[k - 1]), dyaw)
-        dist += abs(step)
+        if dt > 0.0:
+            step = 0.5 * (v[k - 1] + v[k]) * dt * scale[k - 1]
+            rate = raw[k] - off[k - 1] if math.isfinite(raw[k]) else 0.0
+            east, north, yaw = dr_step(east, north, yaw, step * math.cos(slope[k - 1]), 0.0 if still[k] else rate * dt)
+            dist += abs(step)
         e[k], no[k], y[k], d[k] = east, north, yaw, dist
     return Odometry(t.copy(), e, no, y, d)
 
 
 @dataclass(frozen=True)
+class WindowEpoch:
+    """One epoch of the trust window (the engine's record): its fix, error and threshold [m], and whether it passed."""
+
+    index: int
+    t_s: float
+    error_m: float
+    threshold_m: float
+    passed: bool
+
+
+@dataclass(frozen=True)
 class EpochReplay:
-    """One epoch's validation as replayed (see the module docstring); plane metres, radians, seconds (engine clock)."""
+    """One fix as the engine decided it (see the module docstring); plane metres, radians, seconds (engine clock)."""
 
     index: int
     t_s: float
     fix: int
     east_m: float
     north_m: float
+    recorded: bool  # False: decided in the same step as a newer fix, no record of its own
+    record_step: int  # the step whose diagnostics hold this fix's record (-1: none)
     std_m: float
-    base_index: int | None
+    std_assumed: bool  # True: the fix type's default (gnss.std_*), the receiver reported none
+    std_source: str
+    base_kind: str  # VALIDATION_BASE_KINDS
+    base_index: int | None  # the base epoch's fix (None: no base, or not found among the fixes)
     base_t_s: float
-    fit_heading_rad: float  # grid yaw of the base's 5-point fit (nan: no base)
-    fit_speed_mps: float
+    base_age_s: float
+    base_east_m: float
+    base_north_m: float
+    base_yaw_rad: float
+    fit_points: int  # fixes in the curve fit of the base's GPS heading (0: no GPS heading)
+    fit_span_s: float
     fit_points_east_m: tuple[float, ...]
     fit_points_north_m: tuple[float, ...]
-    path_east_m: tuple[float, ...]  # interval DR from the base to this epoch, at the step times
-    path_north_m: tuple[float, ...]
-    fused_heading_rad: float  # the fused heading at the base (paper fusion: replayed too, the worse error kept; nan: not used)
-    error_gps_heading_m: float
-    error_fused_heading_m: float
-    path_fused_east_m: tuple[float, ...]
-    path_fused_north_m: tuple[float, ...]
     distance_m: float
     error_m: float
+    error_fused_heading_m: float
     threshold_m: float
-    agrees: bool | None
-    engine_error_m: float
-    engine_trusted: bool | None
-    engine_reason: str
-    decision: str
+    agrees: bool | None  # this epoch's error under its threshold (None: not validated)
+    window: tuple[WindowEpoch, ...]  # the trust window, oldest first, this epoch last
+    window_passed: int
+    window_needed: int
+    trusted: bool | None
+    gate_d2: float  # Kalman fusion: squared Mahalanobis distance of the fix (nan: not gated)
+    gate_chi2: float
+    reason: str  # "" applied
+    label: str  # what happened, in words
+    path_east_m: tuple[float, ...]  # interval DR drawn from the base to this fix, at the step times
+    path_north_m: tuple[float, ...]
+    base_fused_yaw_rad: float  # the fused heading at the base, replayed too (paper fusion; nan: not replayed)
+    path_fused_east_m: tuple[float, ...]  # ... and its path
+    path_fused_north_m: tuple[float, ...]
+    drawn_vs_engine_m: float  # |drawn end - fix| minus the engine's error (the drawing's own error)
     notes: tuple[str, ...]
 
 
+def _f(a: np.ndarray, j: int) -> float:
+    return float(a[j]) if j >= 0 else math.nan
+
+
+def label_of(reason: str, error_m: float, threshold_m: float, base_kind: str, passed: int, window: int, needed: int,
+             gate_d2: float, gate_chi2: float, recorded: bool) -> str:
+    """What happened to a fix, in words (the engine's reason, made specific by its record)."""
+    if not recorded:
+        return "decided in the same step as a newer fix: no record of its own"
+    if reason == Reason.NONE:
+        return f"applied (trusted: {passed} of {needed} epochs agree)" if window else "applied"
+    if reason == Reason.NOT_TRUSTED:
+        if base_kind == "none" or not math.isfinite(error_m):
+            return f"not validated at this epoch: no base epoch with a heading ({passed} of {needed} epochs agree)"
+        if not error_m < threshold_m:
+            return f"interval DR disagrees at this epoch: {error_m:.3f} m >= threshold {threshold_m:.3f} m"
+        return f"not yet validated: {passed} of {needed} epochs agree (this one does: {error_m:.3f} < {threshold_m:.3f} m)"
+    if reason == Reason.GATE and math.isfinite(gate_d2):
+        return f"innovation gate: Mahalanobis^2 {gate_d2:.1f} > ekf.gate_chi2 {gate_chi2:g}"
+    return str(reason)
+
+
 class EpochReplayer:
-    """Replays any epoch of one run (odometry built once)."""
+    """Every fix of one run matched to the engine's record (odometry built once, for the drawings)."""
 
     def __init__(self, steps: StepColumns, fixes: FixRecord, params: Params):
         self.steps, self.fixes, self.params = steps, fixes, params
         self.odo = odometry(steps)
-        # the latency in use when the fix arrived (configured + learned: the engine outputs it at every step)
-        arrived = np.clip(fixes.steps_before - 1, 0, max(len(steps.t_s) - 1, 0))
-        latency = steps.gnss_latency_s[arrived] if len(steps.t_s) else np.zeros(len(fixes.t_s))
+        n = len(steps.t_s)
+        arrived = np.clip(fixes.steps_before - 1, 0, max(n - 1, 0))
+        latency = steps.gnss_latency_s[arrived] if n else np.zeros(len(fixes.t_s))
         self.t_valid = fixes.t_s - np.where(np.isfinite(latency), latency, params.gnss.latency_s)
-        ok = np.isfinite(fixes.east_m) & np.isfinite(fixes.north_m)
-        if len(self.odo.t_s):
-            ok &= (self.t_valid >= self.odo.t_s[0]) & (self.t_valid <= self.odo.t_s[-1])
-        self.usable = ok
         self.decision_step = self._decision_steps()
+        self.record_step = self._record_steps()
+        self.validated = self._validated()
 
     def _decision_steps(self) -> np.ndarray:
         """The step that handled each fix: the first one at/after its time of validity, not before it arrived."""
         t = self.steps.t_s
         if not len(t):
             return np.full(len(self.t_valid), -1)
-        j = np.searchsorted(t, self.t_valid, side="left")
-        j = np.maximum(j, self.fixes.steps_before)
+        j = np.maximum(np.searchsorted(t, self.t_valid, side="left"), self.fixes.steps_before)
         return np.where(j < len(t), j, -1)
 
+    def _record_steps(self) -> np.ndarray:
+        """Per fix the first step whose record is this fix's (``fix_t_s`` == its stamp), -1 when none is."""
+        ft = self.steps.fix_diag["fix_t_s"]
+        out = np.full(len(self.fixes.t_s), -1)
+        if not len(ft):
+            return out
+        new = np.flatnonzero(np.concatenate([[np.isfinite(ft[0])], (ft[1:] != ft[:-1]) & np.isfinite(ft[1:])]))
+        stamps = ft[new]
+        order = np.argsort(stamps, kind="stable")
+        pos = np.searchsorted(stamps[order], self.fixes.t_s)
+        ok = pos < len(order)
+        cand = np.where(ok, order[np.minimum(pos, len(order) - 1)], 0)
+        hit = ok & (np.abs(stamps[cand] - self.fixes.t_s) < 1e-9) if len(stamps) else np.zeros(len(out), bool)
+        out[hit] = new[cand[hit]]
+        return out
+
+    def _validated(self) -> np.ndarray:
+        """Fixes whose record has a validation (they joined the trust window), in time order."""
+        w = self.steps.fix_diag["validation_window"]
+        j = self.record_step
+        return np.flatnonzero((j >= 0) & np.isfinite(w[np.maximum(j, 0)]))
+
     def engine_decision(self, i: int) -> tuple[float, bool | None, str]:
-        j = int(self.decision_step[i])
+        """(validation error [m], trusted, reason) at the step that handled fix i."""
+        j = int(self.record_step[i]) if self.record_step[i] >= 0 else int(self.decision_step[i])
         if j < 0:
             return math.nan, None, "after the last step: never handled"
         s = self.steps
@@ -155,7 +203,7 @@ class EpochReplayer:
 
     def rejected(self) -> list[int]:
         """Fixes the engine did not apply (any reason), in time order."""
-        return [i for i in range(len(self.t_valid)) if self.decision_step[i] >= 0 and str(self.steps.gnss_reject_reason[self.decision_step[i]])]
+        return [i for i in range(len(self.t_valid)) if self.decision_step[i] >= 0 and self.engine_decision(i)[2]]
 
     def nearest(self, t_s: float) -> int:
         """Index of the fix nearest to t_s (its stamp)."""
@@ -163,192 +211,117 @@ class EpochReplayer:
             raise ValueError("the run has no GNSS fixes")
         return int(np.argmin(np.abs(self.fixes.t_s - t_s)))
 
-    def _std(self, i: int) -> float:
-        g = self.params.gnss
-        s = self.fixes.h_std_m[i]
-        if not (math.isfinite(s) and s >= 0):
-            s = getattr(g, STD_DEFAULT_KEYS.get(int(self.fixes.fix[i]), "std_single_m"))
-        return max(float(s), g.min_std_m)
+    def _assumed_std(self, i: int) -> str:
+        key = STD_DEFAULT_KEYS.get(int(self.fixes.fix[i]), "std_single_m")
+        return f"assumed: gnss.{key} = {getattr(self.params.gnss, key):g} m (the receiver reported no std)"
 
-    def _fit(self, idx: list[int]):
-        vp = self.params.validation
-        tv = self.t_valid
-        fit = fit_heading([tv[k] for k in idx], [self.fixes.east_m[k] for k in idx], [self.fixes.north_m[k] for k in idx])
-        if not (fit.speed_mps >= vp.min_speed_mps and fit.span_m >= vp.min_baseline_m and math.isfinite(fit.course_rad)):
-            return None, f"too slow or too short (fit {fit.speed_mps:.2f} m/s over {fit.span_m:.2f} m)"
-        return fit, ""
+    def _window(self, i: int) -> tuple[WindowEpoch, ...]:
+        """The trust window ending at fix i: the last consecutive_epochs validated epochs up to it."""
+        k = int(np.searchsorted(self.validated, i, side="right"))
+        if not k or self.validated[k - 1] != i:
+            return ()
+        s = self.steps
+        out = []
+        for m in self.validated[max(0, k - self.params.validation.consecutive_epochs):k]:
+            j = int(self.record_step[m])
+            err, thr = float(s.validation_error_m[j]), float(s.validation_threshold_m[j])
+            out.append(WindowEpoch(int(m), float(self.fixes.t_s[m]), err, thr, bool(err < thr)))
+        return tuple(out)
 
-    def _heading_paper(self, j: int, newest: int):
-        """The paper fusion: the last fit_points fixes when j is their middle one."""
-        vp, gp = self.params.validation, self.params.gnss
-        half = vp.fit_points // 2
-        idx = list(range(j - half, j - half + vp.fit_points))
-        if idx[0] < 0 or idx[-1] > newest:
-            return None, "not enough fixes around it yet"
-        if not all(self.usable[k] for k in idx):
-            return None, "a fix of the window is unusable"
-        if any(int(self.fixes.fix[k]) not in gp.heading_fixes for k in idx):
-            return None, "a fix type of the window gives no heading"
-        tv = self.t_valid
-        if any(tv[b] - tv[a] > gp.max_epoch_gap_s for a, b in zip(idx, idx[1:])):
-            return None, "a gap in the window"
-        fit, why = self._fit(idx)
-        if fit is None:
-            return None, why
-        std = self._std(j)
-        if math.isfinite(self.fixes.h_std_m[j]) and math.sqrt(2.0) * std / fit.span_m > math.radians(vp.max_heading_noise_deg):
-            return None, "heading noise of the fit above validation.max_heading_noise_deg"
-        return (fit, idx, math.nan), ""
-
-    def _window_ekf(self, n: int) -> list[int] | None:
-        """The Kalman fusion's heading window when fix n is the newest (Engine._fit_heading, issue 11)."""
-        vp, gp = self.params.validation, self.params.gnss
-        if n < 2 or not self.usable[n] or int(self.fixes.fix[n]) not in gp.heading_fixes:
+    def _base_index(self, i: int, age_s: float) -> int | None:
+        if not math.isfinite(age_s):
             return None
-        tv, fixes, odo = self.t_valid, self.fixes, self.odo
-        dist_n = float(np.interp(tv[n], odo.t_s, odo.dist_m))
-        noise = math.tan(math.radians(vp.max_heading_noise_deg))
-        std = self._std(n)
-        k = 1
-        nxt = n
-        for m in range(n - 1, -1, -1):
-            if not self.usable[m]:
-                continue
-            if tv[nxt] - tv[m] > gp.max_epoch_gap_s or int(fixes.fix[m]) not in gp.heading_fixes or tv[n] - tv[m] > vp.max_fit_s:
-                break
-            k += 1
-            std = max(std, self._std(m))
-            nxt = m
-            if k >= vp.max_fit_points or (k >= vp.fit_points and dist_n - float(np.interp(tv[m], odo.t_s, odo.dist_m)) >= max(
-                    vp.min_baseline_m, math.sqrt(2.0) * std / noise)):
-                break
-        if k < vp.fit_points:
-            return None
-        return [m for m in range(nxt, n + 1) if self.usable[m]]
+        k = int(np.argmin(np.abs(self.t_valid - (self.t_valid[i] - age_s))))
+        return k if abs(self.t_valid[k] - (self.t_valid[i] - age_s)) < 0.02 else None
 
-    def _heading_ekf(self, j: int, newest: int):
-        """The Kalman fusion: the window (of some newer fix, up to ``newest``) whose middle epoch is j."""
-        vp = self.params.validation
-        for n in range(j + 1, newest + 1):
-            idx = self._window_ekf(n)
-            if idx is None or idx[len(idx) // 2] != j:
-                continue
-            fit, why = self._fit(idx)
-            if fit is None:
-                return None, why
-            std = max(self._std(k) for k in idx)
-            yaw_std = math.atan(math.sqrt(2.0) * std / fit.span_m)
-            if yaw_std > math.radians(vp.max_heading_std_deg):
-                return None, f"heading std {math.degrees(yaw_std):.1f} deg above validation.max_heading_std_deg"
-            return (fit, idx, yaw_std), ""
-        return None, "not the middle of any heading window"
-
-    def _path(self, ob, pose_i, t_base: float, t_i: float, e0: float, n0: float, yaw0: float) -> tuple[list[float], list[float]]:
-        """The interval-DR replay at every step between the base and the epoch (for drawing)."""
+    def _path(self, i: int, age_s: float, e0: float, n0: float, yaw0: float) -> tuple[list[float], list[float]]:
+        """The interval-DR path from the base point along yaw0 over the odometry, at the step times."""
         o = self.odo
-        k0, k1 = np.searchsorted(o.t_s, [t_base, t_i], side="right")
-        c0, s0 = math.cos(yaw0 - ob[2]), math.sin(yaw0 - ob[2])
-        pe: list[float] = []
-        pn: list[float] = []
-        for e_o, n_o in [(ob[0], ob[1])] + list(zip(o.east_m[k0:k1].tolist(), o.north_m[k0:k1].tolist())) + [(pose_i[0], pose_i[1])]:
-            de, dn = e_o - ob[0], n_o - ob[1]
-            pe.append(e0 + c0 * de - s0 * dn)
-            pn.append(n0 + s0 * de + c0 * dn)
-        return pe, pn
-
-    def _fused_yaw(self, j: int, odo_yaw_at_fix: float) -> float:
-        """The fused heading at fix j's time: the output yaw at the step that handled it, carried back by the odometry."""
-        k = int(self.decision_step[j])
-        if k < 0 or not math.isfinite(self.steps.yaw_rad[k]):
-            return math.nan
-        return float(self.steps.yaw_rad[k] - (self.odo.yaw_rad[k] - odo_yaw_at_fix))
+        t1 = float(self.t_valid[i])
+        ob, pi = o.at(t1 - age_s), o.at(t1)
+        if ob is None or pi is None or not all(map(math.isfinite, (e0, n0, yaw0))):
+            return [], []
+        k0, k1 = np.searchsorted(o.t_s, [t1 - age_s, t1], side="right")
+        c, s = math.cos(yaw0 - ob[2]), math.sin(yaw0 - ob[2])
+        de = np.concatenate([[ob[0]], o.east_m[k0:k1], [pi[0]]]) - ob[0]
+        dn = np.concatenate([[ob[1]], o.north_m[k0:k1], [pi[1]]]) - ob[1]
+        return (e0 + c * de - s * dn).tolist(), (n0 + s * de + c * dn).tolist()
 
     def replay(self, i: int) -> EpochReplay:
-        vp, p = self.params.validation, self.params
-        fx, tv = self.fixes, self.t_valid
+        p, fx, s = self.params, self.fixes, self.steps
+        d = s.fix_diag
+        j = int(self.record_step[i])
+        recorded = j >= 0
         notes: list[str] = []
-        engine_err, engine_trusted, engine_reason = self.engine_decision(i)
-        std_i = self._std(i) if 0 <= i < len(tv) else math.nan
-        base: int | None = None
-        fit_idx: list[int] = []
-        fit = None
-        base_yaw_std = math.nan
-        why_not: list[str] = []
-        pose_i = self.odo.at(float(tv[i])) if self.usable[i] else None
-        if pose_i is None:
-            notes.append("this fix is outside the recorded steps or not finite: no interval DR")
-        else:
-            ekf = p.fusion.method == "ekf"
-            max_age = max(3.0 * vp.lookback_s, vp.max_fit_s) if ekf else 3.0 * vp.lookback_s
-            for j in range(i - 1, -1, -1):
-                age = tv[i] - tv[j]
-                if age > max_age:
-                    break
-                if age < vp.lookback_s or not self.usable[j]:
-                    continue
-                got, why = self._heading_ekf(j, i) if ekf else self._heading_paper(j, i)
-                if got is not None:
-                    (fit, fit_idx, base_yaw_std), base = got, j
-                    break
-                why_not.append(f"t {tv[j]:.2f}: {why}")
-            if base is None:
-                notes.append(f"no epoch {vp.lookback_s:g}..{max_age:g} s older with a usable {vp.fit_points}-point heading: not validated"
-                             + (f" (newest candidate {why_not[0]})" if why_not else ""))
-        path_e: list[float] = []
-        path_n: list[float] = []
-        fused_e: list[float] = []
-        fused_n: list[float] = []
-        err = thr = dist = err_gps = err_fused = yaw_fused = math.nan
-        agrees = None
-        if base is not None and fit is not None and pose_i is not None:
-            # increments epoch to epoch (the engine's ring), replayed from the base fix along its fit heading
-            poses = [self.odo.at(float(tv[k])) for k in range(base, i + 1) if self.usable[k]]
-            incs = [relative_increment(a[0], a[1], a[2], b[0], b[1], b[2]) for a, b in zip(poses, poses[1:])]
-            e0, n0, yaw0 = float(fx.east_m[base]), float(fx.north_m[base]), float(fit.course_rad)
-            err_gps = interval_dr_error_m(e0, n0, yaw0, incs, float(fx.east_m[i]), float(fx.north_m[i]))
-            err = err_gps
-            ob = poses[0]
-            path_e, path_n = self._path(ob, pose_i, float(tv[base]), float(tv[i]), e0, n0, yaw0)
-            if p.fusion.method != "ekf" or vp.replay_fused_heading:
-                # the paper fusion replays from the fused heading at the base too and keeps the worse error
-                yaw_fused = self._fused_yaw(base, ob[2])
-                if math.isfinite(yaw_fused):
-                    err_fused = interval_dr_error_m(e0, n0, yaw_fused, incs, float(fx.east_m[i]), float(fx.north_m[i]))
-                    err = max(err_gps, err_fused)
-                    fused_e, fused_n = self._path(ob, pose_i, float(tv[base]), float(tv[i]), e0, n0, yaw_fused)
-            dist = pose_i[3] - ob[3]
-            thr = vp.max_error_m + vp.error_per_m * dist
-            if p.fusion.method == "ekf":
-                std_b = self._std(base)
-                yaw_std = base_yaw_std if math.isfinite(base_yaw_std) else 0.0
-                j = max(int(self.decision_step[i]), 0)
-                off_std = float(self.steps.yaw_offset_std_rps[j]) if len(self.steps.t_s) else 0.0
-                scale_std = float(self.steps.wheel_scale_std[j]) if len(self.steps.t_s) else 0.0
-                off_std = off_std if math.isfinite(off_std) else 0.0
-                scale_std = scale_std if math.isfinite(scale_std) else 0.0
-                thr += vp.std_factor * math.hypot(std_i, std_b) + dist * (
-                    math.tan(min(yaw_std, 1.0)) + scale_std + 0.5 * off_std * (float(tv[i]) - float(tv[base])))
-            agrees = bool(err < thr)
-        decision = _decision_text(engine_trusted, engine_reason, agrees)
-        fe = tuple(float(fx.east_m[k]) for k in fit_idx)
-        fn = tuple(float(fx.north_m[k]) for k in fit_idx)
+        std_rep = _f(d["fix_std_reported"], j)
+        std_assumed = std_rep == 0.0
+        std = _f(d["fix_std_m"], j)
+        std_source = self._assumed_std(i) if std_assumed else ("the receiver's (floored at gnss.min_std_m)" if recorded else "-")
+        kind_code = _f(d["validation_base_kind"], j)
+        base_kind = VALIDATION_BASE_KINDS[int(kind_code)] if math.isfinite(kind_code) else "-"
+        age = _f(d["validation_base_age_s"], j)
+        base = self._base_index(i, age)
+        e0, n0, yaw0 = _f(d["validation_base_east_m"], j), _f(d["validation_base_north_m"], j), _f(d["validation_base_yaw_rad"], j)
+        fit_n = _f(d["validation_fit_points"], j)
+        fit_points = int(fit_n) if math.isfinite(fit_n) else 0
+        fit_idx = list(range(base - fit_points // 2, base - fit_points // 2 + fit_points)) if base is not None and fit_points else []
+        fit_idx = [k for k in fit_idx if 0 <= k < len(fx.t_s)]
+        err = _f(s.validation_error_m, j) if math.isfinite(kind_code) else math.nan
+        thr = _f(s.validation_threshold_m, j) if math.isfinite(kind_code) else math.nan
+        window = self._window(i)
+        passed_f = _f(d["validation_passed"], j)  # the engine's own count
+        passed = int(passed_f) if math.isfinite(passed_f) else sum(w.passed for w in window)
+        if math.isfinite(passed_f) and passed != sum(w.passed for w in window):
+            notes.append("an epoch of the trust window has no record of its own (shared a step): its row is missing")
+        reason = str(s.gnss_reject_reason[j]) if recorded else self.engine_decision(i)[2]
+        trusted = bool(s.gnss_trusted[j]) if recorded else None
+        gate = _f(d["gate_mahalanobis2"], j)
+        pe, pn = self._path(i, age, e0, n0, yaw0)
+        yaw_f = _f(d["validation_base_fused_yaw_rad"], j)
+        fe, fn = self._path(i, age, e0, n0, yaw_f) if math.isfinite(yaw_f) else ([], [])
+        # the engine kept the worse of the two replays (the fused heading's only with the paper fusion)
+        ends = [math.hypot(a[-1] - fx.east_m[i], b[-1] - fx.north_m[i]) for a, b in ((pe, pn), (fe, fn)) if a]
+        drawn = abs(max(ends) - err) if ends and math.isfinite(err) and (fe or not math.isfinite(yaw_f)) else math.nan
+        if base is None and math.isfinite(age):
+            notes.append("the base epoch's fix is not among the recorded fixes")
+        if not recorded:
+            notes.append("several fixes were released by one speed step; the step's record holds the newest")
+        label = label_of(reason, err, thr, base_kind, passed, len(window), p.validation.consecutive_epochs, gate,
+                         p.ekf.gate_chi2, recorded)
         return EpochReplay(
-            index=i, t_s=float(fx.t_s[i]), fix=int(fx.fix[i]), east_m=float(fx.east_m[i]), north_m=float(fx.north_m[i]), std_m=std_i,
-            base_index=base, base_t_s=float(fx.t_s[base]) if base is not None else math.nan,
-            fit_heading_rad=float(fit.course_rad) if fit is not None else math.nan, fit_speed_mps=float(fit.speed_mps) if fit is not None else math.nan,
-            fit_points_east_m=fe, fit_points_north_m=fn, path_east_m=tuple(path_e), path_north_m=tuple(path_n),
-            fused_heading_rad=float(yaw_fused), error_gps_heading_m=float(err_gps), error_fused_heading_m=float(err_fused),
-            path_fused_east_m=tuple(fused_e), path_fused_north_m=tuple(fused_n),
-            distance_m=float(dist), error_m=float(err), threshold_m=float(thr), agrees=agrees,
-            engine_error_m=engine_err, engine_trusted=engine_trusted, engine_reason=engine_reason, decision=decision, notes=tuple(notes),
+            index=i, t_s=float(fx.t_s[i]), fix=int(fx.fix[i]), east_m=float(fx.east_m[i]), north_m=float(fx.north_m[i]),
+            recorded=recorded, record_step=j, std_m=std, std_assumed=std_assumed, std_source=std_source,
+            base_kind=base_kind, base_index=base, base_t_s=float(fx.t_s[base]) if base is not None else math.nan,
+            base_age_s=age, base_east_m=e0, base_north_m=n0, base_yaw_rad=yaw0, fit_points=fit_points,
+            fit_span_s=_f(d["validation_fit_span_s"], j),
+            fit_points_east_m=tuple(float(fx.east_m[k]) for k in fit_idx), fit_points_north_m=tuple(float(fx.north_m[k]) for k in fit_idx),
+            distance_m=_f(d["validation_distance_m"], j), error_m=err, error_fused_heading_m=_f(d["validation_error_fused_m"], j),
+            threshold_m=thr, agrees=bool(err < thr) if math.isfinite(err) else None, window=window, window_passed=passed,
+            window_needed=p.validation.consecutive_epochs, trusted=trusted, gate_d2=gate, gate_chi2=p.ekf.gate_chi2,
+            reason=reason, label=label, path_east_m=tuple(pe), path_north_m=tuple(pn), base_fused_yaw_rad=yaw_f,
+            path_fused_east_m=tuple(fe), path_fused_north_m=tuple(fn), drawn_vs_engine_m=drawn, notes=tuple(notes),
         )
 
-
-def _decision_text(trusted: bool | None, reason: str, agrees: bool | None) -> str:
-    if trusted is None:
-        return "never handled by the engine (after the last speed step)"
-    applied = "applied" if not reason else f"not applied: {reason}"
-    trust = "GNSS trusted" if trusted else "GNSS not trusted"
-    if agrees is None:
-        return f"{trust}; {applied}"
-    return f"{trust}; {applied}; replayed interval DR {'agrees' if agrees else 'disagrees'}"
+    def table(self, only_rejected: bool = True) -> dict[str, list]:
+        """Columns over the fixes (the not-applied ones by default): the debugger's sortable table."""
+        s, d = self.steps, self.steps.fix_diag
+        idx = self.rejected() if only_rejected else list(range(len(self.fixes.t_s)))
+        cols: dict[str, list] = {k: [] for k in ("index", "t_s", "fix", "reason", "label", "error_m", "threshold_m", "passed",
+                                                  "gate_d2", "std_m", "std_assumed")}
+        n_k = self.params.validation.consecutive_epochs
+        for i in idx:
+            j = int(self.record_step[i])
+            kind = _f(d["validation_base_kind"], j)
+            err = _f(s.validation_error_m, j) if math.isfinite(kind) else math.nan
+            thr = _f(s.validation_threshold_m, j) if math.isfinite(kind) else math.nan
+            pf = _f(d["validation_passed"], j)
+            passed = int(pf) if math.isfinite(pf) else 0
+            reason = self.engine_decision(i)[2]
+            base_kind = VALIDATION_BASE_KINDS[int(kind)] if math.isfinite(kind) else "-"
+            gate = _f(d["gate_mahalanobis2"], j)
+            for k, v in (("index", i), ("t_s", float(self.fixes.t_s[i])), ("fix", int(self.fixes.fix[i])), ("reason", reason),
+                         ("label", label_of(reason, err, thr, base_kind, passed, n_k, n_k, gate, self.params.ekf.gate_chi2, j >= 0)),
+                         ("error_m", err), ("threshold_m", thr), ("passed", passed), ("gate_d2", gate),
+                         ("std_m", _f(d["fix_std_m"], j)), ("std_assumed", _f(d["fix_std_reported"], j) == 0.0)):
+                cols[k].append(v)
+        return cols

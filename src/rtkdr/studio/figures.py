@@ -22,12 +22,20 @@ from rtkdr.viewer.matching import PlaneLanes
 from rtkdr.viewer.tracks import ViewTrack, default_tracks
 
 CURRENT, PREVIOUS = "current run", "previous run"
+# level of detail (issue 27.4): the overview sends at most LOD_POINTS per trace (a plan ~1000 px wide shows no more);
+# a zoom asks for the window at full resolution (plan_detail). Long numeric arrays travel as plotly's typed arrays
+# (base64 float32: 4 bytes a value instead of ~9 characters of JSON)
+LOD_POINTS = 4000
+CURSOR_POINTS = 20_000  # the cursor's interpolation data per track (not drawn: kept finer)
+PACK_MIN = 256
 
 
 def clean(obj: Any) -> Any:
     """JSON-safe: nan/inf -> None, numpy scalars -> Python, tuples -> lists."""
     if isinstance(obj, dict):
         return {str(k): clean(v) for k, v in obj.items()}
+    if isinstance(obj, np.ndarray):
+        return clean(obj.tolist())
     if isinstance(obj, (list, tuple)):
         return [clean(v) for v in obj]
     if isinstance(obj, (np.floating, float)):
@@ -40,6 +48,73 @@ def clean(obj: Any) -> Any:
     return obj
 
 
+def pack(values) -> Any:
+    """A 1-D numeric sequence (None / nan: a gap) as plotly's typed array {dtype: f4, bdata: base64}; short ones as they are."""
+    import base64
+
+    if not isinstance(values, (list, tuple, np.ndarray)) or len(values) < PACK_MIN:
+        return values
+    try:
+        a = np.asarray([math.nan if v is None else v for v in values], dtype=np.float32)
+    except (TypeError, ValueError):  # strings, pairs: left as JSON
+        return values
+    if a.ndim != 1:
+        return values
+    return {"dtype": "f4", "bdata": base64.b64encode(a.tobytes()).decode("ascii")}
+
+
+def _per_point_keys(tr: dict[str, Any], n: int) -> list[str]:
+    return [k for k in ("x", "y", "customdata", "text", "hovertext") if isinstance(tr.get(k), (list, tuple, np.ndarray)) and len(tr[k]) == n]
+
+
+def _minmax_index(y: np.ndarray, n_max: int) -> np.ndarray:
+    """Indices of each bucket's smallest and largest y (a spike survives decimation), first and last kept."""
+    n = len(y)
+    b = max(1, math.ceil(2 * n / n_max))
+    m = (n + b - 1) // b * b
+    yy = np.full(m, np.nan)
+    yy[:n] = y
+    rows = yy.reshape(-1, b)
+    finite = np.isfinite(rows)
+    lo = np.where(finite, rows, np.inf).argmin(axis=1)
+    hi = np.where(finite, rows, -np.inf).argmax(axis=1)
+    base = np.arange(len(rows)) * b
+    idx = np.concatenate([base + lo, base + hi, [0, n - 1]])
+    idx = idx[idx < n]
+    gaps = np.flatnonzero(~np.isfinite(y))  # gaps stay gaps
+    return np.unique(np.concatenate([idx, gaps]))
+
+
+def decimate_trace(tr: dict[str, Any], n_max: int = LOD_POINTS, minmax: bool = False) -> dict[str, Any]:
+    """The trace with at most ~n_max points: evenly spread (plan), or each bucket's min and max of y (minmax: error
+    plots along a monotonic x); gaps (None) kept. Per-point arrays (customdata, text) follow the same indices."""
+    x = tr.get("x")
+    if not isinstance(x, (list, tuple)) or len(x) <= n_max:
+        return tr
+    n = len(x)
+    xs = np.asarray([math.nan if v is None else v for v in x], dtype=float)
+    ys = np.asarray([math.nan if v is None else v for v in tr.get("y", x)], dtype=float) if isinstance(tr.get("y"), (list, tuple)) else xs
+    if minmax:
+        idx = _minmax_index(ys, n_max)
+    else:
+        ok = np.flatnonzero(np.isfinite(xs) & np.isfinite(ys))
+        idx = np.unique(np.concatenate([ok[vh.decimation_index(len(ok), n_max)], np.flatnonzero(~(np.isfinite(xs) & np.isfinite(ys)))]))
+    out = dict(tr)
+    for k in _per_point_keys(tr, n):
+        v = tr[k]
+        out[k] = [v[i] for i in idx.tolist()]
+    return out
+
+
+def lod_figure(fig: dict[str, Any], n_max: int = LOD_POINTS, minmax: bool = False) -> dict[str, Any]:
+    """A plotly figure dict decimated trace by trace and packed for the transfer."""
+    data = []
+    for tr in fig.get("data", []):
+        t = decimate_trace(tr, n_max, minmax and str(tr.get("mode", "lines")) == "lines")
+        data.append({k: (pack(v) if k in ("x", "y", "customdata") else v) for k, v in t.items()})
+    return {**fig, "data": data}
+
+
 def studio_tracks(drive: Drive, current: StudioRun | None, previous: StudioRun | None) -> list[ViewTrack]:
     runs: list[ViewTrack] = []
     if previous is not None:
@@ -50,16 +125,89 @@ def studio_tracks(drive: Drive, current: StudioRun | None, previous: StudioRun |
 
 
 def internals_figure(drive: Drive, current: StudioRun | None, previous: StudioRun | None, max_points: int = vh.MAX_POINTS) -> dict[str, Any]:
-    """The internal-variables panel (plotly JSON): built on demand, it is the largest figure (~0.8 MB, ~0.3 s)."""
+    """The internal-variables panel (plotly JSON, each trace's min/max per bucket: :func:`lod_figure`): built on demand."""
     tracks = studio_tracks(drive, current, previous)
     starts = [float(np.nanmin(t.track.t_s)) for t in tracks if len(t.track)]
     t0 = min(starts) if starts else 0.0
-    return json.loads(vh._internals_figure(drive, tracks, vh._colours(tracks), max_points, t0).to_json(validate=False))
+    return lod_figure(json.loads(vh._internals_figure(drive, tracks, vh._colours(tracks), max_points, t0).to_json(validate=False)), minmax=True)
 
 
-def view_payload(drive: Drive, current: StudioRun | None, previous: StudioRun | None, max_points: int = vh.MAX_POINTS,
+_FULL: dict[tuple, dict[str, Any]] = {}  # the full-resolution plans of the latest views, for plan_detail (two kept)
+
+
+def _full_key(drive: Drive, current: StudioRun | None, previous: StudioRun | None) -> tuple:
+    return (id(drive), current.run_id if current is not None else 0, previous.run_id if previous is not None else 0)
+
+
+def plan_detail(drive: Drive, current: StudioRun | None, previous: StudioRun | None, x_m: tuple[float, float], y_m: tuple[float, float],
+                n_max: int = LOD_POINTS, lane_map=None) -> dict[str, Any]:
+    """The plan's traces inside a window (plane metres) at full resolution, each decimated to n_max: {trace index: x/y/customdata}.
+
+    A point just outside the window is kept on each side of a run inside it, so lines reach the window's edge."""
+    key = _full_key(drive, current, previous)
+    full = _FULL.get(key)
+    if full is None:
+        view_payload(drive, current, previous, lane_map=lane_map)
+        full = _FULL[key]
+    out: dict[str, Any] = {}
+    for i, tr in enumerate(full["data"]):
+        x, y = tr.get("x"), tr.get("y")
+        if not isinstance(x, list) or not isinstance(y, list) or len(x) <= n_max or (tr.get("name") or "").startswith("cursor:"):
+            continue
+        xs = np.asarray([math.nan if v is None else v for v in x], dtype=float)
+        ys = np.asarray([math.nan if v is None else v for v in y], dtype=float)
+        inside = (xs >= x_m[0]) & (xs <= x_m[1]) & (ys >= y_m[0]) & (ys <= y_m[1])
+        near = inside | np.concatenate([inside[1:], [False]]) | np.concatenate([[False], inside[:-1]]) | ~np.isfinite(xs)
+        sel = np.flatnonzero(near)
+        cut = {k: [tr[k][j] for j in sel.tolist()] for k in _per_point_keys(tr, len(x))}
+        t = decimate_trace({**tr, **cut}, n_max)
+        out[str(i)] = {k: pack(t[k]) if k in ("x", "y", "customdata") else t[k] for k in _per_point_keys(t, len(t["x"]))}
+    return {"traces": out, "points": n_max}
+
+
+_STATIC: dict[tuple, Any] = {}  # per drive: what no run changes (the lanes' traces, GNSS-only's lateral error)
+
+
+def _lane_traces(drive: Drive, lane_map, plane) -> list[dict[str, Any]]:
+    key = ("lanes", id(drive), id(lane_map))
+    if key not in _STATIC:
+        # the lane part of the viewer's plan alone: its own traces, legend group "map"
+        tracks = default_tracks(drive, [])
+        grid = {vt.name: plane.to_grid(vt.track.lat_deg, vt.track.lon_deg) for vt in tracks}
+        fig = vh._plan_figure(drive, tracks, grid, plane, PlaneLanes.of(lane_map, plane), lane_map, vh._colours(tracks), 1, 0.0)
+        _STATIC[key] = [t for t in json.loads(fig.to_json(validate=False))["data"] if t.get("legendgroup") == "map"]
+    return _STATIC[key]
+
+
+def _lateral(drive: Drive, tracks: list[ViewTrack], plane, colours: dict[str, str], max_points: int, t0: float,
+             current: StudioRun | None, previous: StudioRun | None) -> dict[str, Any]:
+    """The viewer's lateral-error figure, one track at a time: each track's trace is kept per run (a run's error series
+    is computed once, not at every view)."""
+    ref = next((vt for vt in tracks if vt.role == "reference"), None)
+    others = [vt for vt in tracks if vt.role != "reference"]
+    if ref is None or not others:
+        return json.loads(vh._lateral_figure(drive, tracks, plane, colours, max_points, t0).to_json(validate=False))
+    runs = {CURRENT: current, PREVIOUS: previous}
+    layout: dict[str, Any] | None = None
+    data: list[dict[str, Any]] = []
+    for vt in others:
+        run = runs.get(vt.name)
+        key = ("lateral", id(drive), vt.name, run.run_id if run is not None else 0, colours[vt.name], t0, max_points)
+        got = _STATIC.get(key)
+        if got is None:
+            got = json.loads(vh._lateral_figure(drive, [ref, vt], plane, colours, max_points, t0).to_json(validate=False))
+            _STATIC[key] = got
+            for old in [k for k in _STATIC if k[:3] == key[:3] and k != key][:-2]:  # a track's last few runs kept
+                _STATIC.pop(old)
+        layout = layout or got["layout"]
+        data += got["data"]
+    return {"data": data, "layout": layout}
+
+
+def view_payload(drive: Drive, current: StudioRun | None, previous: StudioRun | None, max_points: int = 10**9,
                  lane_map=None) -> dict[str, Any]:
-    """The plan and lateral figures (plotly JSON) and the cursor data, built as ``rtkdr view`` builds its page.
+    """The plan and lateral figures (plotly JSON, level of detail: :func:`lod_figure`) and the cursor data, built as
+    ``rtkdr view`` builds its page; the full-resolution plan is kept for :func:`plan_detail`.
 
     lane_map: the drive's HD lanes (:class:`rtkdr.viewer.lanes.LaneMap`), drawn under the plan, or None.
     """
@@ -73,24 +221,29 @@ def view_payload(drive: Drive, current: StudioRun | None, previous: StudioRun | 
     for vt in tracks:
         e, n = plane.to_grid(vt.track.lat_deg, vt.track.lon_deg)
         grid[vt.name] = (e, n)
-        idx = vh.decimation_index(len(vt.track), max_points)
+        idx = vh.decimation_index(len(vt.track), min(max_points, CURSOR_POINTS))
         gap_s = max(MAX_GAP_S, 3.0 * vh._median_dt(vt.track.t_s[idx]))
-        cursor.append({"name": vt.name, "t": vh._r(vt.track.t_s[idx] - t0, 3), "x": vh._r(e[idx], 2), "y": vh._r(n[idx], 2),
-                       "gap_s": round(gap_s, 3), "mode": [str(m) for m in vt.track.mode[idx]] if vt.role != "reference" else None})
-    lanes_pl = PlaneLanes.of(lane_map, plane) if lane_map is not None else None
-    plan = vh._plan_figure(drive, tracks, grid, plane, lanes_pl, lane_map, colours, max_points, t0)
-    lateral = vh._lateral_figure(drive, tracks, plane, colours, max_points, t0)
+        cursor.append({"name": vt.name, "t": pack(vh._r(vt.track.t_s[idx] - t0, 3)), "x": pack(vh._r(e[idx], 2)), "y": pack(vh._r(n[idx], 2)),
+                       "gap_s": round(gap_s, 3)})
+    plan = vh._plan_figure(drive, tracks, grid, plane, None, None, colours, max_points, t0)
+    lateral = _lateral(drive, tracks, plane, colours, max_points, t0, current, previous)
     ref = drive.reference if drive.reference is not None and len(drive.reference.t_s) else None
     ref_dist = None
     if ref is not None:
         _, _, _, dist = reference_grid(ref, plane)
-        ridx = vh.decimation_index(len(ref.t_s), max_points)
-        ref_dist = {"t": vh._r(ref.t_s[ridx] - t0, 3), "d": vh._r(dist[ridx], 2)}
+        ridx = vh.decimation_index(len(ref.t_s), min(max_points, CURSOR_POINTS))
+        ref_dist = {"t": pack(vh._r(ref.t_s[ridx] - t0, 3)), "d": pack(vh._r(dist[ridx], 2))}
     t_end = max(float(np.nanmax(t.track.t_s)) for t in tracks if len(t.track)) - t0 if starts else 0.0
-    figs = {k: json.loads(f.to_json(validate=False)) for k, f in (("plan", plan), ("lateral", lateral))}
+    full = {"plan": json.loads(plan.to_json(validate=False)), "lateral": lateral}
+    if lane_map is not None:  # the lanes under everything, as rtkdr view draws them; built once per drive
+        full["plan"]["data"] = _lane_traces(drive, lane_map, plane) + full["plan"]["data"]
+    _FULL[_full_key(drive, current, previous)] = full["plan"]
+    while len(_FULL) > 2:
+        _FULL.pop(next(iter(_FULL)))
+    figs = {"plan": lod_figure(full["plan"]), "lateral": lod_figure(full["lateral"], minmax=True)}
     return {
         "t0_unix_s": t0, "t_end_s": round(t_end, 3), "tracks": cursor, "track_names": [t.name for t in tracks],
-        "figures": figs, "cursor_traces": vh._cursor_trace_indices(plan), "ref_distance": ref_dist,
+        "figures": figs, "cursor_traces": [i for i, t in enumerate(full["plan"]["data"]) if (t.get("name") or "").startswith("cursor:")], "ref_distance": ref_dist,
         "plane_note": "plan in the evaluation plane (a transverse Mercator on the reference)",
     }
 

@@ -25,6 +25,7 @@
     if (!r.ok) throw new Error((data && data.error) || ('HTTP ' + r.status));
     return data;
   }
+  S.api = api;  // epochs.js and plots.js fetch through it too (the token)
   function fmt(v, nd) { return (v === null || v === undefined) ? '-' : (typeof v === 'number' ? v.toFixed(nd === undefined ? 3 : nd) : String(v)); }
   function esc(s) { return String(s).replace(/[&<>"]/g, (c) => ({'&': '&amp;', '<': '&lt;', '>': '&gt;', '"': '&quot;'}[c])); }
   function status(text) { $('status').textContent = text; }
@@ -108,7 +109,9 @@
   async function waitJob(job) {
     while (job.status === 'queued' || job.status === 'running') {
       $('progress').value = job.progress;
-      status(job.label + ': ' + (job.message || job.status));
+      // the phase (helper D, issue 27.4): state.py gives the replay 0..0.9 of the bar and the evaluation the last tenth
+      const phase = job.status === 'queued' ? 'queued' : (job.kind === 'run' && job.progress >= 0.9 ? 'evaluate' : 'run');
+      status(phase + ': ' + job.label + (job.message && phase !== 'evaluate' ? ' (' + job.message + ')' : ''));
       await new Promise((r) => setTimeout(r, 40));
       job = await api('GET', '/api/jobs/' + job.job_id);
     }
@@ -124,6 +127,7 @@
     const t0 = performance.now();
     try {
       const job = await waitJob(await api('POST', '/api/run', {drive: S.drive, edits: edits()}));
+      status('draw: run ' + job.result.run_id);
       await loadView();
       const dt = (performance.now() - t0) / 1000;
       S.lastCycleS = dt;
@@ -172,10 +176,12 @@
   }
   async function loadView() {
     const V = await api('GET', '/api/view/' + S.drive);
+    if (window.rtkdrPlots) window.rtkdrPlots.unpack(V);  // the cursor data come as typed arrays (figures.py pack)
     S.V = V;
     ['plan', 'lateral'].forEach((id) => {
       const f = V.figures[id];
       Plotly.react(id, f.data, f.layout, CONFIG);
+      if (window.rtkdrPlots) window.rtkdrPlots.hideShapeCursor(id);  // plots.js draws the cursor over the plot
     });
     S.internalsRun = null;
     if ($('internals-box').open) loadInternals();
@@ -187,6 +193,7 @@
     $('run-notes').textContent = cur ? ('current run ' + cur.run_id + ' (' + cur.wall_s + ' s), overrides ' + JSON.stringify(cur.overrides) +
       '\n' + cur.notes.join('\n') + '\nfixes not applied: ' + JSON.stringify(cur.rejections)) : 'not run yet: press run';
     setupRejected(V.rejected);
+    if (window.rtkdrEpochs) await window.rtkdrEpochs.loadTable(S);
     setupVideo(V.video);
     if (S.epoch) await selectEpoch(S.epoch.t_s, false);
     setCursor(parseFloat(slider.value) || 0);
@@ -199,6 +206,7 @@
     if (S.internalsRun === cur) return;
     const r = await api('GET', '/api/internals/' + S.drive);
     S.internalsRun = r.run_id;
+    if (window.rtkdrPlots) window.rtkdrPlots.unpackFigure(r.figure);  // typed arrays (figures.py pack)
     await Plotly.react('internals', r.figure.data, r.figure.layout, CONFIG);
     bindClicks();
     setCursor(parseFloat($('cursor').value) || 0);
@@ -217,6 +225,7 @@
   }
   function interp(t, v, x) { const i = bisect(t, x); if (i < 0 || i >= t.length - 1) return null; return v[i] + (x - t[i]) / (t[i + 1] - t[i]) * (v[i + 1] - v[i]); }
   function moveLine(id, xval) {
+    if (window.rtkdrPlots) return window.rtkdrPlots.line(id, xval);  // an overlay: no redraw of the plot
     const div = $(id);
     if (!div || !div.layout) return;
     const n = (div.layout.shapes || []).length;
@@ -234,7 +243,8 @@
     const xs = [], ys = [];
     let centre = null;
     V.tracks.forEach((tr) => { const p = at(tr, x); xs.push([p ? p.x : null]); ys.push([p ? p.y : null]); if (p && tr.name === 'current run') centre = p; });
-    Plotly.restyle('plan', {x: xs, y: ys}, V.cursor_traces);
+    if (window.rtkdrPlots) window.rtkdrPlots.markers('plan', V.tracks.map((tr, k) => ({name: tr.name, x: xs[k][0], y: ys[k][0]})));
+    else Plotly.restyle('plan', {x: xs, y: ys}, V.cursor_traces);
     if ($('follow').checked && centre) {
       const L = $('plan').layout, hx = (L.xaxis.range[1] - L.xaxis.range[0]) / 2, hy = (L.yaxis.range[1] - L.yaxis.range[0]) / 2;
       Plotly.relayout('plan', {'xaxis.range': [centre.x - hx, centre.x + hx], 'yaxis.range': [centre.y - hy, centre.y + hy]});
@@ -256,6 +266,7 @@
       if (video.paused) video.play(); else video.pause();
       return;
     }
+    if (window.rtkdrPlots) { window.rtkdrPlots.toggle(() => parseFloat($('cursor').value), setCursor, () => (S.V ? S.V.t_end_s : null)); return; }
     if (timer) { clearInterval(timer); timer = null; return; }
     timer = setInterval(() => { const x = parseFloat($('cursor').value) + 0.1; if (!S.V || x > S.V.t_end_s) { clearInterval(timer); timer = null; return; } setCursor(x); }, 100);
   });
@@ -302,6 +313,7 @@
 
   // ---------- epoch debugger
   async function selectEpoch(t_s, moveCursor) {
+    if (window.rtkdrEpochs) return window.rtkdrEpochs.select(S, t_s, moveCursor, setCursor);  // epochs.js: the engine's record
     let r;
     try { r = await api('GET', '/api/epoch/' + S.drive + '?t_s=' + t_s); } catch (err) { $('epoch-info').textContent = err.message; return; }
     S.epoch = r;
@@ -361,6 +373,7 @@
     selectEpoch(S.rejected[S.rejectPos].t_s, true);
   }
   $('reject-reason').addEventListener('change', filterRejected);
+  if (window.rtkdrEpochs) window.rtkdrEpochs.bind(S, setCursor);
   $('reject-prev').addEventListener('click', () => stepRejected(-1));
   $('reject-next').addEventListener('click', () => stepRejected(1));
 
