@@ -4,7 +4,12 @@ Topics (JSON encoding, JSON-schema schemas):
 
 * ``/rtkdr/pose`` -- ``foxglove.LocationFix``: the fused position of the
   reference point, covariance from h_std (east/north variance h_std^2 / 2
-  each, so their sum is h_std^2); Foxglove's Map panel draws it;
+  each, so their sum is h_std^2); Foxglove's Map panel draws it; altitude =
+  the last fix's ellipsoidal height (rtkdr does not estimate height), its
+  variance that fix's vertical std squared, taken as ``VERTICAL_PER_HORIZONTAL``
+  x its horizontal std where the receiver gives none; an unknown height is altitude 0 with variance
+  ``UNKNOWN_VARIANCE_M2`` (the schema has no "unknown" for one axis), never 0
+  (which claims it exactly known);
 * ``/rtkdr/gnss`` -- ``foxglove.LocationFix``: each receiver fix as it came
   (covariance from its std, or unknown);
 * ``/rtkdr/status`` -- ``rtkdr.Status``: mode, fusion status, h_std_m,
@@ -24,6 +29,8 @@ POSE_TOPIC, GNSS_TOPIC, STATUS_TOPIC = "/rtkdr/pose", "/rtkdr/gnss", "/rtkdr/sta
 LOCATION_FIX = "foxglove.LocationFix"
 STATUS = "rtkdr.Status"
 COVARIANCE_APPROXIMATED, COVARIANCE_DIAGONAL_KNOWN, COVARIANCE_UNKNOWN = 1, 2, 0
+VERTICAL_PER_HORIZONTAL = 1.7  # a receiver's vertical std / horizontal std (VDOP/HDOP is 1.5-2 in open sky)
+UNKNOWN_VARIANCE_M2 = 1e10  # (100 km)^2: an axis whose value is not known
 
 _TIME = {"type": "object", "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0}}}
 LOCATION_FIX_SCHEMA: dict[str, Any] = {
@@ -76,18 +83,32 @@ def _num(v: float) -> float | None:
 
 
 def location_fix(t_s: float, lat_deg: float, lon_deg: float, altitude_m: float, std_east_m: float, std_north_m: float,
-                 frame_id: str) -> dict[str, Any]:
-    """A LocationFix; std nan -> covariance unknown; altitude nan -> 0 (the schema has no 'unknown')."""
+                 frame_id: str, std_up_m: float = math.nan) -> dict[str, Any]:
+    """A LocationFix (stds in m, ENU). Horizontal std nan -> covariance unknown. Altitude nan -> 0 with the up variance
+    UNKNOWN_VARIANCE_M2 (type "approximated"); altitude known, ``std_up_m`` nan -> VERTICAL_PER_HORIZONTAL x the
+    horizontal std (the diagonal stays "known": the horizontal one is the estimator's own)."""
     known = math.isfinite(std_east_m) and math.isfinite(std_north_m)
-    cov = [std_east_m ** 2, 0.0, 0.0, 0.0, std_north_m ** 2, 0.0, 0.0, 0.0, 0.0] if known else [0.0] * 9
+    if not known:
+        cov, kind = [0.0] * 9, COVARIANCE_UNKNOWN
+    else:
+        kind = COVARIANCE_DIAGONAL_KNOWN
+        if not math.isfinite(altitude_m):
+            var_up, kind = UNKNOWN_VARIANCE_M2, COVARIANCE_APPROXIMATED
+        elif math.isfinite(std_up_m):
+            var_up = std_up_m ** 2
+        else:
+            var_up = (VERTICAL_PER_HORIZONTAL * math.hypot(std_east_m, std_north_m)) ** 2
+        cov = [std_east_m ** 2, 0.0, 0.0, 0.0, std_north_m ** 2, 0.0, 0.0, 0.0, var_up]
     return {"timestamp": stamp(t_s), "frame_id": frame_id, "latitude": float(lat_deg), "longitude": float(lon_deg),
             "altitude": float(altitude_m) if math.isfinite(altitude_m) else 0.0, "position_covariance": cov,
-            "position_covariance_type": COVARIANCE_DIAGONAL_KNOWN if known else COVARIANCE_UNKNOWN}
+            "position_covariance_type": kind}
 
 
-def pose_message(t_s: float, lat_deg: float, lon_deg: float, altitude_m: float, h_std_m: float) -> dict[str, Any]:
+def pose_message(t_s: float, lat_deg: float, lon_deg: float, altitude_m: float, h_std_m: float,
+                 std_up_m: float = math.nan) -> dict[str, Any]:
+    """The fused pose: h_std split over east and north; altitude and its std as :func:`location_fix` takes them."""
     axis = h_std_m / math.sqrt(2.0) if math.isfinite(h_std_m) else math.nan
-    return location_fix(t_s, lat_deg, lon_deg, altitude_m, axis, axis, "rtkdr")
+    return location_fix(t_s, lat_deg, lon_deg, altitude_m, axis, axis, "rtkdr", std_up_m)
 
 
 def status_message(t_s: float, mode: str, status: str, h_std_m: float, heading_deg: float, speed_mps: float,
