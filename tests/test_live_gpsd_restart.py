@@ -109,7 +109,7 @@ def test_positions_reach_gpspipe_after_each_restart(tmp_path, gpsd):
         assert k is not None, r  # every position is one the runs sent
         per_run[k] += r.get("mode", 0) >= 2
     assert all(n >= 5 for n in per_run), (per_run, logs)
-    assert "(it had it: reopened)" not in logs[0] and all("(it had it: reopened)" in x for x in logs[1:])
+    assert "(gpsd knew it: reopening)" not in logs[0] and all("(gpsd knew it: reopening)" in x for x in logs[1:])
 
 
 def test_readds_after_gpsd_lost_the_device_and_says_an_unreachable_socket(tmp_path, gpsd):

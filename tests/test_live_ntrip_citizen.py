@@ -217,11 +217,10 @@ def test_passwords_with_any_character_and_from_file_env_or_netrc(tmp_path):
 
 
 def test_cli_url_error_and_password_file_session(tmp_path):
-    r = subprocess.run(RTKDR + ["live", "--gnss", "tcp://127.0.0.1:9", "--ntrip", f"ntrip://u:{SECRET}@127.0.0.1:21o1/M"],
-                       capture_output=True, timeout=60)
-    err = r.stderr.decode()
-    assert r.returncode == 2 and "Traceback" not in err and "must be a number" in err, err
-    _no_secret(err + r.stdout.decode())
+    r = CliRunner().invoke(app, ["live", "--gnss", "tcp://127.0.0.1:9", "--ntrip", f"ntrip://u:{SECRET}@127.0.0.1:21o1/M"])
+    assert r.exit_code == 2 and r.exception is not None and isinstance(r.exception, SystemExit), r.output
+    assert "must be a number" in r.output and len(r.output.strip().splitlines()) <= 3, r.output  # one (wrapped) red line
+    _no_secret(r.output)
     pw = tmp_path / "pw"
     pw.write_text(SECRET + "\n")
     with LocalCaster(synthetic_rtcm(50, 1), mount="M", user="u", password=SECRET, period_s=0.05) as caster:

@@ -124,14 +124,17 @@ def test_no_answer_and_bad_arguments():
 
 def test_a_refusal_in_ram_saves_nothing_and_says_what_was_applied():
     """Issue 28 point 7: the second message refused; before, the first (rate) was already saved to flash, unsaid."""
+    from typer.testing import CliRunner
+
+    from rtkdr.cli.main import app
+
     rx = FakeUblox(nak_keys=("CFG_NMEA_HIGHPREC",))
     try:
-        r = subprocess.run(RTKDR + ["receiver", "configure", "--port", rx.path, "--rate", "5", "--ubx", "--save"],
-                           capture_output=True, timeout=60)
+        r = CliRunner().invoke(app, ["receiver", "configure", "--port", rx.path, "--rate", "5", "--ubx", "--save"])
     finally:
         rx.close()
-    err = " ".join(r.stderr.decode().split())
-    assert r.returncode == 1 and "Traceback" not in err
+    err = " ".join(r.output.split())
+    assert r.exit_code == 1 and isinstance(r.exception, SystemExit), err
     assert rx.state["flash"] == {} and rx.state["bbr"] == {}  # nothing saved
     assert rx.state["ram"] == {"CFG_RATE_MEAS": 200, "CFG_RATE_NAV": 1}
     assert [(m.ram, m.bbr, m.flash) for m in rx.valsets] == [(1, 0, 0)] * 2  # ubx never sent

@@ -192,7 +192,7 @@ def register(app: typer.Typer) -> None:
             gpsd_ctl = GpsdAnnouncer(gpsd_control, device_url(loop.nmea.address[0], loop.nmea.port))
             answer = gpsd_ctl.announce()
             if answer:  # OK: added; ERROR: gpsd had it (from before a restart) and reopens it now
-                console.print(f"gpsd {gpsd_control}: reading {gpsd_ctl.device}" + ("" if answer == "OK" else " (it had it: reopened)"))
+                console.print(f"gpsd {gpsd_control}: reading {gpsd_ctl.device}" + ("" if answer == "OK" else " (gpsd knew it: reopening)"))
             else:
                 err_console.print(f"[yellow]gpsd:[/] {escape(gpsd_ctl.last_error)} (retrying every {gpsd_ctl.every_s:g} s)",
                                   highlight=False, soft_wrap=True)

@@ -6,12 +6,14 @@ and does not reconnect by itself to one that went away (an rtkdr restart
 under ``Restart=always``; no reconnect within 3 s): no position reaches gpsd
 until gpsd is restarted. Its control socket (``gpsd -F PATH``; Debian's
 ``gpsd.socket`` opens ``/run/gpsd.sock``) takes ``+DEVICE\n``: ``OK`` when
-it adds the device, ``ERROR`` when it has it already -- and any control
-command wakes gpsd's loop, which reopens a ``-n`` device that had closed
-(measured: the reconnect follows the ``ERROR`` at once). So
-:class:`GpsdAnnouncer` sends ``+`` once rtkdr listens, then every
-``every_s``: ``OK`` after the first means gpsd had lost the device (gpsd
-restarted) and has it back (counted in ``readds``).
+it adds the device, ``ERROR`` when it has it already. A ``-n`` device that
+closed is reopened by gpsd ~2-3 s later, but only when something wakes
+gpsd's loop: with nothing to wake it, never (measured, 3.22: no reconnect in
+12 s); a control command does. So :class:`GpsdAnnouncer` sends ``+`` once
+rtkdr listens, then every ``every_s`` (0.5 s: gpsd is back on an rtkdr
+restart 3.0 s after the old one went away with ``+`` every second, 5.0 s
+with every 5 s, measured): ``OK`` after the first means gpsd had lost the
+device (gpsd restarted) and has it back (counted in ``readds``).
 
 It never sends ``-DEVICE`` (remove): gpsd with no device and no client left
 shuts itself down ("no subscribers or devices, shutting down", measured), so
@@ -70,7 +72,7 @@ class GpsdAnnouncer:
     ``adds`` (``OK`` answers), ``readds`` (``OK`` after an earlier answer: gpsd had lost the device).
     """
 
-    def __init__(self, path: str | Path, device: str, every_s: float = 5.0):
+    def __init__(self, path: str | Path, device: str, every_s: float = 0.5):
         self.path = str(path)
         self.device = device
         self.every_s = every_s
