@@ -37,7 +37,7 @@ def free_port() -> int:
 
 
 def set_param(page, key: str, value: str) -> None:
-    page.evaluate("([k, v]) => { const el = document.querySelector(`#params input[data-key=\"${k}\"]`); el.value = v; "
+    page.evaluate("([k, v]) => { const el = document.querySelector(`#params [data-key=\"${k}\"]`); el.value = v; "
                   "el.dispatchEvent(new Event('change')); }", [key, value])
 
 

@@ -53,7 +53,7 @@ def server(tmp_path_factory):
 
 
 def set_param(page, key: str, value: str) -> None:
-    page.evaluate("([k, v]) => { const el = document.querySelector(`#params input[data-key=\"${k}\"]`); el.value = v; "
+    page.evaluate("([k, v]) => { const el = document.querySelector(`#params [data-key=\"${k}\"]`); el.value = v; "
                   "el.dispatchEvent(new Event('change')); }", [key, value])
 
 
@@ -69,7 +69,10 @@ def test_studio_in_chromium(server):
     with offline_page(base, {"width": 1500, "height": 1000}, AUTOPLAY) as (page, errors, outside):
         page.goto(base + st.page_query)
         page.wait_for_function("document.body.dataset.ready === '1'", timeout=30_000)
-        n_inputs = page.locator("#params input[data-key]").count()
+        n_inputs = page.locator("#params [data-key]").count()
+        # a choice parameter is a dropdown of its choices (the valid range the parameter table gives)
+        assert page.evaluate("""[...document.querySelectorAll('#params select[data-key="fusion.method"] option')].map(o => o.value)""") \
+            == ["ekf", "paper", "graph"]
         assert n_inputs == len(__import__("rtkdr.core", fromlist=["Params"]).Params().rows())
 
         # 1. paper fusion, run; then a strict validation.max_error_m, run: the current track and the metrics move
@@ -175,6 +178,12 @@ def test_studio_in_chromium(server):
             page.evaluate(f"() => {{ const s = document.getElementById('cursor'); s.value = {x}; s.dispatchEvent(new Event('input')); }}")
             want = t0 + x - start
             page.wait_for_function(f"Math.abs(document.getElementById('video').currentTime - {want}) < 0.05", timeout=10_000)
+        assert not page.locator("#video-outside").is_visible()  # inside the video: no note
+        # before the video's start (it starts 1.5 s into the drive): the panel says so and the stale frame is dimmed
+        page.evaluate("() => { const s = document.getElementById('cursor'); s.value = 0.5; s.dispatchEvent(new Event('input')); }")
+        note = page.locator("#video-outside")
+        assert note.is_visible() and "no video at 0.50 s: it starts at" in note.inner_text()
+        assert page.locator("#video.outside").count() == 1
         page.evaluate("document.getElementById('video').currentTime = 12.0")
         want_x = start + 12.0 - t0
         page.wait_for_function(f"Math.abs(parseFloat(document.getElementById('cursor').value) - {want_x}) < 0.06", timeout=10_000)

@@ -110,6 +110,26 @@
     (V.tracks || []).forEach((tr) => { ['t', 'x', 'y'].forEach((k) => { tr[k] = decode(tr[k]); }); });
     if (V.ref_distance) { V.ref_distance.t = decode(V.ref_distance.t); V.ref_distance.d = decode(V.ref_distance.d); }
   }
+  // the video panel says when the cursor is outside the video (a stale frame otherwise looks current)
+  function videoHint(V, x) {
+    const video = document.getElementById('video');
+    let note = document.getElementById('video-outside');
+    if (!note) {
+      note = document.createElement('div');
+      note.id = 'video-outside';
+      note.setAttribute('role', 'status');
+      video.insertAdjacentElement('afterend', note);
+    }
+    let text = '';
+    if (V.video) {
+      const start = V.video.start_t_s - V.t0_unix_s, dur = video.duration;
+      if (x < start) text = 'no video at ' + x.toFixed(2) + ' s: it starts at ' + start.toFixed(2) + ' s (the frame shown is its first)';
+      else if (isFinite(dur) && x > start + dur) text = 'no video at ' + x.toFixed(2) + ' s: it ended at ' + (start + dur).toFixed(2) + ' s (the frame shown is its last)';
+    }
+    note.textContent = text;
+    note.style.display = text ? '' : 'none';
+    video.classList.toggle('outside', !!text);
+  }
   window.addEventListener('resize', () => Object.keys(last).forEach((id) => setTimeout(() => redraw(id), 0)));
-  window.rtkdrPlots = {markers: markers, line: line, redraw: redraw, hideShapeCursor: hideShapeCursor, toggle: toggle, unpack: unpack, decode: decode, unpackFigure: unpackFigure};
+  window.rtkdrPlots = {markers: markers, line: line, redraw: redraw, hideShapeCursor: hideShapeCursor, toggle: toggle, unpack: unpack, decode: decode, unpackFigure: unpackFigure, videoHint: videoHint};
 })();

@@ -33,7 +33,7 @@
   // ---------- parameters
   function edits() {
     const out = {};
-    document.querySelectorAll('#params input[data-key]').forEach((el) => {
+    document.querySelectorAll('#params [data-key]').forEach((el) => {
       if (el.value.trim() !== el.dataset.default) out[el.dataset.key] = el.value.trim();
     });
     return out;
@@ -48,23 +48,27 @@
       let rows = '';
       sec.keys.forEach((k) => {
         rows += '<tr data-row="' + esc(k.key) + '"><td class="key">' + esc(k.key) + '<div class="meta">' + esc(k.doc) + '</div></td>' +
-          '<td><input data-key="' + esc(k.key) + '" data-default="' + esc(k.default) + '" value="' + esc(k.value) + '" title="default ' + esc(k.default) + '">' +
+          // a choice ("a | b | c") is a dropdown (helper D, issue 27.5); anything else a text field checked as --set is
+          (/^[a-z_][a-z0-9_]*( \| [a-z_][a-z0-9_]*)+$/.test(k.range || '') ?
+            '<td><select data-key="' + esc(k.key) + '" data-default="' + esc(k.default) + '" title="default ' + esc(k.default) + '">' +
+              k.range.split(' | ').map((c) => '<option' + (c === k.value ? ' selected' : '') + '>' + esc(c) + '</option>').join('') + '</select>' :
+            '<td><input data-key="' + esc(k.key) + '" data-default="' + esc(k.default) + '" value="' + esc(k.value) + '" title="default ' + esc(k.default) + '">') +
           '<div class="meta">' + esc(k.unit || '') + (k.range ? ' ' + esc(k.range) : '') + '</div></td></tr>';
       });
       d.innerHTML = '<summary>[' + esc(sec.section) + '] <span class="meta">' + esc(sec.doc || '') + '</span></summary><table class="keys"><tbody>' + rows + '</tbody></table>';
       box.appendChild(d);
     });
-    box.querySelectorAll('input[data-key]').forEach((el) => el.addEventListener('change', checkEdits));
+    box.querySelectorAll('[data-key]').forEach((el) => el.addEventListener('change', checkEdits));
   }
   function setEdits(map) {
-    document.querySelectorAll('#params input[data-key]').forEach((el) => {
+    document.querySelectorAll('#params [data-key]').forEach((el) => {
       el.value = (el.dataset.key in map) ? map[el.dataset.key] : el.dataset.default;
     });
     return checkEdits();
   }
   async function checkEdits() {
     const e = edits();
-    document.querySelectorAll('#params input[data-key]').forEach((el) => {
+    document.querySelectorAll('#params [data-key]').forEach((el) => {
       el.classList.toggle('edited', el.dataset.key in e);
       el.classList.remove('invalid');
     });
@@ -76,7 +80,7 @@
       return true;
     } catch (err) {
       $('param-error').textContent = err.message;
-      Object.keys(e).forEach((k) => { if (err.message.includes("'" + k + "'") || err.message.includes(k + ' ')) document.querySelector('#params input[data-key="' + k + '"]').classList.add('invalid'); });
+      Object.keys(e).forEach((k) => { if (err.message.includes("'" + k + "'") || err.message.includes(k + ' ')) document.querySelector('#params [data-key="' + k + '"]').classList.add('invalid'); });
       return false;
     }
   }
@@ -251,6 +255,7 @@
     }
     moveLine('lateral', V.ref_distance ? interp(V.ref_distance.t, V.ref_distance.d, x) : null);
     moveLine('internals', x);
+    if (window.rtkdrPlots) window.rtkdrPlots.videoHint(V, x);  // says when the cursor is outside the video
     const video = $('video');
     if (!fromVideo && V.video && video.readyState >= 1) {
       const vt = V.t0_unix_s + x - V.video.start_t_s;
