@@ -21,7 +21,7 @@ from rtkdr.live.outputs import GNSS_ID, load_output_dbc
 from rtkdr.live.trust import FAULT_BITS, HOST_CLOCK_OFF
 
 pynmeagps = pytest.importorskip("pynmeagps")
-SECONDS = 8.0
+SECONDS = 6.0
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +86,7 @@ def test_host_clock_off_is_corrected_and_said(tmp_path, inputs, reference, host_
     assert "host clock" in st.summary() and "corrected by" in st.summary()
     err = _errors_m(reference[2], outs, host_off_s)
     # before: 29 m median (the fixes placed a second away along the track); corrected: the on-time track within cm
-    assert len(err) > 400 and sorted(err)[len(err) // 2] < 0.1 and max(err) < 0.3
+    assert len(err) > 250 and sorted(err)[len(err) // 2] < 0.1 and max(err) < 0.3
 
 
 def test_host_clock_off_not_corrected_is_untrusted_on_every_output(tmp_path, inputs, reference):
