@@ -79,3 +79,17 @@ def test_live_pose_with_a_receiver_vertical_std():
     assert p["altitude"] == 31.5 and p["position_covariance"][8] == pytest.approx(0.0036)
     assert p["position_covariance_type"] == COVARIANCE_DIAGONAL_KNOWN
     assert p["position_covariance"][0] + p["position_covariance"][4] == pytest.approx(0.04 ** 2)
+
+
+def test_status_channel_carries_trust_and_faults():
+    from rtkdr.live.channels import STATUS_SCHEMA, output_status_message
+    from rtkdr.live.outputs import OutputFix
+    from rtkdr.live.status import SourceState
+
+    o = OutputFix(t_s=1.5, lat_deg=37.7, lon_deg=-122.4, heading_deg=10.0, speed_mps=30.0, h_std_m=30.0,
+                  heading_std_deg=0.5, mode="gnss", status="fused", reverse=False, standstill=False, gnss_trusted=True,
+                  last_fix=1, last_height_m=33.0, last_num_sv=12, last_hdop=0.8, gnss_state=SourceState.CONNECTED,
+                  can_state=SourceState.CONNECTED, dropped=0, faults=("host-clock-off",), trusted=False, host_clock=3)
+    msg = output_status_message(o)
+    assert msg["trusted"] is False and msg["faults"] == ["host-clock-off"] and msg["host_clock"] == "off"
+    assert set(msg) == set(STATUS_SCHEMA["properties"])

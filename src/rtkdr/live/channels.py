@@ -63,6 +63,9 @@ STATUS_SCHEMA: dict[str, Any] = {
         "can_state": {"type": "string"},
         "corrections": {"type": "string"},
         "corrections_age_s": {"type": ["number", "null"]},
+        "trusted": {"type": "boolean", "description": "false: a fault makes the position unreliable beyond h_std_m"},
+        "faults": {"type": "array", "items": {"type": "string"}, "description": "active faults (rtkdr.live.trust)"},
+        "host_clock": {"type": "string", "description": "unknown | ok | corrected | off"},
     },
 }
 SCHEMAS = {POSE_TOPIC: (LOCATION_FIX, LOCATION_FIX_SCHEMA), GNSS_TOPIC: (LOCATION_FIX, LOCATION_FIX_SCHEMA),
@@ -113,10 +116,21 @@ def pose_message(t_s: float, lat_deg: float, lon_deg: float, altitude_m: float, 
 
 def status_message(t_s: float, mode: str, status: str, h_std_m: float, heading_deg: float, speed_mps: float,
                    gnss_state: str = "", can_state: str = "", corrections: str = "not-configured",
-                   corrections_age_s: float = math.nan) -> dict[str, Any]:
+                   corrections_age_s: float = math.nan, trusted: bool = True, faults: tuple[str, ...] = (),
+                   host_clock: str = "unknown") -> dict[str, Any]:
     return {"timestamp": stamp(t_s), "mode": str(mode), "status": str(status), "h_std_m": _num(h_std_m),
             "heading_deg": _num(heading_deg), "speed_mps": _num(speed_mps), "gnss_state": gnss_state,
-            "can_state": can_state, "corrections": corrections, "corrections_age_s": _num(corrections_age_s)}
+            "can_state": can_state, "corrections": corrections, "corrections_age_s": _num(corrections_age_s),
+            "trusted": bool(trusted), "faults": list(faults), "host_clock": host_clock}
+
+
+HOST_CLOCK_NAMES = ("unknown", "ok", "corrected", "off")  # OutputFix.host_clock codes
+
+
+def output_status_message(o: Any) -> dict[str, Any]:
+    """The /rtkdr/status message of a live output (an ``rtkdr.live.outputs.OutputFix``), faults and trust included."""
+    return status_message(o.t_s, o.mode, o.status, o.h_std_m, o.heading_deg, o.speed_mps, o.gnss_state.value,
+                          o.can_state.value, o.corrections, o.corr_age_s, o.trusted, o.faults, HOST_CLOCK_NAMES[o.host_clock])
 
 
 def schema_bytes(topic: str) -> tuple[str, bytes]:
