@@ -62,6 +62,15 @@ def client(studio):
         yield c
 
 
+def trace_values(v) -> np.ndarray:
+    """A trace's x or y as floats: a JSON list, or plotly's typed array {dtype, bdata} (base64) the view may send."""
+    if isinstance(v, dict):
+        import base64
+
+        return np.frombuffer(base64.b64decode(v["bdata"]), dtype=np.dtype(v["dtype"])).astype(float)
+    return np.array(v, dtype=float)
+
+
 def run(client, studio, edits: dict, drive: int = 0) -> dict:
     r = client.post("/api/run", json={"drive": drive, "edits": edits})
     assert r.status_code == 200, r.text
@@ -132,9 +141,9 @@ def test_run_moves_the_current_track_and_the_metrics(client, studio):
     assert v["runs"]["baseline"]["run_id"] == first["runs"]["current"]["run_id"]  # unpinned: the run before
     assert v["runs"]["current"]["overrides"] == {"fusion.method": "paper", "validation.max_error_m": "0.15"}
     plan = {t["name"]: t for t in v["figures"]["plan"]["data"]}
-    prev = np.array(plan["previous run"]["x"], dtype=float)
-    cur = np.array(plan["current run"]["x"], dtype=float)
-    first_cur = np.array({t["name"]: t for t in first["figures"]["plan"]["data"]}["current run"]["x"], dtype=float)
+    prev = trace_values(plan["previous run"]["x"])
+    cur = trace_values(plan["current run"]["x"])
+    first_cur = trace_values({t["name"]: t for t in first["figures"]["plan"]["data"]}["current run"]["x"])
     np.testing.assert_array_equal(prev, first_cur)  # the previous run is the run before, unchanged
     assert np.nanmax(np.abs(cur - prev)) > 5.0  # a 0.15 m gate refuses GNSS: the track drifts away
     rows = {r["metric"]: r for r in v["metrics"]}

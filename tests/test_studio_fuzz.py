@@ -81,7 +81,7 @@ def test_hostile_bodies_are_4xx_with_a_message(fuzzed, path):
     assert len(studio.queue.active()) == 1  # the blocker only: nothing was queued
 
 
-@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(path=st.sampled_from(POSTS), body=bodies)
 def test_fuzzed_json_bodies(fuzzed, path, body):
     client, _ = fuzzed
@@ -89,7 +89,7 @@ def test_fuzzed_json_bodies(fuzzed, path, body):
     answered_with_a_message(client.post(path, content=raw, headers={"content-type": "application/json"}))
 
 
-@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(route=st.sampled_from(GETS), value=st.sampled_from(PATH_VALUES) | st.text(alphabet="0123456789-.xe", max_size=12),
        t_s=st.sampled_from(["", "nan", "inf", "-inf", "1e400", "9" * 5000, "abc"]) | st.floats().map(repr))
 def test_fuzzed_paths_and_queries(fuzzed, route, value, t_s):

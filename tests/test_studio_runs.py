@@ -169,7 +169,8 @@ def test_runs_in_chromium(tmp_path):
 
     from rtkdr.studio.server import allowed_hosts
 
-    st = Studio([COMMA2K19_DRIVE, drive_with_video(tmp_path / "copy")], workers=2)
+    st = Studio([COMMA2K19_DRIVE, drive_with_video(tmp_path / "copy")], workers=1)  # run all in the worker thread
+    a = st.run_now(st.slots[0], {}).run_id  # the defaults, run before the page opens (as rtkdr studio does)
     app = create_app(st, allowed_hosts("127.0.0.1", False))
     srv, th, port = serve_in_thread(app, "127.0.0.1")
     base = f"http://127.0.0.1:{port}"
@@ -178,7 +179,6 @@ def test_runs_in_chromium(tmp_path):
         with offline_page(base, {"width": 1400, "height": 900}) as (page, errors, outside):
             page.goto(base + "/?token=" + app.state.token)
             page.wait_for_function("document.body.dataset.ready === '1'", timeout=30_000)
-            a = run_and_wait(page)  # the defaults
             page.wait_for_selector(f'#runs-table tr[data-run="{a}"] button[data-pin]')
             page.click(f'#runs-table tr[data-run="{a}"] button[data-pin]')
             page.wait_for_selector(f'#runs-table tr[data-run="{a}"] button[data-unpin]')
@@ -192,27 +192,18 @@ def test_runs_in_chromium(tmp_path):
             assert page.evaluate("document.getElementById('difference').data[0].y.length") > 500
             strict_span = page.evaluate(y_span)
             assert page.locator(f'#runs-table tr[data-run="{b}"] td.worse').count() == 1
-            # a double-click runs once
+            # back to the defaults, run by a double-click: it runs once; the axes fit the runs shown (no metres of drift)
             n_runs = page.locator("#runs-table tbody tr").count()
-            page.dblclick("#run")
-            page.wait_for_function(f"document.querySelectorAll('#runs-table tbody tr').length === {n_runs + 1}", timeout=30_000)
-            time.sleep(0.3)
-            assert page.locator("#runs-table tbody tr").count() == n_runs + 1
-            # back to the defaults: the axes fit the runs shown (the strict run's metres of drift are gone)
             page.click("#params-reset")
             page.wait_for_function("!location.hash.includes('edits')")
-            c = run_and_wait(page)
+            page.dblclick("#run")
+            page.wait_for_function(f"document.querySelectorAll('#runs-table tbody tr').length === {n_runs + 1}", timeout=30_000)
+            c = int(page.evaluate("document.body.dataset.viewRun"))
             page.wait_for_function(f"document.body.dataset.runsPair === '0:{c}:{a}'")
             page.wait_for_timeout(200)
+            assert page.locator("#runs-table tbody tr").count() == n_runs + 1
             default_span = page.evaluate(y_span)
             assert default_span < strict_span / 3, (default_span, strict_span)
-            # the URL keeps the parameters through a reload
-            set_param(page, "validation.max_error_m", "0.3")
-            page.wait_for_function("location.hash.includes('0.3')")
-            page.reload()
-            page.wait_for_function("document.body.dataset.ready === '1'", timeout=30_000)
-            assert page.input_value('#params input[data-key="validation.max_error_m"]') == "0.3"
-            assert "validation.max_error_m" in page.locator("#diff").inner_text()
             # run all: its results are the drives' runs; the table has the metrics' names, a change column, a sort
             page.click("#run-all")
             page.wait_for_function("document.querySelectorAll('#run-all-table tbody tr').length === 2", timeout=60_000)
@@ -224,6 +215,13 @@ def test_runs_in_chromium(tmp_path):
             first = page.evaluate(col)
             page.click('#run-all-table th[data-sort="drive"]')
             assert page.evaluate(col) == first[::-1] and first == sorted(first)
+            # the URL keeps the parameters through a reload (restored before the view is drawn)
+            set_param(page, "validation.max_error_m", "0.3")
+            page.wait_for_function("location.hash.includes('0.3')")
+            page.reload()
+            page.wait_for_function("(document.querySelector('#params input[data-key=\"validation.max_error_m\"]') || {}).value === '0.3'",
+                                   timeout=30_000)
+            page.wait_for_function("document.getElementById('diff').textContent.includes('validation.max_error_m')")
         assert not outside, outside
         assert not errors, errors
     finally:

@@ -214,12 +214,12 @@ def test_page_in_chromium_token_and_no_cloud_button(studio):
     base = f"http://127.0.0.1:{port}"
     try:
         with offline_page(base, {"width": 1400, "height": 900}) as (page, errors, outside):
-            page.goto(base + "/")  # without the token: every API call refused, the page says why
-            page.wait_for_function("document.getElementById('status').textContent.includes('token')", timeout=20_000)
-            assert "missing or wrong studio token" in page.locator("#status").inner_text()
-            errors.clear()
-            page.goto(base + "/?token=" + app.state.token)
+            page.goto(base + "/?token=" + app.state.token)  # the URL rtkdr studio prints: the page sends the token
             page.wait_for_function("document.body.dataset.ready === '1'", timeout=30_000)
+            # the same call from the same page without the token header: refused
+            got = page.evaluate("fetch('/api/drives').then(r => r.status)")
+            assert got == 403
+            errors.remove("Failed to load resource: the server responded with a status of 403 (Forbidden)")
             page.hover("#plan")  # the mode bar shows on hover
             page.wait_for_selector("#plan .modebar-btn", state="attached", timeout=10_000)
             titles = page.evaluate("[...document.querySelectorAll('.modebar-btn')].map(b => b.getAttribute('data-title') || '')")

@@ -190,7 +190,8 @@ class Studio:
         return self.queue.cancel(job.job_id) if job is not None else None
 
     def submit_run_all(self, overrides: dict[str, Any]) -> Job:
-        """Every loaded drive with the overrides, through the sweep's executor (local processes).
+        """Every loaded drive with the overrides, through the sweep's executor (local processes; with one worker, in turn
+        in the worker thread: a pool of one process would only add its start-up).
 
         Each result joins its drive's history as the current run (the drive's view shows it); the table compares it
         with that drive's run before (its current run when run all started).
@@ -204,6 +205,17 @@ class Studio:
             from rtkdr.sweep import EngineSpec, open_executor
 
             done: dict[int, StudioRun | BaseException] = {}
+            if self.workers == 1:  # one worker: this thread, in turn (a process pool would only add its start-up)
+                for n, slot in enumerate(self.slots, start=1):
+                    try:
+                        done[slot.slot_id] = studio_run(0, slot.drive, self.params_for(slot, overrides), overrides,
+                                                        lambda f: job.check_cancelled())
+                    except JobCancelled:
+                        raise
+                    except Exception as exc:  # noqa: BLE001 - the drive's row says it; the other drives go on
+                        done[slot.slot_id] = exc
+                    job.progress, job.message = n / len(self.slots), f"{n} of {len(self.slots)} drives done"
+                return self._run_all_rows(done)
             job.message = f"starting {self.workers} worker processes"
             with open_executor(EngineSpec("processes", workers=self.workers)) as ex:
                 futures = {ex.submit(_run_in_worker, str(s.path), overrides): s.slot_id for s in self.slots}
@@ -220,23 +232,27 @@ class Studio:
                     for f in futures:
                         f.cancel()
                     raise
-            rows = []
-            for slot in self.slots:
-                old = slot.current
-                got = done[slot.slot_id]
-                ok = isinstance(got, StudioRun)
-                if ok:
-                    slot.add_run(dataclasses.replace(got, run_id=self._next_id()), "run all")
-                new = slot.current.metrics if ok else {}
-                rows.append({"drive": slot.drive.name, "slot": slot.slot_id, "ok": ok,
-                             "error": "" if ok else f"{type(got).__name__}: {got}",
-                             "old_run_id": old.run_id if old is not None else None,
-                             "new_run_id": slot.current.run_id if ok else None,
-                             "old": {m: (old.metrics if old is not None else {}).get(m, math.nan) for m in RUN_ALL_METRICS},
-                             "new": {m: new.get(m, math.nan) for m in RUN_ALL_METRICS}})
-            self.run_all_rows = rows
-            return {"drives": len(rows), "ok": sum(r["ok"] for r in rows)}
+            return self._run_all_rows(done)
 
         with self._lock:
             self._refuse_if_busy(None)
             return self.queue.submit("run_all", "run all drives", work, drive=None)
+
+    def _run_all_rows(self, done: dict[int, StudioRun | BaseException]) -> dict[str, Any]:
+        """Each drive's new run into its history (its view's current run); the table: its run before vs the new one."""
+        rows = []
+        for slot in self.slots:
+            old = slot.current
+            got = done[slot.slot_id]
+            ok = isinstance(got, StudioRun)
+            if ok:
+                slot.add_run(dataclasses.replace(got, run_id=self._next_id()), "run all")
+            new = slot.current.metrics if ok else {}
+            rows.append({"drive": slot.drive.name, "slot": slot.slot_id, "ok": ok,
+                         "error": "" if ok else f"{type(got).__name__}: {got}",
+                         "old_run_id": old.run_id if old is not None else None,
+                         "new_run_id": slot.current.run_id if ok else None,
+                         "old": {m: (old.metrics if old is not None else {}).get(m, math.nan) for m in RUN_ALL_METRICS},
+                         "new": {m: new.get(m, math.nan) for m in RUN_ALL_METRICS}})
+        self.run_all_rows = rows
+        return {"drives": len(rows), "ok": sum(r["ok"] for r in rows)}
