@@ -67,6 +67,7 @@ from rtkdr.io.readers.context import ReaderContext
 from rtkdr.live.gaps import CanGapGuard
 from rtkdr.live.clock import HOST_CLOCK_HOLD_FIXES, Clock, HostClockCheck, HostClockState, Pacer, RealClock
 from rtkdr.live.outputs import MODE_GNSS_ONLY, CanOutput, NmeaServer, OutputFix, nmea_sentences
+from rtkdr.live.plumbing import QUEUE_POLL_S, InputQueue, _gga_only, _NotConfigured, _output_errors, _output_faults  # noqa: F401
 from rtkdr.live.record import Recorder
 from rtkdr.live.sources import CanFrame, CanSource, GnssSource, OrderedGate, SourceTiming
 from rtkdr.live.status import UNHEALTHY, CorrectionStatus, LiveStatus, SourceState, SourceStatus
@@ -76,7 +77,6 @@ if TYPE_CHECKING:
     from rtkdr.io.calib import CalibrationStd
 
 HEALTH_PERIOD_S = 0.05  # wall time between health checks of the estimator thread
-QUEUE_POLL_S = 0.02
 LATENCY_WINDOW = 4096  # recent steps kept for the status' latency percentiles
 SPEED_TYPES = (WheelSpeed, WheelSpeeds, WheelTicks)
 GAP_DROP = "gnss: fix inside a CAN gap (no dead reckoning to place it by)"
@@ -133,100 +133,6 @@ class LiveConfig:
     max_output_hz: float = 200.0  # outputs per second of sample time at most (burst OUTPUT_BURST); 0 = no cap
     can_gap_s: float = 0.5  # a fix stamped this far past the newest bus time waits for the bus (rtkdr.live.gaps)
     duplicate_window_s: float = 0.002  # a CAN frame with the id and data of one this close before it is dropped
-
-
-def _gga_only(o: OutputFix) -> bytes:
-    """The GGA of an output (what a VRS caster wants: where the car is)."""
-    return nmea_sentences(o).split(b"\r\n", 1)[0] + b"\r\n"
-
-
-def _output_errors(can_out: CanOutput | None, extra: list[Any]) -> dict[str, str]:
-    """Output name -> why it is not sending now (for the status and the CLI's one-time messages)."""
-    out = {}
-    if can_out is not None and not can_out.is_open:
-        out["can-out"] = can_out.last_error
-    for sink in extra:
-        err = getattr(sink, "error", "")
-        if err:
-            out[sink.name] = err
-    return out
-
-
-def _output_faults(can_out: CanOutput | None, corrections: Any, max_age_s: float) -> list[str]:
-    """Fault tags of the outputs and the corrections (``can-out-down``, ``rtcm-stale``, ...)."""
-    faults = []
-    if can_out is not None:
-        if not can_out.is_open:
-            faults.append("can-out-down")
-        elif can_out.errors:
-            faults.append("can-out-errors")
-    if corrections is not None:
-        st = corrections.state
-        if st in UNHEALTHY:
-            faults.append(f"rtcm-{st.value}")
-        elif not corrections.age_s() <= max_age_s:
-            faults.append("rtcm-stale")
-    return faults
-
-
-class InputQueue:
-    """Bounded FIFO shared by the sources; drops the oldest CAN frame first when full (counted)."""
-
-    def __init__(self, maxlen: int, drops: Counter, lock: threading.Lock):
-        self.maxlen = maxlen
-        self._q: deque = deque()
-        self._cond = threading.Condition()
-        self._drops = drops
-        self._drops_lock = lock
-
-    def put(self, item: tuple) -> None:
-        with self._cond:
-            if len(self._q) >= self.maxlen:
-                self._evict()
-            self._q.append(item)
-            self._cond.notify_all()
-
-    def put_wait(self, item: tuple, stop: threading.Event) -> None:
-        """Wait while full instead of dropping (a file source: nothing is lost, the file just waits)."""
-        with self._cond:
-            while len(self._q) >= self.maxlen and not stop.is_set():
-                self._cond.wait(QUEUE_POLL_S)
-            self._q.append(item)
-            self._cond.notify_all()
-
-    def _evict(self) -> None:
-        for i, it in enumerate(self._q):
-            if it[0] == "frame":
-                del self._q[i]
-                reason = "queue full: oldest CAN frame dropped"
-                break
-        else:
-            self._q.popleft()
-            reason = "queue full: oldest input dropped (no CAN frame to drop)"
-        with self._drops_lock:
-            self._drops[reason] += 1
-
-    def get(self, timeout: float) -> tuple | None:
-        with self._cond:
-            if not self._q:
-                self._cond.wait(timeout)
-            item = self._q.popleft() if self._q else None
-            if item is not None and len(self._q) == self.maxlen - 1:
-                self._cond.notify_all()  # a file source may be waiting for room
-            return item
-
-    def __len__(self) -> int:
-        return len(self._q)
-
-
-class _NotConfigured:
-    """Stands in for a source that was not given (its status says so)."""
-
-    def __init__(self, name: str):
-        self.name = name
-
-    def snapshot(self, *_: Any, **__: Any) -> SourceStatus:
-        return SourceStatus(name=self.name, url="", state=SourceState.NOT_CONFIGURED)
 
 
 class LiveLoop:
