@@ -48,6 +48,55 @@ def clean(obj: Any) -> Any:
     return obj
 
 
+# one colour, one meaning (issue 27.5): green and red only say better / worse (the metrics); orange is the epoch
+# debugger's overlay; the cursor line is pink. The key travels with the view (colour_key) and is shown on the page.
+TRACK_COLOURS = {"reference": "#222222", "gnss": "#8c564b", CURRENT: "#1f77b4", PREVIOUS: "#9467bd"}
+FIX_COLOURS = {"0 invalid": "#000000", "1 single": "#b0b0b0", "2 DGNSS": "#6baed6", "4 RTK fixed": "#17becf", "5 RTK float": "#bcbd22",
+               "6 dead reckoning": "#c49c94"}
+APPLIED, NOT_APPLIED = "#1f77b4", "#e7298a"
+SEGMENT_COLOURS = {"tunnel": "rgba(90,90,90,0.35)", "outage": "rgba(150,150,150,0.30)", "multipath": "rgba(255,200,0,0.35)"}
+COLOUR_KEY: tuple[tuple[str, str], ...] = (
+    ("reference", TRACK_COLOURS["reference"]), ("GNSS only", TRACK_COLOURS["gnss"]), ("current run", TRACK_COLOURS[CURRENT]),
+    ("previous / baseline run", TRACK_COLOURS[PREVIOUS]), ("GNSS trusted by 3.3 (open circle)", APPLIED), ("GNSS not trusted (x)", NOT_APPLIED),
+    ("epoch debugger", "#ff7f0e"), ("time cursor", "#e377c2"), ("metrics: better", "#2ca02c"), ("metrics: worse", "#d62728"),
+)
+
+
+def _track_colour(name: str) -> str | None:
+    if name == "reference":
+        return TRACK_COLOURS["reference"]
+    if name.startswith("GNSS only"):
+        return TRACK_COLOURS["gnss"]
+    return TRACK_COLOURS.get(name)
+
+
+def recolour(fig: dict[str, Any]) -> dict[str, Any]:
+    """The studio's colour scheme over a viewer figure (plan or lateral), by trace name; in place, returned."""
+    for tr in fig.get("data", []):
+        name = str(tr.get("name") or "")
+        base = name.removeprefix("cursor:")
+        colour = _track_colour(base)
+        if name.startswith("GNSS fix "):
+            colour = FIX_COLOURS.get(name.removeprefix("GNSS fix "), "#7f7f7f")
+        elif name.startswith("GNSS trusted"):
+            colour = APPLIED
+        elif name.startswith("GNSS not trusted"):
+            colour = NOT_APPLIED
+        elif name.startswith("segment: "):
+            colour = SEGMENT_COLOURS.get(name.removeprefix("segment: "))
+        if colour is None:
+            continue
+        for part in ("line", "marker"):
+            if isinstance(tr.get(part), dict) and "color" in tr[part]:
+                tr[part]["color"] = colour
+            if part == "marker" and isinstance(tr.get("marker"), dict) and isinstance(tr["marker"].get("line"), dict) and name.startswith("GNSS"):
+                tr["marker"]["line"]["color"] = colour
+    for sh in fig.get("layout", {}).get("shapes", []) or []:
+        if "240,140,40" in str(sh.get("fillcolor", "")):
+            sh["fillcolor"] = "rgba(255,200,0,0.18)"
+    return fig
+
+
 def pack(values) -> Any:
     """A 1-D numeric sequence (None / nan: a gap) as plotly's typed array {dtype: f4, bdata: base64}; short ones as they are."""
     import base64
@@ -240,11 +289,17 @@ def view_payload(drive: Drive, current: StudioRun | None, previous: StudioRun | 
     _FULL[_full_key(drive, current, previous)] = full["plan"]
     while len(_FULL) > 2:
         _FULL.pop(next(iter(_FULL)))
+    recolour(full["plan"])
+    recolour(full["lateral"])
     figs = {"plan": lod_figure(full["plan"]), "lateral": lod_figure(full["lateral"], minmax=True)}
+    for f in figs.values():  # sized by the page (studio.css), so the layout holds from 1024 x 768 up and through a resize
+        f["layout"].pop("height", None)
+        f["layout"]["autosize"] = True
     return {
         "t0_unix_s": t0, "t_end_s": round(t_end, 3), "tracks": cursor, "track_names": [t.name for t in tracks],
         "figures": figs, "cursor_traces": [i for i, t in enumerate(full["plan"]["data"]) if (t.get("name") or "").startswith("cursor:")], "ref_distance": ref_dist,
         "plane_note": "plan in the evaluation plane (a transverse Mercator on the reference)",
+        "colour_key": [{"meaning": m, "colour": c} for m, c in COLOUR_KEY],
     }
 
 

@@ -130,6 +130,17 @@
     note.style.display = text ? '' : 'none';
     video.classList.toggle('outside', !!text);
   }
+  // what each colour means (figures.py COLOUR_KEY): one line under the controls
+  function colourKey(V) {
+    let box = document.getElementById('colour-key');
+    if (!box) {
+      box = document.createElement('div');
+      box.id = 'colour-key';
+      document.getElementById('controls').insertAdjacentElement('afterend', box);
+    }
+    box.innerHTML = 'colours: ' + (V.colour_key || []).map((k) => '<span class="key"><i style="background:' + k.colour + '"></i>' +
+      String(k.meaning).replace(/[&<>"]/g, '') + '</span>').join(' ');
+  }
   window.addEventListener('resize', () => Object.keys(last).forEach((id) => setTimeout(() => redraw(id), 0)));
-  window.rtkdrPlots = {markers: markers, line: line, redraw: redraw, hideShapeCursor: hideShapeCursor, toggle: toggle, unpack: unpack, decode: decode, unpackFigure: unpackFigure, videoHint: videoHint};
+  window.rtkdrPlots = {markers: markers, line: line, redraw: redraw, hideShapeCursor: hideShapeCursor, toggle: toggle, unpack: unpack, decode: decode, unpackFigure: unpackFigure, videoHint: videoHint, colourKey: colourKey};
 })();

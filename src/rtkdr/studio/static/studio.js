@@ -180,7 +180,7 @@
   }
   async function loadView() {
     const V = await api('GET', '/api/view/' + S.drive);
-    if (window.rtkdrPlots) window.rtkdrPlots.unpack(V);  // the cursor data come as typed arrays (figures.py pack)
+    if (window.rtkdrPlots) { window.rtkdrPlots.unpack(V); window.rtkdrPlots.colourKey(V); }  // typed arrays (figures.py pack); the colours' key
     S.V = V;
     ['plan', 'lateral'].forEach((id) => {
       const f = V.figures[id];
