@@ -194,6 +194,7 @@ def test_runs_in_chromium(tmp_path):
             assert page.locator(f'#runs-table tr[data-run="{b}"] td.worse').count() == 1
             # back to the defaults, run by a double-click: it runs once; the axes fit the runs shown (no metres of drift)
             n_runs = page.locator("#runs-table tbody tr").count()
+            page.evaluate("Plotly.relayout('lateral', {'yaxis.range': [-500, 500]})")  # a zoom kept from before (uirevision)
             page.click("#params-reset")
             page.wait_for_function("!location.hash.includes('edits')")
             page.dblclick("#run")
@@ -204,6 +205,11 @@ def test_runs_in_chromium(tmp_path):
             assert page.locator("#runs-table tbody tr").count() == n_runs + 1
             default_span = page.evaluate(y_span)
             assert default_span < strict_span / 3, (default_span, strict_span)
+            data_span = page.evaluate("""(() => { let lo = Infinity, hi = -Infinity;
+              for (const t of document.getElementById('lateral').data) { if (t.visible === false || t.visible === 'legendonly') continue;
+                for (const v of (t.y || [])) { if (v !== null && isFinite(v)) { lo = Math.min(lo, v); hi = Math.max(hi, v); } } }
+              return hi - lo; })()""")
+            assert data_span <= default_span < 1.25 * data_span, (default_span, data_span)  # fitted to what is drawn
             # run all: its results are the drives' runs; the table has the metrics' names, a change column, a sort
             page.click("#run-all")
             page.wait_for_function("document.querySelectorAll('#run-all-table tbody tr').length === 2", timeout=60_000)
