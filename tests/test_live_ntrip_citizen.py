@@ -35,6 +35,7 @@ from rtkdr.live.caster import LocalCaster, synthetic_rtcm
 from rtkdr.live.clock import RealClock
 from rtkdr.live.feed import fix_sentences
 from rtkdr.live.ntrip import MAX_REFUSALS, NtripClient, NtripUrlError, parse_ntrip_url
+from rtkdr.live.ntrip_http import sourcetable_mounts
 from rtkdr.live.outputs import STATUS_ID, load_output_dbc
 from rtkdr.live.status import SourceState
 
@@ -161,6 +162,28 @@ def test_corrections_are_lost_on_can_as_soon_as_the_link_is_down(tmp_path):
     assert "rtcm reconnecting (lost) " in st.summary() and " from RTKDR" in st.summary()
 
 
+def test_source_table_v1_and_chunked_v2_and_a_host_without_one():
+    from rtkdr.live.ntrip_http import read_sourcetable
+
+    table = b"CAS;x;2101;rtkdr\r\nSTR;AAA;a;RTCM 3.3\r\nNET;n\r\nSTR;BBB;b;RTCM 3.3\r\nENDSOURCETABLE\r\n"
+    chunked = b"".join(f"{len(p):X}\r\n".encode() + p + b"\r\n" for p in (table[:20], table[20:])) + b"0\r\n\r\n"
+    answers = [b"SOURCETABLE 200 OK\r\nContent-Type: text/plain\r\n\r\n" + table,
+               b"HTTP/1.1 200 OK\r\nContent-Type: gnss/sourcetable\r\nTransfer-Encoding: chunked\r\n\r\n" + chunked,
+               b"HTTP/1.1 404 Not Found\r\n\r\n"]
+    got = []
+    for answer in answers:
+        a, b = socket.socketpair()
+        b.sendall(answer[:30])  # the header split across reads
+        rest = threading.Timer(0.05, lambda b=b, answer=answer: (b.sendall(answer[30:]), b.close()))
+        rest.start()
+        a.settimeout(0.2)
+        got.append(read_sourcetable(a, threading.Event(), timeout_s=2.0))
+        rest.join()
+        a.close()
+    assert [sourcetable_mounts(t) for _, t in got[:2]] == [["AAA", "BBB"], ["AAA", "BBB"]]
+    assert got[2] == ("HTTP/1.1 404 Not Found", None)
+
+
 @pytest.mark.parametrize("url, needle", [
     (f"ntrip://u:{SECRET}@127.0.0.1:21o1/M", "the port '21o1' must be a number 1-65535"),
     (f"ntrip://u:{SECRET}@127.0.0.1:99999/M", "must be a number 1-65535"),
@@ -172,6 +195,7 @@ def test_corrections_are_lost_on_can_as_soon_as_the_link_is_down(tmp_path):
     (f"ntrips://u:{SECRET}@127.0.0.1/M?ca=/no/such.pem", "no such file"),
     (f"ntrip://u:{SECRET}@127.0.0.1/M?gga=x", "gga must be seconds"),
     (f"ntrip://u:{SECRET}@127.0.0.1/M?version=3", "version must be 1 or 2"),
+    (f"ntrip://u:{SECRET}@127.0.0.1/M%20X", "plain ASCII without spaces"),
 ])
 def test_every_url_error_hides_the_password(url, needle):
     with pytest.raises(NtripUrlError) as err:

@@ -255,7 +255,8 @@ class NtripClient(threading.Thread):
                           "a caster with its own CA: ?ca=/path/ca.pem") from None
         except ssl.SSLError as exc:
             sock.close()
-            raise Refused(f"TLS handshake with {host}:{port} failed ({exc.reason}): not a TLS caster? (ntrip:// is plain)") from None
+            raise Refused(f"TLS handshake with {host}:{port} failed ({exc.reason}): "
+                          "not a TLS caster? (ntrip:// is plain)") from None
         except OSError:
             sock.close()
             raise
@@ -330,7 +331,8 @@ class NtripClient(threading.Thread):
                 raise
             raise Refused(str(exc)) from None  # closed without a word: how some casters refuse credentials
         except ConnectionResetError:
-            raise Refused("the caster reset the connection without an answer (plain ntrip:// to a TLS caster? ntrips://)") from None
+            raise Refused("the caster reset the connection without an answer "
+                          "(plain ntrip:// to a TLS caster? ntrips://)") from None
         status = status_line(head)
         if is_sourcetable(head):
             raise Refused(f"mount point {self.spec.mount!r} not on the caster (it sent its source table)")

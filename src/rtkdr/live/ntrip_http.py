@@ -1,7 +1,7 @@
 """The HTTP side of NTRIP (1.0 and 2.0): requests, the caster's answer header, source tables, chunked transfer.
 
-Shared by :mod:`rtkdr.live.ntrip` (the client) and the tests' casters;
-no state, no threads. Byte strings in, byte strings or text out.
+Used by :mod:`rtkdr.live.ntrip` (the client); no state of its own. Byte
+strings in, byte strings or text out.
 """
 
 from __future__ import annotations
@@ -26,8 +26,9 @@ class Refused(Exception):
 
 
 def _headers(u: NtripUrl, path: str) -> list[str]:
+    host = f"[{u.host}]" if ":" in u.host else u.host  # an IPv6 literal
     lines = [f"GET {path} HTTP/1.1" if u.version == 2 else f"GET {path} HTTP/1.0",
-             f"Host: {u.host}:{u.port}", f"User-Agent: {USER_AGENT}"]
+             f"Host: {host}:{u.port}", f"User-Agent: {USER_AGENT}"]
     if u.version == 2:
         lines.append("Ntrip-Version: Ntrip/2.0")
     if u.user or u.password:
@@ -116,7 +117,8 @@ def read_sourcetable(sock: socket.socket, stop: threading.Event, timeout_s: floa
     deadline = time.monotonic() + timeout_s
     while True:
         data += dechunk.feed(raw) if dechunk is not None else raw
-        if (dechunk is not None and dechunk.ended) or b"ENDSOURCETABLE" in data or (want is not None and len(data) >= want) or len(data) > MAX_TABLE_BYTES:
+        complete = (dechunk is not None and dechunk.ended) or b"ENDSOURCETABLE" in data
+        if complete or (want is not None and len(data) >= want) or len(data) > MAX_TABLE_BYTES:
             break
         if stop.is_set() or time.monotonic() > deadline:
             return status, None

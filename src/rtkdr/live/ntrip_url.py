@@ -127,6 +127,8 @@ def parse_ntrip_url(url: str, password_file: Path | None = None, env: Mapping[st
     mount = unquote(mount)
     if not slash or not mount or "/" in mount:
         raise NtripUrlError(f"--ntrip {shown}: expected {EXAMPLE} (host and one mount point)")
+    if not mount.isascii() or any(c.isspace() or not c.isprintable() for c in mount):
+        raise NtripUrlError(f"--ntrip {shown}: the mount point {mount!r} must be plain ASCII without spaces")
     opts = _options(query, shown)
     gga = None
     if "gga" in opts:
