@@ -52,6 +52,11 @@ def main() -> int:
     rtkdr = Path(sys.executable).with_name("rtkdr")
     server = subprocess.Popen([str(rtkdr), "studio", str(COMMA2K19_DRIVE), "--port", str(port)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     url = f"http://127.0.0.1:{port}/"
+    assert server.stdout is not None
+    for line in server.stdout:  # the URL it prints carries the start's token (issue 27.1): open that one
+        if f"127.0.0.1:{port}/?token=" in line.decode():
+            url = line.decode().split()[2]
+            break
     try:
         t_end = time.monotonic() + 60
         while True:
