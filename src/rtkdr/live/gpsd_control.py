@@ -50,10 +50,10 @@ def gpsd_command(path: str | Path, command: str, timeout_s: float = CONTROL_TIME
                     break
                 answer += chunk
     except OSError as exc:
-        raise GpsdControlError(f"gpsd control socket {path}: {exc.strerror or exc}") from None
+        raise GpsdControlError(f"control socket {path}: {exc.strerror or exc}") from None
     text = answer.decode("ascii", "replace").strip()
     if text not in ("OK", "ERROR"):
-        raise GpsdControlError(f"gpsd control socket {path}: unexpected answer {text[:40]!r} (is it gpsd -F?)")
+        raise GpsdControlError(f"control socket {path}: unexpected answer {text[:40]!r} (is it gpsd -F?)")
     return text
 
 
