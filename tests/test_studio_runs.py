@@ -72,6 +72,8 @@ def test_history_baseline_and_difference(client, studio):
     assert f"baseline: run {a}" in v["track_names"] and "previous run" not in v["track_names"]
     lat = {t["name"] for t in v["figures"]["lateral"]["data"]}
     assert {f"baseline: run {a}", "current run"} <= lat
+    internals = [t.get("name", "") for t in client.get("/api/internals/0").json()["figure"]["data"]]
+    assert f"baseline: run {a}: mode" in internals and not any(n.startswith("previous run") for n in internals)
     rows = {m["metric"]: m for m in v["metrics"]}
     base_metrics = studio.slots[0].run(a).metrics
     assert rows["lat_rms_m"]["previous"] == pytest.approx(base_metrics["lat_rms_m"]) and rows["lat_rms_m"]["verdict"] == "worse"

@@ -317,8 +317,11 @@ def create_app(studio: Studio, allowed_hosts: list[str] | None = None, token: st
 
     def internals(request: Request) -> Response:
         slot = _slot(request)
-        return _json({"figure": internals_figure(slot.drive, slot.current, slot.previous),
-                      "run_id": slot.current.run_id if slot.current is not None else 0})
+        base = slot.baseline
+        figure = internals_figure(slot.drive, slot.current, base)
+        if base is not None and slot.pinned_id == base.run_id:
+            figure = _relabel(figure, PREVIOUS, f"baseline: run {base.run_id}")
+        return _json({"figure": figure, "run_id": slot.current.run_id if slot.current is not None else 0})
 
     def epoch(request: Request) -> Response:
         slot = _slot(request)
