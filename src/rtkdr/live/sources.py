@@ -585,9 +585,11 @@ class CanSource(_Source):
         super().__init__("can", url, clock, timing)
         self.spec = parse_can_url(url)
         # a bridged or doubly-connected bus delivers each frame twice, microseconds apart: the second copy (same id,
-        # same data, within this window of bus time) is dropped and counted; 0 = keep every frame
+        # same data, within this window of bus time, or half the id's own period if that is longer) is dropped and
+        # counted; 0 = keep every frame
         self.duplicate_window_s = duplicate_window_s
         self._last_frame: dict[int, tuple[float, bytes]] = {}
+        self._period: dict[int, float] = {}  # each id's frame period (running average of the kept frames' gaps) [s]
         self.duplicates = 0
         self.sink = sink
         self.ids = mapped_ids
@@ -654,15 +656,25 @@ class CanSource(_Source):
                 self.c.items += 1
 
     def _duplicate(self, frame_id: int, t_s: float, data: bytes) -> bool:
-        """The same id and data as this id's previous frame, within duplicate_window_s of bus time (counted)."""
+        """The same id and data as this id's previous frame, within the window of bus time (counted).
+
+        The window is duplicate_window_s, or half the id's measured period when that is longer: a copy stamped on
+        receipt (udp_multicast, a loaded host) can trail its original by several ms, while the next real frame of
+        a 100 Hz id comes 10 ms later (measured in a netns: a 2 ms window let 28 of 498 copies through)."""
         prev = self._last_frame.get(frame_id)
-        self._last_frame[frame_id] = (t_s, data)
-        if prev is None or self.duplicate_window_s <= 0 or prev[1] != data or not abs(t_s - prev[0]) <= self.duplicate_window_s:
+        if self.duplicate_window_s <= 0:
             return False
-        self._last_frame[frame_id] = prev  # the window runs from the first copy: a third copy is a duplicate too
-        with self._lock:
-            self.duplicates += 1
-        return True
+        period = self._period.get(frame_id, 0.0)
+        window = max(self.duplicate_window_s, 0.5 * period)
+        if prev is not None and prev[1] == data and abs(t_s - prev[0]) <= window:
+            with self._lock:
+                self.duplicates += 1  # the window runs from the first copy: a third copy is a duplicate too
+            return True
+        if prev is not None and t_s > prev[0]:
+            gap = t_s - prev[0]
+            self._period[frame_id] = gap if period == 0.0 else period + 0.1 * (min(gap, 2.0 * period) - period)
+        self._last_frame[frame_id] = (t_s, data)
+        return False
 
     def _run_file(self) -> None:
         from rtkdr.io.readers.registry import open_reader
