@@ -106,6 +106,18 @@ def test_studio_in_chromium(server):
         page.click("#internals-box summary")
         page.wait_for_function("(document.getElementById('internals').data || []).length >= 12", timeout=10_000)
 
+        # zoomed in, the plan holds the window at full resolution (level of detail): more of the run's samples in it
+        page.evaluate("""() => { const gd = document.getElementById('plan'), t = gd.data.find(d => d.name === 'current run');
+          const k = Math.floor(t.x.length / 2); window._mid = [t.x[k], t.y[k]]; window.rtkdrStudio.detailShown = 0;
+          return Plotly.relayout(gd, {'xaxis.range': [t.x[k] - 15, t.x[k] + 15], 'yaxis.range': [t.y[k] - 15, t.y[k] + 15]}); }""")
+        page.wait_for_function("window.rtkdrStudio.detailShown > 0", timeout=10_000)
+        inside = """(w) => { const gd = document.getElementById('plan'), i = gd.data.findIndex(t => t.name === 'current run');
+          const X = w ? window.rtkdrStudio.overview[i].x : gd.data[i].x, Y = w ? window.rtkdrStudio.overview[i].y : gd.data[i].y;
+          let n = 0; for (let k = 0; k < X.length; k++) if (Math.abs(X[k] - window._mid[0]) < 15 && Math.abs(Y[k] - window._mid[1]) < 15) n++;
+          return n; }"""
+        n_detail, n_overview = page.evaluate(inside, False), page.evaluate(inside, True)
+        assert n_detail > n_overview > 0, (n_detail, n_overview)
+
         # 2. click a GNSS fix on the plan: its interval-DR replay is drawn
         # zoomed in on a fix (as a user would, so no other track is within a pixel of it), then clicked
         page.evaluate("""() => {
@@ -159,6 +171,7 @@ def test_studio_in_chromium(server):
 
         # the time cursor: drawn over the plan (no redraw), where the current run's own trace was at that time
         page.evaluate("Plotly.relayout('plan', {'xaxis.autorange': true, 'yaxis.autorange': true})")
+        page.wait_for_function("window.rtkdrStudio.detailShown === 0", timeout=10_000)  # zoomed out: the overview is back
         page.evaluate("() => { const s = document.getElementById('cursor'); s.value = 30; s.dispatchEvent(new Event('input')); }")
         got = page.evaluate("""() => {
           const gd = document.getElementById('plan'), L = gd._fullLayout;

@@ -4,10 +4,16 @@
                                      error_m, threshold_m, passed (of validation.consecutive_epochs), gate_d2,
                                      std_m, std_assumed; "window_needed", "gate_chi2" beside them
 
+    GET /api/plan_detail/<drive>?x0=&x1=&y0=&y1=
+                                     the plan's traces inside that window (plane metres) at full resolution, each
+                                     decimated to figures.LOD_POINTS: {"traces": {index: {x, y, customdata}}}
+
 Columns, not rows: one list per field (a long drive's 1,400 refused fixes in ~100 kB).
 """
 
 from __future__ import annotations
+
+import math
 
 from starlette.requests import Request
 from starlette.responses import JSONResponse, Response
@@ -36,4 +42,22 @@ def epochs_routes(studio) -> list[Route]:
                                    "window_needed": p.validation.consecutive_epochs, "gate_chi2": p.ekf.gate_chi2,
                                    "fusion": p.fusion.method}))
 
-    return [Route("/api/fixes/{drive}", fixes)]
+    def plan_detail(request: Request) -> Response:  # sync: starlette runs it in a thread
+        from rtkdr.studio.figures import plan_detail as detail
+
+        try:
+            slot = studio.slot(int(request.path_params["drive"]))
+        except (KeyError, ValueError) as exc:
+            return JSONResponse({"error": str(exc)}, status_code=404)
+        try:
+            x0, x1, y0, y1 = (float(request.query_params[k]) for k in ("x0", "x1", "y0", "y1"))
+            if not all(map(math.isfinite, (x0, x1, y0, y1))) or not (x0 < x1 and y0 < y1):
+                raise ValueError("empty window")
+        except (KeyError, ValueError) as exc:
+            return JSONResponse({"error": f"give the window: /api/plan_detail/<drive>?x0=&x1=&y0=&y1= (plane metres, x0 < x1, y0 < y1): {exc}"},
+                                status_code=400)
+        prev = getattr(slot, "baseline", slot.previous)
+        out = detail(slot.drive, slot.current, prev, (x0, x1), (y0, y1), lane_map=slot.lane_map)
+        return JSONResponse(clean(out | {"run_id": slot.current.run_id if slot.current is not None else 0}))
+
+    return [Route("/api/fixes/{drive}", fixes), Route("/api/plan_detail/{drive}", plan_detail)]

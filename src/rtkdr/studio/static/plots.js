@@ -15,6 +15,7 @@
       gd.appendChild(svg);
       gd.on && gd.on('plotly_relayout', () => redraw(gd.id));
       gd.on && gd.on('plotly_afterplot', () => redraw(gd.id));
+      if (gd.id === 'plan' && gd.on) gd.on('plotly_relayout', (ev) => detailSoon(gd, ev));
     }
     const L = gd._fullLayout;
     svg.setAttribute('width', L.width); svg.setAttribute('height', L.height);
@@ -105,8 +106,44 @@
     (f.data || []).forEach((tr) => { ['x', 'y', 'customdata'].forEach((k) => { if (tr[k]) tr[k] = typed(tr[k]); }); });
     return f;
   }
+  // zoomed in, the plan's traces are fetched again for the window at full resolution; zoomed out, the overview is back
+  let detailTimer = null, detailSeq = 0;
+  function detailSoon(gd, ev) {
+    if (!ev || !Object.keys(ev).some((k) => k.startsWith('xaxis.') || k.startsWith('yaxis.'))) return;
+    clearTimeout(detailTimer);
+    detailTimer = setTimeout(() => detail(gd, ev), 200);
+  }
+  async function detail(gd, ev) {
+    const S = window.rtkdrStudio, ov = S && S.overview;
+    if (!ov || !S.api) return;
+    const seq = ++detailSeq;
+    if (ev['xaxis.autorange'] || ev['yaxis.autorange']) { restore(gd, ov); return; }
+    const xr = gd._fullLayout.xaxis.range, yr = gd._fullLayout.yaxis.range;
+    let r;
+    try {
+      r = await S.api('GET', '/api/plan_detail/' + S.drive + '?x0=' + xr[0] + '&x1=' + xr[1] + '&y0=' + yr[0] + '&y1=' + yr[1]);
+    } catch (err) { return; }
+    if (seq !== detailSeq || !S.V || !S.V.runs || !S.V.runs.current || r.run_id !== S.V.runs.current.run_id) return;
+    const idx = Object.keys(r.traces).map(Number).filter((i) => i < ov.length);
+    if (!idx.length) return;
+    const upd = {x: [], y: [], customdata: []};
+    idx.forEach((i) => { const t = r.traces[i]; upd.x.push(typed(t.x)); upd.y.push(typed(t.y)); upd.customdata.push(t.customdata === undefined ? ov[i].customdata : typed(t.customdata)); });
+    S.detailShown = idx.length;
+    Plotly.restyle(gd, upd, idx);
+  }
+  function restore(gd, ov) {
+    const S = window.rtkdrStudio;
+    if (!S.detailShown) return;
+    const idx = ov.map((_, i) => i);
+    Plotly.restyle(gd, {x: ov.map((t) => t.x), y: ov.map((t) => t.y), customdata: ov.map((t) => t.customdata)}, idx);
+    S.detailShown = 0;
+  }
   function unpack(V) {
     Object.values(V.figures || {}).forEach(unpackFigure);
+    if (V.figures && V.figures.plan && window.rtkdrStudio) {  // the overview's arrays, to come back to after a zoom
+      window.rtkdrStudio.overview = V.figures.plan.data.map((t) => ({x: t.x, y: t.y, customdata: t.customdata}));
+      window.rtkdrStudio.detailShown = 0;
+    }
     (V.tracks || []).forEach((tr) => { ['t', 'x', 'y'].forEach((k) => { tr[k] = decode(tr[k]); }); });
     if (V.ref_distance) { V.ref_distance.t = decode(V.ref_distance.t); V.ref_distance.d = decode(V.ref_distance.d); }
   }
