@@ -145,8 +145,9 @@ def choose_saved(old: tuple[Calibration, CalibrationStd] | None, new: tuple[Cali
         else:
             notes.append(f"{said} (learned)")
     if keep:
-        from dataclasses import replace
-
-        cal = replace(cal, **keep)
-        std = replace(std, **keep_std)
+        cal = Calibration(yaw_offset_rps=keep.get("yaw_offset_rps", cal.yaw_offset_rps), mount_pitch_rad=cal.mount_pitch_rad,
+                          wheel_scale=keep.get("wheel_scale", cal.wheel_scale), gnss_latency_s=cal.gnss_latency_s,
+                          learned=cal.learned)
+        std = CalibrationStd(yaw_offset_rps=keep_std.get("yaw_offset_rps", std.yaw_offset_rps),
+                             wheel_scale=keep_std.get("wheel_scale", std.wheel_scale))
     return cal, std, notes
