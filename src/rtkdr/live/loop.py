@@ -175,7 +175,7 @@ class LiveLoop:
         self.untrusted_outputs = 0
         self._engine_faults: tuple[str, ...] = ()
         self._held_fixes: list[GnssFix] = []  # the first fixes, until the host clock is judged
-        self._live_bus = bool(cfg.can_url) and not cfg.can_url.startswith("file:")  # a log replays in its own order
+        self._live_bus = cfg.can_url is not None and not cfg.can_url.startswith("file:")  # a log replays in its own order
         self.gap_guard = CanGapGuard(cfg.can_gap_s if self._live_bus else 0.0)
         self.latencies_s: list[float] | None = None  # all of them, when a benchmark asks (enable_latency_log)
         self._state = self.engine.state()
