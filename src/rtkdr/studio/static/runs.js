@@ -119,7 +119,8 @@
       line: {width: 1.3, color: '#444'}, fill: 'tozeroy', fillcolor: 'rgba(120,120,120,0.15)',
       hovertemplate: '%{x} m, t %{customdata:.2f} s<br>|lateral| current - baseline: %{y} m<extra></extra>'};
     const layout = {height: 220, margin: {l: 60, r: 10, t: 10, b: 40}, template: S().V && S().V.figures.lateral.layout.template,
-      xaxis: {title: 'reference cumulative distance [m]', autorange: true}, yaxis: {title: 'difference [m]', zeroline: true, autorange: true},
+      xaxis: {title: {text: 'reference cumulative distance [m]'}, autorange: true},
+      yaxis: {title: {text: '|lat| current - baseline [m]'}, zeroline: true, autorange: true},
       uirevision: refit ? 'difference:' + R.pair : (($('difference').layout || {}).uirevision || R.pair), showlegend: false};
     Plotly.react('difference', [trace], layout, cfg);
   }
