@@ -126,10 +126,28 @@ def test_every_can_frame_duplicated_is_dropped_and_counted(inputs):
     _, ref, ref_steps, _ = _run(inputs, t0, t0 + 4.0)
     _, st, steps, _ = _run(inputs, t0, t0 + 4.0, send_twice=True)
     n_frames = len(_window(inputs, t0, t0 + 4.0)[1])
-    assert st.duplicates == n_frames and st.can.items == ref.can.items == n_frames
+    # the first copies go through until they are the pattern (16 frames): an adapter that hands over two real
+    # frames of an unchanged signal at once now and then keeps both
+    passed = st.can.items - n_frames
+    assert 0 <= passed <= 4 and st.duplicates == n_frames - passed and ref.duplicates == 0
     assert "duplicate CAN frames dropped" in st.summary()
-    assert len(steps) == len(ref_steps) > 300  # one output per wheel sample, as without the copies
-    assert [s.east_m for s in steps] == [s.east_m for s in ref_steps]
+    # one output per wheel sample, as without the copies (before: one per copy too, twice as many)
+    assert len(ref_steps) > 300 and len(steps) - len(ref_steps) <= passed
+    assert abs(steps[-1].east_m - ref_steps[-1].east_m) < 1e-3 and abs(steps[-1].north_m - ref_steps[-1].north_m) < 1e-3
+
+
+def test_an_occasional_repeated_frame_is_kept(inputs):
+    """Two real frames of an unchanged signal handed over together (a USB adapter's batch) are not copies."""
+    from rtkdr.live.clock import RealClock
+    from rtkdr.live.sources import CanSource, SourceTiming
+
+    src = CanSource("virtual:x", lambda *a: None, RealClock(), SourceTiming(0.01, 0.05, 0.03), frozenset({0xAA}))
+    data = bytes(8)
+    kept = [not src._duplicate(0xAA, 0.01 * k + (0.0095 if k == 50 else 0.0), data) for k in range(100)]
+    assert all(kept) and src.duplicates == 0  # frame 50 came 0.5 ms after 49 with the same data: kept
+    src = CanSource("virtual:x", lambda *a: None, RealClock(), SourceTiming(0.01, 0.05, 0.03), frozenset({0x24}))
+    bridged = [not src._duplicate(0x24, 0.01 * (k // 2) + 0.0003 * (k % 2), data) for k in range(100)]
+    assert sum(bridged) <= 50 + 4 and src.duplicates >= 46 and all(bridged[k] for k in range(0, 100, 2))
 
 
 def test_output_rate_cap(inputs):

@@ -35,6 +35,7 @@ import math
 import socket
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -576,6 +577,11 @@ class CanFrame:
     data: bytes
 
 
+DUPLICATE_PATTERN_FRAMES = 64  # frames over which the share of copies is judged
+DUPLICATE_PATTERN_SHARE = 0.25  # copies at least this share of them: the bus delivers frames twice, copies dropped
+DUPLICATE_PATTERN_MIN = 16  # ... judged over at least this many (the first copies of a bridged bus go through)
+
+
 class CanSource(_Source):
     """python-can bus (or a CAN log file) -> ``sink(CanFrame | record, t_rx_perf_s)``."""
 
@@ -590,6 +596,7 @@ class CanSource(_Source):
         self.duplicate_window_s = duplicate_window_s
         self._last_frame: dict[int, tuple[float, bytes]] = {}
         self._period: dict[int, float] = {}  # each id's frame period (running average of the kept frames' gaps) [s]
+        self._copies: deque[bool] = deque(maxlen=DUPLICATE_PATTERN_FRAMES)  # recent frames: a copy of the one before?
         self.duplicates = 0
         self.sink = sink
         self.ids = mapped_ids
@@ -666,7 +673,11 @@ class CanSource(_Source):
             return False
         period = self._period.get(frame_id, 0.0)
         window = max(self.duplicate_window_s, 0.5 * period)
-        if prev is not None and prev[1] == data and abs(t_s - prev[0]) <= window:
+        copy = prev is not None and prev[1] == data and abs(t_s - prev[0]) <= window
+        self._copies.append(copy)
+        # dropped only while copies are the pattern (a bridged bus: every other frame): an adapter that hands over
+        # two real frames of an unchanged signal at once (USB batches) now and then keeps both
+        if copy and sum(self._copies) >= DUPLICATE_PATTERN_SHARE * max(len(self._copies), DUPLICATE_PATTERN_MIN):
             with self._lock:
                 self.duplicates += 1  # the window runs from the first copy: a third copy is a duplicate too
             return True
