@@ -179,9 +179,9 @@ def _queued_run(inputs, t0: float, t1: float, drop_can: tuple[float, float] | No
     fixes, frames = _window(inputs, t0, t1)
     if drop_can is not None:  # the bus silent over [a, b) (the fixes go on)
         frames = [f for f in frames if not drop_can[0] <= f.t_s < drop_can[1]]
-    steps = []
+    steps, outs = [], []
     # can_url makes the loop treat the queue's frames as a live bus (the sources themselves are not started)
-    loop = LiveLoop(_config(), clock=ManualClock(), on_output=lambda s, o: steps.append(s))
+    loop = LiveLoop(_config(), clock=ManualClock(), on_output=lambda s, o: (steps.append(s), outs.append(o)))
     loop._live_bus = True
     loop.gap_guard.gap_s = loop.cfg.can_gap_s
     never = threading.Event()
@@ -194,14 +194,14 @@ def _queued_run(inputs, t0: float, t1: float, drop_can: tuple[float, float] | No
         _wait(loop, lambda lp: len(lp.queue) == 0 and not lp.busy, "the queue")
         st = loop.stop()
     assert st.error == ""
-    return st, steps
+    return st, steps, outs
 
 
 def test_can_silent_5_s_does_not_damage_the_track(inputs):
     """The bus silent 5 s at 30 s while the fixes go on (issue row "CAN silent for 5 s, then back")."""
     t0 = inputs[0][0].t_s
-    _, ref = _queued_run(inputs, t0, t0 + 50.0)
-    st, steps = _queued_run(inputs, t0, t0 + 50.0, drop_can=(t0 + 30.0, t0 + 35.0))
+    _, ref, _ = _queued_run(inputs, t0, t0 + 50.0)
+    st, steps, outs = _queued_run(inputs, t0, t0 + 50.0, drop_can=(t0 + 30.0, t0 + 35.0))
     by_t = {s.t_s: s for s in ref}
     late = [math.hypot(s.east_m - by_t[s.t_s].east_m, s.north_m - by_t[s.t_s].north_m)
             for s in steps if s.t_s >= t0 + 43.0 and s.t_s in by_t]
@@ -209,3 +209,7 @@ def test_can_silent_5_s_does_not_damage_the_track(inputs):
     # before: 1.50 m mean over 43-50 s (the fixes of the silence placed along one 5-s wheel step); now 0.11 m
     assert sum(late) / len(late) < 0.3, sum(late) / len(late)
     assert 45 <= st.drops[GAP_DROP] <= 51  # the fixes stamped inside the silence (10 Hz x 5 s)
+    # the outputs right after the resume (dead reckoning across the gap) say so: untrusted, the time jump flagged
+    resumed = [o for o in outs if t0 + 35.0 <= o.t_s < t0 + 35.5]
+    assert resumed and all(not o.trusted for o in resumed) and any("time-jump" in o.faults for o in resumed)
+    assert all(o.trusted for o in outs if t0 + 20.0 <= o.t_s < t0 + 30.0 and o.mode != "init")
