@@ -107,7 +107,7 @@ def register(app: typer.Typer) -> None:
         # --- issue 28 part A (helper A): host clock, output cap, duplicate frames
         host_clock: str = typer.Option("correct", "--host-clock", help="a host clock off the receiver's UTC: correct (fix times moved onto the bus clock, said once) or flag (outputs marked untrusted)"),
         max_output_hz: float = typer.Option(200.0, "--max-output-hz", min=0, help="publish at most this many outputs per second (0 = no cap; the record keeps every step)"),
-        duplicate_window_s: float = typer.Option(0.002, "--duplicate-window-s", min=0, help="drop a CAN frame with the id and data of one this close before it (a bridged bus); 0 = keep all"),
+        duplicate_window_s: float = typer.Option(0.002, "--duplicate-window-s", min=0, help="a CAN frame with the id and data of one this close before it (or half its id's period) is a copy, dropped while copies are the pattern (a bridged bus); 0 = keep all"),
         # --- end part A
         params: Path = ParamsOption,
         set_: list[str] = SetOption,
@@ -189,7 +189,8 @@ def register(app: typer.Typer) -> None:
         if gpsd_control is not None:  # --- gpsd (issue 28.4): once rtkdr listens, and again whenever gpsd lost it
             from rtkdr.live.gpsd_control import GpsdAnnouncer, device_url
 
-            gpsd_ctl = GpsdAnnouncer(gpsd_control, device_url(loop.nmea.address[0], loop.nmea.port))
+            nmea_srv = loop.nmea
+            gpsd_ctl = GpsdAnnouncer(gpsd_control, device_url(nmea_srv.address[0], nmea_srv.port), accepted=lambda: nmea_srv.accepted)
             answer = gpsd_ctl.announce()
             if answer:  # OK: added; ERROR: gpsd had it (from before a restart) and reopens it now
                 console.print(f"gpsd {gpsd_control}: reading {gpsd_ctl.device}" + ("" if answer == "OK" else " (gpsd knew it: reopening)"))
