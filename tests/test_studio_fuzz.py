@@ -26,7 +26,7 @@ from rtkdr.studio.server import allowed_hosts  # noqa: E402
 from rtkdr.studio.state import Studio  # noqa: E402
 
 POSTS = ("/api/params/check", "/api/preset/load", "/api/preset", "/api/run", "/api/run_all", "/api/cancel", "/api/baseline")
-GETS = ("/api/jobs/{}", "/api/runs/{}", "/api/view/{}", "/api/epoch/{}", "/api/fixes/{}", "/api/internals/{}", "/video/{}", "/static/{}")
+GETS = ("/api/jobs/{}", "/api/runs/{}", "/api/view/{}", "/api/epoch/{}", "/api/fixes/{}", "/api/plan_detail/{}", "/api/internals/{}", "/video/{}", "/static/{}")
 KEYS = ("drive", "edits", "toml", "name", "run_id")
 PARAM_KEYS = ("validation.max_error_m", "gnss.heading_fixes", "fusion.method", "projection.crs", "slope.enabled", "nope.key")
 # what the issue names: null, a list, an object, Infinity, 5000-digit numbers, nesting deeper than the stack
@@ -94,7 +94,8 @@ def test_fuzzed_json_bodies(fuzzed, path, body):
        t_s=st.sampled_from(["", "nan", "inf", "-inf", "1e400", "9" * 5000, "abc"]) | st.floats().map(repr))
 def test_fuzzed_paths_and_queries(fuzzed, route, value, t_s):
     client, _ = fuzzed
-    url = route.format(value) + ("?t_s=" + t_s if "epoch" in route else "?all=" + t_s if "fixes" in route else "")
+    query = {"epoch": "?t_s=" + t_s, "fixes": "?all=" + t_s, "plan_detail": f"?x0={t_s}&x1=1e9&y0=-1e9&y1={t_s}"}
+    url = route.format(value) + next((q for k, q in query.items() if k in route), "")
     r = client.get(url)
     if route.startswith("/static/") or route.startswith("/video/"):
         assert r.status_code < 500, (url[:100], r.status_code)
