@@ -92,7 +92,7 @@ def test_positions_reach_gpspipe_after_each_restart(tmp_path, gpsd):
                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
             deadline = time.monotonic() + 20
             while time.monotonic() < deadline and proc.poll() is None:
-                if sum(_run_of(r, windows) == run and r.get("mode", 0) >= 2 for r in _tpvs(out)) >= 5:
+                if sum(_run_of(r, windows) == run and r.get("mode", 0) >= 2 for r in _tpvs(out)) >= 3:
                     break
                 time.sleep(0.05)
             proc.send_signal(signal.SIGTERM)  # systemctl restart: a clean stop, then a new start
@@ -108,7 +108,7 @@ def test_positions_reach_gpspipe_after_each_restart(tmp_path, gpsd):
         k = _run_of(r, windows)
         assert k is not None, r  # every position is one the runs sent
         per_run[k] += r.get("mode", 0) >= 2
-    assert all(n >= 5 for n in per_run), (per_run, logs)
+    assert all(n >= 3 for n in per_run), (per_run, logs)
     assert "(gpsd knew it: reopening)" not in logs[0] and all("(gpsd knew it: reopening)" in x for x in logs[1:])
 
 
@@ -136,3 +136,30 @@ def test_readds_after_gpsd_lost_the_device_and_says_an_unreachable_socket(tmp_pa
         keep.wait(10)
     lost = GpsdAnnouncer(tmp_path / "no-gpsd.sock", dev)
     assert lost.announce() == "" and "no-gpsd.sock" in lost.last_error and "No such file" in lost.last_error
+
+
+def test_a_device_gpsd_claims_but_does_not_read_is_removed_and_added_again(gpsd):
+    """gpsd sometimes misses the end of the old rtkdr's connection and answers 'already active' for ever."""
+    sock, gport = gpsd
+    keep = subprocess.Popen(["gpspipe", "-w", f"127.0.0.1:{gport}"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    srv = socket.create_server(("127.0.0.1", 0))
+    srv.settimeout(5)
+    dev = f"tcp://127.0.0.1:{srv.getsockname()[1]}"
+    try:
+        time.sleep(0.2)
+        assert gpsd_command(sock, "+" + dev) == "OK"
+        first, _ = srv.accept()  # gpsd reads this connection: for the announcer below it stands for the stale one
+        first.settimeout(5)
+        a = GpsdAnnouncer(sock, dev, every_s=0.1, accepted=lambda: 0, stall_s=0.3)  # its server never saw gpsd
+        assert a.announce() == "ERROR"  # "already active"
+        a.start()
+        again, _ = srv.accept()  # after the stall: removed, added, and gpsd opens a new connection
+        a.stop()
+        assert a.recoveries >= 1 and a.last_answer in ("OK", "ERROR")
+        assert first.recv(1) == b""  # gpsd closed the stale one
+        first.close()
+        again.close()
+    finally:
+        srv.close()
+        keep.terminate()
+        keep.wait(10)

@@ -189,7 +189,8 @@ def register(app: typer.Typer) -> None:
         if gpsd_control is not None:  # --- gpsd (issue 28.4): once rtkdr listens, and again whenever gpsd lost it
             from rtkdr.live.gpsd_control import GpsdAnnouncer, device_url
 
-            gpsd_ctl = GpsdAnnouncer(gpsd_control, device_url(loop.nmea.address[0], loop.nmea.port))
+            nmea_srv = loop.nmea
+            gpsd_ctl = GpsdAnnouncer(gpsd_control, device_url(nmea_srv.address[0], nmea_srv.port), accepted=lambda: nmea_srv.accepted)
             answer = gpsd_ctl.announce()
             if answer:  # OK: added; ERROR: gpsd had it (from before a restart) and reopens it now
                 console.print(f"gpsd {gpsd_control}: reading {gpsd_ctl.device}" + ("" if answer == "OK" else " (gpsd knew it: reopening)"))

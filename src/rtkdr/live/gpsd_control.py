@@ -15,9 +15,17 @@ restart 3.0 s after the old one went away with ``+`` every second, 5.0 s
 with every 5 s, measured): ``OK`` after the first means gpsd had lost the
 device (gpsd restarted) and has it back (counted in ``readds``).
 
-It never sends ``-DEVICE`` (remove): gpsd with no device and no client left
-shuts itself down ("no subscribers or devices, shutting down", measured), so
-a remove at rtkdr's stop would take down a gpsd that is not socket-activated.
+Sometimes (5 restarts in 18, measured) gpsd misses the end of the old
+connection: it answers "already active" to every ``+`` and never reads
+the new rtkdr. So when gpsd has not connected to rtkdr's NMEA server
+(``accepted()``, its count of accepted clients) ``stall_s`` after the first
+``+`` and gpsd says it has the device, the announcer sends ``-DEVICE`` then
+``+DEVICE``: gpsd closes the stale connection and opens a new one at once
+(``recoveries`` counts them). That is the only remove: gpsd with no device
+and no client left shuts itself down ("no subscribers or devices, shutting
+down", measured), which a socket-activated gpsd (Debian's ``gpsd.socket``)
+survives (the next ``+`` starts it again) and a stuck one did not serve
+anyway; a remove at rtkdr's stop would take down a healthy gpsd, so there is none.
 
 A control socket that cannot be reached (gpsd not up yet, no permission) is
 said in ``last_error`` and retried at the same interval; never fatal.
@@ -27,7 +35,9 @@ from __future__ import annotations
 
 import socket
 import threading
+import time
 from pathlib import Path
+from typing import Callable
 
 CONTROL_TIMEOUT_S = 2.0
 
@@ -69,13 +79,21 @@ class GpsdAnnouncer:
 
     ``announce()`` is the first, synchronous ``+`` (its answer for the CLI to
     print); ``start()`` the periodic thread; ``stop()`` ends it. Counters:
-    ``adds`` (``OK`` answers), ``readds`` (``OK`` after an earlier answer: gpsd had lost the device).
+    ``adds`` (``OK`` answers), ``readds`` (``OK`` after an earlier answer: gpsd had lost the device),
+    ``recoveries`` (removes and adds of a device gpsd claimed but did not read).
+    ``accepted``: the NMEA server's count of accepted clients (None: no recovery).
     """
 
-    def __init__(self, path: str | Path, device: str, every_s: float = 0.5):
+    def __init__(self, path: str | Path, device: str, every_s: float = 0.5,
+                 accepted: Callable[[], int] | None = None, stall_s: float = 3.0):
         self.path = str(path)
         self.device = device
         self.every_s = every_s
+        self.accepted = accepted
+        self.stall_s = stall_s
+        self.recoveries = 0
+        self._seen = accepted() if accepted is not None else 0
+        self._since = time.monotonic()
         self.adds = 0
         self.readds = 0
         self.answers = 0  # answers gpsd gave (OK or ERROR)
@@ -108,7 +126,25 @@ class GpsdAnnouncer:
 
     def _run(self) -> None:
         while not self._stop.wait(self.every_s):
-            self._add()
+            answer = self._add()
+            if self.accepted is None:
+                continue
+            if self.accepted() > self._seen:  # gpsd (or another client) came: nothing to recover
+                self._seen, self._since = self.accepted(), time.monotonic()
+                self.accepted = None
+            elif answer == "ERROR" and time.monotonic() - self._since > self.stall_s:
+                self._recover()
+
+    def _recover(self) -> None:
+        """gpsd claims the device but does not read it: remove and add it again (see the module docstring)."""
+        self._since = time.monotonic()
+        self.recoveries += 1
+        try:
+            gpsd_command(self.path, "-" + self.device)
+        except GpsdControlError as exc:
+            self.last_error = str(exc)
+            return
+        self._add()
 
     def stop(self) -> None:
         """End the periodic thread (the device stays in gpsd: see the module docstring)."""
