@@ -85,7 +85,7 @@ def test_refusals_back_off_exponentially_then_stop(path, needle):
         assert caster.connections == n  # stopped: no more tries
         table, mount_requests = caster.table_requests, len(caster.requests)
     assert not c.is_alive() and c.state == SourceState.ENDED and c.refusals == 5
-    assert c.waits == [0.05, 0.1, 0.2, 0.2]  # doubling to the cap, then the stop
+    assert list(c.waits) == [0.05, 0.1, 0.2, 0.2]  # doubling to the cap, then the stop
     assert 0.55 <= elapsed < 5.0
     assert "stopped after 5 refusals in a row" in c.last_error and needle in c.last_error, c.last_error
     assert table == 5  # the source table read before each try after a refusal

@@ -57,7 +57,7 @@ import math
 import socket
 import ssl
 import threading
-from collections import Counter
+from collections import Counter, deque
 from typing import Any, Callable
 
 from rtkdr.io.readers.framing import BadFrame, Framer, RtcmFrame
@@ -140,7 +140,7 @@ class NtripClient(threading.Thread):
         self.disconnects = 0
         self.attempts = 0  # TCP connections tried (source table and stream requests)
         self.refusals = 0  # in a row (reset by a connection that delivered corrections)
-        self.waits: list[float] = []  # every backoff wait, in order [s] (what a caster sees of us)
+        self.waits: deque[float] = deque(maxlen=64)  # the last backoff waits, in order [s] (what a caster sees of us)
         self.table_mounts: tuple[str, ...] | None = None  # the caster's mount points, once its table was read
         self.bytes_forwarded = 0
         self.messages: Counter = Counter()
