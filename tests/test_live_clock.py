@@ -14,6 +14,8 @@ import pytest
 from test_live_common import DATA, NmeaClient, PtyReceiver, VirtualCan, can_map_for, collect_can_outputs
 
 from rtkdr.io.drive import load_drive
+from rtkdr.io.track import write_track_csv
+from rtkdr.replay import params_for_drive, run_drive
 from rtkdr.live import LiveConfig, LiveLoop
 from rtkdr.live.clock import HostClockCheck, HostClockState, ManualClock
 from rtkdr.live.feed import LockstepFeeder, RawFrame, candump_frames, frame_ranks, time_ordered
@@ -37,7 +39,7 @@ def _session(tmp_path, inputs, host_off_s: float, **kw):
     outs = []
     with PtyReceiver(tmp_path) as rx, VirtualCan() as vcan, collect_can_outputs(vcan.out_channel) as can_out:
         cfg = LiveConfig(gnss_url=f"serial://{rx.link}", can_url=f"virtual:{vcan.channel}", can_map=can_map_for(DATA),
-                         can_out=f"virtual:{vcan.out_channel}", nmea_out="tcp://127.0.0.1:0", **kw)
+                         can_out=f"virtual:{vcan.out_channel}", nmea_out="tcp://127.0.0.1:0", record_dir=tmp_path / "rec", **kw)
         loop = LiveLoop(cfg, clock=ManualClock(), on_output=lambda s, o: outs.append((s, o)))
         with loop:
             assert loop.wait_until(lambda lp: lp.status().gnss.connects == 1 and lp.status().can.connects == 1, 10)
@@ -84,6 +86,13 @@ def test_host_clock_off_is_corrected_and_said(tmp_path, inputs, reference, host_
     assert len(said) == 1 and said[0].startswith("host clock ") and "moved onto the bus clock" in said[0]
     assert abs(float(said[0].split()[2]) - host_off_s) < 0.02
     assert "host clock" in st.summary() and "corrected by" in st.summary()
+    readme = (tmp_path / "rec" / "README.md").read_text()
+    assert "the fix times in gnss.csv are moved onto the bus clock by" in readme
+    # the record holds the moved times: rtkdr run on it is the live track, row for row
+    rec = load_drive(tmp_path / "rec")
+    write_track_csv(run_drive(rec, params_for_drive(rec)).track, tmp_path / "replay.csv")
+    rows = lambda p: [ln for ln in p.read_text().splitlines() if not ln.startswith("#")]  # noqa: E731
+    assert rows(tmp_path / "rec" / "track.csv") == rows(tmp_path / "replay.csv")
     err = _errors_m(reference[2], outs, host_off_s)
     # before: 29 m median (the fixes placed a second away along the track); corrected: the on-time track within cm
     assert len(err) > 250 and sorted(err)[len(err) // 2] < 0.1 and max(err) < 0.3

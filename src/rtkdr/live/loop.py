@@ -582,8 +582,15 @@ class LiveLoop:
         return st
 
     def _notes(self) -> list[str]:
+        hc = self.host_clock.verdict
+        clock = []
+        if hc.state == HostClockState.CORRECTED:  # gnss.csv holds the moved times: say by how much
+            clock = [f"host clock {hc.lag_s:+.3f} s off the receiver's UTC: the fix times in gnss.csv are moved onto "
+                     f"the bus clock by {hc.correction_s:+.3f} s"]
+        elif hc.state == HostClockState.OFF:
+            clock = [f"host clock {hc.lag_s:+.3f} s off the receiver's UTC, not corrected (outputs untrusted)"]
         with self._lock:
-            return [f"{k}: {v}" for k, v in sorted(self._events.items())] + [f"dropped, {k}: {v}" for k, v in sorted(self._drops.items())]
+            return clock + [f"{k}: {v}" for k, v in sorted(self._events.items())] + [f"dropped, {k}: {v}" for k, v in sorted(self._drops.items())]
 
     def status(self) -> LiveStatus:
         g, c = self._snap_gnss(), self._snap_can()
