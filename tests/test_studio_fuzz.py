@@ -97,7 +97,7 @@ def test_fuzzed_paths_and_queries(fuzzed, route, value, t_s):
     query = {"epoch": "?t_s=" + t_s, "fixes": "?all=" + t_s, "plan_detail": f"?x0={t_s}&x1=1e9&y0=-1e9&y1={t_s}"}
     url = route.format(value) + next((q for k, q in query.items() if k in route), "")
     r = client.get(url)
-    if route.startswith("/static/") or route.startswith("/video/"):
+    if route.startswith(("/static/", "/video/")):
         assert r.status_code < 500, (url[:100], r.status_code)
     else:
         answered_with_a_message(r)

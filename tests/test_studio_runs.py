@@ -1,5 +1,6 @@
 """rtkdr studio, runs you can compare (issue 27.2): history, pinned baseline, difference plot, one run at a time per drive,
-cancel, run all's results as the drives' runs; in Chromium: the runs panel, the refitted axes, the URL's parameters."""
+cancel, run all's results as the drives' runs; in Chromium: the runs panel, the refitted axes, the URL's parameters,
+and 27.1's page side (the token from the URL, no plotly cloud button; one browser session for both)."""
 
 from __future__ import annotations
 
@@ -179,8 +180,21 @@ def test_runs_in_chromium(tmp_path):
     y_span = "(() => { const r = document.getElementById('lateral')._fullLayout.yaxis.range; return r[1] - r[0]; })()"
     try:
         with offline_page(base, {"width": 1400, "height": 900}) as (page, errors, outside):
-            page.goto(base + "/?token=" + app.state.token)
+            page.goto(base + "/?token=" + app.state.token)  # the URL rtkdr studio prints: the page sends its token
             page.wait_for_function("document.body.dataset.ready === '1'", timeout=30_000)
+            # safe by default (27.1): the same call from the page without the token header is refused; no plotly cloud
+            # ("Share chart...") or Chart Studio button, no logo, no link out of the page
+            assert page.evaluate("fetch('/api/drives').then(r => r.status)") == 403
+            errors.remove("Failed to load resource: the server responded with a status of 403 (Forbidden)")
+            page.hover("#plan")  # the mode bar shows on hover
+            page.wait_for_selector("#plan .modebar-btn", state="attached", timeout=10_000)
+            titles = page.evaluate("[...document.querySelectorAll('.modebar-btn')].map(b => b.getAttribute('data-title') || '')")
+            assert titles and not [t for t in titles if "share" in t.lower() or "cloud" in t.lower() or "chart studio" in t.lower()], titles
+            assert page.evaluate("document.querySelectorAll('.modebar-btn--logo').length") == 0
+            links = page.evaluate("[...document.querySelectorAll('a[href]')].map(a => a.href).filter(h => !h.startsWith(location.origin))")
+            assert links == [], links
+            cfg = page.evaluate("window.rtkdrPlotConfig")
+            assert cfg["showSendToCloud"] is False and cfg["showLink"] is False and cfg["displaylogo"] is False
             page.wait_for_selector(f'#runs-table tr[data-run="{a}"] button[data-pin]')
             page.click(f'#runs-table tr[data-run="{a}"] button[data-pin]')
             page.wait_for_selector(f'#runs-table tr[data-run="{a}"] button[data-unpin]')

@@ -10,7 +10,6 @@ import json
 import socket
 import threading
 import time
-from pathlib import Path
 
 import pytest
 
@@ -188,8 +187,8 @@ def test_every_api_call_needs_the_start_token(studio):
 def test_cli_prints_the_url_with_the_token(monkeypatch):
     from typer.testing import CliRunner
 
-    import rtkdr.studio.server as server
     from rtkdr.cli.main import app as cli
+    from rtkdr.studio import server
 
     served = {}
     monkeypatch.setattr(server, "serve", lambda app, **kw: served.update(app=app, **kw))
@@ -200,37 +199,5 @@ def test_cli_prints_the_url_with_the_token(monkeypatch):
     assert page_url("::1", 8050, "t") == "http://[::1]:8050/?token=t"
 
 
-# ---------- in Chromium: the token from the URL; no cloud button, no link out
-
-def test_page_in_chromium_token_and_no_cloud_button(studio):
-    from browser import CHROMIUM, offline_page
-
-    if CHROMIUM is None:
-        pytest.skip("chromium is not installed (apt-get install chromium)")
-    pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
-    studio.run_now(studio.slots[0], {})
-    app = create_app(studio, allowed_hosts("127.0.0.1", False))
-    srv, th, port = serve_in_thread(app, "127.0.0.1")
-    base = f"http://127.0.0.1:{port}"
-    try:
-        with offline_page(base, {"width": 1400, "height": 900}) as (page, errors, outside):
-            page.goto(base + "/?token=" + app.state.token)  # the URL rtkdr studio prints: the page sends the token
-            page.wait_for_function("document.body.dataset.ready === '1'", timeout=30_000)
-            # the same call from the same page without the token header: refused
-            got = page.evaluate("fetch('/api/drives').then(r => r.status)")
-            assert got == 403
-            errors.remove("Failed to load resource: the server responded with a status of 403 (Forbidden)")
-            page.hover("#plan")  # the mode bar shows on hover
-            page.wait_for_selector("#plan .modebar-btn", state="attached", timeout=10_000)
-            titles = page.evaluate("[...document.querySelectorAll('.modebar-btn')].map(b => b.getAttribute('data-title') || '')")
-            assert titles and not [t for t in titles if "share" in t.lower() or "cloud" in t.lower() or "chart studio" in t.lower()], titles
-            assert page.evaluate("document.querySelectorAll('.modebar-btn--logo').length") == 0
-            links = page.evaluate("[...document.querySelectorAll('a[href]')].map(a => a.href).filter(h => !h.startsWith(location.origin))")
-            assert links == [], links
-            cfg = page.evaluate("window.rtkdrPlotConfig")
-            assert cfg["showSendToCloud"] is False and cfg["showLink"] is False and cfg["displaylogo"] is False
-        assert not outside, outside
-        assert not errors, errors
-    finally:
-        srv.should_exit = True
-        th.join(10)
+# ---------- in Chromium: the page sends the token from its URL; no cloud button, no link out:
+# checked in tests/test_studio_runs.py::test_runs_in_chromium (one browser session for both: each costs seconds)

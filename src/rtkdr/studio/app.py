@@ -43,7 +43,14 @@ from rtkdr.core.config import ConfigError
 from rtkdr.studio import params_api
 from rtkdr.studio.compare import lateral_difference, param_diff
 from rtkdr.studio.epochs_api import epochs_routes
-from rtkdr.studio.figures import METRIC_ROWS, PREVIOUS, clean, internals_figure, metrics_table, view_payload
+from rtkdr.studio.figures import (
+    METRIC_ROWS,
+    PREVIOUS,
+    clean,
+    internals_figure,
+    metrics_table,
+    view_payload,
+)
 from rtkdr.studio.guard import MAX_BODY_BYTES, TOKEN_QUERY, Guard, new_token
 from rtkdr.studio.state import RunRefused, Studio
 from rtkdr.studio.video import inside_folder

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any
 
+
 class JobStatus(StrEnum):
     QUEUED = "queued"
     RUNNING = "running"
