@@ -226,6 +226,25 @@ def test_runs_in_chromium(tmp_path):
                 for (const v of (t.y || [])) { if (v !== null && isFinite(v)) { lo = Math.min(lo, v); hi = Math.max(hi, v); } } }
               return hi - lo; })()""")
             assert data_span <= default_span < 1.25 * data_span, (default_span, data_span)  # fitted to what is drawn
+            # a run of this drive already going (another tab's): the click is refused, and the page says why
+            release = threading.Event()
+            other_tab = st.queue.submit("run", "another tab's run", lambda j: release.wait(30), drive=0)
+            page.click("#run")
+            page.wait_for_function("document.getElementById('status').textContent.includes('one run at a time per drive')")
+            errors.remove("Failed to load resource: the server responded with a status of 409 (Conflict)")
+            release.set()
+            st.queue.wait(other_tab.job_id)
+            # cancel: a run queued behind another drive's job is cancelled from the page and never runs
+            release = threading.Event()
+            other_drive = st.queue.submit("run", "the other drive's run", lambda j: release.wait(30), drive=1)
+            n_runs = page.locator("#runs-table tbody tr").count()
+            page.click("#run")
+            page.wait_for_function("document.getElementById('status').textContent.startsWith('queued')")
+            page.click("#cancel")
+            page.wait_for_function("document.getElementById('status').textContent.includes('cancelled before it started')")
+            release.set()
+            st.queue.wait(other_drive.job_id)
+            assert page.locator("#runs-table tbody tr").count() == n_runs
             # run all: its results are the drives' runs; the table has the metrics' names, a change column, a sort
             page.click("#run-all")
             page.wait_for_function("document.querySelectorAll('#run-all-table tbody tr').length === 2", timeout=60_000)
