@@ -25,8 +25,8 @@ CURRENT, PREVIOUS = "current run", "previous run"
 # level of detail (issue 27.4): the overview sends at most LOD_POINTS per trace (a plan ~1000 px wide shows no more);
 # a zoom asks for the window at full resolution (plan_detail). Long numeric arrays travel as plotly's typed arrays
 # (base64 float32: 4 bytes a value instead of ~9 characters of JSON)
-LOD_POINTS = 4000
-CURSOR_POINTS = 20_000  # the cursor's interpolation data per track (not drawn: kept finer)
+LOD_POINTS = 3000
+CURSOR_POINTS = LOD_POINTS  # the cursor's interpolation data per track (0.16 s apart on a 10-minute drive)
 PACK_MIN = 256
 
 
@@ -178,7 +178,10 @@ def internals_figure(drive: Drive, current: StudioRun | None, previous: StudioRu
     tracks = studio_tracks(drive, current, previous)
     starts = [float(np.nanmin(t.track.t_s)) for t in tracks if len(t.track)]
     t0 = min(starts) if starts else 0.0
-    return lod_figure(json.loads(vh._internals_figure(drive, tracks, vh._colours(tracks), max_points, t0).to_json(validate=False)), minmax=True)
+    fig = lod_figure(json.loads(vh._internals_figure(drive, tracks, vh._colours(tracks), max_points, t0).to_json(validate=False)), minmax=True)
+    # the time cursor is drawn over the plot by the page (static/plots.js), not as the viewer's shape
+    fig["layout"]["shapes"] = [sh for sh in fig["layout"].get("shapes", []) if sh.get("name") != "cursor"]
+    return fig
 
 
 _FULL: dict[tuple, dict[str, Any]] = {}  # the full-resolution plans of the latest views, for plan_detail (two kept)
@@ -195,9 +198,14 @@ def plan_detail(drive: Drive, current: StudioRun | None, previous: StudioRun | N
     A point just outside the window is kept on each side of a run inside it, so lines reach the window's edge."""
     key = _full_key(drive, current, previous)
     full = _FULL.get(key)
-    if full is None:
-        view_payload(drive, current, previous, lane_map=lane_map)
-        full = _FULL[key]
+    if full is None:  # built at the first zoom, not at every view
+        args = _PLAN_ARGS.get(key)
+        if args is None:
+            view_payload(drive, current, previous, lane_map=lane_map)
+            args = _PLAN_ARGS[key]
+        full = _FULL[key] = _plan_dict(*args, max_points=10**9)
+        while len(_FULL) > 2:
+            _FULL.pop(next(iter(_FULL)))
     out: dict[str, Any] = {}
     for i, tr in enumerate(full["data"]):
         x, y = tr.get("x"), tr.get("y")
@@ -253,6 +261,17 @@ def _lateral(drive: Drive, tracks: list[ViewTrack], plane, colours: dict[str, st
     return {"data": data, "layout": layout}
 
 
+_PLAN_ARGS: dict[tuple, tuple] = {}  # what plan_detail needs to build the full-resolution plan of a view
+
+
+def _plan_dict(drive: Drive, tracks: list[ViewTrack], grid, plane, colours, t0: float, lane_map, max_points: int) -> dict[str, Any]:
+    """The viewer's plan (each trace decimated to max_points), the lanes under it, in the studio's colours."""
+    plan = json.loads(vh._plan_figure(drive, tracks, grid, plane, None, None, colours, max_points, t0).to_json(validate=False))
+    if lane_map is not None:  # the lanes under everything, as rtkdr view draws them; built once per drive
+        plan["data"] = _lane_traces(drive, lane_map, plane) + plan["data"]
+    return recolour(plan)
+
+
 def view_payload(drive: Drive, current: StudioRun | None, previous: StudioRun | None, max_points: int = 10**9,
                  lane_map=None) -> dict[str, Any]:
     """The plan and lateral figures (plotly JSON, level of detail: :func:`lod_figure`) and the cursor data, built as
@@ -274,7 +293,9 @@ def view_payload(drive: Drive, current: StudioRun | None, previous: StudioRun | 
         gap_s = max(MAX_GAP_S, 3.0 * vh._median_dt(vt.track.t_s[idx]))
         cursor.append({"name": vt.name, "t": pack(vh._r(vt.track.t_s[idx] - t0, 3)), "x": pack(vh._r(e[idx], 2)), "y": pack(vh._r(n[idx], 2)),
                        "gap_s": round(gap_s, 3)})
-    plan = vh._plan_figure(drive, tracks, grid, plane, None, None, colours, max_points, t0)
+    _PLAN_ARGS[_full_key(drive, current, previous)] = (drive, tracks, grid, plane, colours, t0, lane_map)
+    while len(_PLAN_ARGS) > 2:
+        _PLAN_ARGS.pop(next(iter(_PLAN_ARGS)))
     lateral = _lateral(drive, tracks, plane, colours, max_points, t0, current, previous)
     ref = drive.reference if drive.reference is not None and len(drive.reference.t_s) else None
     ref_dist = None
@@ -283,18 +304,15 @@ def view_payload(drive: Drive, current: StudioRun | None, previous: StudioRun | 
         ridx = vh.decimation_index(len(ref.t_s), min(max_points, CURSOR_POINTS))
         ref_dist = {"t": pack(vh._r(ref.t_s[ridx] - t0, 3)), "d": pack(vh._r(dist[ridx], 2))}
     t_end = max(float(np.nanmax(t.track.t_s)) for t in tracks if len(t.track)) - t0 if starts else 0.0
-    full = {"plan": json.loads(plan.to_json(validate=False)), "lateral": lateral}
-    if lane_map is not None:  # the lanes under everything, as rtkdr view draws them; built once per drive
-        full["plan"]["data"] = _lane_traces(drive, lane_map, plane) + full["plan"]["data"]
-    _FULL[_full_key(drive, current, previous)] = full["plan"]
-    while len(_FULL) > 2:
-        _FULL.pop(next(iter(_FULL)))
-    recolour(full["plan"])
-    recolour(full["lateral"])
+    # the plan built at the level of detail (the viewer decimates each trace); full resolution at a zoom (plan_detail)
+    full = {"plan": _plan_dict(drive, tracks, grid, plane, colours, t0, lane_map, max_points=min(max_points, LOD_POINTS)),
+            "lateral": recolour(lateral)}
     figs = {"plan": lod_figure(full["plan"]), "lateral": lod_figure(full["lateral"], minmax=True)}
     for f in figs.values():  # sized by the page (studio.css), so the layout holds from 1024 x 768 up and through a resize
         f["layout"].pop("height", None)
         f["layout"]["autosize"] = True
+        # the time cursor is drawn over the plot by the page (static/plots.js): the viewer's cursor shape would need a redraw
+        f["layout"]["shapes"] = [sh for sh in f["layout"].get("shapes", []) if sh.get("name") != "cursor"]
     return {
         "t0_unix_s": t0, "t_end_s": round(t_end, 3), "tracks": cursor, "track_names": [t.name for t in tracks],
         "figures": figs, "cursor_traces": [i for i, t in enumerate(full["plan"]["data"]) if (t.get("name") or "").startswith("cursor:")], "ref_distance": ref_dist,
