@@ -297,3 +297,5 @@ def test_ntrips_over_tls(tls_cert):
     assert untrusted.state == SourceState.ENDED and "is not trusted" in untrusted.last_error and "?ca=" in untrusted.last_error
     assert plain.state == SourceState.ENDED and "without an answer" in plain.last_error, plain.last_error
     assert to_plain.state == SourceState.ENDED and "TLS handshake" in to_plain.last_error
+    with pytest.raises(NtripUrlError, match=r"\?ca=.*: not a PEM certificate"):
+        _client(f"ntrips://u:{SECRET}@127.0.0.1/M?ca={cert.parent / 'key.pem'}")  # a key, not a certificate

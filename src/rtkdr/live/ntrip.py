@@ -109,6 +109,14 @@ def message_number(frame: bytes) -> int:
         return (frame[3] << 4) | (frame[4] >> 4)
 
 
+def _tls_context(spec: NtripUrl) -> ssl.SSLContext:
+    """The system's CAs, or only ``?ca=`` (a caster with its own CA); certificate and host name checked."""
+    try:
+        return ssl.create_default_context(cafile=spec.ca_file or None)
+    except (ssl.SSLError, OSError) as exc:
+        raise NtripUrlError(f"--ntrip {spec.redacted()}: ?ca={spec.ca_file}: not a PEM certificate ({exc})") from None
+
+
 class NtripClient(threading.Thread):
     """The NTRIP client thread (see the module docstring).
 
@@ -150,7 +158,7 @@ class NtripClient(threading.Thread):
         self.last_error = ""
         self._position: Any = None
         self._framer = RtcmFramer()
-        self._tls = ssl.create_default_context(cafile=self.spec.ca_file or None) if self.spec.tls else None
+        self._tls = _tls_context(self.spec) if self.spec.tls else None
 
     # ------------------------------------------------------------------ loop side
     def position(self, o: Any) -> None:
