@@ -200,40 +200,38 @@ def test_studio_in_chromium(server):
         page.evaluate("document.getElementById('video').currentTime = 12.0")
         want_x = start + 12.0 - t0
         page.wait_for_function(f"Math.abs(parseFloat(document.getElementById('cursor').value) - {want_x}) < 0.06", timeout=10_000)
+        check_layout_and_colours(page)
     assert not outside, f"the page fetched from outside the studio: {outside}"
     assert not errors, errors
 
 
-def test_layout_colours_and_sizes_in_chromium(server):
-    """1280 x 720: the metrics in view without scrolling; 1024 x 768 and a resize 1600 -> 1280: the plan keeps its width
-    and the plots do not overlap; green and red say better / worse only (the colour key on the page says so)."""
-    base, st = server
-    if st.slots[0].current is None:
-        st.run_now(st.slots[0], {})
-    boxes = """() => Object.fromEntries(['plan', 'lateral', 'metrics', 'videobox'].map((id) => {
-        const r = document.getElementById(id).getBoundingClientRect(); return [id, [r.left, r.top, r.right, r.bottom]]; }))"""
+BOXES = """() => Object.fromEntries(['plan', 'lateral', 'metrics', 'videobox'].map((id) => {
+    const r = document.getElementById(id).getBoundingClientRect(); return [id, [r.left, r.top, r.right, r.bottom]]; }))"""
 
-    def apart(a, b) -> bool:
-        return a[2] <= b[0] + 1 or b[2] <= a[0] + 1 or a[3] <= b[1] + 1 or b[3] <= a[1] + 1
 
-    with offline_page(base, {"width": 1280, "height": 720}) as (page, errors, outside):
-        page.goto(base + getattr(st, "page_query", "/"))
-        page.wait_for_function("document.body.dataset.ready === '1'", timeout=30_000)
-        b = page.evaluate(boxes)
-        assert b["metrics"][3] <= 720 and page.locator('#metrics tr[data-metric="lat_rms_m"]').is_visible(), b
-        assert apart(b["plan"], b["lateral"]) and apart(b["plan"], b["videobox"]), b
-        key = page.locator("#colour-key").inner_text()
-        assert "metrics: better" in key and "metrics: worse" in key and "current run" in key
-        colours = page.evaluate("""() => document.getElementById('plan')._fullData.map((t) => [t.name, (t.line || {}).color, (t.marker || {}).color])""")
-        used = {c for _, lc, mc in colours for c in (lc, mc) if isinstance(c, str)}
-        assert not used & {"#2ca02c", "#d62728"}, colours  # reserved for better / worse
-        by_name = {n: lc or mc for n, lc, mc in colours}
-        assert len({by_name["current run"], by_name["reference"], next(v for k, v in by_name.items() if k.startswith("GNSS only"))}) == 3
-        for size in ({"width": 1600, "height": 1000}, {"width": 1280, "height": 720}, {"width": 1024, "height": 768}):
-            page.set_viewport_size(size)
-            page.wait_for_timeout(400)  # plotly's responsive resize
-            b = page.evaluate(boxes)
-            plan_w = b["plan"][2] - b["plan"][0]
-            svg_w = page.evaluate("document.querySelector('#plan .main-svg').getBoundingClientRect().width")
-            assert plan_w >= 420 and abs(svg_w - plan_w) < 3 and apart(b["plan"], b["lateral"]), (size, b, svg_w)
-    assert not outside and not errors, (outside, errors)
+def _apart(a, b) -> bool:
+    return a[2] <= b[0] + 1 or b[2] <= a[0] + 1 or a[3] <= b[1] + 1 or b[3] <= a[1] + 1
+
+
+def check_layout_and_colours(page) -> None:
+    """1280 x 720: the metrics in view without scrolling; 1600 -> 1280 -> 1024 x 768: the plan keeps its width and the
+    plots do not overlap; green and red say better / worse only (the colour key on the page says so)."""
+    page.evaluate("window.scrollTo(0, 0)")
+    key = page.locator("#colour-key").inner_text()
+    assert "metrics: better" in key and "metrics: worse" in key and "current run" in key
+    colours = page.evaluate("""() => document.getElementById('plan')._fullData.map((t) => [t.name, (t.line || {}).color, (t.marker || {}).color])""")
+    used = {c for _, lc, mc in colours for c in (lc, mc) if isinstance(c, str)}
+    assert not used & {"#2ca02c", "#d62728"}, colours  # reserved for better / worse
+    by_name = {n: lc or mc for n, lc, mc in colours}
+    assert len({by_name["current run"], by_name["reference"], next(v for k, v in by_name.items() if k.startswith("GNSS only"))}) == 3
+    for size in ({"width": 1600, "height": 1000}, {"width": 1280, "height": 720}, {"width": 1024, "height": 768}):
+        page.set_viewport_size(size)
+        page.wait_for_timeout(400)  # plotly's responsive resize
+        page.evaluate("window.scrollTo(0, 0)")
+        b = page.evaluate(BOXES)
+        plan_w = b["plan"][2] - b["plan"][0]
+        svg_w = page.evaluate("document.querySelector('#plan .main-svg').getBoundingClientRect().width")
+        assert plan_w >= 420 and abs(svg_w - plan_w) < 3 and _apart(b["plan"], b["lateral"]), (size, b, svg_w)
+        if size["height"] == 720:
+            assert b["metrics"][3] <= 720 and _apart(b["plan"], b["videobox"]), b
+            assert page.locator('#metrics tr[data-metric="lat_rms_m"]').is_visible()
