@@ -125,6 +125,29 @@ def test_a_hidden_source_table_still_connects_and_a_drop_is_bridged_without_it()
     assert c.table_mounts is None and c.refusals == 0
 
 
+def test_a_caster_process_restart_is_bridged_in_seconds():
+    """After a stream, a refused connection is the caster restarting: the short backoff, not a refusal."""
+    frames = synthetic_rtcm(300, seed=6)
+    first = LocalCaster(frames, mount="M", period_s=0.02)
+    port = first.port
+    c, got = _client(f"ntrip://127.0.0.1:{port}/M", reconnect_max_s=0.5)
+    c.start()
+    try:
+        _until(lambda: len(got) > 2000, "corrections")
+        first.close()  # the caster process goes away: connections are refused meanwhile
+        t_down = time.monotonic()
+        time.sleep(1.0)
+        down_error, down_refusals = c.last_error, c.refusals
+        with LocalCaster(frames, mount="M", period_s=0.02, port=port):  # and is back on its port
+            _until(lambda: c.connects == 2, "the reconnect", timeout_s=5.0)
+            bridged = time.monotonic() - t_down
+    finally:
+        c.stop()
+        c.join(5)
+    assert bridged < 2.0 and down_refusals == 0 and c.refusals == 0
+    assert "connection refused by 127.0.0.1" in down_error and "restarting" in down_error, down_error
+
+
 def test_corrections_are_lost_on_can_as_soon_as_the_link_is_down(tmp_path):
     db = load_output_dbc()
     caster = LocalCaster(synthetic_rtcm(400, seed=4), mount="RTKDR", period_s=0.02)

@@ -15,7 +15,8 @@ its options and where the password comes from (``--ntrip-password-file``,
   chunked transfer decoded). A source table instead of the stream (v1
   ``SOURCETABLE 200 OK``; v2 ``200`` with ``Content-Type: gnss/sourcetable``,
   as NTRIP 2.0 answers an unknown mount point), 401, 403, 404, a refused
-  connection (nothing listens: a wrong port) or a failed TLS handshake or
+  connection before any stream (nothing listens: a wrong port; after a
+  stream it is a caster restart, bridged with the short backoff below), or a failed TLS handshake or
   certificate is a *refusal*: retried with a backoff from
   ``refused_min_s`` doubling to ``refused_max_s`` (minutes; a caster bans a
   client that hammers it), and after ``max_refusals`` in a row the client
@@ -250,6 +251,8 @@ class NtripClient(threading.Thread):
         try:
             sock = socket.create_connection((host, port), timeout=CONNECT_TIMEOUT_S)
         except ConnectionRefusedError:
+            if self.connects:  # it worked before: the caster restarting, bridged with the short backoff
+                raise OSError(f"connection refused by {host}:{port} (the caster restarting?)") from None
             raise Refused(f"nothing listens on {host}:{port} (connection refused: a wrong port, or the caster is down)") from None
         except OSError as exc:
             raise OSError(f"cannot connect to {host}:{port}: {exc.strerror or exc}") from None
