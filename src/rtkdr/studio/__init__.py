@@ -7,5 +7,5 @@ Layout: :mod:`~rtkdr.studio.recording` (a run with what the debugger needs),
 :mod:`~rtkdr.studio.jobs` (the background worker), :mod:`~rtkdr.studio.state`
 (drives, run histories, baselines), :mod:`~rtkdr.studio.compare` (two runs compared: the difference plot),
 :mod:`~rtkdr.studio.app` (HTTP API), :mod:`~rtkdr.studio.guard` (Host/Origin, the start's token, the body limit),
-:mod:`~rtkdr.studio.server` (loopback bind, uvicorn). starlette/uvicorn are imported only by app/guard/server.
+:mod:`~rtkdr.studio.server` (loopback bind, uvicorn). starlette/uvicorn are imported only by app/server (guard is plain ASGI).
 """
