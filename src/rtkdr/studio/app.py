@@ -41,11 +41,10 @@ from starlette.routing import Route
 
 from rtkdr.core.config import ConfigError
 from rtkdr.studio import params_api
-from rtkdr.studio.compare import lateral_difference, param_diff
+from rtkdr.studio.compare import lateral_difference, name_pinned_baseline, param_diff
 from rtkdr.studio.epochs_api import epochs_routes
 from rtkdr.studio.figures import (
     METRIC_ROWS,
-    PREVIOUS,
     clean,
     internals_figure,
     metrics_table,
@@ -300,8 +299,7 @@ def create_app(studio: Studio, allowed_hosts: list[str] | None = None, token: st
         slot = _slot(request)
         cur, prev = slot.current, slot.baseline
         payload = view_payload(slot.drive, cur, prev, lane_map=slot.lane_map)
-        if prev is not None and slot.pinned_id == prev.run_id:
-            payload = _relabel(payload, PREVIOUS, f"baseline: run {prev.run_id}")  # not the run before: say which it is
+        payload = name_pinned_baseline(payload, slot)  # not the run before: say which it is
         payload["metrics"] = metrics_table(cur, prev)
         payload["drive"] = {"id": slot.slot_id, "name": slot.drive.name, "description": str(slot.drive.config.get("description", ""))}
         payload["runs"] = {name: ({"run_id": r.run_id, "overrides": {k: params_api.toml_text(v) for k, v in r.overrides.items()},
@@ -325,9 +323,7 @@ def create_app(studio: Studio, allowed_hosts: list[str] | None = None, token: st
     def internals(request: Request) -> Response:
         slot = _slot(request)
         base = slot.baseline
-        figure = internals_figure(slot.drive, slot.current, base)
-        if base is not None and slot.pinned_id == base.run_id:
-            figure = _relabel(figure, PREVIOUS, f"baseline: run {base.run_id}")
+        figure = name_pinned_baseline(internals_figure(slot.drive, slot.current, base), slot)
         return _json({"figure": figure, "run_id": slot.current.run_id if slot.current is not None else 0})
 
     def epoch(request: Request) -> Response:
@@ -397,12 +393,3 @@ def create_app(studio: Studio, allowed_hosts: list[str] | None = None, token: st
     app.state.token = token
     return app
 
-
-def _relabel(obj: Any, old: str, new: str) -> Any:
-    """The payload with a track's name (a trace's name, legend group, a cursor track's name) said differently."""
-    if isinstance(obj, dict):
-        return {k: (new + v[len(old):] if k in ("name", "legendgroup") and isinstance(v, str) and v.startswith(old)
-                    else _relabel(v, old, new)) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [new if v == old else _relabel(v, old, new) for v in obj]
-    return obj

@@ -15,6 +15,7 @@ import numpy as np
 
 from rtkdr.eval.metrics import error_series
 from rtkdr.io.drive import Drive
+from rtkdr.studio.figures import PREVIOUS
 from rtkdr.studio.recording import StudioRun
 from rtkdr.viewer import html as vh
 
@@ -41,3 +42,22 @@ def param_diff(overrides: dict[str, str], against: dict[str, str]) -> list[dict[
     keys = sorted(set(overrides) | set(against))
     return [{"key": k, "was": against.get(k, "default"), "now": overrides.get(k, "default")}
             for k in keys if overrides.get(k) != against.get(k)]
+
+
+def relabel(obj: Any, old: str, new: str) -> Any:
+    """A figure / view payload with a track's name (a trace's name or legend group, a cursor track's name, a name in a
+    list) said differently; names that begin with ``old`` (``"previous run: mode"``) keep their rest."""
+    if isinstance(obj, dict):
+        return {k: (new + v[len(old):] if k in ("name", "legendgroup") and isinstance(v, str) and v.startswith(old)
+                    else relabel(v, old, new)) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [new if v == old else relabel(v, old, new) for v in obj]
+    return obj
+
+
+def name_pinned_baseline(payload: Any, slot) -> Any:
+    """The payload with the compared run named "baseline: run N" when it is a pinned run (the figures call it
+    "previous run", which it is only when nothing is pinned). slot: a :class:`rtkdr.studio.state.DriveSlot`."""
+    if not slot.baseline_pinned:
+        return payload
+    return relabel(payload, PREVIOUS, f"baseline: run {slot.baseline.run_id}")

@@ -71,6 +71,12 @@ class DriveSlot:
     def previous(self) -> StudioRun | None:  # the name the view's figures use for the compared run
         return self.baseline
 
+    @property
+    def baseline_pinned(self) -> bool:
+        """Whether the baseline is a pinned run (the panels then name it "baseline: run N", not "previous run")."""
+        base = self.baseline
+        return base is not None and base.run_id == self.pinned_id
+
     def run(self, run_id: int) -> StudioRun | None:
         return next((r for r in self.runs if r.run_id == run_id), None)
 
