@@ -97,8 +97,10 @@ def test_tcp_stream_drops_and_comes_back(inputs):
         for g in fixes[:10]:
             conn.sendall(fix_sentences(g))
             _wait(loop, lambda lp, n=fixes.index(g) + 1: lp.status().gnss.items >= n, "a fix over TCP")
+        # the stream's server is gone: no listener first (else the client, reconnecting within 10 ms, could be
+        # accepted by the closing server's backlog and see a second disconnect: flaky 1 in 6), then the close
+        server.close()
         conn.close()
-        server.close()  # the stream's server is gone: the client sees the close, reconnects fail for a while
         _wait(loop, lambda lp: "gnss-reconnecting" in lp.status().faults, "gnss-reconnecting")
         assert loop.status().gnss.disconnects == 1
         server = socket.create_server(("127.0.0.1", port))  # it comes back on the same port
