@@ -86,7 +86,7 @@ def test_history_baseline_and_difference(client, studio):
 
 def test_kept_runs_trimmed_but_the_pinned_one_stays(studio):
     slot = studio.slots[0]
-    template = slot.current
+    template = slot.current or studio.run_now(slot, {})
     slot.pin(slot.runs[0].run_id)
     pinned = slot.pinned_id
     for k in range(KEEP_RUNS + 3):
@@ -95,6 +95,19 @@ def test_kept_runs_trimmed_but_the_pinned_one_stays(studio):
     assert slot.current.run_id == 10_000 + KEEP_RUNS + 2
     dropped = [h for h in slot.history if not h["kept"]]
     assert dropped and all(slot.run(h["run_id"]) is None for h in dropped)  # their summaries stay in the history
+    # a long drive: as many whole runs as MAX_KEPT_STEPS holds, never fewer than the current, the one before and the pinned
+    from rtkdr.studio import state
+
+    n_steps = len(template.steps.t_s)
+    old_max, state.MAX_KEPT_STEPS = state.MAX_KEPT_STEPS, 3 * n_steps
+    try:
+        slot.add_run(dataclasses.replace(template, run_id=20_000), "run")
+        assert len(slot.runs) == 3 and slot.run(pinned) is not None and slot.runs[-1].run_id == 20_000
+        state.MAX_KEPT_STEPS = 1
+        slot.add_run(dataclasses.replace(template, run_id=20_001), "run")
+        assert [r.run_id for r in slot.runs] == [pinned, 20_000, 20_001]
+    finally:
+        state.MAX_KEPT_STEPS = old_max
     slot.pin(None)
 
 

@@ -32,6 +32,9 @@ from rtkdr.viewer.lanes import drive_lane_map, load_lane_map
 
 RUN_ALL_METRICS: tuple[str, ...] = ("coverage", "lat_rms_m", "lat_p95_m", "hz_rms_m", "hz_p95_m")
 KEEP_RUNS = 8  # runs kept whole per drive (tracks and recordings) besides the pinned baseline; older ones keep their summary
+# and at most this many speed-sensor steps in them (a kept run holds ~640 bytes a step: ~160 MB a drive; a 10-minute drive
+# keeps 4 or 5 whole), the current run and the one before it always
+MAX_KEPT_STEPS = 250_000
 HISTORY_MAX = 200  # summaries kept per drive
 
 
@@ -81,13 +84,21 @@ class DriveSlot:
         return next((r for r in self.runs if r.run_id == run_id), None)
 
     def add_run(self, run: StudioRun, source: str) -> None:
-        """The newest run: into the history; the oldest whole runs beyond KEEP_RUNS dropped (never the pinned one)."""
+        """The newest run: into the history; the oldest whole runs beyond KEEP_RUNS or MAX_KEPT_STEPS dropped (never the
+        pinned one, the current one or the one before it: the default baseline)."""
         self.runs.append(run)
         self.sources[run.run_id] = source
         self.history.append(run_summary(run, source))
         del self.history[:-HISTORY_MAX]
-        while len(self.runs) > KEEP_RUNS + (self.pinned_id is not None):
-            drop = next(r for r in self.runs if r.run_id != self.pinned_id)
+
+        def over() -> bool:
+            return (len(self.runs) > KEEP_RUNS + (self.pinned_id is not None)
+                    or sum(len(r.steps.t_s) for r in self.runs) > MAX_KEPT_STEPS)
+
+        while over():
+            drop = next((r for r in self.runs[:-2] if r.run_id != self.pinned_id), None)
+            if drop is None:
+                break
             self.runs.remove(drop)
         for h in self.history:
             h["kept"] = self.run(h["run_id"]) is not None
