@@ -32,8 +32,8 @@ from rtkdr.viewer.lanes import drive_lane_map, load_lane_map
 
 RUN_ALL_METRICS: tuple[str, ...] = ("coverage", "lat_rms_m", "lat_p95_m", "hz_rms_m", "hz_p95_m")
 KEEP_RUNS = 8  # runs kept whole per drive (tracks and recordings) besides the pinned baseline; older ones keep their summary
-# and at most this many speed-sensor steps in them (a kept run holds ~640 bytes a step: ~160 MB a drive; a 10-minute drive
-# keeps 4 or 5 whole), the current run and the one before it always
+# and at most this many speed-sensor steps in them (a kept run holds ~640 bytes a step: ~160 MB a drive; the 10.6-minute
+# simulated urban-canyon drive, 31,900 steps a run, keeps 7 whole), the current run and the one before it always
 MAX_KEPT_STEPS = 250_000
 HISTORY_MAX = 200  # summaries kept per drive
 
