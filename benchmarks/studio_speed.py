@@ -25,9 +25,9 @@ Prints a table; exit 1 when a target FAILs.
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import shutil
-import os
 import socket
 import statistics
 import subprocess

@@ -7,19 +7,18 @@ import threading
 import time
 
 import pytest
-
-from browser import CHROMIUM, offline_page  # noqa: E402
+from browser import CHROMIUM, offline_page
 
 if CHROMIUM is None:
     pytest.skip("chromium is not installed (apt-get install chromium): browser test not run", allow_module_level=True)
 sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install playwright): browser test not run")
 uvicorn = pytest.importorskip("uvicorn", reason="the studio needs uvicorn: pip install 'rtkdr[studio]'")
 
-from test_studio_api import VIDEO_OFFSET_S, drive_with_video  # noqa: E402
+from test_studio_api import VIDEO_OFFSET_S, drive_with_video
 
-from rtkdr.studio.app import create_app  # noqa: E402
-from rtkdr.studio.server import allowed_hosts  # noqa: E402
-from rtkdr.studio.state import Studio  # noqa: E402
+from rtkdr.studio.app import create_app
+from rtkdr.studio.server import allowed_hosts
+from rtkdr.studio.state import Studio
 
 AUTOPLAY = ("--autoplay-policy=no-user-gesture-required",)  # the video test plays without a click
 

@@ -9,7 +9,14 @@ import numpy as np
 import pytest
 
 from rtkdr.core import Engine, Params
-from rtkdr.core.types import VALIDATION_BASE_KINDS, Fix, GnssPosition, Reason, WheelSpeed, YawRate
+from rtkdr.core.types import (
+    VALIDATION_BASE_KINDS,
+    Fix,
+    GnssPosition,
+    Reason,
+    WheelSpeed,
+    YawRate,
+)
 from rtkdr.studio.epochs import label_of
 from rtkdr.studio.figures import _minmax_index, decimate_trace, pack
 
