@@ -180,12 +180,15 @@ def test_runs_in_chromium(tmp_path):
         pytest.skip("chromium is not installed (apt-get install chromium)")
     pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
     from test_studio_api import drive_with_video
-    from test_studio_browser import run_and_wait, set_param
+    from test_studio_browser import set_param
     from test_studio_security import serve_in_thread
 
     from rtkdr.studio.server import allowed_hosts
 
-    st = Studio([COMMA2K19_DRIVE, drive_with_video(tmp_path / "copy")], workers=1)  # run all in the worker thread
+    copy = drive_with_video(tmp_path / "copy")  # the same data under another name: the run-all table sorts by it
+    toml = (copy / "drive.toml").read_text()
+    (copy / "drive.toml").write_text(toml.replace('name = "comma2k19-rav4-highway"', 'name = "a-rav4-copy"', 1))
+    st = Studio([COMMA2K19_DRIVE, copy], workers=1)  # run all in the worker thread
     a = st.run_now(st.slots[0], {}).run_id  # the defaults, run before the page opens (as rtkdr studio does)
     app = create_app(st, allowed_hosts("127.0.0.1", False))
     srv, th, port = serve_in_thread(app, "127.0.0.1")
@@ -214,31 +217,18 @@ def test_runs_in_chromium(tmp_path):
             for k, v in STRICT.items():
                 set_param(page, k, v)
             page.wait_for_function("location.hash.includes('validation.max_error_m')")  # the edits are in the URL
-            b = run_and_wait(page)
+            n_runs = page.locator("#runs-table tbody tr").count()
+            page.dblclick("#run")  # a double-click runs once
+            page.wait_for_function(f"document.querySelectorAll('#runs-table tbody tr').length === {n_runs + 1}", timeout=30_000)
+            b = int(page.evaluate("document.body.dataset.viewRun"))
             page.wait_for_function(f"document.body.dataset.runsPair === '0:{b}:{a}'")
+            page.wait_for_timeout(300)
+            assert page.locator("#runs-table tbody tr").count() == n_runs + 1
             names = page.evaluate("document.getElementById('lateral').data.map(t => t.name)")
             assert f"baseline: run {a}" in names and "current run" in names
             assert page.evaluate("document.getElementById('difference').data[0].y.length") > 500
             strict_span = page.evaluate(y_span)
             assert page.locator(f'#runs-table tr[data-run="{b}"] td.worse').count() == 1
-            # back to the defaults, run by a double-click: it runs once; the axes fit the runs shown (no metres of drift)
-            n_runs = page.locator("#runs-table tbody tr").count()
-            page.evaluate("Plotly.relayout('lateral', {'yaxis.range': [-500, 500]})")  # a zoom kept from before (uirevision)
-            page.click("#params-reset")
-            page.wait_for_function("!location.hash.includes('edits')")
-            page.dblclick("#run")
-            page.wait_for_function(f"document.querySelectorAll('#runs-table tbody tr').length === {n_runs + 1}", timeout=30_000)
-            c = int(page.evaluate("document.body.dataset.viewRun"))
-            page.wait_for_function(f"document.body.dataset.runsPair === '0:{c}:{a}'")
-            page.wait_for_timeout(200)
-            assert page.locator("#runs-table tbody tr").count() == n_runs + 1
-            default_span = page.evaluate(y_span)
-            assert default_span < strict_span / 3, (default_span, strict_span)
-            data_span = page.evaluate("""(() => { let lo = Infinity, hi = -Infinity;
-              for (const t of document.getElementById('lateral').data) { if (t.visible === false || t.visible === 'legendonly') continue;
-                for (const v of (t.y || [])) { if (v !== null && isFinite(v)) { lo = Math.min(lo, v); hi = Math.max(hi, v); } } }
-              return hi - lo; })()""")
-            assert data_span <= default_span < 1.25 * data_span, (default_span, data_span)  # fitted to what is drawn
             # a run of this drive already going (another tab's): the click is refused, and the page says why
             release = threading.Event()
             other_tab = st.queue.submit("run", "another tab's run", lambda j: release.wait(30), drive=0)
@@ -258,17 +248,34 @@ def test_runs_in_chromium(tmp_path):
             release.set()
             st.queue.wait(other_drive.job_id)
             assert page.locator("#runs-table tbody tr").count() == n_runs
-            # run all: its results are the drives' runs; the table has the metrics' names, a change column, a sort
+            # back to the defaults with run all: its results are the drives' runs (this view's current run), the axes fit
+            # the runs shown (no metres of drift, no zoom kept from before), the table has the metrics' names, a change
+            # column and a sort
+            page.evaluate("Plotly.relayout('lateral', {'yaxis.range': [-500, 500]})")  # a zoom kept from before (uirevision)
+            page.click("#params-reset")
+            page.wait_for_function("!location.hash.includes('edits')")
             page.click("#run-all")
             page.wait_for_function("document.querySelectorAll('#run-all-table tbody tr').length === 2", timeout=60_000)
+            page.wait_for_function("document.getElementById('runs-table').textContent.includes('run all')")
+            c = int(page.evaluate("document.body.dataset.viewRun"))
+            assert c > b and st.slots[0].sources[c] == "run all"
+            page.wait_for_function(f"document.body.dataset.runsPair === '0:{c}:{a}'")
+            page.wait_for_timeout(200)
+            default_span = page.evaluate(y_span)
+            assert default_span < strict_span / 3, (default_span, strict_span)
+            data_span = page.evaluate("""(() => { let lo = Infinity, hi = -Infinity;
+              for (const t of document.getElementById('lateral').data) { if (t.visible === false || t.visible === 'legendonly') continue;
+                for (const v of (t.y || [])) { if (v !== null && isFinite(v)) { lo = Math.min(lo, v); hi = Math.max(hi, v); } } }
+              return hi - lo; })()""")
+            assert data_span <= default_span < 1.25 * data_span, (default_span, data_span)  # fitted to what is drawn
             heads = page.locator("#run-all-table thead").inner_text()
             assert "lateral rms [m]" in heads and "lat_rms_m" not in heads and "change" in heads
-            page.wait_for_function("document.getElementById('runs-table').textContent.includes('run all')")
             col = "[...document.querySelectorAll('#run-all-table tbody tr')].map(r => r.dataset.drive)"
+            assert page.evaluate(col) == ["comma2k19-rav4-highway", "a-rav4-copy"]  # the drives' order
             page.click('#run-all-table th[data-sort="drive"]')
-            first = page.evaluate(col)
+            assert page.evaluate(col) == ["a-rav4-copy", "comma2k19-rav4-highway"]
             page.click('#run-all-table th[data-sort="drive"]')
-            assert page.evaluate(col) == first[::-1] and first == sorted(first)
+            assert page.evaluate(col) == ["comma2k19-rav4-highway", "a-rav4-copy"]
             # the URL keeps the parameters through a reload (restored before the view is drawn)
             set_param(page, "validation.max_error_m", "0.3")
             page.wait_for_function("location.hash.includes('0.3')")
