@@ -110,6 +110,18 @@ def engine_class() -> type[Engine]:
     return select_engine()[0]
 
 
+def new_engine(params, calibration=None, engine_cls: type[Engine] | None = None, **kwargs):
+    """The engine the parameters ask for, built on ``engine_cls`` (default :func:`engine_class`'s):
+    ``fusion.method = graph`` wraps it in the causal factor graph (:class:`rtkdr.graph.causal.GraphEngine`,
+    needs GTSAM: the ``[graph]`` extra); any other method is that Engine (kwargs: its smoother/record options)."""
+    cls = engine_cls or engine_class()
+    if params.fusion.method == "graph":
+        from rtkdr.graph.causal import GraphEngine
+
+        return GraphEngine(params, calibration, engine_cls=cls)
+    return cls(params, calibration, **kwargs)
+
+
 def build(out_dir: Path = _OUT_DIR, core_dir: Path = _CORE_DIR) -> Path:
     """Copy, rename and compile the hot modules with mypyc into ``out_dir`` (an importable ``rtkdr._compiled``);
     returns the stamp file. Raises RuntimeError with mypyc's output when the build fails."""

@@ -19,6 +19,7 @@ from collections import deque
 import numpy as np
 
 from rtkdr.core.dr import dr_step
+from rtkdr.core.fusion import correction_speed_mps, correction_step
 from rtkdr.core.types import Calibration, GnssPosition, Mode, Status, StepOutput
 from rtkdr.graph.fixed_lag import Fix, FixedLagGraph
 from rtkdr.graph.fixes import SQRT2
@@ -47,7 +48,9 @@ class GraphEngine:
         self._verdict: dict[float, tuple[bool, float]] = {}  # receiver stamp -> (refused, std^2 inflation)
         self._pending: deque[tuple[GnssPosition, int]] = deque()  # fix, rows seen when it came
         self._pos_fixes = frozenset(p.gnss.position_fixes)
-        self.graph = FixedLagGraph(p, cal0, calibration is not None, p.gnss.latency_s + cal0.gnss_latency_s)
+        self._calibrated = calibration is not None
+        self.graph = FixedLagGraph(p, cal0, self._calibrated, p.gnss.latency_s + cal0.gnss_latency_s)
+        self.restarts = 0  # the graph's solve failed (GTSAM: an indeterminate system) and it started again
         self.started = False
         self._last: StepOutput | None = None
         # before the start: the DR from the first step (DR frame) and the fixes with the DR at their time
@@ -60,6 +63,7 @@ class GraphEngine:
         self._open_pose: list[tuple[float, float, float]] = []
         self._pose = (math.nan, math.nan, math.nan)
         self._dist_since_node = 0.0
+        self._corr = (0.0, 0.0)  # east_m, north_m: the output is the graph's pose minus this, converging to 0
         self._t_fix_used = -math.inf
         self._late: list = []  # fixes for nodes already in the window, added at the next update
         self._speed_at: dict[int, float] = {}  # the wheels' speed at the window's nodes
@@ -82,6 +86,9 @@ class GraphEngine:
         self._last = out = self._output(out)
         return out
 
+    def add_gnss(self, g: GnssPosition) -> None:
+        self.add(g)
+
     def state(self) -> StepOutput:
         return self._output(self.inner.state())
 
@@ -91,19 +98,21 @@ class GraphEngine:
             return inner
         g = self.graph
         return Calibration(yaw_offset_rps=g.bias[0], mount_pitch_rad=inner.mount_pitch_rad, wheel_scale=g.bias[1],
-                           gnss_latency_s=g.latency_s - self.params.gnss.latency_s, learned=True)
+                           gnss_latency_s=inner.gnss_latency_s, learned=True)
 
     def calibration_notes(self) -> list[str]:
         notes = list(self.inner.calibration_notes())
         g = self.graph
-        if not self.started:
+        if not self.started and not self.restarts:
             notes.append("the causal factor graph never started: the fixes never fixed the heading "
                          f"to graph.start_heading_std_deg = {self.params.graph.start_heading_std_deg:g}; "
                          "the track is the Kalman filter's")
         else:
-            notes.append(f"causal factor graph (GTSAM iSAM2, {self.params.graph.lag_s:g} s window): {g.n} nodes, "
+            notes.append(("" if self.started else "the track's end is the Kalman filter's (the graph did not start again): ")
+                         + f"causal factor graph (GTSAM iSAM2, {self.params.graph.lag_s:g} s window): {g.n} nodes, "
                          f"{g.used} fixes ({g.refused_used} refused by the front end and its own gate, "
-                         f"{g.dropped} too late for the window, {self.held_at_rest} at rest: position held)")
+                         f"{g.dropped} too late for the window, {self.held_at_rest} at rest: position held)"
+                         + (f"; restarted {self.restarts} x (GTSAM: an indeterminate window)" if self.restarts else ""))
         return notes
 
     def calibration_settled(self) -> bool:
@@ -121,8 +130,8 @@ class GraphEngine:
 
     # ------------------------------------------------------------------ steps and fixes
     def _latency_s(self, out: StepOutput | None) -> float:
-        if self.started:
-            return self.graph.latency_s
+        """The engine's GNSS latency (configured + its clock regression's): the graph takes it, not a state of its
+        own (in positions alone the latency trades with an along-track offset: v x 0.1 s is 3 m at 30 m/s)."""
         if out is not None and math.isfinite(out.gnss_latency_s):
             return out.gnss_latency_s
         return self.params.gnss.latency_s + self._cal0.gnss_latency_s
@@ -153,19 +162,27 @@ class GraphEngine:
         while self._start_fixes and self._start_fixes[0][0] < t - START_BUFFER_S:
             self._start_fixes.popleft()
 
-    def _propagate(self, r: tuple) -> None:
-        t, _, dist, yaw_int, turn, _ = r
+    def _propagate(self, r: tuple, blend: bool = True) -> None:
+        """One step of the newest node's pose by the odometry; blend: the output's correction converges (3.5.2)."""
+        t, dt, dist, yaw_int, turn, _ = r
         o, s = self.graph.bias
         e, n, y = self._pose
         self._pose = dr_step(e, n, y, s * dist, yaw_int - o * turn if turn > 0 else 0.0)
         self._dist_since_node += abs(s * dist)
         self._open.append(r)
         self._open_pose.append(self._pose)
+        ce, cn = self._corr
+        if blend and (ce or cn):
+            fp = self.params.fusion
+            v = correction_speed_mps(math.hypot(ce, cn), fp.blend_time_s, fp.min_correction_mps, self.params.ekf.max_correction_mps)
+            de, dn = correction_step(ce, cn, v, dt, fp.max_correction_step_m)
+            self._corr = (ce - de, cn - dn)
 
     def _take_fixes(self, out: StepOutput | None) -> None:
         """The fixes whose front-end verdict is in (or that waited VERDICT_WAIT_STEPS for one)."""
         waiting_init = out is not None and out.mode == Mode.INIT
         lat = self._latency_s(out)
+        self.graph.latency_s = lat
         while self._pending:
             g, seen = self._pending[0]
             verdict = self._verdict.pop(g.t_s, None)
@@ -180,20 +197,22 @@ class GraphEngine:
             refused, inflation = verdict if verdict is not None else (False, 1.0)
             self._fix(g, refused, inflation, g.t_s - lat)
 
-    def _fix_record(self, g: GnssPosition, refused: bool, inflation: float) -> Fix:
+    def _fix_record(self, g: GnssPosition, refused: bool, inflation: float, t_valid: float) -> Fix:
         """The fix with its per-axis std: the receiver's (h_std is the hypot of the axes, docs/drive_format.md)
         or the fix type's default, inflated as the front end's Kalman filter found its class's spread."""
         p = self.params
         std = g.h_std_m if math.isfinite(g.h_std_m) and g.h_std_m > 0 else p.gnss.default_std_m(g.fix)
         axis = max(std / SQRT2, p.gnss.min_std_m) * math.sqrt(max(inflation, 1.0))
         share, tau = p.graph.budget(g.fix)
-        return Fix(t_s=g.t_s, east_m=g.east_m, north_m=g.north_m, fix=int(g.fix), white_std_m=axis * math.sqrt(1.0 - share),
+        return Fix(t_s=g.t_s, t_valid_s=t_valid, east_m=g.east_m, north_m=g.north_m, fix=int(g.fix), white_std_m=axis * math.sqrt(1.0 - share),
                    bias_std_m=axis * math.sqrt(share), bias_tau_s=tau, refused=refused)
 
     def _fix(self, g: GnssPosition, refused: bool, inflation: float, t_valid: float) -> None:
-        f = self._fix_record(g, refused, inflation)
+        f = self._fix_record(g, refused, inflation, t_valid)
         if not self.started:
-            if refused or not self._dr_rows or t_valid < self._dr_rows[0][0]:
+            # every fix, refused or not: the filter's verdicts do not hold before the graph's start (after a
+            # restart it may refuse for ever); the fit's variance factor widens the start for what disagrees
+            if not self._dr_rows or t_valid < self._dr_rows[0][0]:
                 return
             times = [r[0] for r in self._dr_rows]
             k = min(int(np.searchsorted(times, t_valid)), len(times) - 1)
@@ -228,17 +247,40 @@ class GraphEngine:
         est = graph.estimate
         h = est.h_std_m if est is not None else 0.0
         at = [(f, t_node, speed, guess, h) for f in fixes]
-        graph.add_node(t_node, rows, guess, at, self._late)
+        try:
+            graph.add_node(t_node, rows, guess, at, self._late)
+        except RuntimeError:  # GTSAM found the window indeterminate: start again from here (never stuck)
+            self._restart()
+            return
         self._speed_at = {**{m: v for m, v in self._speed_at.items() if m >= graph.n - 64}, graph.n - 1: speed}
         if fixes or self._late:
             self._t_fix_used = max(self._t_fix_used, max([t_node] + [x[2] for x in self._late]))
         self._late = []
+        old_e, old_n, _ = self._pose
         est = graph.estimate
         self._pose = (est.east_m, est.north_m, est.yaw_rad)
         self._dist_since_node = 0.0
         self._open, self._open_pose = [], []
         for r in rest:
-            self._propagate(r)
+            self._propagate(r, blend=False)  # shown already: their share of the blend is done
+        # the output does not jump to the new estimate: it converges to it as the Kalman filter's does (3.5.2)
+        ce, cn = self._corr
+        self._corr = (ce + self._pose[0] - old_e, cn + self._pose[1] - old_n)
+
+    def _restart(self) -> None:
+        """A new graph, started again from the DR laid onto the next fixes (the output is the Kalman filter's
+        until then), with the calibration the failed one had reached."""
+        old = self.graph
+        cal = Calibration(yaw_offset_rps=old.bias[0], mount_pitch_rad=self._cal0.mount_pitch_rad, wheel_scale=old.bias[1],
+                          gnss_latency_s=old.latency_s - self.params.gnss.latency_s, learned=True)
+        self._cal0 = cal
+        self.graph = FixedLagGraph(self.params, cal, self._calibrated, old.latency_s)
+        self.graph.used, self.graph.refused_used, self.graph.dropped = old.used, old.refused_used, old.dropped
+        self.started = False
+        self.restarts += 1
+        self._dr = (0.0, 0.0, 0.0)
+        self._open, self._open_pose, self._late = [], [], []
+        self._speed_at = {}
 
     def _speed(self, rows: list[tuple]) -> float:
         """The wheels' speed [m/s] over the last steps of a segment (the graph's wheel scale applied)."""
@@ -257,6 +299,7 @@ class GraphEngine:
         self.graph.start(t_now, s.pose, s.sigmas)
         self.n_nodes_start = s.fixes_used
         self.started = True
+        self._corr = (0.0, 0.0)
         est = self.graph.estimate
         self._pose = (est.east_m, est.north_m, est.yaw_rad)
         self._t_fix_used = float(fx[-1, 6])
@@ -274,7 +317,9 @@ class GraphEngine:
         mode = Mode.GNSS if out.t_s - self._t_fix_used <= p.gnss.timeout_s else Mode.DR
         status = Status.FUSED if out.mode == Mode.INIT else out.status
         e, n, y = self._pose
-        return out._replace(east_m=e, north_m=n, yaw_rad=(y + math.pi) % (2 * math.pi) - math.pi, h_std_m=h,
-                            heading_std_rad=est.heading_std_rad, yaw_offset_rps=est.yaw_offset_rps,
-                            wheel_scale=est.wheel_scale, gnss_latency_s=est.latency_s, correction_m=0.0, mode=mode,
-                            status=status)
+        ce, cn = self._corr
+        corr = math.hypot(ce, cn)
+        return out._replace(east_m=e - ce, north_m=n - cn, yaw_rad=(y + math.pi) % (2 * math.pi) - math.pi,
+                            h_std_m=math.hypot(h, corr), heading_std_rad=est.heading_std_rad,
+                            yaw_offset_rps=est.yaw_offset_rps, wheel_scale=est.wheel_scale, gnss_latency_s=est.latency_s,
+                            correction_m=corr, mode=mode, status=status)

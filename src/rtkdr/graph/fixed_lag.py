@@ -5,9 +5,9 @@ The same factors as the batch graph (:mod:`rtkdr.graph.batch`), added as the dri
 ``graph.node_spacing_s`` and at each fix's time of validity, the odometry between nodes preintegrated at the
 current offset estimate (:mod:`rtkdr.graph.preintegration`, its offset Jacobian carries later changes), the
 odometry bias ``b`` per ``graph.bias_spacing_s`` as a random walk, the GNSS error bias ``g`` per
-``graph.gnss_bias_spacing_s`` as a Gauss-Markov chain, the GNSS latency ``l``, the yaw rate at rest. GTSAM's
+``graph.gnss_bias_spacing_s`` as a Gauss-Markov chain, the yaw rate at rest. GTSAM's
 :class:`IncrementalFixedLagSmoother` keeps the last ``graph.lag_s`` and marginalises what falls out (the bias
-and latency keys are kept in the window while nodes still use them: their timestamps move with the newest
+keys are kept in the window while nodes still use them: their timestamps move with the newest
 node that does).
 
 Fixes carry a Cauchy kernel (``graph.robust_k`` sigmas) on their white error: a fix far from the window's
@@ -31,21 +31,22 @@ from rtkdr.graph.batch import FRONT_END_WEIGHT, _keys
 from rtkdr.graph.factors.gnss_bias import gauss_markov_factor
 from rtkdr.graph.factors.gnss_position import gnss_position_factor, gnss_position_residuals
 from rtkdr.graph.factors.odometry import odometry_factor
-from rtkdr.graph.factors.priors import bias_prior_factor, bias_walk_factor, gnss_bias_prior_factor, latency_prior_factor
+from rtkdr.graph.factors.priors import bias_prior_factor, bias_walk_factor, gnss_bias_prior_factor
 from rtkdr.graph.factors.standstill import offset_at_rest_factor
 from rtkdr.graph.preintegration import OdometryRecord, dead_reckon, preintegrate, segment_sigmas
 
 OWN_GATE_SIGMA = 3.03  # sqrt of chi2(2 dof, 99 %): a refused fix this close to the graph's prediction is used
-RELINEARIZE_THRESHOLD = 0.01  # iSAM2: relinearise a variable whose step exceeds 1 cm / 0.01 rad (0.6 deg)
+RELINEARIZE_THRESHOLD = float(__import__("os").environ.get("RTH", "0.01"))  # iSAM2: relinearise a variable whose step exceeds 1 cm / 0.01 rad (0.6 deg)
 ZERO_ROW = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # the node's own step, so a segment's DR starts at the node
 
 
 @dataclass(frozen=True)
 class Fix:
-    """A fix as the graph takes it: receiver stamp t_s, antenna east_m/north_m, GGA fix code, per-axis 1-sigma
+    """A fix as the graph takes it: receiver stamp t_s, its valid time, antenna east_m/north_m, GGA fix code, per-axis 1-sigma
     (white part, bias part) [m], refused by the front end."""
 
     t_s: float
+    t_valid_s: float  # the time it is valid at: the stamp minus the engine's latency (its clock regression, 3.3)
     east_m: float
     north_m: float
     fix: int
@@ -92,9 +93,9 @@ class FixedLagGraph:
         gp, ep = p.graph, p.ekf
         isam = gtsam.ISAM2Params()
         isam.setRelinearizeThreshold(RELINEARIZE_THRESHOLD)
-        isam.relinearizeSkip = 1
+        isam.relinearizeSkip = int(__import__("os").environ.get("RSKIP", "1"))
         self.smoother = gtsam.IncrementalFixedLagSmoother(gp.lag_s, isam)
-        self.x, self.b, self.g, self.l_key = _keys(gtsam)
+        self.x, self.b, self.g, _ = _keys(gtsam)
         self.robust = gtsam.noiseModel.mEstimator.Cauchy.Create(gp.robust_k) if gp.robust != "none" else None
         self.lever = (p.gnss.lever_arm_x_m, p.gnss.lever_arm_y_m)
         self.pos_noise = ep.pos_noise_m2_per_m
@@ -170,9 +171,9 @@ class FixedLagGraph:
         """One fix on node ``node`` (step time node_t_s); predicted: the pose there before this update."""
         refused = f.refused
         if refused:  # the graph's own gate: the front end may be the one that is lost
-            r = gnss_position_residuals(np.array([predicted]), self.g_est[None, :], self.latency_s,
+            r = gnss_position_residuals(np.array([predicted]), self.g_est[None, :], 0.0,
                                         np.array([[f.east_m, f.north_m]]), self.lever, np.array([speed_mps]),
-                                        np.array([node_t_s - f.t_s]))[0]
+                                        np.array([node_t_s - f.t_valid_s]))[0]
             var = f.white_std_m ** 2 + f.bias_std_m ** 2 + h_std_m ** 2
             refused = not (math.hypot(r[0], r[1]) <= OWN_GATE_SIGMA * math.sqrt(var))
         if refused:  # no information: a lie the front end caught weighs on the window for as long as it is in it
@@ -183,8 +184,8 @@ class FixedLagGraph:
         j = self._gnss_bias_key(f)
         if j != j_before:
             self.t_g_node = -math.inf
-        self._graph.add(gnss_position_factor(self.gtsam, self.x(node), self.g(j), self.l_key, (f.east_m, f.north_m),
-                                             (sigma, sigma), self.lever, speed_mps, node_t_s - f.t_s, self.robust))
+        self._graph.add(gnss_position_factor(self.gtsam, self.x(node), self.g(j), None, (f.east_m, f.north_m),
+                                             (sigma, sigma), self.lever, speed_mps, node_t_s - f.t_valid_s, self.robust))
         self._stamp(self.g(j), node_t_s)
         self.t_g_node = max(self.t_g_node, node_t_s)
         self.used += 1
@@ -198,7 +199,6 @@ class FixedLagGraph:
         self._values.insert(self.x(m), self.gtsam.Pose2(*guess))
         self._stamp(self.x(m), t_s)
         self._stamp(self.b(j), t_s)
-        self._stamp(self.l_key, t_s)
         return m
 
     def _odometry(self, m_from: int, m_to: int, rows: list[tuple]) -> None:
@@ -217,9 +217,6 @@ class FixedLagGraph:
         before it (:func:`rtkdr.graph.start.start_pose`: the DR laid onto the fixes so far)."""
         g = self.gtsam
         self.t0 = t_s
-        self._graph.add(latency_prior_factor(g, self.l_key, self.latency0,
-                                             self.p.ekf.calibrated_latency_std_s if self.calibrated else self.p.ekf.initial_latency_std_s))
-        self._values.insert(self.l_key, np.array([self.latency0]))
         m = self._new_node(t_s, pose)
         # GTSAM perturbs a Pose2 in its body frame: the east/north sigmas turned into it (a round one is the same)
         c, s = math.cos(pose[2]), math.sin(pose[2])
@@ -269,7 +266,6 @@ class FixedLagGraph:
         pose = self.smoother.calculateEstimatePose2(self.x(m))
         b = self.smoother.calculateEstimateVector(self.b(self.node_b[m]))
         self.bias = (float(b[0]), float(b[1]))
-        self.latency_s = float(self.smoother.calculateEstimateVector(self.l_key)[0])
         self.g_est = np.zeros(2)  # marginalised (no fix for about the window): the next bias starts from its mean
         if self.j_g >= 0 and self.t_node[m] - self.t_g_node < self.p.graph.lag_s:
             try:

@@ -18,7 +18,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from rtkdr.compiled import select_engine
+from rtkdr.compiled import new_engine, select_engine
 from rtkdr.core import Calibration, Params
 from rtkdr.core.types import STEP_FIELDS, GnssPosition, StepOutput, YawRate
 from rtkdr.io import schema
@@ -189,14 +189,10 @@ def run_drive(
     graph = smooth and params.graph.smoother == "graph"
     if graph or params.fusion.method == "graph":
         _require_gtsam("--smooth (graph.smoother = graph)" if graph else "fusion.method = graph")
-    if params.fusion.method == "graph":  # the causal factor graph, the core engine inside it
-        from rtkdr.graph.causal import GraphEngine
-
-        if smooth and not graph:
-            raise RunError("graph.smoother = rts needs fusion.method = ekf: the RTS pass smooths the Kalman filter")
-        engine = GraphEngine(params, calibration, engine_cls=engine_cls)
-    else:
-        engine = engine_cls(params, calibration, smoother=smooth and not graph, record_odometry=graph)
+    if smooth and not graph and params.fusion.method == "graph":
+        raise RunError("graph.smoother = rts needs fusion.method = ekf: the RTS pass smooths the Kalman filter")
+    # fusion.method = graph: the causal factor graph, this engine inside it
+    engine = new_engine(params, calibration, engine_cls, smoother=smooth and not graph, record_odometry=graph)
     cal0 = engine.calibration()
     n_total = len(drive.gnss) + len(drive.wheels) + len(drive.yaw_rate) + len(drive.imu)
     steps = []

@@ -49,23 +49,27 @@ def _error(fix_en_m, lever_m, speed_mps, dt_s, this, values, jacobians):
     keys = this.keys()
     pose = values.atPose2(keys[0])
     g = values.atVector(keys[1])
-    r, h = gnss_position_residual((pose.x(), pose.y(), pose.theta()), (g[0], g[1]), values.atVector(keys[2])[0],
+    latency = values.atVector(keys[2])[0] if len(keys) > 2 else 0.0
+    r, h = gnss_position_residual((pose.x(), pose.y(), pose.theta()), (g[0], g[1]), latency,
                                   fix_en_m, lever_m, speed_mps, dt_s, tangent=True)
     if jacobians is not None:
-        jacobians[0], jacobians[1], jacobians[2] = h
+        for i in range(len(keys)):
+            jacobians[i] = h[i]
     return r
 
 
 def gnss_position_factor(gtsam, key_pose: int, key_bias: int, key_latency: int, fix_en_m, sigmas_m, lever_m,
                          speed_mps: float, dt_s: float, robust):
     """The GTSAM factor of one fix; sigmas_m (2,) the white part's east/north 1-sigma [m]; robust: an
-    m-estimator (gtsam.noiseModel.mEstimator.*) or None for least squares."""
+    m-estimator (gtsam.noiseModel.mEstimator.*) or None for least squares. key_latency None: the latency is
+    not a state (the causal graph takes the clock regression's, 3.3): dt_s is then from the fix's valid time."""
     noise = gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigmas_m, dtype=float))
     if robust is not None:
         noise = gtsam.noiseModel.Robust.Create(robust, noise)
     fn = partial(_error, (float(fix_en_m[0]), float(fix_en_m[1])), (float(lever_m[0]), float(lever_m[1])),
                  float(speed_mps), float(dt_s))
-    return gtsam.CustomFactor(noise, [key_pose, key_bias, key_latency], fn)
+    keys = [key_pose, key_bias] if key_latency is None else [key_pose, key_bias, key_latency]
+    return gtsam.CustomFactor(noise, keys, fn)
 
 
 def gnss_position_residuals(pose: np.ndarray, bias_m: np.ndarray, latency_s: float, fix_en_m: np.ndarray,
