@@ -111,3 +111,22 @@ def test_every_route_of_the_app_is_fuzzed(fuzzed):
     paths = {r.path for r in client.app.routes if isinstance(r, Route)}
     covered = set(POSTS) | {g.replace("{}", "{drive}").replace("jobs/{drive}", "jobs/{job_id}").replace("static/{drive}", "static/{name}") for g in GETS}
     assert paths - covered <= {"/", "/favicon.ico", "/api/drives", "/api/params", "/api/run_all"}, paths - covered
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(host=st.sampled_from(["127.0.0.1:8050", "[::1]:8050", "localhost:8050", "[::1", "[::1]x", ":8050", "a:b:c", "LOCALHOST"])
+       | st.text(alphabet=st.characters(min_codepoint=33, max_codepoint=126), max_size=30),
+       origin=st.none() | st.sampled_from(["null", "http://127.0.0.1:8050", "file://", "http://evil.example"]) | st.text(alphabet=st.characters(min_codepoint=32, max_codepoint=126), max_size=30))
+def test_fuzzed_host_and_origin_headers(fuzzed, host, origin):
+    """Any Host / Origin header: 200 only for a loopback name of the bind, with no Origin or the page's own."""
+    client, _ = fuzzed
+    from rtkdr.studio.guard import host_name
+
+    headers = {"host": host} | ({"origin": origin} if origin is not None else {})
+    r = client.get("/api/drives", headers=headers)
+    answered_with_a_message(r)
+    if r.status_code == 200:
+        assert host_name(host) in {"127.0.0.1", "::1", "localhost"}
+        from urllib.parse import urlsplit
+
+        assert origin is None or (urlsplit(origin).scheme in ("http", "https") and urlsplit(origin).netloc.lower() == host.lower())
