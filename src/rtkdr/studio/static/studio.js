@@ -7,7 +7,6 @@
   const CONFIG = {displaylogo: false, responsive: true, scrollZoom: true, showLink: false, showSendToCloud: false,
     showEditInChartStudio: false, plotlyServerURL: '', modeBarButtonsToRemove: ['sendChartToCloud', 'sendDataToCloud', 'editInChartStudio']};
   window.rtkdrPlotConfig = CONFIG;
-  const OVERLAY = ['interval DR', 'interval DR: base fix', 'interval DR: fit fixes', 'interval DR: this fix', 'interval DR (fused heading)'];
   const S = {drive: 0, params: [], V: null, epoch: null, rejected: [], rejectPos: -1, fromVideo: false, t0click: null};
   window.rtkdrStudio = S;
   // for runs.js (run history, baseline, difference plot, the URL's parameters): S.api, S.edits, S.setEdits, S.loadView
@@ -318,43 +317,7 @@
 
   // ---------- epoch debugger
   async function selectEpoch(t_s, moveCursor) {
-    if (window.rtkdrEpochs) return window.rtkdrEpochs.select(S, t_s, moveCursor, setCursor);  // epochs.js: the engine's record
-    let r;
-    try { r = await api('GET', '/api/epoch/' + S.drive + '?t_s=' + t_s); } catch (err) { $('epoch-info').textContent = err.message; return; }
-    S.epoch = r;
-    const plan = $('plan');
-    const drop = [];
-    plan.data.forEach((tr, i) => { if (OVERLAY.includes(tr.name)) drop.push(i); });
-    if (drop.length) Plotly.deleteTraces(plan, drop);
-    const tr = [
-      {x: r.path_east_m, y: r.path_north_m, mode: 'lines', name: OVERLAY[0], line: {color: '#ff7f0e', width: 3}},
-      {x: r.base_index === null ? [] : [r.path_east_m[0]], y: r.base_index === null ? [] : [r.path_north_m[0]], mode: 'markers', name: OVERLAY[1], marker: {symbol: 'square', size: 11, color: '#ff7f0e'}},
-      {x: r.fit_points_east_m, y: r.fit_points_north_m, mode: 'markers', name: OVERLAY[2], marker: {symbol: 'circle-open', size: 9, color: '#9467bd', line: {width: 2}}},
-      {x: [r.east_m], y: [r.north_m], mode: 'markers', name: OVERLAY[3], marker: {symbol: 'star', size: 14, color: r.agrees === false ? '#d62728' : '#2ca02c'}},
-      {x: r.path_fused_east_m, y: r.path_fused_north_m, mode: 'lines', name: OVERLAY[4], line: {color: '#ff7f0e', width: 2, dash: 'dot'}},
-    ];
-    Plotly.addTraces(plan, tr);
-    if ($('zoom-epoch').checked && r.path_east_m.length) {
-      // the replay spans metres to tens of metres: zoom the plan onto it (and the fit fixes)
-      const xs = r.path_east_m.concat(r.fit_points_east_m, r.path_fused_east_m, [r.east_m]);
-      const ys = r.path_north_m.concat(r.fit_points_north_m, r.path_fused_north_m, [r.north_m]);
-      const cx = (Math.min(...xs) + Math.max(...xs)) / 2, cy = (Math.min(...ys) + Math.max(...ys)) / 2;
-      const h = Math.max(Math.max(...xs) - Math.min(...xs), Math.max(...ys) - Math.min(...ys)) * 0.7 + 3;
-      Plotly.relayout(plan, {'xaxis.range': [cx - h, cx + h], 'yaxis.range': [cy - h, cy + h]});
-    }
-    const deg = (a) => a === null ? '-' : ((90 - a * 180 / Math.PI + 360) % 360).toFixed(2) + ' deg (compass, grid)';
-    $('epoch-info').textContent = [
-      'fix t = ' + fmt(r.t_s - S.V.t0_unix_s, 2) + ' s (index ' + r.index + ', fix type ' + r.fix + ', std ' + fmt(r.std_m, 2) + ' m)',
-      'base epoch: ' + (r.base_index === null ? 'none' : 't = ' + fmt(r.base_t_s - S.V.t0_unix_s, 2) + ' s (' + fmt(r.t_s - r.base_t_s, 2) + ' s earlier)'),
-      'fit heading at the base: ' + deg(r.fit_heading_rad) + ', ' + r.fit_points_east_m.length + ' fixes, ' + fmt(r.fit_speed_mps, 2) + ' m/s',
-      'replayed distance: ' + fmt(r.distance_m, 2) + ' m',
-      'error from the fit heading: ' + fmt(r.error_gps_heading_m) + ' m' + (r.error_fused_heading_m === null ? '' : ', from the fused heading ' + deg(r.fused_heading_rad) + ': ' + fmt(r.error_fused_heading_m) + ' m (the worse counts)'),
-      'validation error (replayed here): ' + fmt(r.error_m) + ' m  vs threshold ' + fmt(r.threshold_m) + ' m -> ' + (r.agrees === null ? 'not validated' : (r.agrees ? 'agrees' : 'DISAGREES')),
-      "engine's recorded error: " + fmt(r.engine_error_m) + ' m',
-      'decision: ' + r.decision,
-    ].concat(r.notes).join('\n');
-    $('epoch').dataset.index = r.index;
-    if (moveCursor) setCursor(r.t_s - S.V.t0_unix_s);
+    return window.rtkdrEpochs.select(S, t_s, moveCursor, setCursor);  // epochs.js: the engine's record of the fix
   }
   function setupRejected(list) {
     S.rejectedAll = list;
