@@ -15,6 +15,10 @@ from the engine. When a frame comes: if the bus time jumped by more than
 dropped (counted; they have no dead reckoning to be placed by), the rest
 released; otherwise all are released in order. The record holds only what
 the engine got, so a replay agrees. Heartbeats still carry the newest fix.
+Measured at seven gap times (docs/live.md): mean 0.40 m off the
+uninterrupted track with the rule, 0.62 m without; it removes the large
+failures (1.50 -> 0.11 m at 30 s) and costs up to 0.15 m where the gap's
+fixes happened to help.
 """
 
 from __future__ import annotations
