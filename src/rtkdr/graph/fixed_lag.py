@@ -36,7 +36,7 @@ from rtkdr.graph.factors.standstill import offset_at_rest_factor
 from rtkdr.graph.preintegration import OdometryRecord, dead_reckon, preintegrate, segment_sigmas
 
 OWN_GATE_SIGMA = 3.03  # sqrt of chi2(2 dof, 99 %): a refused fix this close to the graph's prediction is used
-RELINEARIZE_THRESHOLD = float(__import__("os").environ.get("RTH", "0.01"))  # iSAM2: relinearise a variable whose step exceeds 1 cm / 0.01 rad (0.6 deg)
+RELINEARIZE_THRESHOLD = 0.01  # iSAM2: relinearise a variable whose step exceeds 1 cm / 0.01 rad (0.6 deg)
 ZERO_ROW = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # the node's own step, so a segment's DR starts at the node
 
 
@@ -93,7 +93,7 @@ class FixedLagGraph:
         gp, ep = p.graph, p.ekf
         isam = gtsam.ISAM2Params()
         isam.setRelinearizeThreshold(RELINEARIZE_THRESHOLD)
-        isam.relinearizeSkip = int(__import__("os").environ.get("RSKIP", "1"))
+        isam.relinearizeSkip = 1  # every update: the Cauchy weights move with the window (every 10th: 0.50 -> 0.73 m, urban-canyon s1)
         self.smoother = gtsam.IncrementalFixedLagSmoother(gp.lag_s, isam)
         self.x, self.b, self.g, _ = _keys(gtsam)
         self.robust = gtsam.noiseModel.mEstimator.Cauchy.Create(gp.robust_k) if gp.robust != "none" else None
