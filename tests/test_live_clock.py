@@ -134,3 +134,18 @@ def test_host_clock_check_is_robust_to_late_epochs_and_jitter():
     for k in range(8, 16):  # NTP steps the host clock 2 s back mid-drive
         v = chk.observe(100.0 + k * 0.1, 100.0 + k * 0.1 - 2.0 + 0.05)
     assert v.state == HostClockState.CORRECTED and abs(v.correction_s + 1.95) < 0.02 and "off" in v.message
+
+
+def test_fixes_are_held_once_at_most_without_a_bus():
+    """CAN configured but silent from the start: the first fixes wait for it once (a few), then go on one by one."""
+    from rtkdr.core.types import GnssFix
+    from rtkdr.live.clock import HOST_CLOCK_HOLD_FIXES
+
+    loop = LiveLoop(LiveConfig(can_url="virtual:rtkdr-test-never", can_map=can_map_for(DATA)), clock=ManualClock())
+    fed = []
+    loop._feed_gnss = fed.append  # what reaches the engine, in order
+    for k in range(30):
+        loop._gnss(GnssFix(1000.0 + 0.1 * k, 37.7, -122.4))
+    # all of them in order: the first HOST_CLOCK_HOLD_FIXES waited once (before: held again in batches of 8, 3 left)
+    assert [g.t_s for g in fed] == [1000.0 + 0.1 * k for k in range(30)] and HOST_CLOCK_HOLD_FIXES < 30
+    assert loop._last_fix.t_s == 1000.0 + 0.1 * 29

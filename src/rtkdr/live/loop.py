@@ -175,6 +175,7 @@ class LiveLoop:
         self.untrusted_outputs = 0
         self._engine_faults: tuple[str, ...] = ()
         self._held_fixes: list[GnssFix] = []  # the first fixes, until the host clock is judged
+        self._hold_released = False  # the first fixes held without a bus went on (no second hold)
         self._live_bus = cfg.can_url is not None and not cfg.can_url.startswith("file:")  # a log replays in its own order
         self.gap_guard = CanGapGuard(cfg.can_gap_s if self._live_bus else 0.0)
         self.latencies_s: list[float] | None = None  # all of them, when a benchmark asks (enable_latency_log)
@@ -410,15 +411,16 @@ class LiveLoop:
                 with self._lock:
                     self._events[f"host clock {verdict.state.value}"] += 1
             if (verdict.state == HostClockState.UNKNOWN and abs(hc.last_lag_s) > hc.tolerance_s
-                    and len(self._held_fixes) < HOST_CLOCK_HOLD_FIXES):
+                    and len(self._held_fixes) < HOST_CLOCK_HOLD_FIXES and not self._hold_released):
                 # a fix that looks off waits for the verdict (at most a few): an engine started on fixes a second
                 # off is damaged for the drive (measured: 2 m off after a -1 s host clock was corrected without this)
                 self._held_fixes.append(g)
                 return []
         elif (self._live_bus and self._bus_t == -math.inf and len(self._held_fixes) < HOST_CLOCK_HOLD_FIXES
-              and self.host_clock.verdict.state == HostClockState.UNKNOWN):
-            self._held_fixes.append(g)  # no bus time yet to judge it by: it waits for the first frames
+              and not self._hold_released):
+            self._held_fixes.append(g)  # no bus time yet to judge it by: the first few wait for the first frames
             return []
+        self._hold_released = True
         held, self._held_fixes = self._held_fixes + [g], []
         return held
 
