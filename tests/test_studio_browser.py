@@ -222,7 +222,8 @@ def check_layout_and_colours(page) -> None:
     used = {c for _, lc, mc in colours for c in (lc, mc) if isinstance(c, str)}
     assert not used & {"#2ca02c", "#d62728"}, colours  # reserved for better / worse
     by_name = {n: lc or mc for n, lc, mc in colours}
-    assert len({by_name["current run"], by_name["reference"], next(v for k, v in by_name.items() if k.startswith("GNSS only"))}) == 3
+    trusted = next(v for k, v in by_name.items() if k.startswith("GNSS trusted"))
+    assert len({by_name["current run"], by_name["reference"], trusted, next(v for k, v in by_name.items() if k.startswith("GNSS only"))}) == 4
     for size in ({"width": 1600, "height": 1000}, {"width": 1280, "height": 720}, {"width": 1024, "height": 768}):
         page.set_viewport_size(size)
         page.wait_for_timeout(400)  # plotly's responsive resize

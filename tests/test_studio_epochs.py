@@ -101,3 +101,10 @@ def test_level_of_detail_keeps_spikes_gaps_and_values():
     got = np.frombuffer(__import__("base64").b64decode(p["bdata"]), dtype=np.float32)
     assert p["dtype"] == "f4" and got[0] == 0.5 and math.isnan(got[1]) and got[2] == 3.25 and len(got) == 300
     assert pack([1.0, 2.0]) == [1.0, 2.0]  # short arrays stay JSON
+
+
+def test_each_colour_means_one_thing():
+    from rtkdr.studio.figures import COLOUR_KEY
+
+    colours = [c for _, c in COLOUR_KEY]
+    assert len(set(colours)) == len(colours), COLOUR_KEY

@@ -51,13 +51,15 @@ def clean(obj: Any) -> Any:
 # one colour, one meaning (issue 27.5): green and red only say better / worse (the metrics); orange is the epoch
 # debugger's overlay; the cursor line is pink. The key travels with the view (colour_key) and is shown on the page.
 TRACK_COLOURS = {"reference": "#222222", "gnss": "#8c564b", CURRENT: "#1f77b4", PREVIOUS: "#9467bd"}
-FIX_COLOURS = {"0 invalid": "#000000", "1 single": "#b0b0b0", "2 DGNSS": "#6baed6", "4 RTK fixed": "#17becf", "5 RTK float": "#bcbd22",
+FIX_COLOURS = {"0 invalid": "#000000", "1 single": "#b0b0b0", "2 DGNSS": "#808080", "4 RTK fixed": "#17becf", "5 RTK float": "#bcbd22",
                "6 dead reckoning": "#c49c94"}
-APPLIED, NOT_APPLIED = "#1f77b4", "#e7298a"
-SEGMENT_COLOURS = {"tunnel": "rgba(90,90,90,0.35)", "outage": "rgba(150,150,150,0.30)", "multipath": "rgba(255,200,0,0.35)"}
+APPLIED, NOT_APPLIED = "#e6ab02", "#e7298a"
+SEGMENT_COLOURS = {"tunnel": "rgba(90,90,90,0.35)", "outage": "rgba(150,150,150,0.30)", "multipath": "rgba(160,160,255,0.35)"}
 COLOUR_KEY: tuple[tuple[str, str], ...] = (
     ("reference", TRACK_COLOURS["reference"]), ("GNSS only", TRACK_COLOURS["gnss"]), ("current run", TRACK_COLOURS[CURRENT]),
     ("previous / baseline run", TRACK_COLOURS[PREVIOUS]), ("GNSS trusted by 3.3 (open circle)", APPLIED), ("GNSS not trusted (x)", NOT_APPLIED),
+    ("RTK fixed fix", FIX_COLOURS["4 RTK fixed"]), ("RTK float fix", FIX_COLOURS["5 RTK float"]), ("single fix", FIX_COLOURS["1 single"]),
+    ("DGNSS fix", FIX_COLOURS["2 DGNSS"]), ("multipath segment", SEGMENT_COLOURS["multipath"]),
     ("epoch debugger", "#ff7f0e"), ("time cursor", "#e377c2"), ("metrics: better", "#2ca02c"), ("metrics: worse", "#d62728"),
 )
 
@@ -93,7 +95,7 @@ def recolour(fig: dict[str, Any]) -> dict[str, Any]:
                 tr["marker"]["line"]["color"] = colour
     for sh in fig.get("layout", {}).get("shapes", []) or []:
         if "240,140,40" in str(sh.get("fillcolor", "")):
-            sh["fillcolor"] = "rgba(255,200,0,0.18)"
+            sh["fillcolor"] = "rgba(160,160,255,0.18)"
     return fig
 
 
