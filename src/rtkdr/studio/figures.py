@@ -205,7 +205,7 @@ def plan_detail(drive: Drive, current: StudioRun | None, previous: StudioRun | N
         if args is None:
             view_payload(drive, current, previous, lane_map=lane_map)
             args = _PLAN_ARGS[key]
-        full = _FULL[key] = _plan_dict(*args, max_points=10**9)
+        full = _FULL[key] = _plan_dict(*args)
         while len(_FULL) > 2:
             _FULL.pop(next(iter(_FULL)))
     out: dict[str, Any] = {}
@@ -240,35 +240,94 @@ def _lane_traces(drive: Drive, lane_map, plane) -> list[dict[str, Any]]:
 
 def _lateral(drive: Drive, tracks: list[ViewTrack], plane, colours: dict[str, str], max_points: int, t0: float,
              current: StudioRun | None, previous: StudioRun | None) -> dict[str, Any]:
-    """The viewer's lateral-error figure, one track at a time: each track's trace is kept per run (a run's error series
-    is computed once, not at every view)."""
+    """The viewer's lateral-error figure, assembled: its layout (the segments' shading) once per drive, each track's
+    trace once per run (a run keeps its error series when it becomes the baseline: renamed and recoloured, not rebuilt)."""
+    import dataclasses
+    import html as html_lib
+
     ref = next((vt for vt in tracks if vt.role == "reference"), None)
     others = [vt for vt in tracks if vt.role != "reference"]
     if ref is None or not others:
         return json.loads(vh._lateral_figure(drive, tracks, plane, colours, max_points, t0).to_json(validate=False))
+    lkey = ("lateral layout", id(drive), t0)
+    if lkey not in _STATIC:
+        _STATIC[lkey] = json.loads(vh._lateral_figure(drive, [ref], plane, colours, max_points, t0).to_json(validate=False))["layout"]
+    bare = dataclasses.replace(drive, segments=[])  # the traces alone: the shading is the layout's, built once
     runs = {CURRENT: current, PREVIOUS: previous}
-    layout: dict[str, Any] | None = None
     data: list[dict[str, Any]] = []
     for vt in others:
         run = runs.get(vt.name)
-        key = ("lateral", id(drive), vt.name, run.run_id if run is not None else 0, colours[vt.name], t0, max_points)
+        key = ("lateral", id(drive), run.run_id if run is not None else vt.name, t0, max_points)
         got = _STATIC.get(key)
         if got is None:
-            got = json.loads(vh._lateral_figure(drive, [ref, vt], plane, colours, max_points, t0).to_json(validate=False))
+            got = json.loads(vh._lateral_figure(bare, [ref, vt], plane, colours, max_points, t0).to_json(validate=False))["data"][0]
             _STATIC[key] = got
-            for old in [k for k in _STATIC if k[:3] == key[:3] and k != key][:-2]:  # a track's last few runs kept
+            runs_kept = [k for k in _STATIC if k[0] == "lateral" and k[1] == id(drive) and isinstance(k[2], int)]
+            for old in runs_kept[:-4]:  # the last few runs' traces kept
                 _STATIC.pop(old)
-        layout = layout or got["layout"]
-        data += got["data"]
-    return {"data": data, "layout": layout}
+        tr = dict(got, name=vt.name, line=dict(got.get("line", {}), color=colours[vt.name]),
+                  marker=dict(got.get("marker", {}), color=colours[vt.name]))
+        tmpl = str(got.get("hovertemplate", ""))
+        tr["hovertemplate"] = html_lib.escape(vt.name) + tmpl[tmpl.find("<br>"):] if "<br>" in tmpl else tmpl
+        data.append(tr)
+    return {"data": data, "layout": json.loads(json.dumps(_STATIC[lkey]))}
 
 
 _PLAN_ARGS: dict[tuple, tuple] = {}  # what plan_detail needs to build the full-resolution plan of a view
 
 
-def _plan_dict(drive: Drive, tracks: list[ViewTrack], grid, plane, colours, t0: float, lane_map, max_points: int) -> dict[str, Any]:
-    """The viewer's plan (each trace decimated to max_points), the lanes under it, in the studio's colours."""
-    plan = json.loads(vh._plan_figure(drive, tracks, grid, plane, None, None, colours, max_points, t0).to_json(validate=False))
+def _own(t: dict[str, Any]) -> dict[str, Any]:
+    """A trace whose style dicts are its own (recolour writes into them; the parts kept between views stay as built)."""
+    return {k: (dict(v) if k in ("line", "marker") and isinstance(v, dict) else v) for k, v in t.items()}
+
+
+def _plan_dict(drive: Drive, tracks: list[ViewTrack], grid, plane, colours, t0: float, lane_map, max_points: int,
+               run_ids: dict[str, int] | None = None) -> dict[str, Any]:
+    """The viewer's plan (each trace decimated to max_points), the lanes under it, in the studio's colours.
+
+    Assembled in the viewer's trace order from parts kept between views: the drive's own (segments, fixes by type, the
+    reference, GNSS only) once per drive, a run's line once per run (renamed and recoloured when it becomes the
+    baseline), the current run's trust markers once per run."""
+    import dataclasses
+    import html as html_lib
+
+    fixed = [vt for vt in tracks if vt.role in ("reference", "rtk")]
+    runs = [vt for vt in tracks if vt.role not in ("reference", "rtk")]
+    skey = ("plan", id(drive), tuple(vt.name for vt in fixed), t0, max_points)
+    if skey not in _STATIC:
+        _STATIC[skey] = json.loads(vh._plan_figure(drive, fixed or tracks[:1], grid, plane, None, None, colours, max_points, t0)
+                                   .to_json(validate=False))
+    base = _STATIC[skey]
+    names = {vt.name for vt in fixed}
+    pre = [t for t in base["data"] if t.get("name") not in names and not str(t.get("name", "")).startswith("cursor:")]
+    lines = [t for t in base["data"] if t.get("name") in names]
+    cursors = [t for t in base["data"] if str(t.get("name", "")).startswith("cursor:")]
+    trust: list[dict[str, Any]] = []
+    run_lines, run_cursors = [], []
+    for vt in runs:
+        rid = (run_ids or {}).get(vt.name)
+        if rid is None:  # not a studio run: built every time
+            rid = -1
+        key = ("plan run", id(drive), rid, vt.has_trust, t0, max_points)
+        got = _STATIC.get(key) if rid >= 0 else None
+        if got is None:
+            bare = dataclasses.replace(drive, segments=[], gnss=drive.gnss if vt.has_trust else [])
+            got = json.loads(vh._plan_figure(bare, [vt], {vt.name: grid[vt.name]}, plane, None, None, colours, max_points, t0)
+                             .to_json(validate=False))["data"]
+            _STATIC[key] = got
+            kept = [k for k in _STATIC if k[0] == "plan run" and k[1] == id(drive)]
+            for old in kept[:-4]:  # the last few runs' parts kept
+                _STATIC.pop(old)
+        for t in got:
+            name = str(t.get("name", ""))
+            if name.startswith("GNSS trusted") or name.startswith("GNSS not trusted"):
+                trust.append(t)
+            elif name.startswith("cursor:"):
+                run_cursors.append(dict(t, name="cursor:" + vt.name))
+            elif not name.startswith("GNSS fix"):
+                tmpl = str(t.get("hovertemplate", ""))
+                run_lines.append(dict(t, name=vt.name, hovertemplate=html_lib.escape(vt.name) + tmpl[tmpl.find("<br>"):] if "<br>" in tmpl else tmpl))
+    plan = {"data": [_own(t) for t in pre + trust + lines + run_lines + cursors + run_cursors], "layout": json.loads(json.dumps(base["layout"]))}
     if lane_map is not None:  # the lanes under everything, as rtkdr view draws them; built once per drive
         plan["data"] = _lane_traces(drive, lane_map, plane) + plan["data"]
     return recolour(plan)
@@ -295,7 +354,8 @@ def view_payload(drive: Drive, current: StudioRun | None, previous: StudioRun | 
         gap_s = max(MAX_GAP_S, 3.0 * vh._median_dt(vt.track.t_s[idx]))
         cursor.append({"name": vt.name, "t": pack(vh._r(vt.track.t_s[idx] - t0, 3)), "x": pack(vh._r(e[idx], 2)), "y": pack(vh._r(n[idx], 2)),
                        "gap_s": round(gap_s, 3)})
-    _PLAN_ARGS[_full_key(drive, current, previous)] = (drive, tracks, grid, plane, colours, t0, lane_map)
+    run_ids = {name: r.run_id for name, r in ((CURRENT, current), (PREVIOUS, previous)) if r is not None}
+    _PLAN_ARGS[_full_key(drive, current, previous)] = (drive, tracks, grid, plane, colours, t0, lane_map, 10**9, run_ids)
     while len(_PLAN_ARGS) > 2:
         _PLAN_ARGS.pop(next(iter(_PLAN_ARGS)))
     lateral = _lateral(drive, tracks, plane, colours, max_points, t0, current, previous)
@@ -307,7 +367,7 @@ def view_payload(drive: Drive, current: StudioRun | None, previous: StudioRun | 
         ref_dist = {"t": pack(vh._r(ref.t_s[ridx] - t0, 3)), "d": pack(vh._r(dist[ridx], 2))}
     t_end = max(float(np.nanmax(t.track.t_s)) for t in tracks if len(t.track)) - t0 if starts else 0.0
     # the plan built at the level of detail (the viewer decimates each trace); full resolution at a zoom (plan_detail)
-    full = {"plan": _plan_dict(drive, tracks, grid, plane, colours, t0, lane_map, max_points=min(max_points, LOD_POINTS)),
+    full = {"plan": _plan_dict(drive, tracks, grid, plane, colours, t0, lane_map, min(max_points, LOD_POINTS), run_ids),
             "lateral": recolour(lateral)}
     figs = {"plan": lod_figure(full["plan"]), "lateral": lod_figure(full["lateral"], minmax=True)}
     for f in figs.values():  # sized by the page (studio.css), so the layout holds from 1024 x 768 up and through a resize
