@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -167,3 +168,24 @@ def test_cli_check_table_json_and_exit_codes(broken, tmp_path):
     (wheel,) = [f for f in data["findings"] if f["check"] == "wheel speed"]
     assert wheel["verdict"] == "fixable" and wheel["corrected_by_run"] is True
     assert 3.4 < wheel["numbers"]["factor"] < 3.8
+
+
+def test_tick_counters_wrapping_at_different_times_read_the_true_speed():
+    """Two rear counters wrapping (1024) at different samples: each is unwrapped before their mean (the mean of
+    the raw counters jumped by half the wrap whenever one had wrapped and the other not: 1.95 x the GNSS speed on
+    every simulated 30 m/s ticks drive)."""
+    from types import SimpleNamespace
+
+    from rtkdr.check.signals import vehicle_speed
+    from rtkdr.core.types import WheelTicks
+
+    tpr, circ, wrap = 96, 2.05, 1024
+    t = [0.01 * k for k in range(300)]
+    ticks_per_s = 30.0 / circ * tpr  # 30 m/s
+    wheels = [WheelTicks(t_s=tk, fl_ticks=0.0, fr_ticks=0.0, rl_ticks=float(int(ticks_per_s * tk) % wrap),
+                         rr_ticks=float(int(ticks_per_s * tk + 300) % wrap)) for tk in t]
+    drive = SimpleNamespace(wheels=wheels, config={"vehicle": {"ticks_per_rev": tpr, "wheel_circumference_m": circ, "ticks_wrap": wrap}})
+    _, v, form = vehicle_speed(drive)
+    assert form == "ticks"
+    v = v[np.isfinite(v)]
+    assert abs(np.median(v) - 30.0) < 0.2 and v.max() < 31.0

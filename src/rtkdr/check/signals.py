@@ -93,11 +93,14 @@ def vehicle_speed(drive) -> tuple[np.ndarray, np.ndarray, str]:
     tpr, circ = float(vehicle.get("ticks_per_rev", 0.0)), float(vehicle.get("wheel_circumference_m", 0.0))
     if tpr <= 0 or circ <= 0 or len(w) < 3:
         return np.empty(0), np.empty(0), "ticks"
-    ticks = 0.5 * (np.array([s.rl_ticks for s in w]) + np.array([s.rr_ticks for s in w]))
-    d = np.diff(ticks)
     wrap = float(vehicle.get("ticks_wrap", 0.0))
-    if wrap > 0:
-        d = np.mod(d + 0.5 * wrap, wrap) - 0.5 * wrap
+
+    def steps(counter: np.ndarray) -> np.ndarray:
+        d = np.diff(counter)
+        return np.mod(d + 0.5 * wrap, wrap) - 0.5 * wrap if wrap > 0 else d
+
+    # each counter unwrapped before the mean: the mean of two counters, one just wrapped, jumps by half the wrap
+    d = 0.5 * (steps(np.array([s.rl_ticks for s in w], dtype=float)) + steps(np.array([s.rr_ticks for s in w], dtype=float)))
     dist = np.concatenate([[0.0], np.cumsum(np.abs(d))]) * circ / tpr
     # speed over ~0.2 s: one tick is centimetres, a per-sample speed would be all quantisation
     k = max(1, int(round(0.2 / max(np.median(np.diff(t)), 1e-6))))
