@@ -18,7 +18,7 @@ from rtkdr.core.types import (
     YawRate,
 )
 from rtkdr.studio.epochs import label_of
-from rtkdr.studio.figures import _minmax_index, decimate_trace, pack
+from rtkdr.studio.plotdata import _minmax_index, decimate_trace, pack
 
 SPEED_MPS = 10.0
 JUMP_T_S, JUMP_M = 20.0, 3.0
@@ -104,7 +104,7 @@ def test_level_of_detail_keeps_spikes_gaps_and_values():
 
 
 def test_each_colour_means_one_thing():
-    from rtkdr.studio.figures import COLOUR_KEY
+    from rtkdr.studio.plotdata import COLOUR_KEY
 
     colours = [c for _, c in COLOUR_KEY]
     assert len(set(colours)) == len(colours), COLOUR_KEY
