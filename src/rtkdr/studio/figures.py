@@ -181,10 +181,14 @@ def _plan_dict(drive: Drive, tracks: list[ViewTrack], grid, plane, colours, t0: 
 
     fixed = [vt for vt in tracks if vt.role in ("reference", "rtk")]
     runs = [vt for vt in tracks if vt.role not in ("reference", "rtk")]
+    if not fixed:  # neither a reference nor GNSS: nothing to keep between views, the viewer's plan whole
+        plan = json.loads(vh._plan_figure(drive, tracks, grid, plane, None, None, colours, max_points, t0).to_json(validate=False))
+        if lane_map is not None:
+            plan["data"] = _lane_traces(drive, lane_map, plane) + plan["data"]
+        return recolour(plan)
     skey = ("plan", id(drive), tuple(vt.name for vt in fixed), t0, max_points)
     if skey not in _STATIC:
-        _STATIC[skey] = json.loads(vh._plan_figure(drive, fixed or tracks[:1], grid, plane, None, None, colours, max_points, t0)
-                                   .to_json(validate=False))
+        _STATIC[skey] = json.loads(vh._plan_figure(drive, fixed, grid, plane, None, None, colours, max_points, t0).to_json(validate=False))
     base = _STATIC[skey]
     names = {vt.name for vt in fixed}
     pre = [t for t in base["data"] if t.get("name") not in names and not str(t.get("name", "")).startswith("cursor:")]
