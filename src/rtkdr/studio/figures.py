@@ -75,9 +75,12 @@ def internals_figure(drive: Drive, current: StudioRun | None, previous: StudioRu
 
 
 _FULL: dict[tuple, dict[str, Any]] = {}  # the full-resolution plans of the latest views, for plan_detail (two kept)
+# the caches here are keyed by id(drive): the drive is held so that no other object can take its id while they are
+_KEEP: dict[int, Drive] = {}
 
 
 def _full_key(drive: Drive, current: StudioRun | None, previous: StudioRun | None) -> tuple:
+    _KEEP[id(drive)] = drive
     return (id(drive), current.run_id if current is not None else 0, previous.run_id if previous is not None else 0)
 
 
