@@ -83,6 +83,11 @@ def test_foxglove_websocket_publishes_pose_fixes_and_status(tmp_path):
             assert msg["position_covariance_type"] == 0
         checked += 1
     assert checked >= 300
+    # the status carries the output's trust and faults (issue 28: faults reach every output), as CAN and NMEA do
+    for log_ns, msg in got[STATUS_TOPIC]:
+        o = outputs[log_ns]
+        assert msg["trusted"] == o.trusted and msg["faults"] == list(o.faults)
+    assert any(msg["faults"] for _, msg in got[STATUS_TOPIC])  # e.g. the engine's clock-offset flag on this drive
     modes = {msg["mode"] for _, msg in got[STATUS_TOPIC]}
     assert modes <= {"init", "gnss", "blend", "dr", "gnss-only"} and ("gnss" in modes or "blend" in modes)
     fixes = {round(g.t_s * 1e9): g for g in drive.gnss}

@@ -93,3 +93,21 @@ def test_status_channel_carries_trust_and_faults():
     msg = output_status_message(o)
     assert msg["trusted"] is False and msg["faults"] == ["host-clock-off"] and msg["host_clock"] == "off"
     assert set(msg) == set(STATUS_SCHEMA["properties"])
+
+
+def test_export_command_with_the_drive_writes_the_heights(tmp_path):
+    """`rtkdr export track.csv --drive DRIVE -o x.mcap`: the command hands the drive's fixes to the exporter."""
+    from typer.testing import CliRunner
+
+    from rtkdr.cli.main import app
+
+    runner = CliRunner()
+    track = tmp_path / "track.csv"
+    assert runner.invoke(app, ["run", str(DATA), "-o", str(track)]).exit_code == 0
+    out = tmp_path / "d.mcap"
+    res = runner.invoke(app, ["export", str(track), "--drive", str(DATA), "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    poses = _poses(out)
+    with_height = [p for p in poses if p["position_covariance"][8] != UNKNOWN_VARIANCE_M2]
+    assert len(with_height) > 0.9 * len(poses)
+    assert all(20.0 < p["altitude"] < 60.0 for p in with_height)

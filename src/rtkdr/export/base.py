@@ -25,10 +25,13 @@ class ExportOptions:
     with the meridian convergence taken as zero (true at the centre of the
     drive's default transverse Mercator).
     points: also write one point per row with its properties (GeoJSON, KML).
+    fixes: the drive's GNSS fixes (``rtkdr export --drive``): MCAP takes each row's height and its std from
+    them (without, the height is marked unknown).
     """
 
     plane: Plane | None = None
     points: bool = True
+    fixes: tuple = ()
 
 
 @dataclass(frozen=True)

@@ -59,6 +59,8 @@ def write_mcap(track: Track, path: Path, options: ExportOptions,
         from mcap.writer import Writer
     except ImportError:
         raise ExportError("writing .mcap needs the mcap package: pip install mcap (or rtkdr[live])") from None
+    if heights is None and options.fixes:
+        heights = heights_for_track(track, options.fixes)
     ok = has_position(track)
     with open(path, "wb") as f:
         w = Writer(f)

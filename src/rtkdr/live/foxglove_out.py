@@ -21,7 +21,8 @@ import math
 from typing import Any
 from urllib.parse import urlsplit
 
-from rtkdr.live.channels import GNSS_TOPIC, POSE_TOPIC, STATUS_TOPIC, location_fix, pose_message, schema_bytes, status_message, time_ns
+from rtkdr.live.channels import (GNSS_TOPIC, POSE_TOPIC, STATUS_TOPIC, location_fix, output_status_message, pose_message,
+                                 schema_bytes, time_ns)
 from rtkdr.live.ws_proxy import SubprotocolProxy
 
 SDK_SUBPROTOCOL = "foxglove.sdk.v1"
@@ -70,9 +71,7 @@ class FoxgloveOutput:
         t = time_ns(o.t_s)
         if math.isfinite(o.lat_deg) and math.isfinite(o.lon_deg):
             self.channels[POSE_TOPIC].log(pose_message(o.t_s, o.lat_deg, o.lon_deg, o.last_height_m, o.h_std_m), log_time=t)
-        self.channels[STATUS_TOPIC].log(status_message(
-            o.t_s, o.mode, o.status, o.h_std_m, o.heading_deg, o.speed_mps, o.gnss_state.value, o.can_state.value,
-            o.corrections, o.corr_age_s), log_time=t)
+        self.channels[STATUS_TOPIC].log(output_status_message(o), log_time=t)  # trust and faults included
         self.published += 1
 
     def gnss(self, g: Any) -> None:

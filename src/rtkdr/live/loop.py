@@ -56,7 +56,7 @@ from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
-from rtkdr.compiled import engine_class
+from rtkdr.compiled import new_engine
 from rtkdr.core import Calibration, Params
 from rtkdr.core.types import GnssFix, GnssPosition, Mode, StepOutput, WheelSpeed, WheelSpeeds, WheelTicks
 from rtkdr.io.errors import ReadReport
@@ -151,7 +151,8 @@ class LiveLoop:
         self._events: Counter = Counter()
         self._lock = threading.Lock()  # guards drops/events/snapshot fields read by status()
         self.queue = InputQueue(cfg.queue_max, self._drops, self._lock)
-        self.engine = engine_class()(cfg.params, cfg.calibration)  # compiled when built (make fast), same outputs
+        # compiled when built (make fast), same outputs; fusion.method = graph: the causal factor graph around it
+        self.engine = new_engine(cfg.params, cfg.calibration)
         self.calibration_start = self.engine.calibration()
         self.plane: Plane | None = None
         self._plane_srs: str | None = None
