@@ -45,3 +45,22 @@ def test_assembled_plan_is_the_viewers_and_zoom_gives_full_resolution():
     n_full = int(((e > win[0][0]) & (e < win[0][1]) & (n > win[1][0]) & (n < win[1][1])).sum())
     got = detail["traces"][str(cur_i)]["x"]
     assert n_full > 20 and len(got["bdata"]) * 3 // 4 // 4 >= n_full  # float32, base64: every sample in the window
+
+
+def test_assembled_lateral_is_the_viewers():
+    """The lateral-error figure from its kept parts: the traces as rtkdr.viewer builds them whole (before the level of detail)."""
+    st = Studio([COMMA2K19_DRIVE])
+    s = st.slots[0]
+    st.run_now(s, {})
+    st.run_now(s, {"fusion.method": "paper"})
+    tracks = F.studio_tracks(s.drive, s.current, s.previous)
+    plane = vh.view_plane(s.drive)
+    colours = vh._colours(tracks)
+    t0 = min(float(t.track.t_s.min()) for t in tracks)
+    mine = F._lateral(s.drive, tracks, plane, colours, 10**9, t0, s.current, s.previous)
+    whole = json.loads(vh._lateral_figure(s.drive, tracks, plane, colours, 10**9, t0).to_json(validate=False))
+    assert len(mine["data"]) == len(whole["data"]) == 3
+    for a, b in zip(mine["data"], whole["data"]):
+        for k in ("name", "mode", "x", "y", "customdata", "line", "marker", "hovertemplate"):
+            assert json.dumps(a.get(k)) == json.dumps(b.get(k)), (a["name"], k)
+    assert json.dumps(mine["layout"].get("shapes")) == json.dumps(whole["layout"].get("shapes"))

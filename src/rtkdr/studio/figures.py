@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from rtkdr.eval.metrics import MAX_GAP_S, reference_grid
+from rtkdr.eval.metrics import MAX_GAP_S, error_series, reference_grid
 from rtkdr.io.drive import Drive
 from rtkdr.studio.plotdata import (  # noqa: F401 - re-exported: the page's data helpers live there
     COLOUR_KEY,
@@ -129,11 +129,24 @@ def _lane_traces(drive: Drive, lane_map, plane) -> list[dict[str, Any]]:
     return _STATIC[key]
 
 
+def _lateral_trace(vt: ViewTrack, ref, plane, colour: str, max_points: int, t0: float) -> dict[str, Any]:
+    """One track's lateral-error trace as rtkdr.viewer.html._lateral_figure draws it (the same dict; built without
+    plotly's per-value validation, a third of a view's time on a long drive)."""
+    import html as html_lib
+
+    s = error_series(vt.track, ref, plane)  # ref: the drive's Reference
+    idx = vh.decimation_index(len(s.t_s), max_points)
+    return {"customdata": vh._r(s.t_s[idx] - t0, 3),
+            "hovertemplate": html_lib.escape(vt.name) + "<br>%{x} m, t %{customdata} s<br>lateral %{y} m<extra></extra>",
+            "line": {"color": colour, "width": 1.3}, "marker": {"color": colour, "size": 3},
+            "mode": "markers" if vt.role == "rtk" else "lines", "name": vt.name,
+            "x": vh._r(s.distance_m[idx], 2), "y": vh._r(s.lateral_m[idx], 3), "type": "scatter"}
+
+
 def _lateral(drive: Drive, tracks: list[ViewTrack], plane, colours: dict[str, str], max_points: int, t0: float,
              current: StudioRun | None, previous: StudioRun | None) -> dict[str, Any]:
     """The viewer's lateral-error figure, assembled: its layout (the segments' shading) once per drive, each track's
     trace once per run (a run keeps its error series when it becomes the baseline: renamed and recoloured, not rebuilt)."""
-    import dataclasses
     import html as html_lib
 
     ref = next((vt for vt in tracks if vt.role == "reference"), None)
@@ -143,7 +156,6 @@ def _lateral(drive: Drive, tracks: list[ViewTrack], plane, colours: dict[str, st
     lkey = ("lateral layout", id(drive), t0)
     if lkey not in _STATIC:
         _STATIC[lkey] = json.loads(vh._lateral_figure(drive, [ref], plane, colours, max_points, t0).to_json(validate=False))["layout"]
-    bare = dataclasses.replace(drive, segments=[])  # the traces alone: the shading is the layout's, built once
     runs = {CURRENT: current, PREVIOUS: previous}
     data: list[dict[str, Any]] = []
     for vt in others:
@@ -151,7 +163,7 @@ def _lateral(drive: Drive, tracks: list[ViewTrack], plane, colours: dict[str, st
         key = ("lateral", id(drive), run.run_id if run is not None else vt.name, t0, max_points)
         got = _STATIC.get(key)
         if got is None:
-            got = json.loads(vh._lateral_figure(bare, [ref, vt], plane, colours, max_points, t0).to_json(validate=False))["data"][0]
+            got = _lateral_trace(vt, drive.reference, plane, colours[vt.name], max_points, t0)
             _STATIC[key] = got
             runs_kept = [k for k in _STATIC if k[0] == "lateral" and k[1] == id(drive) and isinstance(k[2], int)]
             for old in runs_kept[:-4]:  # the last few runs' traces kept
@@ -203,22 +215,24 @@ def _plan_dict(drive: Drive, tracks: list[ViewTrack], grid, plane, colours, t0: 
         rid = (run_ids or {}).get(vt.name)
         if rid is None:  # not a studio run: built every time
             rid = -1
-        key = ("plan run", id(drive), rid, vt.has_trust, t0, max_points)
-        got = _STATIC.get(key) if rid >= 0 else None
-        if got is None:
+        key = ("plan run", id(drive), rid, t0, max_points)
+        kept_run = _STATIC.get(key) if rid >= 0 else None
+        # a run drawn as the current one (with its trust markers) serves as the baseline too (its line alone)
+        if kept_run is None or (vt.has_trust and not kept_run[0]):
             bare = dataclasses.replace(drive, segments=[], gnss=drive.gnss if vt.has_trust else [])
-            got = json.loads(vh._plan_figure(bare, [vt], {vt.name: grid[vt.name]}, plane, None, None, colours, max_points, t0)
-                             .to_json(validate=False))["data"]
-            _STATIC[key] = got
+            kept_run = (vt.has_trust, json.loads(vh._plan_figure(bare, [vt], {vt.name: grid[vt.name]}, plane, None, None, colours,
+                                                                 max_points, t0).to_json(validate=False))["data"])
+            _STATIC[key] = kept_run
             kept = [k for k in _STATIC if k[0] == "plan run" and k[1] == id(drive)]
             for old in kept[:-4]:  # the last few runs' parts kept
                 _STATIC.pop(old)
-        for t in got:
+        for t in kept_run[1]:
             name = str(t.get("name", ""))
-            if name.startswith("GNSS trusted") or name.startswith("GNSS not trusted"):
-                trust.append(t)
+            if name.startswith(("GNSS trusted", "GNSS not trusted")):
+                if vt.has_trust:
+                    trust.append(t)
             elif name.startswith("cursor:"):
-                run_cursors.append(dict(t, name="cursor:" + vt.name))
+                run_cursors.append(dict(t, name="cursor:" + vt.name, hovertemplate=f"cursor: {html_lib.escape(vt.name)}<extra></extra>"))
             elif not name.startswith("GNSS fix"):
                 tmpl = str(t.get("hovertemplate", ""))
                 run_lines.append(dict(t, name=vt.name, hovertemplate=html_lib.escape(vt.name) + tmpl[tmpl.find("<br>"):] if "<br>" in tmpl else tmpl))
