@@ -21,6 +21,7 @@ from rtkdr.studio.plotdata import (  # noqa: F401 - re-exported: the page's data
     CURRENT,
     CURSOR_POINTS,
     LOD_POINTS,
+    MARKER_POINTS,
     PREVIOUS,
     TRACK_COLOURS,
     _minmax_index,
@@ -102,7 +103,8 @@ def plan_detail(drive: Drive, current: StudioRun | None, previous: StudioRun | N
     out: dict[str, Any] = {}
     for i, tr in enumerate(full["data"]):
         x, y = tr.get("x"), tr.get("y")
-        if not isinstance(x, list) or not isinstance(y, list) or len(x) <= n_max or (tr.get("name") or "").startswith("cursor:"):
+        sent = min(n_max, MARKER_POINTS) if str(tr.get("mode", "lines")) == "markers" else n_max  # what the overview holds
+        if not isinstance(x, list) or not isinstance(y, list) or len(x) <= sent or (tr.get("name") or "").startswith("cursor:"):
             continue
         xs = np.asarray([math.nan if v is None else v for v in x], dtype=float)
         ys = np.asarray([math.nan if v is None else v for v in y], dtype=float)

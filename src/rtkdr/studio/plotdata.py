@@ -21,6 +21,7 @@ CURRENT, PREVIOUS = "current run", "previous run"
 LOD_POINTS = 3000
 CURSOR_POINTS = LOD_POINTS  # the cursor's interpolation data per track (0.16 s apart on a 10-minute drive)
 PACK_MIN = 256
+MARKER_POINTS = 1500  # a markers-only trace in the overview: each marker is an SVG node (the draw's largest cost)
 
 
 # one colour, one meaning (issue 27.5): green and red only say better / worse (the metrics); orange is the epoch
@@ -136,6 +137,7 @@ def lod_figure(fig: dict[str, Any], n_max: int = LOD_POINTS, minmax: bool = Fals
     """A plotly figure dict decimated trace by trace and packed for the transfer."""
     data = []
     for tr in fig.get("data", []):
-        t = decimate_trace(tr, n_max, minmax and str(tr.get("mode", "lines")) == "lines")
+        markers = str(tr.get("mode", "lines")) == "markers"
+        t = decimate_trace(tr, min(n_max, MARKER_POINTS) if markers else n_max, minmax and str(tr.get("mode", "lines")) == "lines")
         data.append({k: (pack(v) if k in ("x", "y", "customdata") else v) for k, v in t.items()})
     return {**fig, "data": data}
