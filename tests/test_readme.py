@@ -200,8 +200,11 @@ def _receiver(words: list[str], runner: CliRunner) -> None:
         rx.close()
     assert r.exit_code == 0, f"{shlex.join(words)}\n{r.output}"
     assert "all acknowledged" in r.output and rx.valsets, r.output
-    if "--save" in words:
-        assert all(m.flash == 1 and m.bbr == 1 for m in rx.valsets)
+    if "--save" in words:  # transactional: every group into RAM first, then the same groups saved to BBR and flash
+        assert rx.state["ram"] and rx.state["bbr"] == rx.state["ram"] == rx.state["flash"]
+        saving = [m for m in rx.valsets if m.flash or m.bbr]
+        assert saving and all(m.flash == 1 and m.bbr == 1 for m in saving)
+        assert rx.valsets.index(saving[0]) == len(rx.valsets) - len(saving)  # no save before the last RAM write
 
 
 def _studio(words: list[str]) -> None:

@@ -33,6 +33,9 @@ REANCHORED: Final = "way back: GNSS self-consistent but far from DR, re-anchored
 CONFIDENCE_RESET: Final = "way back: fixes refused too long, filter confidence reset"
 
 
+CALIBRATION_STATES: Final = (ekf.OFFSET, ekf.SCALE, ekf.LATENCY)
+
+
 class EkfFusion(FusedPose):
     """The error-state Kalman fusion on the shared fused pose (``P``: the covariance, None before initialisation)."""
 
@@ -113,6 +116,24 @@ class EkfFusion(FusedPose):
         if rec is not None and before is not None:
             rec.predicted(d_east, d_north, dt_s if turning else 0.0, decay, before, [row[:] for row in P],
                                     self.nominal(), self.n_updates)
+
+    def bridged_gap(self, dt_s: float) -> None:
+        """After a gap of the speed sensor (issue 28: CAN silent 5 s, then the first fixes moved the yaw-rate offset
+        by 0.34 deg/s and --save-calib kept it): the turning over the gap was not observed, so the heading grows
+        as for a stale yaw rate (error.stale_yaw_heading_dps) and the position as for a bridged speed
+        (monitor.bridge_accel_mps2); the calibration states (offset, scale, latency) lose their correlations with
+        the rest (block-diagonal: still positive semi-definite), so what the fixes after it show moves the pose,
+        not the calibration."""
+        P = self.P
+        ekf.grow_std(P, ekf.YAW, self._stale_yaw_rps * dt_s)
+        grow = 0.5 * self.params.monitor.bridge_accel_mps2 * dt_s * dt_s
+        ekf.grow_std(P, ekf.E, grow)
+        ekf.grow_std(P, ekf.N, grow)
+        for i in CALIBRATION_STATES:
+            for j in range(ekf.N_STATES):
+                if j != ekf.OFFSET and j != ekf.SCALE and j != ekf.LATENCY:
+                    P[i][j] = 0.0
+                    P[j][i] = 0.0
 
     def nominal(self) -> tuple[float, ...]:
         """The estimate in the error state's order: position with the correction still to blend in, yaw, offset,

@@ -306,6 +306,9 @@ class Engine:
             self._still_total_s += dt
         if self._init:
             self.fusion.predict(dt, dist_2d, dyaw, yaw_fresh, self._standstill, self._still_s)
+            if dt > self.limits.max_gap_s:  # a bridged gap: nothing learned across it (issue 28)
+                self.epochs.bridged_gap()
+                self.fusion.bridged_gap(dt)
         self._process_pending()
         return True
 

@@ -90,6 +90,11 @@ class EpochBuffer:
         self.fit_points = self.fit_span_s = self.distance_m = self.error_fused_m = self.base_fused_yaw_rad = NAN
         self.window_passed = self.window_len = NAN
 
+    def bridged_gap(self) -> None:
+        """The speed sensor was silent longer than vehicle.max_gap_s: the odometry across the gap is a guess,
+        so no epoch before it may be a base or part of a heading fit for the epochs after it."""
+        self.epochs.clear()
+
     def append(self, ep: Epoch) -> bool:
         """Add the newest epoch with its interval increment; False (not added) if not newer than the last."""
         epochs = self.epochs

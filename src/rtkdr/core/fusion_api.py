@@ -121,6 +121,11 @@ class FusedPose:
     def end_step(self, t_s: float) -> None:
         """An output step is complete (the Kalman fusion's smoother record takes it)."""
 
+    def bridged_gap(self, dt_s: float) -> None:
+        """The step just predicted spanned a gap of the speed sensor of dt_s [s] (``vehicle.max_gap_s`` exceeded):
+        what the fixes after it show is the gap's unobserved motion, not a calibration error (the Kalman fusion
+        decouples its calibration; the paper's blend learns only from validated epochs, none of which now spans it)."""
+
     # ------------------------------------------------------------------ what each fusion implements
     def initialise(self, ep: Epoch, heading_epoch: Epoch, t_s: float, still_total_s: float) -> None:
         raise NotImplementedError
