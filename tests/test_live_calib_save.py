@@ -71,3 +71,18 @@ def test_live_save_calib_keeps_a_more_certain_file_and_says_so(tmp_path):
     saved, saved_std = load_calibration(calib), load_calibration_std(calib)
     assert saved.wheel_scale == GOOD[0].wheel_scale and saved_std.wheel_scale == pytest.approx(GOOD[1].wheel_scale)
     assert saved.yaw_offset_rps == pytest.approx(GOOD[0].yaw_offset_rps, abs=1e-15)
+
+
+def test_run_save_calib_writes_its_confidence(tmp_path):
+    """`rtkdr run --save-calib` writes each value's 1-sigma as live does (it wrote null: any live session, however
+    uncertain, then replaced the file)."""
+    from typer.testing import CliRunner
+
+    from rtkdr.cli.main import app
+
+    calib = tmp_path / "car.json"
+    res = CliRunner().invoke(app, ["run", str(DATA), "-o", str(tmp_path / "t.csv"), "--save-calib", str(calib)])
+    assert res.exit_code == 0, res.output
+    std = load_calibration_std(calib)
+    # the Kalman fusion's 1-sigma after the 60 s drive: a few hundredths of a deg/s, about a thousandth of scale
+    assert 0.0 < math.degrees(std.yaw_offset_rps) < 0.1 and 0.0 < std.wheel_scale < 0.01

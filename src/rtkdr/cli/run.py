@@ -55,7 +55,7 @@ def register(app: typer.Typer) -> None:
 
         Exit code 3 when the result cannot be right (one line says why): every fix is fix type 0, GNSS and the wheels share no time, the track has no position, or it lies beyond a physical bound from a self-consistent GNSS for most of the drive (README "Exit codes"). A stream starting or ending long before the others is a warning; with --strict every warning is exit 3.
         """
-        from rtkdr.io.calib import load_calibration, save_calibration
+        from rtkdr.io.calib import CalibrationStd, load_calibration, save_calibration
         from rtkdr.io.drive import load_drive
         from rtkdr.io.outputs import atomic_output, output_file
         from rtkdr.io.track import write_track_csv
@@ -119,7 +119,8 @@ def register(app: typer.Typer) -> None:
         )
         if save_calib is not None and not bad:
             with atomic_output(save_calib, "calibration file") as partial:
-                save_calibration(cal, partial, vehicle=str(d.config.get("vehicle", {}).get("model", "")), drive=d.name)
+                save_calibration(cal, partial, vehicle=str(d.config.get("vehicle", {}).get("model", "")), drive=d.name,
+                                 std=CalibrationStd(*result.calibration_end_std))  # its confidence, as live saves it
             console.print(f"[green]wrote[/] {save_calib}")
         print_reports(result.read_reports, result.engine_rejections)
         unwritten = f"no track written ({output})" + (f" and no calibration ({save_calib})" if save_calib is not None else "")

@@ -50,6 +50,8 @@ class RunResult:
     notes: list[str] = field(default_factory=list)
     n_samples: int = 0
     wall_s: float = 0.0
+    # the Kalman fusion's 1-sigma of the end calibration (yaw-rate offset [rad/s], wheel scale [1]); nan: unknown
+    calibration_end_std: tuple[float, float] = (math.nan, math.nan)
 
 
 def params_for_drive(drive: Drive, base: Params | None = None, overrides: dict[str, Any] | None = None) -> Params:
@@ -247,6 +249,7 @@ def run_drive(
         notes=notes,
         n_samples=n,
         wall_s=wall,
+        calibration_end_std=(steps[-1].yaw_offset_std_rps, steps[-1].wheel_scale_std) if steps else (math.nan, math.nan),
     )
 
 
