@@ -114,12 +114,12 @@ def test_no_answer_and_bad_arguments():
             configure(rx.path, plan(10), timeout_s=0.3)
     finally:
         rx.close()
-    with pytest.raises(ReceiverConfigError, match="between 0 and 25 Hz"):
+    with pytest.raises(ReceiverConfigError, match="must be above 0 and at most 25 Hz"):
         plan(50)
     with pytest.raises(ReceiverConfigError, match="one of usb"):
         plan(10, "can0")
     r = subprocess.run(RTKDR + ["receiver", "configure", "--port", "/dev/rtkdr-no-such-port"], capture_output=True, timeout=60)
-    assert r.returncode == 1 and b"cannot open /dev/rtkdr-no-such-port" in r.stderr and b"Traceback" not in r.stderr
+    assert r.returncode == 2 and b"cannot open /dev/rtkdr-no-such-port" in r.stderr and b"Traceback" not in r.stderr
 
 
 def test_a_refusal_in_ram_saves_nothing_and_says_what_was_applied():
@@ -155,3 +155,16 @@ def test_a_refusal_while_saving_says_what_is_saved_and_what_is_only_in_ram():
     assert "in RAM: rate, nmea, ubx; saved to bbr and flash: rate, nmea; not saved (RAM only, lost at power off): ubx" in str(failed.value)
     assert "CFG_MSGOUT_UBX_NAV_PVT_USB" in rx.state["ram"] and "CFG_MSGOUT_UBX_NAV_PVT_USB" not in rx.state["flash"]
     assert rx.state["flash"]["CFG_RATE_MEAS"] == 100
+
+
+@pytest.mark.parametrize("args", [["--rate", "0"], ["--interface", "can"]])
+def test_options_to_fix_exit_2(args):
+    """An option to fix is exit 2 (README, exit codes), one line naming it, before the device is opened; a
+    receiver that refuses is 1 (above). They were 1 (new-user trial of issue 28)."""
+    from typer.testing import CliRunner
+
+    from rtkdr.cli.main import app
+
+    r = CliRunner().invoke(app, ["receiver", "configure", "--port", "/dev/rtkdr-no-such-port", *args])
+    assert r.exit_code == 2, r.output
+    assert args[0] in r.output and "cannot open" not in r.output and "Traceback" not in r.output

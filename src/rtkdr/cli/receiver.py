@@ -28,12 +28,16 @@ def register(app: typer.Typer) -> None:
         from rtkdr.live.ubx_config import configure as run_configure
 
         layers = LAYERS["ram"] | ((LAYERS["bbr"] | LAYERS["flash"]) if save else 0)
-        try:
+        try:  # an option to fix is exit 2 (README, exit codes); the receiver refusing or not answering is 1
             groups = plan(rate, interface, ubx=ubx, esf_meas_off=esf_meas_off, high_precision_nmea=not no_high_precision)
+        except ReceiverConfigError as exc:
+            err_console.print(f"[bold red]error:[/] {escape(str(exc))}", soft_wrap=True)
+            raise typer.Exit(2) from None
+        try:
             result = run_configure(port, groups, layers=layers, baud=baud, timeout_s=timeout_s)
         except ReceiverConfigError as exc:
             err_console.print(f"[bold red]error:[/] {escape(str(exc))}", soft_wrap=True)
-            raise typer.Exit(1) from None
+            raise typer.Exit(2 if str(exc).startswith("cannot open") else 1) from None
         for line in result.log:
             console.print(escape(line), highlight=False, soft_wrap=True)
         where = "RAM, then saved to BBR and flash" if save else "RAM (lost at power off; --save keeps it)"

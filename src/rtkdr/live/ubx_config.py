@@ -93,7 +93,7 @@ def plan(rate_hz: float, interface: str = "usb", ubx: bool = False, esf_meas_off
     if interface not in INTERFACES:
         raise ReceiverConfigError(f"--interface {interface!r}: one of {', '.join(INTERFACES)}")
     if not (0 < rate_hz <= MAX_RATE_HZ):
-        raise ReceiverConfigError(f"--rate {rate_hz}: between 0 and {MAX_RATE_HZ:g} Hz")
+        raise ReceiverConfigError(f"--rate {rate_hz:g}: must be above 0 and at most {MAX_RATE_HZ:g} Hz")
     meas_ms = round(1000.0 / rate_hz)
     port = interface.upper()
     groups = [ConfigGroup("rate", (("CFG_RATE_MEAS", meas_ms), ("CFG_RATE_NAV", 1)))]
