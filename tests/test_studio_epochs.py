@@ -108,3 +108,24 @@ def test_each_colour_means_one_thing():
 
     colours = [c for _, c in COLOUR_KEY]
     assert len(set(colours)) == len(colours), COLOUR_KEY
+
+
+def test_the_debugger_shows_the_graphs_residual_and_weight_per_fix(comma_drive):
+    """fusion.method = graph (issue 27 point 3): each fix shows the causal factor graph's whitened residual and
+    robust weight at the update after it; the Kalman filter's runs show none."""
+    pytest.importorskip("gtsam")
+    from rtkdr.replay import params_for_drive
+    from rtkdr.studio.epochs import EpochReplayer
+    from rtkdr.studio.recording import run_recorded
+
+    got = {}
+    for method in ("graph", "ekf"):
+        result, steps, fixes = run_recorded(comma_drive, params_for_drive(comma_drive, None, {"fusion.method": method}))
+        rep = EpochReplayer(steps, fixes, result.params)
+        got[method] = [rep.replay(i) for i in range(100, len(fixes.t_s), 25)]
+    shown = [r for r in got["graph"] if math.isfinite(r.graph_weight)]
+    assert len(shown) >= 0.8 * len(got["graph"])
+    for r in shown:  # the bundled drive's fixes agree with the graph: full weight, residuals of a sigma or two
+        assert 0.0 < r.graph_weight <= 1.0 and r.graph_residual_sigma >= 0.0
+    assert np.median([r.graph_residual_sigma for r in shown]) < 3.0
+    assert all(math.isnan(r.graph_weight) for r in got["ekf"])

@@ -468,6 +468,7 @@ class Engine:
             epochs.fit_points, epochs.fit_span_s, epochs.distance_m, epochs.error_fused_m,  # fit_points fit_span distance fused
             epochs.base_fused_yaw_rad,  # validation_base_fused_yaw_rad
             epochs.window_passed, epochs.window_len, self._gate_d2,  # passed window gate_mahalanobis2
+            NAN, NAN,  # graph_residual_sigma graph_weight: the causal graph's (rtkdr.graph.causal) to fill in
         ))
 
     def _mode(self, t: float, corr_m: float) -> tuple[Mode, Status]:

@@ -224,6 +224,8 @@ class StepOutput(NamedTuple):
     validation_passed: float = NAN  # epochs of the trust window (the last validation.consecutive_epochs) under their threshold
     validation_window: float = NAN  # epochs in that window so far (fewer than consecutive_epochs at the start)
     gate_mahalanobis2: float = NAN  # Kalman fusion: the fix's squared Mahalanobis distance against ekf.gate_chi2 (nan: not gated)
+    graph_residual_sigma: float = NAN  # fusion.method = graph: the fix's whitened residual at the update after it (nan: not used)
+    graph_weight: float = NAN  # ... and its robust (Cauchy) weight there, 0 when left out (refused by the front end)
 
 
 STEP_FIELDS: tuple[str, ...] = StepOutput._fields

@@ -319,7 +319,9 @@ class GraphEngine:
         e, n, y = self._pose
         ce, cn = self._corr
         corr = math.hypot(ce, cn)
+        res_w = self.graph.fix_results.get(out.fix_t_s, (math.nan, math.nan))
         return out._replace(east_m=e - ce, north_m=n - cn, yaw_rad=(y + math.pi) % (2 * math.pi) - math.pi,
                             h_std_m=math.hypot(h, corr), heading_std_rad=est.heading_std_rad,
                             yaw_offset_rps=est.yaw_offset_rps, wheel_scale=est.wheel_scale, gnss_latency_s=est.latency_s,
-                            correction_m=corr, mode=mode, status=status)
+                            correction_m=corr, mode=mode, status=status, graph_residual_sigma=res_w[0],
+                            graph_weight=res_w[1])

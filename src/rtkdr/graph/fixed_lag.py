@@ -37,6 +37,7 @@ from rtkdr.graph.preintegration import OdometryRecord, dead_reckon, preintegrate
 
 OWN_GATE_SIGMA = 3.03  # sqrt of chi2(2 dof, 99 %): a refused fix this close to the graph's prediction is used
 RELINEARIZE_THRESHOLD = 0.01  # iSAM2: relinearise a variable whose step exceeds 1 cm / 0.01 rad (0.6 deg)
+MAX_FIX_RESULTS = 256  # fixes whose residual and weight are kept for the step outputs
 ZERO_ROW = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # the node's own step, so a segment's DR starts at the node
 
 
@@ -118,6 +119,9 @@ class FixedLagGraph:
         self._graph = gtsam.NonlinearFactorGraph()
         self._values = gtsam.Values()
         self._stamps: dict[int, float] = {}
+        self._added: list[tuple] = []  # the fixes of the update being built: (fix, node, bias key, node t, speed, sigma)
+        # receiver stamp -> (whitened residual [1], Cauchy weight [1]) at the update after it (the epoch debugger)
+        self.fix_results: dict[float, tuple[float, float]] = {}
 
     # ------------------------------------------------------------------ building one update
     def _stamp(self, key: int, t_s: float) -> None:
@@ -178,6 +182,7 @@ class FixedLagGraph:
             refused = not (math.hypot(r[0], r[1]) <= OWN_GATE_SIGMA * math.sqrt(var))
         if refused:  # no information: a lie the front end caught weighs on the window for as long as it is in it
             self.refused_used += 1
+            self._result(f.t_s, math.nan, 0.0)
             return
         sigma = f.white_std_m
         j_before = self.j_g
@@ -188,6 +193,7 @@ class FixedLagGraph:
                                              (sigma, sigma), self.lever, speed_mps, node_t_s - f.t_valid_s, self.robust))
         self._stamp(self.g(j), node_t_s)
         self.t_g_node = max(self.t_g_node, node_t_s)
+        self._added.append((f, node, j, node_t_s, speed_mps, sigma))
         self.used += 1
 
     def _new_node(self, t_s: float, guess: tuple[float, float, float]) -> int:
@@ -272,12 +278,28 @@ class FixedLagGraph:
                 self.g_est = np.asarray(self.smoother.calculateEstimateVector(self.g(self.j_g)), dtype=float)
             except IndexError:  # GTSAM marginalises a key up to a node spacing before the lag
                 pass
+        for f, node, j, node_t, speed, sigma in self._added:
+            pose = self.smoother.calculateEstimatePose2(self.x(node))
+            bias = np.asarray(self.smoother.calculateEstimateVector(self.g(j)), dtype=float)
+            r = gnss_position_residuals(np.array([[pose.x(), pose.y(), pose.theta()]]), bias[None, :], 0.0,
+                                        np.array([[f.east_m, f.north_m]]), self.lever, np.array([speed]),
+                                        np.array([node_t - f.t_valid_s]))[0]
+            e = math.hypot(r[0], r[1]) / sigma
+            k = self.p.graph.robust_k
+            self._result(f.t_s, e, k * k / (k * k + e * e) if self.robust is not None else 1.0)  # GTSAM's Cauchy weight
+        self._added = []
         cov = self.smoother.marginalCovariance(self.x(m))
         # GTSAM's Pose2 covariance is in the body frame: the horizontal trace is the same in either
         self.estimate = NodeEstimate(t_s=self.t_node[m], east_m=pose.x(), north_m=pose.y(), yaw_rad=pose.theta(),
                                      h_std_m=math.sqrt(max(cov[0, 0] + cov[1, 1], 0.0)),
                                      heading_std_rad=math.sqrt(max(cov[2, 2], 0.0)),
                                      yaw_offset_rps=self.bias[0], wheel_scale=self.bias[1], latency_s=self.latency_s)
+
+    def _result(self, t_s: float, residual_sigma: float, weight: float) -> None:
+        results = self.fix_results
+        results[t_s] = (residual_sigma, weight)
+        if len(results) > MAX_FIX_RESULTS:  # the oldest (dicts keep insertion order): the debugger reads the newest
+            del results[next(iter(results))]
 
     def bias_std(self) -> tuple[float, float]:
         """1-sigma of the current yaw-rate offset [rad/s] and wheel scale [1]."""

@@ -116,6 +116,8 @@ class EpochReplay:
     trusted: bool | None
     gate_d2: float  # Kalman fusion: squared Mahalanobis distance of the fix (nan: not gated)
     gate_chi2: float
+    graph_residual_sigma: float  # fusion.method = graph: the fix's whitened residual at the update after it (nan: not used)
+    graph_weight: float  # ... its robust (Cauchy) weight there, 0 when left out (nan: another fusion)
     reason: str  # "" applied
     label: str  # what happened, in words
     path_east_m: tuple[float, ...]  # interval DR drawn from the base to this fix, at the step times
@@ -298,16 +300,32 @@ class EpochReplayer:
             distance_m=_f(d["validation_distance_m"], j), error_m=err, error_fused_heading_m=_f(d["validation_error_fused_m"], j),
             threshold_m=thr, agrees=bool(err < thr) if math.isfinite(err) else None, window=window, window_passed=passed,
             window_needed=p.validation.consecutive_epochs, trusted=trusted, gate_d2=gate, gate_chi2=p.ekf.gate_chi2,
+            graph_residual_sigma=self._graph(i)[0], graph_weight=self._graph(i)[1],
             reason=reason, label=label, path_east_m=tuple(pe), path_north_m=tuple(pn), base_fused_yaw_rad=yaw_f,
             path_fused_east_m=tuple(fe), path_fused_north_m=tuple(fn), drawn_vs_engine_m=drawn, notes=tuple(notes),
         )
+
+    def _graph(self, i: int) -> tuple[float, float]:
+        """(residual [sigma], weight) the causal graph gave fix i: recorded from the node update after the engine's
+        decision, so on a later step of the same record (the first finite one while fix_t_s is this fix's)."""
+        d = self.steps.fix_diag
+        j = int(self.record_step[i])
+        if j < 0 or "graph_weight" not in d:
+            return math.nan, math.nan
+        ft, w, r = d["fix_t_s"], d["graph_weight"], d["graph_residual_sigma"]
+        for k in range(j, len(ft)):
+            if ft[k] != ft[j]:
+                break
+            if math.isfinite(w[k]):
+                return float(r[k]), float(w[k])
+        return math.nan, math.nan
 
     def table(self, only_rejected: bool = True) -> dict[str, list]:
         """Columns over the fixes (the not-applied ones by default): the debugger's sortable table."""
         s, d = self.steps, self.steps.fix_diag
         idx = self.rejected() if only_rejected else list(range(len(self.fixes.t_s)))
         cols: dict[str, list] = {k: [] for k in ("index", "t_s", "fix", "reason", "label", "error_m", "threshold_m", "passed",
-                                                  "gate_d2", "std_m", "std_assumed")}
+                                                  "gate_d2", "std_m", "std_assumed", "graph_weight")}
         n_k = self.params.validation.consecutive_epochs
         for i in idx:
             j = int(self.record_step[i])
@@ -322,6 +340,7 @@ class EpochReplayer:
             for k, v in (("index", i), ("t_s", float(self.fixes.t_s[i])), ("fix", int(self.fixes.fix[i])), ("reason", reason),
                          ("label", label_of(reason, err, thr, base_kind, passed, n_k, n_k, gate, self.params.ekf.gate_chi2, j >= 0)),
                          ("error_m", err), ("threshold_m", thr), ("passed", passed), ("gate_d2", gate),
-                         ("std_m", _f(d["fix_std_m"], j)), ("std_assumed", _f(d["fix_std_reported"], j) == 0.0)):
+                         ("std_m", _f(d["fix_std_m"], j)), ("std_assumed", _f(d["fix_std_reported"], j) == 0.0),
+                         ("graph_weight", self._graph(i)[1])):
                 cols[k].append(v)
         return cols

@@ -24,7 +24,7 @@ from rtkdr.replay.run import RunResult, run_drive
 # the StepOutput diagnostics about the last fix (issue 27): the engine's own record of why it was (not) applied
 FIX_DIAG_FIELDS: tuple[str, ...] = tuple(f for f in StepOutput._fields if f.startswith(("fix_", "validation_base", "validation_fit",
                                                                                    "validation_distance", "validation_error_fused",
-                                                                                   "validation_passed", "validation_window", "gate_")))
+                                                                                   "validation_passed", "validation_window", "gate_", "graph_")))
 
 
 @dataclass(frozen=True)

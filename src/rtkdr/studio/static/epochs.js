@@ -51,6 +51,8 @@
     if (r.error_m !== null) lines.push('error ' + fmt(r.error_m) + ' m vs threshold ' + fmt(r.threshold_m) + ' m -> ' + (r.agrees ? 'agrees' : 'DISAGREES') +
       (r.error_fused_heading_m === null ? '' : ' (the worse of the GPS heading\'s and the fused heading\'s ' + compass(r.base_fused_yaw_rad) + ': ' + fmt(r.error_fused_heading_m) + ' m, dotted)'));
     lines.push('gate: ' + (r.gate_d2 === null ? 'not gated' : 'Mahalanobis^2 ' + fmt(r.gate_d2, 2) + ' vs ekf.gate_chi2 ' + r.gate_chi2));
+    if (r.graph_weight !== null) lines.push('factor graph: ' + (r.graph_weight === 0 ? 'left out (refused by the front end)' :
+      'residual ' + fmt(r.graph_residual_sigma, 2) + ' sigma, robust weight ' + fmt(r.graph_weight, 3)));
     lines.push('decision: ' + (r.trusted === null ? '-' : (r.trusted ? 'GNSS trusted' : 'GNSS not trusted')) + '; ' + (r.reason ? 'not applied: ' + r.reason : 'applied'));
     if (r.drawn_vs_engine_m !== null) lines.push('(the drawn path ends ' + fmt(r.drawn_vs_engine_m * 1000, 2) + ' mm from the engine\'s replay)');
     $('epoch-info').textContent = lines.concat(r.notes).join('\n');
