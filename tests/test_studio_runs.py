@@ -145,7 +145,9 @@ def test_cancel_a_running_and_a_queued_run(client, studio):
     r = client.post("/api/cancel", json={"drive": 0})
     assert r.status_code == 200 and r.json()["job_id"] == job.job_id
     studio.queue.wait(job.job_id)
-    assert job.status == CANCELLED and "cancelled at" in job.message and job.progress < 0.9
+    # stopped before it finished (the compiled engine replays this drive in 0.2 s: the cancel may land at the
+    # evaluation, 90 %)
+    assert job.status == CANCELLED and "cancelled at" in job.message and job.progress < 1.0
     assert client.get(f"/api/jobs/{job.job_id}").json()["status"] == "cancelled"
     assert len(studio.slots[0].history) == n_before  # a cancelled run joins no history
 
