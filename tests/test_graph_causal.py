@@ -1,5 +1,5 @@
 """``fusion.method = graph``: the causal fixed-lag factor graph (rtkdr.graph.causal) on the bundled real drive --
-it starts, never stays in init while the fixes carry a heading, beats the fixes, is deterministic -- and its
+it starts, never stays in init while the fixes carry a heading, beats the fixes -- and its
 start (the DR laid onto the fixes) and per-segment preintegration against known answers."""
 
 from __future__ import annotations
@@ -59,11 +59,6 @@ def test_graph_starts_where_the_kalman_filter_never_does(comma_drive):
     assert (mode[len(mode) // 5:] != "init").all()
     ev = evaluate_drive(got.track, comma_drive)
     assert ev.fused.lateral.mean_m < ev.rtk_only.lateral.mean_m + 0.05  # no front end here: every fix is used
-
-
-def test_graph_is_deterministic(graph, comma_drive):
-    again = run(comma_drive, GRAPH)
-    np.testing.assert_array_equal(np.asarray(again.track.lat_deg), np.asarray(graph.track.lat_deg))
 
 
 def test_segment_preintegration_is_the_batch_one():

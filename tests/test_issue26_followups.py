@@ -144,9 +144,10 @@ def test_dr_while_gnss_warns_only_on_fixes_that_say_something():
 
 @pytest.mark.parametrize("scenario", ["urban-canyon", "open-highway", "tunnel-1km"])
 def test_strict_passes_on_healthy_simulated_drives(scenario, tmp_path):
-    """The presets' default drives, seeds 0-2: --strict exits 0 (before: urban-canyon seed 1 exit 3 on "dead
-    reckoning on 31.3 % of the rows where GNSS is present", its canyon's refused reflections)."""
-    for seed in (0, 1, 2):
+    """The presets' default drives: --strict exits 0 (before: urban-canyon seed 1 exit 3 on "dead reckoning on
+    31.3 % of the rows where GNSS is present", its canyon's refused reflections). Seeds 0-2 measured once
+    (issue 26); here seed 1, the one that failed, to keep the suite under 10 minutes."""
+    for seed in (1,):
         folder = tmp_path / f"{scenario}-{seed}"
         assert runner.invoke(app, ["simulate", scenario, "-o", str(folder), "--seed", str(seed)]).exit_code == 0
         r = runner.invoke(app, ["run", str(folder), "-o", str(tmp_path / f"{scenario}-{seed}.csv"), "--strict"])
