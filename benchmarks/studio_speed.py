@@ -25,30 +25,18 @@ Prints a table; exit 1 when a target FAILs.
 from __future__ import annotations
 
 import argparse
-import os
 import re
-import shutil
-import socket
 import statistics
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-CHROMIUM = os.environ.get("RTKDR_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
-ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--no-first-run"]
+from studio_cycle import ARGS, CHROMIUM, free_port, set_param  # the same browser, port and parameter helpers
+
 CYCLE_RATIO, CURSOR_MS, PLAY_RATE = 2.0, 100.0, 0.95
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def set_param(page, key: str, value: str) -> None:
-    page.evaluate("([k, v]) => { const el = document.querySelector(`#params [data-key=\"${k}\"]`); el.value = v; "
-                  "el.dispatchEvent(new Event('change')); }", [key, value])
 
 
 def start_studio(drive: Path, port: int) -> tuple[subprocess.Popen, str]:

@@ -7,38 +7,20 @@ import math
 
 import pytest
 
-from test_live_common import DATA, PtyReceiver, VirtualCan, can_map_for
+from test_live_common import (PtyReceiver, VirtualCan, drive_inputs, drive_window, live_config,
+                              wait_for)
 
-from rtkdr.io.drive import load_drive
-from rtkdr.live import LiveConfig, LiveLoop
+from rtkdr.live import LiveLoop
 from rtkdr.live.clock import ManualClock
-from rtkdr.live.feed import LockstepFeeder, RawFrame, candump_frames, fix_sentences, frame_ranks, time_ordered
+from rtkdr.live.feed import LockstepFeeder, RawFrame, frame_ranks, time_ordered
 from rtkdr.live.loop import GAP_DROP
 
-WAIT_S = 10.0
 GEOID_SEP_M = -32.1  # San Francisco: the ellipsoid is 32 m below mean sea level
 
 
 @pytest.fixture(scope="module")
 def inputs():
-    d = load_drive(DATA)
-    frames = [f for f in candump_frames(DATA / "can.log", channel="can0") if f.frame_id in (0x24, 0xAA)]
-    return d.gnss, frames
-
-
-def _window(inputs, t0: float, t1: float):
-    fixes, frames = inputs
-    return [g for g in fixes if t0 <= g.t_s < t1], [f for f in frames if t0 <= f.t_s < t1]
-
-
-def _config(**kw) -> LiveConfig:
-    base = dict(can_map=can_map_for(DATA), reconnect_min_s=0.01, reconnect_max_s=0.05, silence_timeout_s=0.5)
-    base.update(kw)
-    return LiveConfig(**base)
-
-
-def _wait(loop: LiveLoop, pred, what: str) -> None:
-    assert loop.wait_until(pred, WAIT_S), f"timed out waiting for {what}: {loop.status()}"
+    return drive_inputs()
 
 
 def _with_geoid(sentences: bytes, height_m: float) -> bytes:
@@ -60,22 +42,22 @@ def test_no_altitude_glitch_after_the_receiver_is_replugged(tmp_path, inputs):
     t0 = inputs[0][0].t_s
     alts = []
     with PtyReceiver(tmp_path) as rx, VirtualCan() as vcan:
-        loop = LiveLoop(_config(gnss_url=f"serial://{rx.link}", can_url=f"virtual:{vcan.channel}"), clock=ManualClock(),
+        loop = LiveLoop(live_config(gnss_url=f"serial://{rx.link}", can_url=f"virtual:{vcan.channel}"), clock=ManualClock(),
                         on_output=lambda s, o: alts.append(o.altitude_msl_m))
         with loop:
-            _wait(loop, lambda lp: lp.status().gnss.connects == 1 and lp.status().can.connects == 1, "connect")
+            wait_for(loop, lambda lp: lp.status().gnss.connects == 1 and lp.status().can.connects == 1, "connect")
             height = {round(g.t_s, 3): g.height_m for g in inputs[0]}
             feeder = LockstepFeeder(loop, lambda data: rx.write(_with_geoid(data, _height_of(data, height))), vcan.send)
-            fixes, frames = _window(inputs, t0, t0 + 3.0)
+            fixes, frames = drive_window(inputs, t0, t0 + 3.0)
             feeder.feed(time_ordered(fixes, frames, frame_ranks(loop.decoder)))
             rx.unplug()
-            _wait(loop, lambda lp: "gnss-reconnecting" in lp.status().faults, "gnss-reconnecting")
+            wait_for(loop, lambda lp: "gnss-reconnecting" in lp.status().faults, "gnss-reconnecting")
             rx.plug()
-            _wait(loop, lambda lp: lp.status().gnss.connects == 2, "reconnect")
+            wait_for(loop, lambda lp: lp.status().gnss.connects == 2, "reconnect")
             feeder.write_gnss = lambda data: rx.write(_with_geoid(data, _height_of(data, height)))
             feeder.fixes_sent = loop.status().gnss.items
             # frames first (the car drives on while the new connection has not sent a GGA yet), then fixes
-            feeder.feed(time_ordered(*_window(inputs, t0 + 3.05, t0 + 5.0), frame_ranks(loop.decoder)))
+            feeder.feed(time_ordered(*drive_window(inputs, t0 + 3.05, t0 + 5.0), frame_ranks(loop.decoder)))
             st = loop.stop()
     assert st.gnss.connects == 2 and st.error == ""
     msl = [a for a in alts if math.isfinite(a)]
@@ -98,15 +80,15 @@ def _run(inputs, t0: float, t1: float, send_twice: bool = False, drop_can: tuple
     import tempfile
     from pathlib import Path
 
-    fixes, frames = _window(inputs, t0, t1)
+    fixes, frames = drive_window(inputs, t0, t1)
     if drop_can is not None:  # the bus silent over [a, b) (the fixes go on)
         frames = [f for f in frames if not drop_can[0] <= f.t_s < drop_can[1]]
     steps, outs = [], []
     with tempfile.TemporaryDirectory() as tmp, PtyReceiver(Path(tmp)) as rx, VirtualCan() as vcan:
-        loop = LiveLoop(_config(gnss_url=f"serial://{rx.link}", can_url=f"virtual:{vcan.channel}", **kw), clock=ManualClock(),
+        loop = LiveLoop(live_config(gnss_url=f"serial://{rx.link}", can_url=f"virtual:{vcan.channel}", **kw), clock=ManualClock(),
                         on_output=lambda s, o: (steps.append(s), outs.append(o)))
         with loop:
-            _wait(loop, lambda lp: lp.status().gnss.connects == 1 and lp.status().can.connects == 1, "connect")
+            wait_for(loop, lambda lp: lp.status().gnss.connects == 1 and lp.status().can.connects == 1, "connect")
 
             def send(f: RawFrame) -> None:
                 vcan.send(f)
@@ -125,7 +107,7 @@ def test_every_can_frame_duplicated_is_dropped_and_counted(inputs):
     t0 = inputs[0][0].t_s
     _, ref, ref_steps, _ = _run(inputs, t0, t0 + 4.0)
     _, st, steps, _ = _run(inputs, t0, t0 + 4.0, send_twice=True)
-    n_frames = len(_window(inputs, t0, t0 + 4.0)[1])
+    n_frames = len(drive_window(inputs, t0, t0 + 4.0)[1])
     # the first copies go through until they are the pattern (16 frames): an adapter that hands over two real
     # frames of an unchanged signal at once now and then keeps both
     passed = st.can.items - n_frames
@@ -158,12 +140,12 @@ def test_output_rate_cap(inputs):
     from rtkdr.live.outputs import POSITION_ID
 
     with VirtualCan() as vcan, collect_can_outputs(vcan.out_channel) as out:
-        loop = LiveLoop(_config(can_out=f"virtual:{vcan.out_channel}", max_output_hz=200.0), clock=ManualClock())
+        loop = LiveLoop(live_config(can_out=f"virtual:{vcan.out_channel}", max_output_hz=200.0), clock=ManualClock())
         with loop:
             t0 = inputs[0][0].t_s
             for k in range(1000):  # 1 s of sample time
                 loop.queue.put(("sample", 0.0, WheelSpeeds(t0 + 0.001 * k, 10.0, 10.0, 10.0, 10.0)))
-            _wait(loop, lambda lp: lp.steps == 1000 and len(lp.queue) == 0 and not lp.busy, "the samples")
+            wait_for(loop, lambda lp: lp.steps == 1000 and len(lp.queue) == 0 and not lp.busy, "the samples")
             st = loop.stop()
         published = [m for m in out.messages() if m.arbitration_id == POSITION_ID]
     assert st.steps == 1000 and st.outputs_capped == 1000 - len(published)
@@ -176,12 +158,12 @@ def _queued_run(inputs, t0: float, t1: float, drop_can: tuple[float, float] | No
 
     from rtkdr.live.sources import CanFrame
 
-    fixes, frames = _window(inputs, t0, t1)
+    fixes, frames = drive_window(inputs, t0, t1)
     if drop_can is not None:  # the bus silent over [a, b) (the fixes go on)
         frames = [f for f in frames if not drop_can[0] <= f.t_s < drop_can[1]]
     steps, outs = [], []
     # can_url makes the loop treat the queue's frames as a live bus (the sources themselves are not started)
-    loop = LiveLoop(_config(), clock=ManualClock(), on_output=lambda s, o: (steps.append(s), outs.append(o)))
+    loop = LiveLoop(live_config(), clock=ManualClock(), on_output=lambda s, o: (steps.append(s), outs.append(o)))
     loop._live_bus = True
     loop.gap_guard.gap_s = loop.cfg.can_gap_s
     never = threading.Event()
@@ -191,7 +173,7 @@ def _queued_run(inputs, t0: float, t1: float, drop_can: tuple[float, float] | No
                 loop.queue.put_wait(("gnss", 0.0, item), never)
             else:
                 loop.queue.put_wait(("frame", 0.0, CanFrame(item.t_s, item.frame_id, item.is_extended, item.data)), never)
-        _wait(loop, lambda lp: len(lp.queue) == 0 and not lp.busy, "the queue")
+        wait_for(loop, lambda lp: len(lp.queue) == 0 and not lp.busy, "the queue")
         st = loop.stop()
     assert st.error == ""
     return st, steps, outs

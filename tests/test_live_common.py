@@ -164,3 +164,36 @@ def reference_folder(folder: Path, nmea: bytes) -> Path:
 def can_map_for(folder: Path) -> CanMap:
     table = tomllib.loads((folder / "drive.toml").read_text())["can"]
     return parse_can_map(table, folder, source=folder / "drive.toml")
+
+
+# ---------------------------------------------------------------- the bundled drive as live inputs (fault tests)
+WAIT_S = 10.0
+
+
+def drive_inputs():
+    """The bundled drive's fixes and its wheel/yaw CAN frames (ids 0x24, 0xAA), for the live fault tests."""
+    from rtkdr.io.drive import load_drive
+    from rtkdr.live.feed import candump_frames
+
+    d = load_drive(DATA)
+    frames = [f for f in candump_frames(DATA / "can.log", channel="can0") if f.frame_id in (0x24, 0xAA)]
+    return d.gnss, frames
+
+
+def drive_window(inputs, t0: float, t1: float):
+    """The fixes and frames with t0 <= t_s < t1."""
+    fixes, frames = inputs
+    return [g for g in fixes if t0 <= g.t_s < t1], [f for f in frames if t0 <= f.t_s < t1]
+
+
+def live_config(**kw):
+    """A LiveConfig for the bundled drive's CAN map with fast reconnects and a 0.5 s silence timeout."""
+    from rtkdr.live import LiveConfig
+
+    base = dict(can_map=can_map_for(DATA), reconnect_min_s=0.01, reconnect_max_s=0.05, silence_timeout_s=0.5)
+    base.update(kw)
+    return LiveConfig(**base)
+
+
+def wait_for(loop, pred, what: str) -> None:
+    assert loop.wait_until(pred, WAIT_S), f"timed out waiting for {what}: {loop.status()}"
