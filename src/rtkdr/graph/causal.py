@@ -52,7 +52,6 @@ class GraphEngine:
         self.graph = FixedLagGraph(p, cal0, self._calibrated, p.gnss.latency_s + cal0.gnss_latency_s)
         self.restarts = 0  # the graph's solve failed (GTSAM: an indeterminate system) and it started again
         self.started = False
-        self._last: StepOutput | None = None
         # before the start: the DR from the first step (DR frame) and the fixes with the DR at their time
         self._dr = (0.0, 0.0, 0.0)
         self._dr_rows: deque[tuple[float, float, float, float]] = deque()  # t_s, east, north, yaw (DR frame)
@@ -67,7 +66,6 @@ class GraphEngine:
         self._t_fix_used = -math.inf
         self._late: list = []  # fixes for nodes already in the window, added at the next update
         self._speed_at: dict[int, float] = {}  # the wheels' speed at the window's nodes
-        self.n_nodes_start = 0
         self.held_at_rest = 0  # fixes not used: the car stood still
 
     # ------------------------------------------------------------------ the engine's interface
@@ -83,8 +81,7 @@ class GraphEngine:
             self._steps(out)
         if out is None:
             return None
-        self._last = out = self._output(out)
-        return out
+        return self._output(out)
 
     def add_gnss(self, g: GnssPosition) -> None:
         self.add(g)
@@ -297,7 +294,6 @@ class GraphEngine:
             return
         t_now = self._dr_rows[-1][0]
         self.graph.start(t_now, s.pose, s.sigmas)
-        self.n_nodes_start = s.fixes_used
         self.started = True
         self._corr = (0.0, 0.0)
         est = self.graph.estimate

@@ -12,9 +12,9 @@ node that does).
 
 Fixes carry a Cauchy kernel (``graph.robust_k`` sigmas) on their white error: a fix far from the window's
 solution weighs little, and iSAM2 relinearises as it moves. The causal Kalman filter is the front end (3.3:
-interval-DR validation, the innovation gate): a fix it refused starts at a weight of FRONT_END_WEIGHT, unless
-the graph's own prediction agrees with it (Mahalanobis distance within OWN_GATE_SIGMA), so a filter that has
-lost its way cannot make the graph refuse good fixes for ever.
+interval-DR validation, the innovation gate): a fix it refused is left out, unless the graph's own prediction
+agrees with it (Mahalanobis distance within OWN_GATE_SIGMA), so a filter that has lost its way cannot make the
+graph refuse good fixes for ever. The GNSS latency is the engine's (its clock regression), not a state here.
 
 This module is the graph; :mod:`rtkdr.graph.causal` drives it from the engine's samples.
 """
@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rtkdr.core.types import Calibration
-from rtkdr.graph.batch import FRONT_END_WEIGHT, _keys
+from rtkdr.graph.batch import _keys
 from rtkdr.graph.factors.gnss_bias import gauss_markov_factor
 from rtkdr.graph.factors.gnss_position import gnss_position_factor, gnss_position_residuals
 from rtkdr.graph.factors.odometry import odometry_factor
@@ -101,7 +101,7 @@ class FixedLagGraph:
         self.lever = (p.gnss.lever_arm_x_m, p.gnss.lever_arm_y_m)
         self.pos_noise = ep.pos_noise_m2_per_m
         self.yaw_noise = math.radians(ep.yaw_noise_dps)
-        self.start_cal, self.calibrated, self.latency0 = start, calibrated, latency_s
+        self.start_cal, self.calibrated = start, calibrated
         self.n = 0  # nodes so far
         self.t_node: list[float] = []  # their step times (all: a float per 0.2 s, 18k per hour)
         self.node_b: list[int] = []  # each node's bias key index
@@ -300,9 +300,3 @@ class FixedLagGraph:
         results[t_s] = (residual_sigma, weight)
         if len(results) > MAX_FIX_RESULTS:  # the oldest (dicts keep insertion order): the debugger reads the newest
             del results[next(iter(results))]
-
-    def bias_std(self) -> tuple[float, float]:
-        """1-sigma of the current yaw-rate offset [rad/s] and wheel scale [1]."""
-        c = self.smoother.marginalCovariance(self.b(self.j_b))
-        return math.sqrt(max(c[0, 0], 0.0)), math.sqrt(max(c[1, 1], 0.0))
-
